@@ -1,0 +1,66 @@
+//! Criterion benches of the simulation kernels: `cargo bench --bench kernels`.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use gantry_rs::fractional::{FracOp, OustaloupConfig};
+use gantry_rs::fuzzy::{Fuzzy, FuzzyConfig};
+use gantry_rs::{Config, Params, Simulator};
+use std::hint::black_box;
+
+/// The paper's GWO gains (Table 4) in vector order.
+const GWO: [f64; 18] = [
+    1.3132, 1.8970, 1.0344, 1.8326, 0.1285, 1.6103, // X
+    1.8825, 1.4989, 1.4217, 1.8645, 0.1085, 1.3023, // YM
+    1.8992, 1.7539, 1.3241, 1.8493, 0.2610, 1.3435, // YS
+];
+
+fn closed_loop(c: &mut Criterion) {
+    let cfg = Config::default();
+    let sim = Simulator::new(&cfg).unwrap();
+    let sc = sim.scenarios(&["star"]).unwrap();
+    let p = Params::from_vector(&GWO).unwrap();
+    c.bench_function("closed_loop_star_10s_1kHz", |b| {
+        b.iter(|| black_box(sim.run(black_box(&p), &sc[0], None).unwrap()))
+    });
+    let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
+    c.bench_function("fitness_four_contours", |b| {
+        b.iter(|| black_box(sim.fitness(black_box(&GWO), &all).unwrap()))
+    });
+}
+
+fn kernels(c: &mut Criterion) {
+    let f = Fuzzy::new(FuzzyConfig::default());
+    c.bench_function("flc_fast_1000", |b| {
+        b.iter(|| {
+            let mut acc = 0.0;
+            for i in 0..1000 {
+                let x = -1.1 + 0.0022 * i as f64;
+                acc += f.eval(black_box(x), black_box(-x * 0.7));
+            }
+            acc
+        })
+    });
+    c.bench_function("flc_plain_1000", |b| {
+        b.iter(|| {
+            let mut acc = 0.0;
+            for i in 0..1000 {
+                let x = -1.1 + 0.0022 * i as f64;
+                acc += f.eval_plain(black_box(x), black_box(-x * 0.7));
+            }
+            acc
+        })
+    });
+    let op = FracOp::new(-1.6, &OustaloupConfig::default(), 1e-3, "q").unwrap();
+    c.bench_function("frac_op_1000", |b| {
+        b.iter(|| {
+            let mut st = op.state();
+            let mut acc = 0.0;
+            for i in 0..1000 {
+                acc += op.step(&mut st, black_box((i as f64 * 0.01).sin()));
+            }
+            acc
+        })
+    });
+}
+
+criterion_group!(benches, closed_loop, kernels);
+criterion_main!(benches);

@@ -1,0 +1,54 @@
+"""gantry_rs: a Rust-accelerated simulator and tuner for a FOFPID-controlled,
+synchronized dual-drive gantry (Mao, Chen and Kao, Algorithms 2024, 17, 58).
+
+Quick start::
+
+    import gantry_rs as g
+    res = g.simulate(g.Params.paper("GWO"), "star")
+    print(res.metrics)
+
+See README.md and docs/ for the conventions this package pins where the paper
+is silent.
+"""
+
+from . import contours
+from ._core import (
+    CONTOUR_NAMES,
+    ConfigError,
+    ContourError,
+    GantryError,
+    ParamsError,
+    PlantError,
+    __version__,
+)
+from .config import Axes, AxisScale, Fuzzy, Oustaloup, Plant, SimConfig, TransferFunction
+from .contours import Nurbs
+from .params import AxisGains, Params
+from .results import METRIC_KEYS, TRACE_COLUMNS, SimResult, evaluate, fitness, simulate
+
+__all__ = [
+    "__version__",
+    "CONTOUR_NAMES",
+    "METRIC_KEYS",
+    "TRACE_COLUMNS",
+    "GantryError",
+    "ConfigError",
+    "ContourError",
+    "ParamsError",
+    "PlantError",
+    "SimConfig",
+    "Oustaloup",
+    "Fuzzy",
+    "AxisScale",
+    "Axes",
+    "Plant",
+    "TransferFunction",
+    "Params",
+    "AxisGains",
+    "Nurbs",
+    "contours",
+    "SimResult",
+    "simulate",
+    "evaluate",
+    "fitness",
+]

@@ -1,0 +1,301 @@
+"""Simulation configuration: one schema shared with Rust and the TOML files.
+
+Every field and default comes from the Rust core (``_core.default_config_json``),
+so Python, the TOML files and the binary cannot drift apart. Instances are
+frozen and validated on construction; use :meth:`SimConfig.replace` to change
+a field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Dict, Mapping, Tuple, Union
+
+from . import _core
+from ._core import ConfigError, PlantError
+
+_DEFAULTS: Dict[str, Any] = json.loads(_core.default_config_json())
+
+__all__ = [
+    "SimConfig",
+    "Oustaloup",
+    "Fuzzy",
+    "AxisScale",
+    "Axes",
+    "Plant",
+    "TransferFunction",
+]
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    """A continuous SISO transfer function ``num(s) / den(s)``.
+
+    Coefficients are in descending powers of ``s``; the model must be
+    strictly proper. ``from_any`` also accepts ``(num, den)`` pairs and
+    python-control ``TransferFunction`` objects (continuous, SISO).
+    """
+
+    num: Tuple[float, ...]
+    den: Tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "num", _coeffs(self.num, "num"))
+        object.__setattr__(self, "den", _coeffs(self.den, "den"))
+
+    @classmethod
+    def from_any(cls, obj: Any, field_name: str = "tf") -> TransferFunction:
+        if isinstance(obj, TransferFunction):
+            return obj
+        if isinstance(obj, Mapping):
+            return cls(tuple(obj["num"]), tuple(obj["den"]))
+        if hasattr(obj, "num") and hasattr(obj, "den") and hasattr(obj, "dt"):
+            return _from_control(obj, field_name)
+        try:
+            num, den = obj
+        except (TypeError, ValueError):
+            raise PlantError(
+                f"{field_name}: expected (num, den), a TransferFunction or a "
+                f"python-control TransferFunction, got {obj!r}"
+            ) from None
+        return cls(tuple(num), tuple(den))
+
+    def to_dict(self) -> Dict[str, list]:
+        return {"num": list(self.num), "den": list(self.den)}
+
+
+def _coeffs(v: Any, name: str) -> Tuple[float, ...]:
+    try:
+        out = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise PlantError(f"{name}: coefficients must be a sequence of numbers, got {v!r}") from None
+    bad = [x for x in out if not math.isfinite(x)]
+    if bad:
+        raise PlantError(f"{name}: coefficients must be finite, got {bad[0]}")
+    return out
+
+
+def _check_finite(d: Any, path: str = "") -> None:
+    """Name the first non-finite number (JSON cannot carry NaN or inf)."""
+    if isinstance(d, Mapping):
+        for k, v in d.items():
+            _check_finite(v, f"{path}.{k}" if path else str(k))
+    elif isinstance(d, (list, tuple)):
+        for i, v in enumerate(d):
+            _check_finite(v, f"{path}[{i}]")
+    elif isinstance(d, float) and not math.isfinite(d):
+        raise ConfigError(f"{path}: must be finite, got {d}")
+
+
+def _from_control(sys: Any, field_name: str) -> TransferFunction:
+    dt = getattr(sys, "dt", 0)
+    if dt not in (0, None):
+        raise PlantError(f"{field_name}: need a continuous-time model (dt = 0), got dt = {dt}")
+    num, den = sys.num, sys.den
+    try:
+        if len(num) != 1 or len(num[0]) != 1:
+            raise PlantError(f"{field_name}: need a SISO model, got {len(num)} outputs")
+        return TransferFunction(tuple(num[0][0]), tuple(den[0][0]))
+    except TypeError:
+        raise PlantError(f"{field_name}: cannot read coefficients of {sys!r}") from None
+
+
+def _tf_default(key: str) -> TransferFunction:
+    d = _DEFAULTS["plant"][key]
+    return TransferFunction(tuple(d["num"]), tuple(d["den"]))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """The five transfer functions of the gantry (um per V), SPEC section 2.
+
+    ``x``: X voltage to X position; ``mm``: master to master; ``ms``: master
+    voltage to slave position; ``ss``: slave to slave; ``sm``: slave voltage to
+    master position. Y uses superposition: ``y_M = mm u_M + sm u_S``,
+    ``y_S = ms u_M + ss u_S``. Each field takes a ``TransferFunction``, a
+    ``(num, den)`` pair or a python-control ``TransferFunction``.
+    """
+
+    x: TransferFunction = field(default_factory=lambda: _tf_default("x"))
+    mm: TransferFunction = field(default_factory=lambda: _tf_default("mm"))
+    ms: TransferFunction = field(default_factory=lambda: _tf_default("ms"))
+    ss: TransferFunction = field(default_factory=lambda: _tf_default("ss"))
+    sm: TransferFunction = field(default_factory=lambda: _tf_default("sm"))
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            object.__setattr__(self, f.name, TransferFunction.from_any(v, f"plant.{f.name}"))
+
+    def to_dict(self) -> Dict[str, Any]:
+        return {f.name: getattr(self, f.name).to_dict() for f in dataclasses.fields(self)}
+
+
+_O = _DEFAULTS["oustaloup"]
+
+
+@dataclass(frozen=True)
+class Oustaloup:
+    """Oustaloup filter band (rad/s), order N (2N+1 pairs) and discretisation."""
+
+    wb: float = _O["wb"]
+    wh: float = _O["wh"]
+    n: int = _O["n"]
+    method: str = _O["method"]
+
+
+_F = _DEFAULTS["fuzzy"]
+
+
+@dataclass(frozen=True)
+class Fuzzy:
+    """Fuzzy inference: ``t_norm`` 'min' | 'product', ``aggregation`` 'max' | 'sum'."""
+
+    t_norm: str = _F["t_norm"]
+    aggregation: str = _F["aggregation"]
+
+
+@dataclass(frozen=True)
+class AxisScale:
+    """Per-axis normalisation: ``E = sat(Ke e / e_scale)``,
+    ``dE = sat(Kde D^mu e / de_scale)``, ``u = u_scale (alpha c + beta I c)``."""
+
+    e_scale: float
+    de_scale: float
+    u_scale: float
+
+
+def _axis_default(name: str) -> AxisScale:
+    return AxisScale(**_DEFAULTS["axes"][name])
+
+
+@dataclass(frozen=True)
+class Axes:
+    x: AxisScale = field(default_factory=lambda: _axis_default("x"))
+    ym: AxisScale = field(default_factory=lambda: _axis_default("ym"))
+    ys: AxisScale = field(default_factory=lambda: _axis_default("ys"))
+
+    def __post_init__(self) -> None:
+        for name in ("x", "ym", "ys"):
+            v = getattr(self, name)
+            if isinstance(v, Mapping):
+                base = dataclasses.asdict(_axis_default(name))
+                base.update(v)
+                object.__setattr__(self, name, AxisScale(**base))
+
+
+_NESTED = {"oustaloup": Oustaloup, "fuzzy": Fuzzy, "axes": Axes, "plant": Plant}
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Every simulation setting of SPEC.md, with its default.
+
+    Times in seconds, positions in um, control in V. Nested settings accept
+    their dataclass or a (partial) dict, e.g.
+    ``SimConfig(ts=5e-4, oustaloup={"n": 4}, axes={"x": {"e_scale": 150}})``.
+    Construction validates every field and raises :class:`ConfigError` (or
+    :class:`PlantError`) naming the field and the value.
+    """
+
+    ts: float = _DEFAULTS["ts"]
+    duration: float = _DEFAULTS["duration"]
+    time_law: str = _DEFAULTS["time_law"]
+    feed: float = _DEFAULTS["feed"]
+    ramp: float = _DEFAULTS["ramp"]
+    u_max: float = _DEFAULTS["u_max"]
+    abort_error: float = _DEFAULTS["abort_error"]
+    sync: str = _DEFAULTS["sync"]
+    kc: float = _DEFAULTS["kc"]
+    tune_kc: bool = _DEFAULTS["tune_kc"]
+    kc_bounds: Tuple[float, float] = tuple(_DEFAULTS["kc_bounds"])  # type: ignore[assignment]
+    integral_mode: str = _DEFAULTS["integral_mode"]
+    contour_variant: str = _DEFAULTS["contour_variant"]
+    oustaloup: Oustaloup = field(default_factory=Oustaloup)
+    fuzzy: Fuzzy = field(default_factory=Fuzzy)
+    axes: Axes = field(default_factory=Axes)
+    plant: Plant = field(default_factory=Plant)
+
+    def __post_init__(self) -> None:
+        for name, cls in _NESTED.items():
+            v = getattr(self, name)
+            if isinstance(v, Mapping):
+                if cls is Axes:
+                    v = Axes(**{k: v[k] for k in v})
+                else:
+                    try:
+                        v = cls(**v)
+                    except TypeError as e:
+                        raise ConfigError(f"{name}: {e}") from None
+                object.__setattr__(self, name, v)
+            elif not isinstance(v, cls):
+                raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {v!r}")
+        kb = self.kc_bounds
+        if not isinstance(kb, (tuple, list)) or len(kb) != 2:
+            raise ConfigError(f"kc_bounds: expected (lower, upper), got {kb!r}")
+        object.__setattr__(self, "kc_bounds", (kb[0], kb[1]))
+        # The Rust core is the validator: types, ranges, Nyquist, plant.
+        d = self.to_dict()
+        _check_finite(d)
+        try:
+            text = json.dumps(d)
+        except TypeError as e:
+            raise ConfigError(f"config: {e}") from None
+        normal = _core.config_normalize_json(text)
+        object.__setattr__(self, "_json", normal)
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain nested dict in the TOML schema."""
+        d: Dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, Plant):
+                d[f.name] = v.to_dict()
+            elif dataclasses.is_dataclass(v):
+                d[f.name] = dataclasses.asdict(v)
+            elif isinstance(v, tuple):
+                d[f.name] = list(v)
+            else:
+                d[f.name] = v
+        return d
+
+    def to_json(self) -> str:
+        """The validated config as JSON (the form passed to Rust)."""
+        return self._json  # type: ignore[attr-defined,no-any-return]
+
+    def to_toml(self) -> str:
+        """TOML text in the SPEC section 12 schema (round-trips via from_toml)."""
+        return _core.config_to_toml(self.to_json())
+
+    @classmethod
+    def from_toml(cls, text: str) -> SimConfig:
+        """Parse TOML; missing fields take defaults, unknown keys raise ConfigError."""
+        return cls.from_dict(json.loads(_core.config_from_toml(text)))
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> SimConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = [k for k in d if k not in known]
+        if unknown:
+            raise ConfigError(f"{unknown[0]}: unknown field; valid fields are {sorted(known)}")
+        kw = dict(d)
+        if "kc_bounds" in kw:
+            kw["kc_bounds"] = tuple(kw["kc_bounds"])
+        return cls(**kw)
+
+    def replace(self, **changes: Any) -> SimConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def resolve_config(config: Union[SimConfig, Mapping[str, Any], None]) -> SimConfig:
+    if config is None:
+        return SimConfig()
+    if isinstance(config, SimConfig):
+        return config
+    if isinstance(config, Mapping):
+        return SimConfig.from_dict(config)
+    raise ConfigError(f"config: expected SimConfig, dict or None, got {type(config).__name__}")

@@ -1,0 +1,178 @@
+"""Controller parameters: named per-axis gains and the flat 18-vector.
+
+Vector order (paper section 4.1, step 2): per axis
+``(Ke, Kde, alpha, beta, mu, lambda)``, axes X, YM, YS; an optional 19th entry
+is the cross-coupling gain ``kc``. The paper's Table 4 uses another column
+order (Ke, mu, Kde, lambda, beta, alpha), so its presets are entered by name.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Dict, Iterator, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ._core import AXIS_NAMES, GAIN_BOUNDS, GAIN_NAMES, ParamsError
+
+__all__ = ["AxisGains", "Params", "PRESETS"]
+
+BOUNDS: Tuple[float, float] = (GAIN_BOUNDS[0], GAIN_BOUNDS[1])
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    """FOFPID gains of one axis (``lambda_`` because ``lambda`` is a keyword)."""
+
+    ke: float
+    kde: float
+    alpha: float
+    beta: float
+    mu: float
+    lambda_: float
+
+    def values(self) -> Tuple[float, ...]:
+        return tuple(getattr(self, f.name) for f in fields(self))
+
+
+def _gain_attr(name: str) -> str:
+    return "lambda_" if name == "lambda" else name
+
+
+@dataclass(frozen=True)
+class Params:
+    """The tuned parameters: ``x``, ``ym``, ``ys`` gains and optional ``kc``.
+
+    Construction checks that every value is finite and that the orders ``mu``
+    and ``lambda`` lie in (-2, 2). With ``check_bounds=True`` (the default)
+    every gain must also lie in the optimiser box [0.1, 1.9] of Table 3; pass
+    ``check_bounds=False`` for a plant that needs gains outside it.
+    """
+
+    x: AxisGains
+    ym: AxisGains
+    ys: AxisGains
+    kc: Optional[float] = None
+    check_bounds: bool = True
+
+    def __post_init__(self) -> None:
+        for axis in AXIS_NAMES:
+            g = getattr(self, axis)
+            if not isinstance(g, AxisGains):
+                raise ParamsError(f"{axis}: expected AxisGains, got {type(g).__name__}")
+            for name in GAIN_NAMES:
+                v = getattr(g, _gain_attr(name))
+                key = f"{axis}.{name}"
+                if not isinstance(v, (int, float, np.floating, np.integer)) or isinstance(v, bool):
+                    raise ParamsError(f"{key}: must be a number, got {v!r}")
+                if not math.isfinite(v):
+                    raise ParamsError(f"{key}: must be finite, got {v}")
+                if name in ("mu", "lambda") and not -2.0 < v < 2.0:
+                    raise ParamsError(f"{key}: fractional order must be inside (-2, 2), got {v}")
+                if self.check_bounds and not BOUNDS[0] <= v <= BOUNDS[1]:
+                    raise ParamsError(
+                        f"{key}: {v} is outside the bounds [{BOUNDS[0]}, {BOUNDS[1]}] "
+                        "(pass check_bounds=False to allow it)"
+                    )
+        if self.kc is not None and not math.isfinite(self.kc):
+            raise ParamsError(f"kc: must be finite, got {self.kc}")
+
+    @staticmethod
+    def names(with_kc: bool = False) -> Tuple[str, ...]:
+        """Vector entry names, e.g. ``('x.ke', 'x.kde', ..., 'ys.lambda')``."""
+        n = tuple(f"{a}.{g}" for a in AXIS_NAMES for g in GAIN_NAMES)
+        return n + ("kc",) if with_kc else n
+
+    @classmethod
+    def from_vector(cls, v: Sequence[float], check_bounds: bool = True) -> Params:
+        """From the flat vector (18 values, or 19 with ``kc``)."""
+        arr = np.asarray(v, dtype=float)
+        if arr.ndim != 1 or arr.shape[0] not in (18, 19):
+            raise ParamsError(
+                f"params: need a vector of 18 values (19 with kc), got shape {arr.shape}"
+            )
+        axes = [AxisGains(*map(float, arr[6 * i : 6 * i + 6])) for i in range(3)]
+        kc = float(arr[18]) if arr.shape[0] == 19 else None
+        return cls(*axes, kc=kc, check_bounds=check_bounds)
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, float], check_bounds: bool = True) -> Params:
+        """From ``{'x.ke': ..., ..., 'ys.lambda': ...[, 'kc': ...]}``."""
+        missing = [n for n in cls.names() if n not in d]
+        if missing:
+            raise ParamsError(f"{missing[0]}: missing (need all of {', '.join(cls.names())})")
+        extra = [k for k in d if k not in cls.names(True)]
+        if extra:
+            raise ParamsError(f"{extra[0]}: unknown parameter name")
+        v = [d[n] for n in cls.names()] + ([d["kc"]] if "kc" in d else [])
+        return cls.from_vector(v, check_bounds=check_bounds)
+
+    def to_vector(self) -> np.ndarray:
+        """The flat vector in SPEC section 6 order (19 entries with ``kc``)."""
+        v = [x for a in AXIS_NAMES for x in getattr(self, a).values()]
+        if self.kc is not None:
+            v.append(self.kc)
+        return np.array(v, dtype=float)
+
+    def to_dict(self) -> Dict[str, float]:
+        return dict(zip(self.names(self.kc is not None), map(float, self.to_vector())))
+
+    def __getitem__(self, key: str) -> float:
+        """``params['ym.kde']`` or ``params['kc']``."""
+        if key == "kc":
+            if self.kc is None:
+                raise KeyError("kc")
+            return self.kc
+        try:
+            axis, gain = key.split(".")
+            return float(getattr(getattr(self, axis), _gain_attr(gain)))
+        except (ValueError, AttributeError):
+            raise KeyError(key) from None
+
+    def __iter__(self) -> Iterator[Tuple[str, float]]:
+        return iter(self.to_dict().items())
+
+    @classmethod
+    def paper(cls, algorithm: str) -> Params:
+        """The paper's tuned gains (Table 4): 'PSO', 'IWO', 'BBO' or 'GWO'."""
+        key = str(algorithm).upper()
+        if key.startswith("PAPER:"):
+            key = key[6:]
+        if key not in PRESETS:
+            raise ParamsError(
+                f"preset: unknown preset {algorithm!r}; valid: {', '.join(PRESETS)} "
+                f"(or 'paper:PSO' etc.)"
+            )
+        return PRESETS[key]
+
+
+def _t4(ke: float, mu: float, kde: float, lam: float, beta: float, alpha: float) -> AxisGains:
+    """One Table 4 row, in the table's own column order, entered by name."""
+    return AxisGains(ke=ke, kde=kde, alpha=alpha, beta=beta, mu=mu, lambda_=lam)
+
+
+#: Table 4 of the paper. Each row is passed in the table's column order
+#: (Ke, mu, Kde, lambda, beta, alpha) and bound by name in ``_t4``.
+PRESETS: Dict[str, Params] = {
+    "PSO": Params(
+        x=_t4(1.8931, 0.1097, 0.4520, 1.5940, 1.9000, 0.9726),
+        ym=_t4(0.4488, 0.1000, 1.9000, 1.4877, 1.9000, 0.8245),
+        ys=_t4(1.2828, 0.142, 1.9000, 1.4889, 1.4156, 0.6118),
+    ),
+    "IWO": Params(
+        x=_t4(1.8237, 0.2757, 1.8330, 1.6256, 1.4351, 1.1889),
+        ym=_t4(1.8866, 0.1012, 1.6841, 1.5311, 1.8837, 0.7184),
+        ys=_t4(1.8302, 0.1000, 1.7325, 1.5320, 1.9000, 0.7267),
+    ),
+    "BBO": Params(
+        x=_t4(1.8980, 0.1006, 1.8914, 1.6927, 1.9000, 0.6967),
+        ym=_t4(1.7297, 0.4819, 0.7888, 1.4647, 1.6594, 0.8007),
+        ys=_t4(1.8914, 0.4146, 1.1917, 1.4872, 1.3578, 0.6606),
+    ),
+    "GWO": Params(
+        x=_t4(1.3132, 0.1285, 1.8970, 1.6103, 1.8326, 1.0344),
+        ym=_t4(1.8825, 0.1085, 1.4989, 1.3023, 1.8645, 1.4217),
+        ys=_t4(1.8992, 0.2610, 1.7539, 1.3435, 1.8493, 1.3241),
+    ),
+}

@@ -1,0 +1,165 @@
+"""Closed-loop simulation and evaluation with Polars results."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from ._core import ContourError, ParamsError
+from .config import SimConfig, resolve_config
+from .contours import CONTOUR_NAMES, Nurbs, contour
+from .params import Params
+
+__all__ = ["SimResult", "simulate", "evaluate", "fitness", "METRIC_KEYS", "TRACE_COLUMNS"]
+
+METRIC_KEYS = (
+    "itae",
+    "itae_x",
+    "itae_ym",
+    "itae_ys",
+    "itae_sync",
+    "ate",
+    "tesd",
+    "max_sync",
+    "max_error",
+    "contour_error_mean",
+    "contour_error_max",
+    "diverged",
+    "diverged_at",
+)
+TRACE_COLUMNS = tuple(_core.TRACE_COLUMNS)
+
+ParamsLike = Union[Params, Sequence[float], np.ndarray]
+ContourLike = Union[str, Nurbs]
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    trace : polars.DataFrame
+        Columns t, rx, ry, x, ym, ys, ex, eym, eys, esync (um), ux, uym, uys (V),
+        one row per sample (fewer if the run diverged).
+    metrics : dict
+        itae (eq. 20, or the divergence penalty), itae_x, itae_ym, itae_ys,
+        itae_sync, ate, tesd, max_sync, max_error, contour_error_mean,
+        contour_error_max (um), diverged (bool), diverged_at (s or None).
+    contour : Nurbs
+    config : SimConfig
+    params : numpy.ndarray
+    """
+
+    trace: pl.DataFrame
+    metrics: Dict[str, Any]
+    contour: Nurbs
+    config: SimConfig
+    params: np.ndarray
+
+
+def _params_vector(params: ParamsLike) -> np.ndarray:
+    if isinstance(params, Params):
+        return params.to_vector()
+    arr = np.asarray(params, dtype=float)
+    if arr.ndim != 1 or arr.shape[0] not in (18, 19):
+        raise ParamsError(
+            f"params: need Params or a vector of 18 (or 19) values, got shape {arr.shape}"
+        )
+    return np.ascontiguousarray(arr)
+
+
+def _contour(c: ContourLike, cfg: SimConfig) -> Nurbs:
+    if isinstance(c, Nurbs):
+        return c
+    if isinstance(c, str):
+        return contour(c, cfg.contour_variant)
+    raise ContourError(f"contour: expected a name ({', '.join(CONTOUR_NAMES)}) or Nurbs, got {c!r}")
+
+
+def _contours(cs: Union[ContourLike, Sequence[ContourLike]], cfg: SimConfig) -> List[Nurbs]:
+    if isinstance(cs, (str, Nurbs)):
+        cs = [cs]
+    out = [_contour(c, cfg) for c in cs]
+    if not out:
+        raise ContourError("contours: need at least one contour")
+    return out
+
+
+def simulate(
+    params: ParamsLike,
+    contour: ContourLike,
+    config: Union[SimConfig, Mapping[str, Any], None] = None,
+) -> SimResult:
+    """Simulate the FOFPID-controlled gantry tracking one contour.
+
+    Parameters
+    ----------
+    params : Params or array of 18 (19 with kc) values in SPEC section 6 order.
+    contour : a paper contour name ('circle', 'heart', 'bow', 'star') or a Nurbs.
+    config : SimConfig, a dict of fields, or None for the defaults.
+    """
+    cfg = resolve_config(config)
+    v = _params_vector(params)
+    curve = _contour(contour, cfg)
+    cols, metrics = _core.simulate(v, curve._tuple(), cfg.to_json())
+    trace = pl.DataFrame({name: cols[name] for name in TRACE_COLUMNS})
+    return SimResult(trace=trace, metrics=dict(metrics), contour=curve, config=cfg, params=v)
+
+
+def evaluate(
+    params: Union[ParamsLike, np.ndarray],
+    contours: Union[ContourLike, Sequence[ContourLike]] = CONTOUR_NAMES,
+    config: Union[SimConfig, Mapping[str, Any], None] = None,
+    threads: Optional[int] = None,
+) -> Union[pl.DataFrame, np.ndarray]:
+    """Evaluate parameters on several contours.
+
+    With one parameter set (Params or a 1-D vector) returns a DataFrame with
+    one row per contour (column ``contour`` plus every metric) and a last row
+    ``contour == "average"`` holding the mean over the contours; its ``itae``
+    is the fitness of eq. 29.
+
+    With a 2-D array (population, 18|19) returns the fitness of each row as a
+    numpy array, computed in parallel with rayon (``threads`` sets the pool
+    size; default: all cores). Results do not depend on the thread count.
+    """
+    cfg = resolve_config(config)
+    curves = _contours(contours, cfg)
+    tuples = [c._tuple() for c in curves]
+    if isinstance(params, np.ndarray) and params.ndim == 2:
+        pop = np.ascontiguousarray(params, dtype=float)
+        return _core.fitness_batch(pop, tuples, cfg.to_json(), threads)
+    v = _params_vector(params)
+    rows = _core.evaluate_contours(v, tuples, cfg.to_json(), threads)
+    df = pl.DataFrame(
+        [{"contour": c.name, **{k: r[k] for k in METRIC_KEYS}} for c, r in zip(curves, rows)],
+        schema={"contour": pl.String, **{k: _dtype(k) for k in METRIC_KEYS}},
+    )
+    avg = {"contour": "average"}
+    for k in METRIC_KEYS:
+        if k == "diverged":
+            avg[k] = bool(df[k].any())
+        elif k == "diverged_at":
+            avg[k] = df[k].min()
+        else:
+            avg[k] = df[k].mean()
+    return pl.concat([df, pl.DataFrame([avg], schema=df.schema)])
+
+
+def _dtype(k: str) -> Any:
+    return pl.Boolean if k == "diverged" else pl.Float64
+
+
+def fitness(
+    params: ParamsLike,
+    contours: Union[ContourLike, Sequence[ContourLike]] = CONTOUR_NAMES,
+    config: Union[SimConfig, Mapping[str, Any], None] = None,
+) -> float:
+    """The fitness of eq. 29: mean contour ITAE (no contour errors computed)."""
+    v = _params_vector(params)
+    return float(evaluate(v[None, :], contours, config)[0])

@@ -1,0 +1,289 @@
+//! The one configuration schema (SPEC section 12), shared by Rust, TOML files
+//! and the Python `SimConfig`. A partial document fills the rest with
+//! defaults; an unknown key is an error naming its path.
+
+use crate::contours::Variant;
+use crate::error::{check_positive, Error, ErrorKind, Result};
+use crate::fractional::{IntegralMode, OustaloupConfig};
+use crate::fuzzy::FuzzyConfig;
+use crate::plant::PlantConfig;
+use crate::trajectory::TimeLaw;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Sync {
+    /// Both Y carriages track r_y with their own FOFPID (the paper's scheme).
+    #[default]
+    Parallel,
+    /// The slave's controller acts on `y_M - y_S`.
+    MasterSlave,
+    /// Master input `e_M - kc e_sync`, slave input `e_S + kc e_sync`.
+    CrossCoupled,
+}
+
+/// Per-axis normalisation of the FOFPID (SPEC section 6).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AxisScale {
+    /// Error normalisation (um): `E = sat(Ke e / e_scale)`.
+    pub e_scale: f64,
+    /// Derivative normalisation (um/s^mu): `dE = sat(Kde D^mu e / de_scale)`.
+    pub de_scale: f64,
+    /// Output scale (V).
+    pub u_scale: f64,
+}
+
+impl AxisScale {
+    pub const X: AxisScale = AxisScale {
+        e_scale: 200.0,
+        de_scale: 6000.0,
+        u_scale: 10.0,
+    };
+    pub const Y: AxisScale = AxisScale {
+        e_scale: 1300.0,
+        de_scale: 130_000.0,
+        u_scale: 10.0,
+    };
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct AxisScaleRaw {
+    e_scale: Option<f64>,
+    de_scale: Option<f64>,
+    u_scale: Option<f64>,
+}
+
+impl AxisScaleRaw {
+    fn fill(self, d: AxisScale) -> AxisScale {
+        AxisScale {
+            e_scale: self.e_scale.unwrap_or(d.e_scale),
+            de_scale: self.de_scale.unwrap_or(d.de_scale),
+            u_scale: self.u_scale.unwrap_or(d.u_scale),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "AxesRaw")]
+pub struct Axes {
+    pub x: AxisScale,
+    pub ym: AxisScale,
+    pub ys: AxisScale,
+}
+
+impl Default for Axes {
+    fn default() -> Self {
+        Axes {
+            x: AxisScale::X,
+            ym: AxisScale::Y,
+            ys: AxisScale::Y,
+        }
+    }
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct AxesRaw {
+    #[serde(default)]
+    x: AxisScaleRaw,
+    #[serde(default)]
+    ym: AxisScaleRaw,
+    #[serde(default)]
+    ys: AxisScaleRaw,
+}
+
+impl From<AxesRaw> for Axes {
+    fn from(r: AxesRaw) -> Self {
+        Axes {
+            x: r.x.fill(AxisScale::X),
+            ym: r.ym.fill(AxisScale::Y),
+            ys: r.ys.fill(AxisScale::Y),
+        }
+    }
+}
+
+/// Every simulation setting, with the SPEC defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Controller sampling period (s).
+    pub ts: f64,
+    /// Horizon per contour (s) for the time-based laws.
+    pub duration: f64,
+    pub time_law: TimeLaw,
+    /// Feed rate for `constant-feed` (um/s).
+    pub feed: f64,
+    /// Ramp time at both ends for `constant-feed` (s).
+    pub ramp: f64,
+    /// Control saturation (V).
+    pub u_max: f64,
+    /// Tracking error beyond which a run counts as diverged (um).
+    pub abort_error: f64,
+    pub sync: Sync,
+    /// Cross-coupling gain for `cross-coupled`.
+    pub kc: f64,
+    /// Tune `kc` as a 19th parameter.
+    pub tune_kc: bool,
+    pub kc_bounds: [f64; 2],
+    pub integral_mode: IntegralMode,
+    pub contour_variant: Variant,
+    pub oustaloup: OustaloupConfig,
+    pub fuzzy: FuzzyConfig,
+    pub axes: Axes,
+    pub plant: PlantConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            ts: 1e-3,
+            duration: 10.0,
+            time_law: TimeLaw::MinJerkArc,
+            feed: 20_000.0,
+            ramp: 0.5,
+            u_max: 10.0,
+            abort_error: 225_000.0,
+            sync: Sync::Parallel,
+            kc: -5.0,
+            tune_kc: false,
+            kc_bounds: [-10.0, 10.0],
+            integral_mode: IntegralMode::Paper,
+            contour_variant: Variant::Corrected,
+            oustaloup: OustaloupConfig::default(),
+            fuzzy: FuzzyConfig::default(),
+            axes: Axes::default(),
+            plant: PlantConfig::default(),
+        }
+    }
+}
+
+/// Longest horizon accepted (samples), so a typo cannot exhaust memory.
+pub const MAX_SAMPLES: f64 = 1e8;
+
+impl Config {
+    pub fn validate(&self) -> Result<()> {
+        let c = ErrorKind::Config;
+        check_positive(c, "ts", self.ts)?;
+        check_positive(c, "duration", self.duration)?;
+        check_positive(c, "feed", self.feed)?;
+        if !self.ramp.is_finite() || self.ramp < 0.0 {
+            return Err(Error::config(
+                "ramp",
+                format!("must be finite and >= 0, got {}", self.ramp),
+            ));
+        }
+        check_positive(c, "u_max", self.u_max)?;
+        check_positive(c, "abort_error", self.abort_error)?;
+        if self.duration / self.ts > MAX_SAMPLES {
+            return Err(Error::config(
+                "duration",
+                format!(
+                    "duration / ts = {:.3e} samples exceeds the limit {MAX_SAMPLES:.0e}",
+                    self.duration / self.ts
+                ),
+            ));
+        }
+        if !self.kc.is_finite() {
+            return Err(Error::config(
+                "kc",
+                format!("must be finite, got {}", self.kc),
+            ));
+        }
+        let [lo, hi] = self.kc_bounds;
+        if !lo.is_finite() || !hi.is_finite() || lo >= hi {
+            return Err(Error::config(
+                "kc_bounds",
+                format!("must be finite with lower < upper, got [{lo}, {hi}]"),
+            ));
+        }
+        self.oustaloup.validate(self.ts)?;
+        for (name, a) in [
+            ("x", &self.axes.x),
+            ("ym", &self.axes.ym),
+            ("ys", &self.axes.ys),
+        ] {
+            check_positive(c, &format!("axes.{name}.e_scale"), a.e_scale)?;
+            check_positive(c, &format!("axes.{name}.de_scale"), a.de_scale)?;
+            check_positive(c, &format!("axes.{name}.u_scale"), a.u_scale)?;
+        }
+        self.plant.validate()?;
+        Ok(())
+    }
+
+    /// Number of tuned parameters: 18, or 19 with `tune_kc`.
+    pub fn dim(&self) -> usize {
+        if self.tune_kc {
+            19
+        } else {
+            18
+        }
+    }
+
+    pub fn from_toml(text: &str) -> Result<Config> {
+        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+            Error::config("", format!("invalid TOML: {}", e.message()))
+        })?;
+        let cfg: Config = serde_path_to_error::deserialize(toml::Value::Table(table))
+            .map_err(|e| serde_error(e.path().to_string(), e.inner().to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# could not serialise config: {e}\n"))
+    }
+
+    pub fn from_json(text: &str) -> Result<Config> {
+        let mut de = serde_json::Deserializer::from_str(text);
+        let cfg: Config = serde_path_to_error::deserialize(&mut de)
+            .map_err(|e| serde_error(e.path().to_string(), e.inner().to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+fn serde_error(path: String, msg: String) -> Error {
+    let path = if path == "." { String::new() } else { path };
+    Error::config(path, msg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partial_toml_fills_defaults() {
+        let c = Config::from_toml("ts = 5e-4\n[axes.ym]\ne_scale = 900.0\n").unwrap();
+        assert_eq!(c.ts, 5e-4);
+        assert_eq!(c.axes.ym.e_scale, 900.0);
+        assert_eq!(c.axes.ym.de_scale, 130_000.0);
+        assert_eq!(c.axes.x, AxisScale::X);
+    }
+
+    #[test]
+    fn round_trip() {
+        let c = Config::default();
+        assert_eq!(Config::from_toml(&c.to_toml()).unwrap(), c);
+        assert_eq!(Config::from_json(&c.to_json()).unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_key_named() {
+        let e = Config::from_toml("[oustaloup]\nwhh = 3.0\n").unwrap_err();
+        assert!(e.to_string().contains("whh"), "{e}");
+        assert!(e.field.contains("oustaloup"), "{e:?}");
+        let e = Config::from_toml("[axes.x]\nscale = 3.0\n").unwrap_err();
+        assert!(e.to_string().contains("scale"), "{e}");
+    }
+
+    #[test]
+    fn nyquist_rejected() {
+        let e = Config::from_toml("ts = 0.1\n").unwrap_err();
+        assert_eq!(e.field, "oustaloup.wh");
+    }
+}

@@ -1,0 +1,70 @@
+//! One error type for the whole crate. Every message names the field and the
+//! offending value so that a user can fix the input without reading code.
+
+use std::fmt;
+
+/// Which part of the input an error is about; mapped to one Python
+/// exception class each (`ConfigError`, `ContourError`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ErrorKind {
+    Config,
+    Contour,
+    Params,
+    Plant,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Error {
+    pub kind: ErrorKind,
+    /// Dotted field name, e.g. `oustaloup.wh` or `axes.x.e_scale`.
+    pub field: String,
+    pub message: String,
+}
+
+impl Error {
+    pub fn new(kind: ErrorKind, field: impl Into<String>, message: impl Into<String>) -> Self {
+        Error {
+            kind,
+            field: field.into(),
+            message: message.into(),
+        }
+    }
+    pub fn config(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Config, field, message)
+    }
+    pub fn contour(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Contour, field, message)
+    }
+    pub fn params(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Params, field, message)
+    }
+    pub fn plant(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::new(ErrorKind::Plant, field, message)
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.field.is_empty() {
+            write!(f, "{}", self.message)
+        } else {
+            write!(f, "{}: {}", self.field, self.message)
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+pub type Result<T> = std::result::Result<T, Error>;
+
+/// Check that `value` is finite and strictly positive.
+pub(crate) fn check_positive(kind: ErrorKind, field: &str, value: f64) -> Result<()> {
+    if !value.is_finite() || value <= 0.0 {
+        return Err(Error::new(
+            kind,
+            field,
+            format!("must be finite and > 0, got {value}"),
+        ));
+    }
+    Ok(())
+}

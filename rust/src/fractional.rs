@@ -1,0 +1,393 @@
+//! Fractional operators `s^q`, q in (-2, 2) (SPEC section 4, paper eq. 17-18).
+//!
+//! `q = n + f` with `n = trunc(q)` and |f| < 1. The integer part is exact in
+//! discrete time (backward difference for `s`, trapezoidal rule for `1/s`);
+//! the fractional part is Oustaloup's recursive filter, realised and run as a
+//! cascade of first-order sections (never as one expanded polynomial).
+
+use crate::error::{Error, Result};
+use nalgebra::Complex;
+use serde::{Deserialize, Serialize};
+
+/// How each first-order Oustaloup section is discretised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// Bilinear transform, no prewarping.
+    #[default]
+    Tustin,
+    /// Matched pole-zero, each section's gain matched at sqrt(wb wh).
+    Matched,
+    /// Zero-order-hold equivalent of each section.
+    Zoh,
+}
+
+/// Oustaloup filter settings (`[oustaloup]` in the config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OustaloupConfig {
+    /// Lower band edge (rad/s).
+    pub wb: f64,
+    /// Upper band edge (rad/s); must be below pi/ts.
+    pub wh: f64,
+    /// Order: 2N+1 zero/pole pairs.
+    pub n: usize,
+    pub method: Method,
+}
+
+impl Default for OustaloupConfig {
+    fn default() -> Self {
+        OustaloupConfig {
+            wb: 1e-3,
+            wh: 1e2,
+            n: 3,
+            method: Method::Tustin,
+        }
+    }
+}
+
+impl OustaloupConfig {
+    pub fn validate(&self, ts: f64) -> Result<()> {
+        for (name, v) in [("oustaloup.wb", self.wb), ("oustaloup.wh", self.wh)] {
+            if !v.is_finite() || v <= 0.0 {
+                return Err(Error::config(
+                    name,
+                    format!("must be finite and > 0, got {v}"),
+                ));
+            }
+        }
+        if self.wb >= self.wh {
+            return Err(Error::config(
+                "oustaloup.wb",
+                format!("must be below oustaloup.wh ({}), got {}", self.wh, self.wb),
+            ));
+        }
+        let nyq = std::f64::consts::PI / ts;
+        if self.wh >= nyq {
+            return Err(Error::config(
+                "oustaloup.wh",
+                format!(
+                    "must be below the Nyquist frequency pi/ts = {nyq} rad/s, got {}",
+                    self.wh
+                ),
+            ));
+        }
+        if self.n > 20 {
+            return Err(Error::config(
+                "oustaloup.n",
+                format!("must be at most 20 (41 sections), got {}", self.n),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Continuous zeros `w'_k`, poles `w_k` and gain `K` of `s^f` (eq. 18).
+    pub fn zeros_poles(&self, f: f64) -> (Vec<f64>, Vec<f64>, f64) {
+        let n = self.n as i64;
+        let m = (2 * n + 1) as f64;
+        let ratio = self.wh / self.wb;
+        let mut zeros = Vec::with_capacity((2 * n + 1) as usize);
+        let mut poles = Vec::with_capacity((2 * n + 1) as usize);
+        for k in -n..=n {
+            let kk = (k + n) as f64;
+            zeros.push(self.wb * ratio.powf((kk + 0.5 * (1.0 - f)) / m));
+            poles.push(self.wb * ratio.powf((kk + 0.5 * (1.0 + f)) / m));
+        }
+        (zeros, poles, self.wh.powf(f))
+    }
+
+    /// Continuous frequency response of the Oustaloup approximation of `s^f`.
+    pub fn continuous_response(&self, f: f64, w: f64) -> Complex<f64> {
+        if f == 0.0 {
+            return Complex::new(1.0, 0.0);
+        }
+        let (z, p, k) = self.zeros_poles(f);
+        let jw = Complex::new(0.0, w);
+        let mut h = Complex::new(k, 0.0);
+        for (zk, pk) in z.iter().zip(&p) {
+            h *= (jw + zk) / (jw + pk);
+        }
+        h
+    }
+}
+
+/// One first-order section `y = b0 x + s`, `s+ = b1 x - a1 y`
+/// (transposed direct form II of `(b0 + b1 z^-1) / (1 + a1 z^-1)`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Section {
+    pub b0: f64,
+    pub b1: f64,
+    pub a1: f64,
+}
+
+impl Section {
+    /// Discretise `(s + z) / (s + p)`.
+    pub fn discretise(z: f64, p: f64, ts: f64, method: Method, w_match: f64) -> Section {
+        match method {
+            Method::Tustin => {
+                let c = 2.0 / ts;
+                let den = c + p;
+                Section {
+                    b0: (c + z) / den,
+                    b1: (z - c) / den,
+                    a1: (p - c) / den,
+                }
+            }
+            Method::Matched => {
+                let zd = (-z * ts).exp();
+                let pd = (-p * ts).exp();
+                let jw = Complex::new(0.0, w_match);
+                let hc = ((jw + z) / (jw + p)).norm();
+                let zinv = Complex::new(0.0, -w_match * ts).exp();
+                let hd = ((Complex::new(1.0, 0.0) - zinv * zd)
+                    / (Complex::new(1.0, 0.0) - zinv * pd))
+                    .norm();
+                let g = hc / hd;
+                Section {
+                    b0: g,
+                    b1: -g * zd,
+                    a1: -pd,
+                }
+            }
+            Method::Zoh => {
+                // (s+z)/(s+p) = 1 + (z-p)/(s+p): D = 1, A = -p, B = 1, C = z-p.
+                let ad = (-p * ts).exp();
+                let bd = -(-p * ts).exp_m1() / p;
+                Section {
+                    b0: 1.0,
+                    b1: (z - p) * bd - ad,
+                    a1: -ad,
+                }
+            }
+        }
+    }
+
+    pub fn response(&self, w: f64, ts: f64) -> Complex<f64> {
+        let zinv = Complex::new(0.0, -w * ts).exp();
+        (zinv * self.b1 + self.b0) / (zinv * self.a1 + 1.0)
+    }
+}
+
+/// A discretised `s^q`: `int_order` exact integer stages (positive:
+/// differentiators, negative: integrators), then the gain and the sections.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FracOp {
+    pub q: f64,
+    pub int_order: i32,
+    pub frac: f64,
+    pub gain: f64,
+    pub sections: Vec<Section>,
+    pub ts: f64,
+}
+
+/// Maximum number of exact integer stages (`exact-integrator` mode with
+/// lambda in (1, 2) needs two integrators).
+pub const MAX_INT_STAGES: usize = 2;
+
+impl FracOp {
+    /// `s^q` with the SPEC split `n = trunc(q)`, `f = q - n`.
+    pub fn new(q: f64, cfg: &OustaloupConfig, ts: f64, field: &str) -> Result<FracOp> {
+        check_order(q, field)?;
+        let n = q.trunc();
+        Ok(Self::from_parts(q, n as i32, q - n, cfg, ts))
+    }
+
+    /// `s^n * s^f` with explicit integer part `n` (|n| <= 2) and |f| < 1.
+    pub fn from_parts(q: f64, n: i32, f: f64, cfg: &OustaloupConfig, ts: f64) -> FracOp {
+        let (gain, sections) = if f == 0.0 {
+            (1.0, Vec::new())
+        } else {
+            let (z, p, k) = cfg.zeros_poles(f);
+            let w_match = (cfg.wb * cfg.wh).sqrt();
+            let secs = z
+                .iter()
+                .zip(&p)
+                .map(|(&zk, &pk)| Section::discretise(zk, pk, ts, cfg.method, w_match))
+                .collect();
+            (k, secs)
+        };
+        FracOp {
+            q,
+            int_order: n,
+            frac: f,
+            gain,
+            sections,
+            ts,
+        }
+    }
+
+    /// Discrete frequency response at `w` rad/s.
+    pub fn response(&self, w: f64) -> Complex<f64> {
+        let zinv = Complex::new(0.0, -w * self.ts).exp();
+        let one = Complex::new(1.0, 0.0);
+        let mut h = Complex::new(self.gain, 0.0);
+        for s in &self.sections {
+            h *= s.response(w, self.ts);
+        }
+        let d = (one - zinv) / self.ts; // backward difference
+        let i = (one + zinv) / (one - zinv) * (self.ts / 2.0); // trapezoid
+        for _ in 0..self.int_order.max(0) {
+            h *= d;
+        }
+        for _ in 0..(-self.int_order).max(0) {
+            h *= i;
+        }
+        h
+    }
+
+    pub fn state(&self) -> FracState {
+        FracState {
+            started: false,
+            int_prev_in: [0.0; MAX_INT_STAGES],
+            int_prev_out: [0.0; MAX_INT_STAGES],
+            sec: vec![0.0; self.sections.len()],
+        }
+    }
+
+    /// One sample: input `x_k`, returns `y_k`.
+    #[inline]
+    pub fn step(&self, st: &mut FracState, x: f64) -> f64 {
+        let mut v = x;
+        if self.int_order > 0 {
+            for i in 0..self.int_order as usize {
+                // x_{-1} = x_0: no derivative kick at k = 0.
+                let prev = if st.started { st.int_prev_in[i] } else { v };
+                st.int_prev_in[i] = v;
+                v = (v - prev) / self.ts;
+            }
+        } else if self.int_order < 0 {
+            for i in 0..(-self.int_order) as usize {
+                // Trapezoid with zero initial state (x_{-1} = 0, y_{-1} = 0).
+                let y = st.int_prev_out[i] + 0.5 * self.ts * (v + st.int_prev_in[i]);
+                st.int_prev_in[i] = v;
+                st.int_prev_out[i] = y;
+                v = y;
+            }
+        }
+        st.started = true;
+        if !self.sections.is_empty() {
+            v *= self.gain;
+            for (sec, s) in self.sections.iter().zip(st.sec.iter_mut()) {
+                let y = sec.b0 * v + *s;
+                *s = sec.b1 * v - sec.a1 * y;
+                v = y;
+            }
+        }
+        v
+    }
+}
+
+/// Running state of a [`FracOp`]; all filter states start at zero.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FracState {
+    started: bool,
+    int_prev_in: [f64; MAX_INT_STAGES],
+    int_prev_out: [f64; MAX_INT_STAGES],
+    sec: Vec<f64>,
+}
+
+impl FracState {
+    pub fn reset(&mut self) {
+        self.started = false;
+        self.int_prev_in = [0.0; MAX_INT_STAGES];
+        self.int_prev_out = [0.0; MAX_INT_STAGES];
+        self.sec.iter_mut().for_each(|v| *v = 0.0);
+    }
+}
+
+pub fn check_order(q: f64, field: &str) -> Result<()> {
+    if !q.is_finite() || q <= -2.0 || q >= 2.0 {
+        return Err(Error::params(
+            field,
+            format!("fractional order must be finite and inside (-2, 2), got {q}"),
+        ));
+    }
+    Ok(())
+}
+
+/// How the integral `I^lambda` is realised (`integral_mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntegralMode {
+    /// `s^-lambda` by the SPEC split (finite DC gain for lambda < 1).
+    #[default]
+    Paper,
+    /// FOMCON's form `s^(ceil(lambda) - lambda) / s^ceil(lambda)`.
+    ExactIntegrator,
+}
+
+/// Build the integral operator `I^lambda`.
+pub fn integral_op(
+    lambda: f64,
+    mode: IntegralMode,
+    cfg: &OustaloupConfig,
+    ts: f64,
+    field: &str,
+) -> Result<FracOp> {
+    check_order(lambda, field)?;
+    match mode {
+        IntegralMode::Paper => FracOp::new(-lambda, cfg, ts, field),
+        IntegralMode::ExactIntegrator => {
+            let c = lambda.ceil();
+            Ok(FracOp::from_parts(
+                -lambda,
+                -(c as i32),
+                c - lambda,
+                cfg,
+                ts,
+            ))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_truncates_toward_zero() {
+        let cfg = OustaloupConfig::default();
+        let op = FracOp::new(-1.6, &cfg, 1e-3, "q").unwrap();
+        assert_eq!(op.int_order, -1);
+        assert!((op.frac + 0.6).abs() < 1e-12);
+        let op = FracOp::new(1.5, &cfg, 1e-3, "q").unwrap();
+        assert_eq!(op.int_order, 1);
+        assert_eq!(op.sections.len(), 7);
+        let op = FracOp::new(1.0, &cfg, 1e-3, "q").unwrap();
+        assert!(op.sections.is_empty());
+        assert!(FracOp::new(2.0, &cfg, 1e-3, "q").is_err());
+    }
+
+    #[test]
+    fn exact_integrator_split() {
+        let cfg = OustaloupConfig::default();
+        let op = integral_op(1.6, IntegralMode::ExactIntegrator, &cfg, 1e-3, "l").unwrap();
+        assert_eq!(op.int_order, -2);
+        assert!((op.frac - 0.4).abs() < 1e-12);
+        let op = integral_op(1.0, IntegralMode::ExactIntegrator, &cfg, 1e-3, "l").unwrap();
+        assert_eq!(op.int_order, -1);
+        assert!(op.sections.is_empty());
+    }
+
+    #[test]
+    fn backward_difference_no_kick() {
+        let cfg = OustaloupConfig::default();
+        let op = FracOp::new(1.0, &cfg, 0.5, "q").unwrap();
+        let mut st = op.state();
+        assert_eq!(op.step(&mut st, 3.0), 0.0);
+        assert_eq!(op.step(&mut st, 4.0), 2.0);
+    }
+
+    #[test]
+    fn trapezoid_integrates_ramp_exactly() {
+        let cfg = OustaloupConfig::default();
+        let ts = 0.1;
+        let op = FracOp::new(-1.0, &cfg, ts, "q").unwrap();
+        let mut st = op.state();
+        for k in 0..50 {
+            let t = k as f64 * ts;
+            let y = op.step(&mut st, t);
+            assert!((y - t * t / 2.0).abs() < 1e-12);
+        }
+    }
+}

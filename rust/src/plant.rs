@@ -1,0 +1,432 @@
+//! LTI plant models: transfer functions, their state-space realisation and the
+//! exact zero-order-hold discretisation (SPEC section 2).
+//!
+//! A transfer function is realised in controllable canonical form (the form
+//! `scipy.signal.tf2ss` returns) and discretised through the matrix exponential
+//! of the augmented matrix `[[A, B], [0, 0]] * ts`, so the only approximation is
+//! floating point. The discrete systems model *deviations* from the start
+//! point: the carriages begin at rest with zero state, and the simulator adds
+//! the reference's start point to each output.
+
+use crate::error::{Error, Result};
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+/// A continuous SISO transfer function `num(s) / den(s)`, coefficients in
+/// descending powers of `s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransferFunction {
+    pub num: Vec<f64>,
+    pub den: Vec<f64>,
+}
+
+impl TransferFunction {
+    pub fn new(num: Vec<f64>, den: Vec<f64>) -> Self {
+        TransferFunction { num, den }
+    }
+
+    /// Check that the model is usable: finite coefficients, a non-zero leading
+    /// denominator coefficient and strictly proper (numerator degree below
+    /// denominator degree, so the measurement at `t_k` does not depend on the
+    /// control computed from it).
+    pub fn validate(&self, field: &str) -> Result<()> {
+        if self.den.is_empty() {
+            return Err(Error::plant(format!("{field}.den"), "must not be empty"));
+        }
+        if self.num.is_empty() {
+            return Err(Error::plant(format!("{field}.num"), "must not be empty"));
+        }
+        for (name, coeffs) in [("num", &self.num), ("den", &self.den)] {
+            if let Some(bad) = coeffs.iter().find(|c| !c.is_finite()) {
+                return Err(Error::plant(
+                    format!("{field}.{name}"),
+                    format!("coefficients must be finite, got {bad}"),
+                ));
+            }
+        }
+        let den = trim_leading_zeros(&self.den);
+        let num = trim_leading_zeros(&self.num);
+        if den.is_empty() {
+            return Err(Error::plant(format!("{field}.den"), "is identically zero"));
+        }
+        if den.len() < 2 {
+            return Err(Error::plant(
+                format!("{field}.den"),
+                format!(
+                    "must have degree >= 1 (a dynamic system), got {:?}",
+                    self.den
+                ),
+            ));
+        }
+        let num_deg = num.len().saturating_sub(1);
+        let den_deg = den.len() - 1;
+        if !num.is_empty() && num_deg >= den_deg {
+            return Err(Error::plant(
+                field,
+                format!(
+                    "must be strictly proper (numerator degree {num_deg} < denominator degree {den_deg}); \
+                     got num={:?}, den={:?}",
+                    self.num, self.den
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Controllable canonical realisation `(A, B, C)` (as scipy's `tf2ss`).
+    /// Requires a validated, strictly proper model.
+    pub fn state_space(&self) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let den = trim_leading_zeros(&self.den);
+        let num = trim_leading_zeros(&self.num);
+        let lead = den[0];
+        let n = den.len() - 1;
+        let mut a = DMatrix::zeros(n, n);
+        for j in 0..n {
+            a[(0, j)] = -den[j + 1] / lead;
+        }
+        for i in 1..n {
+            a[(i, i - 1)] = 1.0;
+        }
+        let mut b = DMatrix::zeros(n, 1);
+        b[(0, 0)] = 1.0;
+        let mut c = DMatrix::zeros(1, n);
+        // num padded on the left to length n.
+        let pad = n - num.len();
+        for (i, v) in num.iter().enumerate() {
+            c[(0, pad + i)] = v / lead;
+        }
+        (a, b, c)
+    }
+
+    /// DC velocity gain for a model with exactly one pole at the origin:
+    /// `lim s->0 s * num/den`. Returns `None` when the model has no single
+    /// integrator.
+    pub fn velocity_gain(&self) -> Option<f64> {
+        let den = trim_leading_zeros(&self.den);
+        let num = trim_leading_zeros(&self.num);
+        let m = den.len();
+        if m < 2 || den[m - 1] != 0.0 || den[m - 2] == 0.0 {
+            return None;
+        }
+        Some(num.last().copied().unwrap_or(0.0) / den[m - 2])
+    }
+}
+
+fn trim_leading_zeros(c: &[f64]) -> Vec<f64> {
+    let first = c.iter().position(|v| *v != 0.0).unwrap_or(c.len());
+    c[first..].to_vec()
+}
+
+/// Exact ZOH discretisation of one SISO model: `x+ = Ad x + Bd u`, `y = C x`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscreteSiso {
+    pub n: usize,
+    /// Row-major `n x n`.
+    pub ad: Vec<f64>,
+    pub bd: Vec<f64>,
+    pub c: Vec<f64>,
+}
+
+impl DiscreteSiso {
+    pub fn zoh(tf: &TransferFunction, ts: f64) -> DiscreteSiso {
+        let (a, b, c) = tf.state_space();
+        let n = a.nrows();
+        let mut m = DMatrix::zeros(n + 1, n + 1);
+        m.view_mut((0, 0), (n, n)).copy_from(&(a * ts));
+        m.view_mut((0, n), (n, 1)).copy_from(&(b * ts));
+        let e = expm_balanced(&m);
+        let mut ad = vec![0.0; n * n];
+        let mut bd = vec![0.0; n];
+        for i in 0..n {
+            for j in 0..n {
+                ad[i * n + j] = e[(i, j)];
+            }
+            bd[i] = e[(i, n)];
+        }
+        DiscreteSiso {
+            n,
+            ad,
+            bd,
+            c: c.iter().copied().collect(),
+        }
+    }
+
+    #[inline]
+    pub fn output(&self, x: &[f64]) -> f64 {
+        let mut y = 0.0;
+        for i in 0..self.n {
+            y += self.c[i] * x[i];
+        }
+        y
+    }
+
+    /// Advance `x` one period with input `u` held; `tmp` is scratch of length n.
+    #[inline]
+    pub fn advance(&self, x: &mut [f64], tmp: &mut [f64], u: f64) {
+        let n = self.n;
+        for i in 0..n {
+            let row = &self.ad[i * n..(i + 1) * n];
+            let mut acc = self.bd[i] * u;
+            for j in 0..n {
+                acc += row[j] * x[j];
+            }
+            tmp[i] = acc;
+        }
+        x[..n].copy_from_slice(&tmp[..n]);
+    }
+}
+
+/// Matrix exponential with a diagonal similarity balancing by powers of two
+/// (exact in floating point) before nalgebra's Pade scaling-and-squaring.
+/// Companion matrices of the gantry models have entries spanning ten orders of
+/// magnitude; balancing keeps the squaring phase well conditioned.
+fn expm_balanced(m: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = m.nrows();
+    let mut d = vec![1.0f64; n];
+    let mut a = m.clone();
+    // Parlett-Reinsch balancing, radix 2.
+    for _ in 0..100 {
+        let mut converged = true;
+        for i in 0..n {
+            let mut c = 0.0;
+            let mut r = 0.0;
+            for j in 0..n {
+                if j != i {
+                    c += a[(j, i)].abs();
+                    r += a[(i, j)].abs();
+                }
+            }
+            if c == 0.0 || r == 0.0 {
+                continue;
+            }
+            let s = c + r;
+            let mut f = 1.0;
+            let mut cc = c;
+            let rr = r;
+            while cc < rr / 2.0 {
+                cc *= 4.0;
+                f *= 2.0;
+            }
+            while cc >= rr * 2.0 {
+                cc /= 4.0;
+                f /= 2.0;
+            }
+            if (c * f + r / f) < 0.95 * s {
+                converged = false;
+                d[i] *= f;
+                for j in 0..n {
+                    a[(i, j)] /= f;
+                    a[(j, i)] *= f;
+                }
+            }
+        }
+        if converged {
+            break;
+        }
+    }
+    let e = a.exp();
+    // expm(D A' D^-1) = D expm(A') D^-1 with A' = D^-1 A D.
+    let mut out = e;
+    for i in 0..n {
+        for j in 0..n {
+            out[(i, j)] *= d[i] / d[j];
+        }
+    }
+    out
+}
+
+/// The five transfer functions of the gantry (SPEC section 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// X voltage -> X position.
+    pub x: TransferFunction,
+    /// Master voltage -> master position.
+    pub mm: TransferFunction,
+    /// Master voltage -> slave position (Y_S / V_M).
+    pub ms: TransferFunction,
+    /// Slave voltage -> slave position.
+    pub ss: TransferFunction,
+    /// Slave voltage -> master position (Y_M / V_S).
+    pub sm: TransferFunction,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        PlantConfig {
+            x: TransferFunction::new(vec![1.41e7], vec![1.0, 76.1, 144.73, 0.0]),
+            mm: TransferFunction::new(vec![1.032e9], vec![1.0, 676.71, 1.0681e5, 0.0]),
+            ms: TransferFunction::new(vec![5.541e9], vec![1.0, 1565.4, 5.6787e5, 0.0]),
+            ss: TransferFunction::new(vec![1.804e9], vec![1.0, 862.93, 1.862e5, 0.0]),
+            sm: TransferFunction::new(vec![6.957e9], vec![1.0, 1735.1, 7.156e5, 0.0]),
+        }
+    }
+}
+
+impl PlantConfig {
+    pub fn validate(&self) -> Result<()> {
+        self.x.validate("plant.x")?;
+        self.mm.validate("plant.mm")?;
+        self.ms.validate("plant.ms")?;
+        self.ss.validate("plant.ss")?;
+        self.sm.validate("plant.sm")?;
+        Ok(())
+    }
+
+    pub fn discretise(&self, ts: f64) -> DiscretePlant {
+        DiscretePlant {
+            x: DiscreteSiso::zoh(&self.x, ts),
+            mm: DiscreteSiso::zoh(&self.mm, ts),
+            ms: DiscreteSiso::zoh(&self.ms, ts),
+            ss: DiscreteSiso::zoh(&self.ss, ts),
+            sm: DiscreteSiso::zoh(&self.sm, ts),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscretePlant {
+    pub x: DiscreteSiso,
+    pub mm: DiscreteSiso,
+    pub ms: DiscreteSiso,
+    pub ss: DiscreteSiso,
+    pub sm: DiscreteSiso,
+}
+
+/// State of one discrete SISO system, with its scratch buffer.
+#[derive(Debug, Clone)]
+pub struct SisoState {
+    pub x: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl SisoState {
+    pub fn new(n: usize) -> Self {
+        SisoState {
+            x: vec![0.0; n],
+            tmp: vec![0.0; n],
+        }
+    }
+    pub fn reset(&mut self) {
+        self.x.iter_mut().for_each(|v| *v = 0.0);
+    }
+    #[inline]
+    pub fn output(&self, sys: &DiscreteSiso) -> f64 {
+        sys.output(&self.x)
+    }
+    #[inline]
+    pub fn advance(&mut self, sys: &DiscreteSiso, u: f64) {
+        sys.advance(&mut self.x, &mut self.tmp, u);
+    }
+    pub fn is_finite(&self) -> bool {
+        self.x.iter().all(|v| v.is_finite())
+    }
+}
+
+/// State of the whole gantry; outputs are deviations from the start point.
+#[derive(Debug, Clone)]
+pub struct PlantState {
+    x: SisoState,
+    mm: SisoState,
+    ms: SisoState,
+    ss: SisoState,
+    sm: SisoState,
+}
+
+impl PlantState {
+    pub fn new(p: &DiscretePlant) -> Self {
+        PlantState {
+            x: SisoState::new(p.x.n),
+            mm: SisoState::new(p.mm.n),
+            ms: SisoState::new(p.ms.n),
+            ss: SisoState::new(p.ss.n),
+            sm: SisoState::new(p.sm.n),
+        }
+    }
+    pub fn reset(&mut self) {
+        self.x.reset();
+        self.mm.reset();
+        self.ms.reset();
+        self.ss.reset();
+        self.sm.reset();
+    }
+    /// `(x, y_M, y_S)` deviations at the current sample.
+    #[inline]
+    pub fn outputs(&self, p: &DiscretePlant) -> (f64, f64, f64) {
+        let x = self.x.output(&p.x);
+        let ym = self.mm.output(&p.mm) + self.sm.output(&p.sm);
+        let ys = self.ms.output(&p.ms) + self.ss.output(&p.ss);
+        (x, ym, ys)
+    }
+    /// Advance one period with `(u_X, u_M, u_S)` held.
+    #[inline]
+    pub fn advance(&mut self, p: &DiscretePlant, ux: f64, um: f64, us: f64) {
+        self.x.advance(&p.x, ux);
+        self.mm.advance(&p.mm, um);
+        self.ms.advance(&p.ms, um);
+        self.ss.advance(&p.ss, us);
+        self.sm.advance(&p.sm, us);
+    }
+}
+
+/// Open-loop response of one transfer function to a voltage sequence
+/// (ZOH, zero initial state): `y_k` for k = 0..len(u)-1.
+pub fn open_loop(tf: &TransferFunction, ts: f64, u: &[f64]) -> Result<Vec<f64>> {
+    tf.validate("tf")?;
+    crate::error::check_positive(crate::error::ErrorKind::Config, "ts", ts)?;
+    let sys = DiscreteSiso::zoh(tf, ts);
+    let mut st = SisoState::new(sys.n);
+    Ok(u.iter()
+        .map(|&uk| {
+            let y = st.output(&sys);
+            st.advance(&sys, uk);
+            y
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn first_order_closed_form() {
+        // 1/(s+a): Ad = e^{-a ts}, Bd = (1-e^{-a ts})/a.
+        let tf = TransferFunction::new(vec![1.0], vec![1.0, 2.0]);
+        let d = DiscreteSiso::zoh(&tf, 0.1);
+        assert!((d.ad[0] - (-0.2f64).exp()).abs() < 1e-15);
+        assert!((d.bd[0] - (1.0 - (-0.2f64).exp()) / 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn double_integrator_closed_form() {
+        // 1/s^2 step: y(t) = t^2/2 exactly at samples.
+        let tf = TransferFunction::new(vec![1.0], vec![1.0, 0.0, 0.0]);
+        let y = open_loop(&tf, 0.01, &vec![1.0; 101]).unwrap();
+        for (k, yk) in y.iter().enumerate() {
+            let t = k as f64 * 0.01;
+            assert!((yk - t * t / 2.0).abs() < 1e-12, "k={k} {yk}");
+        }
+    }
+
+    #[test]
+    fn rejects_improper() {
+        let tf = TransferFunction::new(vec![1.0, 0.0], vec![1.0, 1.0]);
+        let e = tf.validate("plant.x").unwrap_err();
+        assert!(e.to_string().contains("strictly proper"), "{e}");
+    }
+
+    #[test]
+    fn velocity_gains_of_paper_y_modes() {
+        let p = PlantConfig::default();
+        let g = |t: &TransferFunction| t.velocity_gain().unwrap();
+        let common = (g(&p.mm) + g(&p.sm) + g(&p.ms) + g(&p.ss)) / 2.0;
+        let diff_m = g(&p.mm) - g(&p.sm);
+        let diff_s = g(&p.ms) - g(&p.ss);
+        // differential mode u_M = -u_S = 1: y_M - y_S velocity gain.
+        let diff = diff_m - diff_s;
+        assert!((common - 19_400.0).abs() < 200.0, "{common}");
+        assert!((diff + 129.0).abs() < 10.0, "{diff}");
+    }
+}

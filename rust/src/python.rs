@@ -1,0 +1,593 @@
+//! Python bindings (feature `python`): conversion, GIL release and error
+//! mapping only. All numerics live in the pure-Rust modules.
+
+use crate::config::Config;
+use crate::contours::{self, Variant};
+use crate::controller::{self, Params};
+use crate::error::{Error, ErrorKind};
+use crate::fractional::{integral_op, FracOp};
+use crate::fuzzy::{Aggregation, Fuzzy, FuzzyConfig, TNorm};
+use crate::metrics::Metrics;
+use crate::nurbs::{Nurbs, Projector};
+use crate::plant::{self, TransferFunction};
+use crate::sim::{Scenario, Simulator, Trace, TRACE_COLUMNS};
+use crate::trajectory::{build_reference, TimeLawSpec};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+create_exception!(
+    _core,
+    GantryError,
+    PyValueError,
+    "Base class of gantry_rs input errors (a ValueError)."
+);
+create_exception!(
+    _core,
+    ConfigError,
+    GantryError,
+    "Invalid configuration field."
+);
+create_exception!(
+    _core,
+    ContourError,
+    GantryError,
+    "Invalid NURBS contour or unknown contour name."
+);
+create_exception!(
+    _core,
+    ParamsError,
+    GantryError,
+    "Invalid controller parameters."
+);
+create_exception!(_core, PlantError, GantryError, "Invalid plant model.");
+
+fn to_py(e: Error) -> PyErr {
+    let msg = e.to_string();
+    match e.kind {
+        ErrorKind::Config => ConfigError::new_err(msg),
+        ErrorKind::Contour => ContourError::new_err(msg),
+        ErrorKind::Params => ParamsError::new_err(msg),
+        ErrorKind::Plant => PlantError::new_err(msg),
+    }
+}
+
+type Res<T> = PyResult<T>;
+type Arr<'py> = Bound<'py, PyArray1<f64>>;
+
+fn cfg_from(json: Option<&str>) -> Res<Config> {
+    match json {
+        None => Ok(Config::default()),
+        Some(j) => Config::from_json(j).map_err(to_py),
+    }
+}
+
+/// A curve as `(degree, points, knots, weights)` from Python.
+type CurveArg = (usize, Vec<[f64; 2]>, Vec<f64>, Vec<f64>);
+
+fn curve_from(c: CurveArg) -> Res<Nurbs> {
+    Nurbs::new(c.0, c.1, c.2, c.3).map_err(to_py)
+}
+
+fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
+    PyArray1::from_vec(py, v)
+}
+
+fn slice1<'a>(a: &'a PyReadonlyArray1<'_, f64>, field: &str) -> Res<&'a [f64]> {
+    a.as_slice()
+        .map_err(|_| ParamsError::new_err(format!("{field}: array must be contiguous")))
+}
+
+fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> Res<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("itae", m.itae)?;
+    d.set_item("itae_x", m.itae_x)?;
+    d.set_item("itae_ym", m.itae_ym)?;
+    d.set_item("itae_ys", m.itae_ys)?;
+    d.set_item("itae_sync", m.itae_sync)?;
+    d.set_item("ate", m.ate)?;
+    d.set_item("tesd", m.tesd)?;
+    d.set_item("max_sync", m.max_sync)?;
+    d.set_item("max_error", m.max_error)?;
+    d.set_item("contour_error_mean", m.contour_error_mean)?;
+    d.set_item("contour_error_max", m.contour_error_max)?;
+    d.set_item("diverged", m.diverged)?;
+    d.set_item("diverged_at", m.diverged_at)?;
+    Ok(d)
+}
+
+fn trace_dict<'py>(py: Python<'py>, t: Trace) -> Res<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, col) in t.columns() {
+        d.set_item(name, vec1(py, col.clone()))?;
+    }
+    Ok(d)
+}
+
+fn params_from(v: &[f64]) -> Res<Params> {
+    Params::from_vector(v).map_err(to_py)
+}
+
+/// Defaults of every config field, as JSON.
+#[pyfunction]
+fn default_config_json() -> String {
+    Config::default().to_json()
+}
+
+/// Parse and validate a JSON config (partial allowed); return the full JSON.
+#[pyfunction]
+fn config_normalize_json(json: &str) -> Res<String> {
+    Ok(Config::from_json(json).map_err(to_py)?.to_json())
+}
+
+#[pyfunction]
+fn config_to_toml(json: &str) -> Res<String> {
+    Ok(Config::from_json(json).map_err(to_py)?.to_toml())
+}
+
+#[pyfunction]
+fn config_from_toml(text: &str) -> Res<String> {
+    Ok(Config::from_toml(text).map_err(to_py)?.to_json())
+}
+
+/// `(degree, points, knots, weights)` of a paper contour.
+#[pyfunction]
+fn contour_definition(name: &str, variant: &str) -> Res<CurveArg> {
+    let v = match variant {
+        "corrected" => Variant::Corrected,
+        "published" => Variant::Published,
+        other => {
+            return Err(ContourError::new_err(format!(
+                "variant: unknown contour variant {other:?}; valid: corrected, published"
+            )))
+        }
+    };
+    let c = contours::contour(name, v).map_err(to_py)?;
+    Ok((c.degree, c.points, c.knots, c.weights))
+}
+
+#[pyfunction]
+fn nurbs_validate(curve: CurveArg) -> Res<()> {
+    curve_from(curve).map(|_| ())
+}
+
+/// Points and derivatives up to `order` (<= 2) at `u`: array (len(u), order+1, 2).
+#[pyfunction]
+fn nurbs_evaluate<'py>(
+    py: Python<'py>,
+    curve: CurveArg,
+    u: PyReadonlyArray1<'py, f64>,
+    order: usize,
+) -> Res<Bound<'py, PyArray1<f64>>> {
+    if order > 2 {
+        return Err(ContourError::new_err(format!(
+            "order: must be 0, 1 or 2, got {order}"
+        )));
+    }
+    let c = curve_from(curve)?;
+    let us = slice1(&u, "u")?.to_vec();
+    let (a, b) = c.domain();
+    if let Some(bad) = us.iter().find(|x| !(x.is_finite() && **x >= a && **x <= b)) {
+        return Err(ContourError::new_err(format!(
+            "u: parameter values must lie in the curve's domain [{a}, {b}], got {bad}"
+        )));
+    }
+    let out = py.detach(|| {
+        let mut out = Vec::with_capacity(us.len() * (order + 1) * 2);
+        for &x in &us {
+            let d = c.derivs(x, order);
+            for row in d.iter().take(order + 1) {
+                out.extend_from_slice(row);
+            }
+        }
+        out
+    });
+    Ok(vec1(py, out))
+}
+
+/// Nearest-point projection: (distance, u) for each row of `q` (m, 2).
+#[pyfunction]
+fn nurbs_project<'py>(
+    py: Python<'py>,
+    curve: CurveArg,
+    q: PyReadonlyArray2<'py, f64>,
+) -> Res<(Arr<'py>, Arr<'py>)> {
+    let c = curve_from(curve)?;
+    if q.shape()[1] != 2 {
+        return Err(ContourError::new_err(format!(
+            "points: expected shape (m, 2), got {:?}",
+            q.shape()
+        )));
+    }
+    let qs = q
+        .as_slice()
+        .map_err(|_| ContourError::new_err("points: array must be contiguous"))?
+        .to_vec();
+    let (d, u): (Vec<f64>, Vec<f64>) = py.detach(|| {
+        let pr = Projector::new(&c, 128);
+        qs.chunks(2).map(|p| pr.project([p[0], p[1]])).unzip()
+    });
+    Ok((vec1(py, d), vec1(py, u)))
+}
+
+/// The sampled reference of a curve under a config: (t, u, rx, ry, length).
+#[pyfunction]
+#[pyo3(signature = (curve, config_json=None))]
+#[allow(clippy::type_complexity)]
+fn reference<'py>(
+    py: Python<'py>,
+    curve: CurveArg,
+    config_json: Option<&str>,
+) -> Res<(
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    f64,
+)> {
+    let cfg = cfg_from(config_json)?;
+    let c = curve_from(curve)?;
+    let spec = TimeLawSpec {
+        law: cfg.time_law,
+        duration: cfg.duration,
+        feed: cfg.feed,
+        ramp: cfg.ramp,
+    };
+    let r = py
+        .detach(|| build_reference(&c, &spec, cfg.ts))
+        .map_err(to_py)?;
+    let t: Vec<f64> = (0..r.u.len()).map(|k| k as f64 * cfg.ts).collect();
+    Ok((
+        vec1(py, t),
+        vec1(py, r.u),
+        vec1(py, r.rx),
+        vec1(py, r.ry),
+        r.length,
+    ))
+}
+
+/// One closed-loop run: (trace columns dict, metrics dict).
+#[pyfunction]
+#[pyo3(signature = (params, curve, config_json=None))]
+fn simulate<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    curve: CurveArg,
+    config_json: Option<&str>,
+) -> Res<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    let cfg = cfg_from(config_json)?;
+    let p = params_from(slice1(&params, "params")?)?;
+    let c = curve_from(curve)?;
+    let (tr, m) = py
+        .detach(|| -> crate::Result<(Trace, Metrics)> {
+            let sim = Simulator::new(&cfg)?;
+            let sc = Scenario::new("custom", &c, &cfg)?;
+            let mut tr = Trace::default();
+            let m = sim.run(&p, &sc, Some(&mut tr))?;
+            Ok((tr, m))
+        })
+        .map_err(to_py)?;
+    Ok((trace_dict(py, tr)?, metrics_dict(py, &m)?))
+}
+
+fn build_pool(threads: Option<usize>) -> Res<Option<rayon::ThreadPool>> {
+    match threads {
+        None => Ok(None),
+        Some(0) => Err(ConfigError::new_err("threads: must be >= 1, got 0")),
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map(Some)
+            .map_err(|e| PyRuntimeError::new_err(format!("could not start {n} threads: {e}"))),
+    }
+}
+
+fn in_pool<T: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> T + Send) -> T {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
+}
+
+/// Per-contour metrics (with contour errors) of one parameter vector.
+#[pyfunction]
+#[pyo3(signature = (params, curves, config_json=None, threads=None))]
+fn evaluate_contours<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    curves: Vec<CurveArg>,
+    config_json: Option<&str>,
+    threads: Option<usize>,
+) -> Res<Vec<Bound<'py, PyDict>>> {
+    use rayon::prelude::*;
+    let cfg = cfg_from(config_json)?;
+    let p = params_from(slice1(&params, "params")?)?;
+    let cs: Vec<Nurbs> = curves.into_iter().map(curve_from).collect::<Res<_>>()?;
+    let pool = build_pool(threads)?;
+    let ms = py
+        .detach(|| {
+            in_pool(&pool, || -> crate::Result<Vec<Metrics>> {
+                let sim = Simulator::new(&cfg)?;
+                cs.par_iter()
+                    .map(|c| {
+                        let sc = Scenario::new("custom", c, &cfg)?;
+                        let mut tr = Trace::default();
+                        sim.run(&p, &sc, Some(&mut tr))
+                    })
+                    .collect()
+            })
+        })
+        .map_err(to_py)?;
+    ms.iter().map(|m| metrics_dict(py, m)).collect()
+}
+
+/// Fitness (eq. 29) of each row of `population` (rows, 18|19), in parallel.
+/// Signals (Ctrl-C) are checked between chunks of rows.
+#[pyfunction]
+#[pyo3(signature = (population, curves, config_json=None, threads=None))]
+fn fitness_batch<'py>(
+    py: Python<'py>,
+    population: PyReadonlyArray2<'py, f64>,
+    curves: Vec<CurveArg>,
+    config_json: Option<&str>,
+    threads: Option<usize>,
+) -> Res<Bound<'py, PyArray1<f64>>> {
+    let cfg = cfg_from(config_json)?;
+    let shape = population.shape().to_vec();
+    let dim = shape[1];
+    if dim != 18 && dim != 19 {
+        return Err(ParamsError::new_err(format!(
+            "params: population must have shape (n, 18) or (n, 19), got {shape:?}"
+        )));
+    }
+    let pop = population
+        .as_slice()
+        .map_err(|_| ParamsError::new_err("params: population must be C-contiguous"))?
+        .to_vec();
+    for (r, row) in pop.chunks(dim).enumerate() {
+        if let Err(e) = Params::from_vector(row) {
+            return Err(ParamsError::new_err(format!("row {r}: {e}")));
+        }
+    }
+    let cs: Vec<Nurbs> = curves.into_iter().map(curve_from).collect::<Res<_>>()?;
+    if cs.is_empty() {
+        return Err(ContourError::new_err("contours: need at least one contour"));
+    }
+    let pool = build_pool(threads)?;
+    let (sim, scs) = py
+        .detach(|| -> crate::Result<(Simulator, Vec<Scenario>)> {
+            let sim = Simulator::new(&cfg)?;
+            let scs = cs
+                .iter()
+                .enumerate()
+                .map(|(i, c)| Scenario::new(&format!("contour{i}"), c, &cfg))
+                .collect::<crate::Result<Vec<_>>>()?;
+            Ok((sim, scs))
+        })
+        .map_err(to_py)?;
+    let nthreads = pool
+        .as_ref()
+        .map(|p| p.current_num_threads())
+        .unwrap_or_else(rayon::current_num_threads);
+    let chunk_rows = (4 * nthreads).max(1);
+    let mut out = Vec::with_capacity(shape[0]);
+    for chunk in pop.chunks(chunk_rows * dim) {
+        let part = py.detach(|| in_pool(&pool, || sim.fitness_batch(chunk, dim, &scs)));
+        for r in part {
+            out.push(r.map_err(to_py)?);
+        }
+        py.check_signals()?;
+    }
+    Ok(vec1(py, out))
+}
+
+/// Open-loop ZOH response of `num/den` to the voltage sequence `u`.
+#[pyfunction]
+fn open_loop<'py>(
+    py: Python<'py>,
+    num: Vec<f64>,
+    den: Vec<f64>,
+    ts: f64,
+    u: PyReadonlyArray1<'py, f64>,
+) -> Res<Bound<'py, PyArray1<f64>>> {
+    let tf = TransferFunction::new(num, den);
+    let y = plant::open_loop(&tf, ts, slice1(&u, "u")?).map_err(to_py)?;
+    Ok(vec1(py, y))
+}
+
+/// Velocity gain of a model with one integrator (None otherwise).
+#[pyfunction]
+fn velocity_gain(num: Vec<f64>, den: Vec<f64>) -> Res<Option<f64>> {
+    let tf = TransferFunction::new(num, den);
+    tf.validate("tf").map_err(to_py)?;
+    Ok(tf.velocity_gain())
+}
+
+fn frac_op(q: f64, integral: bool, cfg: &Config) -> Res<FracOp> {
+    if integral {
+        integral_op(q, cfg.integral_mode, &cfg.oustaloup, cfg.ts, "lambda").map_err(to_py)
+    } else {
+        FracOp::new(q, &cfg.oustaloup, cfg.ts, "q").map_err(to_py)
+    }
+}
+
+/// Frequency response (re, im) of the operator: `s^q`, or `I^q` when
+/// `integral`. `kind` is "continuous" (Oustaloup's fractional part only,
+/// with exact integer part) or "discrete" (the implemented filter).
+#[pyfunction]
+#[pyo3(signature = (q, w, kind, config_json=None, integral=false))]
+fn frac_response<'py>(
+    py: Python<'py>,
+    q: f64,
+    w: PyReadonlyArray1<'py, f64>,
+    kind: &str,
+    config_json: Option<&str>,
+    integral: bool,
+) -> Res<(Arr<'py>, Arr<'py>)> {
+    let cfg = cfg_from(config_json)?;
+    let op = frac_op(q, integral, &cfg)?;
+    let ws = slice1(&w, "w")?;
+    let mut re = Vec::with_capacity(ws.len());
+    let mut im = Vec::with_capacity(ws.len());
+    for &x in ws {
+        let h = match kind {
+            "continuous" => {
+                let jw = nalgebra::Complex::new(0.0, x);
+                let mut h = cfg.oustaloup.continuous_response(op.frac, x);
+                for _ in 0..op.int_order.max(0) {
+                    h *= jw;
+                }
+                for _ in 0..(-op.int_order).max(0) {
+                    h /= jw;
+                }
+                h
+            }
+            "discrete" => op.response(x),
+            other => {
+                return Err(ConfigError::new_err(format!(
+                    "kind: must be 'continuous' or 'discrete', got {other:?}"
+                )))
+            }
+        };
+        re.push(h.re);
+        im.push(h.im);
+    }
+    Ok((vec1(py, re), vec1(py, im)))
+}
+
+/// Run the discrete operator over a sequence (time domain).
+#[pyfunction]
+#[pyo3(signature = (q, x, config_json=None, integral=false))]
+fn frac_filter<'py>(
+    py: Python<'py>,
+    q: f64,
+    x: PyReadonlyArray1<'py, f64>,
+    config_json: Option<&str>,
+    integral: bool,
+) -> Res<Bound<'py, PyArray1<f64>>> {
+    let cfg = cfg_from(config_json)?;
+    let op = frac_op(q, integral, &cfg)?;
+    let xs = slice1(&x, "x")?.to_vec();
+    let y = py.detach(|| {
+        let mut st = op.state();
+        xs.iter().map(|&v| op.step(&mut st, v)).collect::<Vec<_>>()
+    });
+    Ok(vec1(py, y))
+}
+
+/// Continuous Oustaloup zeros, poles and gain for `s^f`, |f| < 1.
+#[pyfunction]
+#[pyo3(signature = (f, config_json=None))]
+fn oustaloup_zpk(f: f64, config_json: Option<&str>) -> Res<(Vec<f64>, Vec<f64>, f64)> {
+    let cfg = cfg_from(config_json)?;
+    if !(f.is_finite() && f.abs() < 1.0) {
+        return Err(ParamsError::new_err(format!(
+            "f: must satisfy |f| < 1, got {f}"
+        )));
+    }
+    Ok(cfg.oustaloup.zeros_poles(f))
+}
+
+/// Fuzzy controller output for arrays of (E, dE).
+#[pyfunction]
+#[pyo3(signature = (e, de, t_norm="min", aggregation="max", plain=false))]
+fn fuzzy_eval<'py>(
+    py: Python<'py>,
+    e: PyReadonlyArray1<'py, f64>,
+    de: PyReadonlyArray1<'py, f64>,
+    t_norm: &str,
+    aggregation: &str,
+    plain: bool,
+) -> Res<Bound<'py, PyArray1<f64>>> {
+    let t = match t_norm {
+        "min" => TNorm::Min,
+        "product" => TNorm::Product,
+        o => {
+            return Err(ConfigError::new_err(format!(
+                "fuzzy.t_norm: must be 'min' or 'product', got {o:?}"
+            )))
+        }
+    };
+    let a = match aggregation {
+        "max" => Aggregation::Max,
+        "sum" => Aggregation::Sum,
+        o => {
+            return Err(ConfigError::new_err(format!(
+                "fuzzy.aggregation: must be 'max' or 'sum', got {o:?}"
+            )))
+        }
+    };
+    let (es, ds) = (slice1(&e, "e")?, slice1(&de, "de")?);
+    if es.len() != ds.len() {
+        return Err(ParamsError::new_err(format!(
+            "de: length {} differs from e's {}",
+            ds.len(),
+            es.len()
+        )));
+    }
+    let f = Fuzzy::new(FuzzyConfig {
+        t_norm: t,
+        aggregation: a,
+    });
+    let out = es
+        .iter()
+        .zip(ds)
+        .map(|(&x, &y)| {
+            if plain {
+                f.eval_plain(x, y)
+            } else {
+                f.eval(x, y)
+            }
+        })
+        .collect();
+    Ok(vec1(py, out))
+}
+
+/// Rule table: output label index of rule (i, j), a 5x5 array.
+#[pyfunction]
+fn rule_table<'py>(py: Python<'py>) -> Res<Bound<'py, PyArray2<i64>>> {
+    let rows: Vec<Vec<i64>> = (0..5)
+        .map(|i| (0..5).map(|j| crate::fuzzy::rule(i, j) as i64).collect())
+        .collect();
+    PyArray2::from_vec2(py, &rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("GantryError", py.get_type::<GantryError>())?;
+    m.add("ConfigError", py.get_type::<ConfigError>())?;
+    m.add("ContourError", py.get_type::<ContourError>())?;
+    m.add("ParamsError", py.get_type::<ParamsError>())?;
+    m.add("PlantError", py.get_type::<PlantError>())?;
+    m.add("TRACE_COLUMNS", TRACE_COLUMNS.to_vec())?;
+    m.add("GAIN_NAMES", controller::GAIN_NAMES.to_vec())?;
+    m.add("AXIS_NAMES", controller::AXIS_NAMES.to_vec())?;
+    m.add("GAIN_BOUNDS", controller::GAIN_BOUNDS.to_vec())?;
+    m.add("CONTOUR_NAMES", contours::CONTOUR_NAMES.to_vec())?;
+    m.add("INPUT_LABELS", crate::fuzzy::INPUT_LABELS.to_vec())?;
+    m.add("OUTPUT_LABELS", crate::fuzzy::OUTPUT_LABELS.to_vec())?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(config_normalize_json, m)?)?;
+    m.add_function(wrap_pyfunction!(config_to_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(contour_definition, m)?)?;
+    m.add_function(wrap_pyfunction!(nurbs_validate, m)?)?;
+    m.add_function(wrap_pyfunction!(nurbs_evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(nurbs_project, m)?)?;
+    m.add_function(wrap_pyfunction!(reference, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
+    m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(open_loop, m)?)?;
+    m.add_function(wrap_pyfunction!(velocity_gain, m)?)?;
+    m.add_function(wrap_pyfunction!(frac_response, m)?)?;
+    m.add_function(wrap_pyfunction!(frac_filter, m)?)?;
+    m.add_function(wrap_pyfunction!(oustaloup_zpk, m)?)?;
+    m.add_function(wrap_pyfunction!(fuzzy_eval, m)?)?;
+    m.add_function(wrap_pyfunction!(rule_table, m)?)?;
+    Ok(())
+}

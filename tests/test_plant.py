@@ -1,0 +1,80 @@
+"""Plant discretisation against scipy, and the Y differential-mode property."""
+
+import gantry_rs as g
+import numpy as np
+import pytest
+from gantry_rs import PlantError, _core
+from scipy import signal
+
+PLANT = g.Plant()
+
+
+@pytest.mark.parametrize("key", ["x", "mm", "ms", "ss", "sm"])
+def test_open_loop_matches_scipy_zoh(key):
+    tf = getattr(PLANT, key)
+    ts = 1e-3
+    rng = np.random.default_rng(11)
+    u = rng.uniform(-10, 10, 3000)
+    ours = _core.open_loop(list(tf.num), list(tf.den), ts, u)
+    a, b, c, d = signal.tf2ss(tf.num, tf.den)
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), ts, method="zoh")
+    _, y, _ = signal.dlsim((ad, bd, cd, dd, ts), u)
+    y = y[:, 0]
+    np.testing.assert_allclose(ours, y, rtol=0, atol=1e-9 * np.abs(y).max())
+
+
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
+def test_other_sampling_period_matches_scipy():
+    num, den = [3.0, 2.0], [1.0, 0.7, 4.0, 0.0]
+    u = np.random.default_rng(2).normal(size=500)
+    ours = _core.open_loop(num, den, 0.01, u)
+    _, y = signal.dlsim(signal.cont2discrete((num, den), 0.01, method="zoh")[:2] + (0.01,), u)
+    np.testing.assert_allclose(ours, y[:, 0], rtol=0, atol=1e-10 * np.abs(y).max())
+
+
+def _velocity(num, den, u_level, t_end=2.0, ts=1e-3):
+    n = int(t_end / ts)
+    y = _core.open_loop(list(num), list(den), ts, np.full(n, u_level))
+    return (y[-1] - y[-101]) / (100 * ts)
+
+
+def test_y_differential_mode_is_inverted():
+    """SPEC 2: u_M = -u_S moves y_M - y_S at about -129 um/s/V; common mode about +19 400."""
+    p = PLANT
+    v = {k: _velocity(getattr(p, k).num, getattr(p, k).den, 1.0) for k in ("mm", "ms", "ss", "sm")}
+    # Common mode u_M = u_S = 1 V: velocity of each carriage.
+    common_m = v["mm"] + v["sm"]
+    common_s = v["ms"] + v["ss"]
+    assert 19_000 < common_m < 19_800 and 19_000 < common_s < 19_800
+    # Differential mode u_M = 1, u_S = -1: velocity of y_M - y_S.
+    diff = (v["mm"] - v["sm"]) - (v["ms"] - v["ss"])
+    assert -139 < diff < -119
+
+
+def test_improper_and_bad_plants_rejected():
+    with pytest.raises(PlantError, match="strictly proper"):
+        g.SimConfig(plant={"x": ([1.0, 2.0, 3.0, 4.0], [1.0, 76.1, 144.73, 0.0])})
+    with pytest.raises(PlantError, match="plant.mm"):
+        g.SimConfig(plant={"mm": ([1.0], [0.0, 0.0])})
+    with pytest.raises(PlantError, match="finite"):
+        g.SimConfig(plant={"ss": ([float("nan")], [1.0, 1.0, 0.0])})
+    with pytest.raises(PlantError):
+        g.SimConfig(plant={"ss": "not a model"})
+    assert issubclass(PlantError, ValueError)
+
+
+def test_user_plant_changes_the_simulation():
+    slow = g.SimConfig(plant={"x": ([0.5e7], [1.0, 76.1, 144.73, 0.0])})
+    a = g.simulate(g.Params.paper("GWO"), "circle").metrics
+    b = g.simulate(g.Params.paper("GWO"), "circle", slow).metrics
+    assert a["itae_x"] != b["itae_x"]
+    assert a["itae_ym"] == b["itae_ym"]
+
+
+def test_python_control_transfer_function():
+    control = pytest.importorskip("control")
+    tf = control.tf([1.41e7], [1.0, 76.1, 144.73, 0.0])
+    cfg = g.SimConfig(plant=g.Plant(x=tf))
+    assert cfg.plant.x == PLANT.x
+    with pytest.raises(PlantError, match="continuous"):
+        g.SimConfig(plant=g.Plant(x=control.tf([1.0], [1.0, 0.5], 0.01)))
