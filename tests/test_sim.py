@@ -193,3 +193,10 @@ def test_bad_params_and_contours():
 def test_published_variant_runs():
     r = g.simulate(GWO, "bow", SimConfig(duration=2.0, contour_variant="published"))
     assert r.contour.points[5].tolist() == [15_000.0, 150_000.0]
+
+
+def test_runaway_horizons_are_refused():
+    with pytest.raises(g.ConfigError, match="duration"):
+        SimConfig(duration=1e5)
+    with pytest.raises(g.ConfigError, match="feed"):
+        g.simulate(GWO, "star", SimConfig(time_law="constant-feed", feed=1e-3, ramp=0.0))

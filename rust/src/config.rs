@@ -159,7 +159,7 @@ impl Default for Config {
 }
 
 /// Longest horizon accepted (samples), so a typo cannot exhaust memory.
-pub const MAX_SAMPLES: f64 = 1e8;
+pub const MAX_SAMPLES: f64 = 1e7;
 
 impl Config {
     pub fn validate(&self) -> Result<()> {

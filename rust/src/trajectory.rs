@@ -203,6 +203,17 @@ pub fn build_reference(curve: &Nurbs, spec: &TimeLawSpec, ts: f64) -> Result<Ref
     let arc = ArcLength::new(curve);
     let length = arc.total();
     let duration = law_duration(spec, length)?;
+    if duration / ts > crate::config::MAX_SAMPLES {
+        let field = if spec.law == TimeLaw::ConstantFeed { "feed" } else { "duration" };
+        return Err(Error::config(
+            field,
+            format!(
+                "the run would take {:.3e} samples, above the limit {:.0e}",
+                duration / ts,
+                crate::config::MAX_SAMPLES
+            ),
+        ));
+    }
     let n = n_samples(duration, ts);
     let (u0, u1) = curve.domain();
     let mut u = Vec::with_capacity(n);
