@@ -62,5 +62,27 @@ fn kernels(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, closed_loop, kernels);
+fn population(c: &mut Criterion) {
+    let cfg = Config::default();
+    let sim = Simulator::new(&cfg).unwrap();
+    let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
+    // 30 candidates: the GWO preset with small deterministic perturbations.
+    let pop: Vec<f64> = (0..30 * 18)
+        .map(|i| (GWO[i % 18] + 0.01 * ((i * 7919 % 13) as f64 - 6.0)).clamp(0.1, 1.9))
+        .collect();
+    let mut group = c.benchmark_group("population_30x4");
+    group.sample_size(10);
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        group.bench_function(format!("threads_{threads}"), |b| {
+            b.iter(|| pool.install(|| black_box(sim.fitness_batch(&pop, 18, &all))))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, closed_loop, kernels, population);
 criterion_main!(benches);

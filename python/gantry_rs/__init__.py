@@ -23,6 +23,7 @@ from ._core import (
 )
 from .config import Axes, AxisScale, Fuzzy, Oustaloup, Plant, SimConfig, TransferFunction
 from .contours import Nurbs
+from .optim import ALGORITHMS, OptimizeResult, Progress, TuneResult, algorithms, optimize, tune
 from .params import AxisGains, Params
 from .results import METRIC_KEYS, TRACE_COLUMNS, SimResult, evaluate, fitness, simulate
 
@@ -51,4 +52,11 @@ __all__ = [
     "simulate",
     "evaluate",
     "fitness",
+    "ALGORITHMS",
+    "algorithms",
+    "tune",
+    "optimize",
+    "TuneResult",
+    "OptimizeResult",
+    "Progress",
 ]

@@ -14,9 +14,11 @@ pub mod fractional;
 pub mod fuzzy;
 pub mod metrics;
 pub mod nurbs;
+pub mod optim;
 pub mod plant;
 pub mod sim;
 pub mod trajectory;
+pub mod tuning;
 
 #[cfg(feature = "python")]
 mod python;

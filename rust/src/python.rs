@@ -12,7 +12,9 @@ use crate::nurbs::{Nurbs, Projector};
 use crate::plant::{self, TransferFunction};
 use crate::sim::{Scenario, Simulator, Trace, TRACE_COLUMNS};
 use crate::trajectory::{build_reference, TimeLawSpec};
-use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods,
+};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -56,6 +58,7 @@ fn to_py(e: Error) -> PyErr {
 
 type Res<T> = PyResult<T>;
 type Arr<'py> = Bound<'py, PyArray1<f64>>;
+type EvalFn<'a, 'py> = dyn FnMut(Python<'py>, &[f64]) -> Res<Vec<f64>> + 'a;
 
 fn cfg_from(json: Option<&str>) -> Res<Config> {
     match json {
@@ -554,6 +557,253 @@ fn rule_table<'py>(py: Python<'py>) -> Res<Bound<'py, PyArray2<i64>>> {
     PyArray2::from_vec2(py, &rows).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
+// ---------------------------------------------------------------- optimisers
+
+use crate::optim::settings::ALGORITHMS;
+use crate::optim::{Bounds, Budget, Problem, Run, Settings, StopReason};
+use crate::tuning::GantryProblem;
+
+/// `[(name, default settings JSON)]` of every algorithm.
+#[pyfunction]
+fn algorithm_defaults() -> Vec<(String, String)> {
+    ALGORITHMS
+        .iter()
+        .map(|n| {
+            let a = crate::optim::Algorithm::parse(n).expect("known name");
+            (n.to_string(), Settings::default_for(a).to_json())
+        })
+        .collect()
+}
+
+/// Validate settings; return the resolved JSON (defaults filled in).
+#[pyfunction]
+fn algorithm_settings(algorithm: &str, settings_json: &str) -> Res<String> {
+    Ok(Settings::from_json(algorithm, settings_json)
+        .map_err(to_py)?
+        .to_json())
+}
+
+fn budget_from(
+    iterations: usize,
+    max_evaluations: Option<usize>,
+    target: Option<f64>,
+    time_limit: Option<f64>,
+) -> Res<Budget> {
+    if max_evaluations == Some(0) {
+        return Err(ConfigError::new_err("max_evaluations: must be >= 1, got 0"));
+    }
+    let time_limit = match time_limit {
+        None => None,
+        Some(t) if t.is_finite() && t > 0.0 => Some(std::time::Duration::from_secs_f64(t)),
+        Some(t) => {
+            return Err(ConfigError::new_err(format!(
+                "time_limit: must be finite and > 0 seconds, got {t}"
+            )))
+        }
+    };
+    Ok(Budget {
+        iterations,
+        max_evaluations,
+        target,
+        time_limit,
+    })
+}
+
+fn initial_from(initial: &Option<PyReadonlyArray2<'_, f64>>, dim: usize) -> Res<Option<Vec<f64>>> {
+    match initial {
+        None => Ok(None),
+        Some(a) => {
+            if a.shape()[1] != dim {
+                return Err(ParamsError::new_err(format!(
+                    "initial: expected shape (rows, {dim}), got {:?}",
+                    a.shape()
+                )));
+            }
+            Ok(Some(
+                a.as_slice()
+                    .map_err(|_| ParamsError::new_err("initial: array must be C-contiguous"))?
+                    .to_vec(),
+            ))
+        }
+    }
+}
+
+fn stop_name(s: Option<StopReason>) -> &'static str {
+    match s {
+        Some(StopReason::Iterations) => "iterations",
+        Some(StopReason::MaxEvaluations) => "max_evaluations",
+        Some(StopReason::Target) => "target",
+        Some(StopReason::TimeLimit) => "time_limit",
+        Some(StopReason::Stopped) => "callback",
+        None => "running",
+    }
+}
+
+/// Drive a run to its end: evaluate each asked batch with `eval`, call the
+/// callback once per iteration on this thread, check signals (Ctrl-C)
+/// between iterations.
+fn drive<'py>(
+    py: Python<'py>,
+    run: &mut Run,
+    dim: usize,
+    eval: &mut EvalFn<'_, 'py>,
+    callback: Option<&Bound<'py, PyAny>>,
+) -> Res<()> {
+    while !run.finished() {
+        let (cand, allowed) = run.ask();
+        let rows = cand.len() / dim;
+        let fit = if allowed > 0 {
+            eval(py, &cand[..allowed * dim])?
+        } else {
+            Vec::new()
+        };
+        let rec = run.tell(rows, &fit).clone();
+        if let Some(cb) = callback {
+            let r = cb.call1((
+                rec.iteration,
+                rec.evaluations,
+                rec.best,
+                vec1(py, rec.best_x),
+            ))?;
+            if !r.is_none() && !r.is_truthy()? {
+                run.stop = Some(StopReason::Stopped);
+            }
+        }
+        py.check_signals()?;
+    }
+    Ok(())
+}
+
+fn run_result<'py>(
+    py: Python<'py>,
+    run: &Run,
+    dim: usize,
+    settings: &Settings,
+) -> Res<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let (bx, bf) = run.best();
+    d.set_item("best_x", vec1(py, bx))?;
+    d.set_item("best", bf)?;
+    d.set_item("evaluations", run.evaluations)?;
+    d.set_item("iterations", run.iteration.saturating_sub(1))?;
+    d.set_item("stop", stop_name(run.stop))?;
+    d.set_item("settings", settings.to_json())?;
+    d.set_item("elapsed", run.elapsed().as_secs_f64())?;
+    let h = &run.history;
+    d.set_item(
+        "h_iteration",
+        h.iter().map(|r| r.iteration as i64).collect::<Vec<_>>(),
+    )?;
+    d.set_item(
+        "h_evaluations",
+        h.iter().map(|r| r.evaluations as i64).collect::<Vec<_>>(),
+    )?;
+    d.set_item("h_best", vec1(py, h.iter().map(|r| r.best).collect()))?;
+    d.set_item("h_mean", vec1(py, h.iter().map(|r| r.mean).collect()))?;
+    d.set_item("h_std", vec1(py, h.iter().map(|r| r.std).collect()))?;
+    let flat: Vec<f64> = h.iter().flat_map(|r| r.best_x.iter().copied()).collect();
+    d.set_item("h_best_x", vec1(py, flat))?;
+    d.set_item("dim", dim)?;
+    Ok(d)
+}
+
+/// Tune the gantry: the fitness of eq. 29 over `curves`, evaluated in
+/// parallel with the GIL released.
+#[pyfunction]
+#[pyo3(signature = (algorithm, settings_json, curves, config_json, iterations, seed, max_evaluations=None, target=None, time_limit=None, initial=None, callback=None, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn tune_gantry<'py>(
+    py: Python<'py>,
+    algorithm: &str,
+    settings_json: &str,
+    curves: Vec<CurveArg>,
+    config_json: Option<&str>,
+    iterations: usize,
+    seed: u64,
+    max_evaluations: Option<usize>,
+    target: Option<f64>,
+    time_limit: Option<f64>,
+    initial: Option<PyReadonlyArray2<'py, f64>>,
+    callback: Option<Bound<'py, PyAny>>,
+    threads: Option<usize>,
+) -> Res<Bound<'py, PyDict>> {
+    let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
+    let cfg = cfg_from(config_json)?;
+    let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
+    let cs: Vec<Nurbs> = curves.into_iter().map(curve_from).collect::<Res<_>>()?;
+    if cs.is_empty() {
+        return Err(ContourError::new_err("contours: need at least one contour"));
+    }
+    let pool = build_pool(threads)?;
+    let problem = py
+        .detach(|| -> crate::Result<GantryProblem> {
+            let scs = cs
+                .iter()
+                .enumerate()
+                .map(|(i, c)| Scenario::new(&format!("contour{i}"), c, &cfg))
+                .collect::<crate::Result<Vec<_>>>()?;
+            GantryProblem::new(&cfg, scs)
+        })
+        .map_err(to_py)?;
+    let dim = problem.dim();
+    let init = initial_from(&initial, dim)?;
+    let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
+    let opt =
+        crate::optim::build(&settings, bounds, iterations, seed, init.as_deref()).map_err(to_py)?;
+    let mut run = Run::new(opt, dim, budget);
+    let mut eval = |py: Python<'py>, pop: &[f64]| -> Res<Vec<f64>> {
+        Ok(py.detach(|| in_pool(&pool, || problem.evaluate(pop))))
+    };
+    drive(py, &mut run, dim, &mut eval, callback.as_ref())?;
+    run_result(py, &run, dim, &settings)
+}
+
+/// Minimise a Python objective `fn(population: (rows, dim) array) -> (rows,)`.
+#[pyfunction]
+#[pyo3(signature = (func, lower, upper, algorithm, settings_json, iterations, seed, max_evaluations=None, target=None, time_limit=None, initial=None, callback=None))]
+#[allow(clippy::too_many_arguments)]
+fn optimize_fn<'py>(
+    py: Python<'py>,
+    func: Bound<'py, PyAny>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    algorithm: &str,
+    settings_json: &str,
+    iterations: usize,
+    seed: u64,
+    max_evaluations: Option<usize>,
+    target: Option<f64>,
+    time_limit: Option<f64>,
+    initial: Option<PyReadonlyArray2<'py, f64>>,
+    callback: Option<Bound<'py, PyAny>>,
+) -> Res<Bound<'py, PyDict>> {
+    let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
+    let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
+    let bounds = Bounds::new(lower, upper).map_err(to_py)?;
+    let dim = bounds.dim();
+    let init = initial_from(&initial, dim)?;
+    let opt =
+        crate::optim::build(&settings, bounds, iterations, seed, init.as_deref()).map_err(to_py)?;
+    let mut run = Run::new(opt, dim, budget);
+    let mut eval = |py: Python<'py>, pop: &[f64]| -> Res<Vec<f64>> {
+        let rows = pop.len() / dim;
+        let arr = PyArray1::from_slice(py, pop).reshape([rows, dim])?;
+        let out = func.call1((arr,))?;
+        let np = py.import("numpy")?;
+        let a = np.call_method1("asarray", (out, "float64"))?;
+        let shape: Vec<usize> = a.getattr("shape")?.extract()?;
+        if shape != [rows] {
+            return Err(PyValueError::new_err(format!(
+                "fn: must return an array of shape ({rows},) for a population of shape ({rows}, {dim}), got shape {shape:?}"
+            )));
+        }
+        let v: Vec<f64> = a.call_method0("tolist")?.extract()?;
+        Ok(v)
+    };
+    drive(py, &mut run, dim, &mut eval, callback.as_ref())?;
+    run_result(py, &run, dim, &settings)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -589,5 +839,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(oustaloup_zpk, m)?)?;
     m.add_function(wrap_pyfunction!(fuzzy_eval, m)?)?;
     m.add_function(wrap_pyfunction!(rule_table, m)?)?;
+    m.add_function(wrap_pyfunction!(algorithm_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
+    m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;
+    m.add_function(wrap_pyfunction!(optimize_fn, m)?)?;
     Ok(())
 }

@@ -204,7 +204,11 @@ pub fn build_reference(curve: &Nurbs, spec: &TimeLawSpec, ts: f64) -> Result<Ref
     let length = arc.total();
     let duration = law_duration(spec, length)?;
     if duration / ts > crate::config::MAX_SAMPLES {
-        let field = if spec.law == TimeLaw::ConstantFeed { "feed" } else { "duration" };
+        let field = if spec.law == TimeLaw::ConstantFeed {
+            "feed"
+        } else {
+            "duration"
+        };
         return Err(Error::config(
             field,
             format!(

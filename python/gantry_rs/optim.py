@@ -1,0 +1,348 @@
+"""Metaheuristic tuning: PSO, IWO, GWO and BBO from the Rust core.
+
+``tune`` tunes the gantry's 18 (or 19) parameters on the fitness of eq. 29;
+``optimize`` minimises any objective a user brings. Both take the same
+budget, seed and callback arguments and return a history as a Polars
+DataFrame. The same seed gives the same run for any thread count.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from ._core import ConfigError, ParamsError
+from .config import SimConfig, resolve_config
+from .contours import CONTOUR_NAMES, Nurbs
+from .params import Params
+from .results import _contours, evaluate
+
+__all__ = [
+    "Progress",
+    "TuneResult",
+    "OptimizeResult",
+    "tune",
+    "optimize",
+    "algorithms",
+    "ALGORITHMS",
+]
+
+ALGORITHMS = ("pso", "iwo", "gwo", "bbo")
+
+_DESCRIPTIONS = {
+    "pso": "particle swarm optimisation (Kennedy and Eberhart 1995), inertia w, clamp vmax",
+    "iwo": "invasive weed optimisation (Mehrabian and Lucas 2006)",
+    "gwo": "grey wolf optimiser (Mirjalili et al. 2014)",
+    "bbo": "biogeography-based optimisation (Simon 2008)",
+}
+
+#: Which setting the generic ``population`` argument sets.
+_POPULATION_FIELD = {
+    "pso": "population",
+    "gwo": "population",
+    "bbo": "population",
+    "iwo": "max_population",
+}
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Passed to ``callback`` once per iteration (iteration 0 is the initial population)."""
+
+    iteration: int
+    evaluations: int
+    best: float
+    best_x: np.ndarray
+
+
+def algorithms() -> List[Dict[str, Any]]:
+    """The algorithms with their settings and defaults (the paper's, SPEC 10)."""
+    out = []
+    for name, js in _core.algorithm_defaults():
+        out.append(
+            {
+                "name": name,
+                "description": _DESCRIPTIONS[name],
+                "population_setting": _POPULATION_FIELD[name],
+                "settings": json.loads(js),
+            }
+        )
+    return out
+
+
+def _settings_json(algorithm: str, population: Optional[int], settings: Mapping[str, Any]) -> str:
+    if not isinstance(algorithm, str) or algorithm.lower() not in ALGORITHMS:
+        raise ConfigError(
+            f"algorithm: unknown algorithm {algorithm!r}; valid: {', '.join(ALGORITHMS)}"
+        )
+    a = algorithm.lower()
+    s = dict(settings)
+    if population is not None:
+        field = _POPULATION_FIELD[a]
+        if field in s and s[field] != population:
+            raise ConfigError(
+                f"{a}.{field}: given both as population={population} and {field}={s[field]}"
+            )
+        s[field] = population
+    return _core.algorithm_settings(a, json.dumps(s))
+
+
+def _history(d: Dict[str, Any], names: Sequence[str]) -> pl.DataFrame:
+    dim = d["dim"]
+    bx = np.asarray(d["h_best_x"]).reshape(-1, dim)
+    cols: Dict[str, Any] = {
+        "iteration": d["h_iteration"],
+        "evaluations": d["h_evaluations"],
+        "best": d["h_best"],
+        "mean": d["h_mean"],
+        "std": d["h_std"],
+    }
+    for i, n in enumerate(names):
+        cols[f"best.{n}"] = bx[:, i]
+    return pl.DataFrame(cols)
+
+
+def _wrap_callback(cb: Optional[Callable[[Progress], Any]]) -> Optional[Callable[..., bool]]:
+    if cb is None:
+        return None
+    if not callable(cb):
+        raise TypeError(f"callback: must be callable, got {type(cb).__name__}")
+
+    def inner(iteration: int, evaluations: int, best: float, best_x: np.ndarray) -> bool:
+        return cb(Progress(iteration, evaluations, best, best_x)) is not False
+
+    return inner
+
+
+def _check_budget(iterations: int, seed: int, max_evaluations: Optional[int]) -> None:
+    if (
+        isinstance(iterations, bool)
+        or not isinstance(iterations, (int, np.integer))
+        or iterations < 0
+    ):
+        raise ConfigError(f"iterations: must be an integer >= 0, got {iterations!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+        raise ConfigError(f"seed: must be an integer in [0, 2**64), got {seed!r}")
+    if max_evaluations is not None and (
+        isinstance(max_evaluations, bool)
+        or not isinstance(max_evaluations, (int, np.integer))
+        or max_evaluations < 1
+    ):
+        raise ConfigError(f"max_evaluations: must be an integer >= 1, got {max_evaluations!r}")
+
+
+def _initial(initial: Any, dim: int) -> Optional[np.ndarray]:
+    if initial is None:
+        return None
+    a = np.ascontiguousarray(np.asarray(initial, dtype=float))
+    if a.ndim != 2 or a.shape[1] != dim:
+        raise ParamsError(f"initial: expected shape (rows, {dim}), got {a.shape}")
+    return a
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """A tuning run.
+
+    Attributes
+    ----------
+    best : Params
+    fitness : float
+        eq. 29 fitness of ``best``.
+    evaluations : int
+        Fitness evaluations used (one = all chosen contours once).
+    iterations : int
+        Update steps after the initial population.
+    history : polars.DataFrame
+        iteration, evaluations, best, mean, std (population fitness over its
+        finite values), and ``best.<name>`` for every parameter.
+    metrics : polars.DataFrame
+        ``evaluate(best, contours, config)``: one row per contour and the average.
+    settings : dict
+        The resolved algorithm settings.
+    algorithm, seed, stop ('iterations' | 'max_evaluations' | 'target' |
+    'time_limit' | 'callback'), elapsed (s).
+    """
+
+    algorithm: str
+    best: Params
+    fitness: float
+    evaluations: int
+    iterations: int
+    history: pl.DataFrame
+    metrics: pl.DataFrame
+    settings: Dict[str, Any]
+    seed: int
+    stop: str
+    elapsed: float
+
+
+@dataclass(frozen=True)
+class OptimizeResult:
+    """Result of ``optimize``: ``x``, ``fitness``, ``evaluations``, ``iterations``,
+    ``history`` (same columns as ``TuneResult.history``, with ``best.x<i>``),
+    ``settings``, ``stop``, ``elapsed``."""
+
+    x: np.ndarray
+    fitness: float
+    evaluations: int
+    iterations: int
+    history: pl.DataFrame
+    settings: Dict[str, Any]
+    stop: str
+    elapsed: float
+
+
+def tune(
+    algorithm: str,
+    contours: Union[str, Nurbs, Sequence[Union[str, Nurbs]]] = CONTOUR_NAMES,
+    config: Union[SimConfig, Mapping[str, Any], None] = None,
+    iterations: int = 200,
+    population: Optional[int] = 30,
+    seed: int = 0,
+    max_evaluations: Optional[int] = None,
+    callback: Optional[Callable[[Progress], Any]] = None,
+    initial: Optional[np.ndarray] = None,
+    target: Optional[float] = None,
+    time_limit: Optional[float] = None,
+    threads: Optional[int] = None,
+    **settings: Any,
+) -> TuneResult:
+    """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo'.
+
+    Parameters
+    ----------
+    algorithm : str
+    contours : contour names or Nurbs curves; the fitness is the mean ITAE
+        over them (eq. 29).
+    config : SimConfig or dict; with ``tune_kc=True`` the cross-coupling gain
+        is a 19th parameter in ``kc_bounds``.
+    iterations : update steps after the initial population (the paper: 200).
+    population : the population size (for IWO the maximum population; its
+        initial population is the ``initial_population`` setting, 10).
+    seed : the run's seed; the same seed gives the same run for any thread count.
+    max_evaluations : stop exactly at this many evaluations.
+    callback : called once per iteration with a :class:`Progress`; return
+        ``False`` to stop (the result so far is returned).
+    initial : (rows, dim) starting population (its first rows are used), for
+        comparisons from a common start.
+    target : stop when the best fitness reaches this value.
+    time_limit : stop after this many seconds (checked between iterations).
+    threads : rayon threads for the population evaluation (default: all cores).
+    **settings : the algorithm's own settings (see :func:`algorithms`).
+
+    Ctrl-C raises KeyboardInterrupt between iterations.
+    """
+    cfg = resolve_config(config)
+    _check_budget(iterations, seed, max_evaluations)
+    sj = _settings_json(algorithm, population, settings)
+    curves = _contours(contours, cfg)
+    dim = 19 if cfg.tune_kc else 18
+    d = _core.tune_gantry(
+        algorithm.lower(),
+        sj,
+        [c._tuple() for c in curves],
+        cfg.to_json(),
+        int(iterations),
+        int(seed),
+        max_evaluations,
+        target,
+        time_limit,
+        _initial(initial, dim),
+        _wrap_callback(callback),
+        threads,
+    )
+    best = Params.from_vector(d["best_x"], check_bounds=False)
+    names = Params.names(cfg.tune_kc)
+    return TuneResult(
+        algorithm=algorithm.lower(),
+        best=best,
+        fitness=float(d["best"]),
+        evaluations=int(d["evaluations"]),
+        iterations=int(d["iterations"]),
+        history=_history(d, names),
+        metrics=evaluate(best, curves, cfg),  # type: ignore[arg-type]
+        settings=json.loads(d["settings"]),
+        seed=int(seed),
+        stop=str(d["stop"]),
+        elapsed=float(d["elapsed"]),
+    )
+
+
+def optimize(
+    fn: Callable[[np.ndarray], Any],
+    bounds: Any,
+    algorithm: str,
+    iterations: int = 200,
+    population: Optional[int] = 30,
+    seed: int = 0,
+    max_evaluations: Optional[int] = None,
+    callback: Optional[Callable[[Progress], Any]] = None,
+    initial: Optional[np.ndarray] = None,
+    target: Optional[float] = None,
+    time_limit: Optional[float] = None,
+    **settings: Any,
+) -> OptimizeResult:
+    """Minimise ``fn`` over a box with one of the four algorithms.
+
+    ``fn`` receives the whole population as a (population, dim) array and
+    returns a (population,) array: one Python call per iteration, not per
+    candidate. NaN values count as +inf (and as evaluations). ``bounds`` is a
+    (dim, 2) array of [lower, upper] rows, or a pair (lower, upper) of
+    vectors. The other arguments are those of :func:`tune`.
+    """
+    if not callable(fn):
+        raise TypeError(f"fn: must be callable, got {type(fn).__name__}")
+    lower, upper = _bounds(bounds)
+    _check_budget(iterations, seed, max_evaluations)
+    sj = _settings_json(algorithm, population, settings)
+    d = _core.optimize_fn(
+        fn,
+        lower.tolist(),
+        upper.tolist(),
+        algorithm.lower(),
+        sj,
+        int(iterations),
+        int(seed),
+        max_evaluations,
+        target,
+        time_limit,
+        _initial(initial, len(lower)),
+        _wrap_callback(callback),
+    )
+    names = [f"x{i}" for i in range(len(lower))]
+    return OptimizeResult(
+        x=np.asarray(d["best_x"]),
+        fitness=float(d["best"]),
+        evaluations=int(d["evaluations"]),
+        iterations=int(d["iterations"]),
+        history=_history(d, names),
+        settings=json.loads(d["settings"]),
+        stop=str(d["stop"]),
+        elapsed=float(d["elapsed"]),
+    )
+
+
+def _bounds(bounds: Any) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        b = np.asarray(bounds, dtype=float)
+    except (TypeError, ValueError):
+        raise ParamsError(f"bounds: must be numeric, got {bounds!r}") from None
+    if b.ndim == 2 and b.shape[1] == 2 and b.shape[0] != 2:
+        lower, upper = b[:, 0], b[:, 1]
+    elif b.ndim == 2 and b.shape[0] == 2:
+        lower, upper = b[0], b[1]
+    else:
+        raise ParamsError(f"bounds: expected (dim, 2) or (2, dim), got shape {b.shape}")
+    bad = np.flatnonzero(~(np.isfinite(lower) & np.isfinite(upper) & (lower < upper)))
+    if bad.size:
+        i = int(bad[0])
+        raise ParamsError(
+            f"bounds: dimension {i}: need finite lower < upper, got [{lower[i]}, {upper[i]}]"
+        )
+    return lower, upper

@@ -1,0 +1,133 @@
+//! Biogeography-based optimisation (Simon 2008).
+//!
+//! Habitats are ranked best first; the habitat of rank r gets species count
+//! `k = n - r`, immigration `lambda = I (1 - k/n)` and emigration
+//! `mu = E k/n` (the best has the highest mu). Each generation the `elites`
+//! best habitats are kept unchanged (and not re-evaluated); every other
+//! habitat, for each dimension, immigrates with probability lambda: the
+//! emigrating habitat is chosen by roulette on mu over the previous
+//! generation and its value copied; then each dimension mutates with
+//! probability `m_max` to a uniform value in the box.
+
+use super::settings::BboSettings;
+use super::{argsort, Bounds, Optimizer, Rng};
+
+pub struct Bbo {
+    s: BboSettings,
+    b: Bounds,
+    rng: Rng,
+    /// Habitats sorted best first, and their fitness.
+    x: Vec<f64>,
+    f: Vec<f64>,
+    /// Candidates of the last ask (all habitats at the start, then the
+    /// non-elites).
+    cand: Vec<f64>,
+    started: bool,
+    told: bool,
+    best: (Vec<f64>, f64),
+}
+
+impl Bbo {
+    pub fn new(s: BboSettings, b: Bounds, mut rng: Rng, init: Option<Vec<f64>>) -> Bbo {
+        let dim = b.dim();
+        let x = init.unwrap_or_else(|| {
+            let mut x = Vec::with_capacity(s.population * dim);
+            for _ in 0..s.population {
+                b.random_point(&mut rng, &mut x);
+            }
+            x
+        });
+        Bbo {
+            best: (x[..dim].to_vec(), f64::INFINITY),
+            cand: x.clone(),
+            x,
+            f: vec![f64::INFINITY; s.population],
+            s,
+            b,
+            rng,
+            started: false,
+            told: false,
+        }
+    }
+
+    /// (immigration, emigration) rates of rank `r` (0 = best) among `n`.
+    pub fn rates(r: usize, n: usize, s: &BboSettings) -> (f64, f64) {
+        let k = (n - r) as f64 / n as f64;
+        (s.i_max * (1.0 - k), s.e_max * k)
+    }
+}
+
+impl Optimizer for Bbo {
+    fn ask(&mut self) -> Vec<f64> {
+        if !self.started {
+            self.started = true;
+            self.cand = self.x.clone();
+            return self.cand.clone();
+        }
+        let n = self.s.population;
+        let dim = self.b.dim();
+        let mu: Vec<f64> = (0..n).map(|r| Self::rates(r, n, &self.s).1).collect();
+        let mu_sum: f64 = mu.iter().sum();
+        let mut cand = Vec::with_capacity((n - self.s.elites) * dim);
+        for i in self.s.elites..n {
+            let (lambda, _) = Self::rates(i, n, &self.s);
+            for d in 0..dim {
+                let mut v = self.x[i * dim + d];
+                if self.rng.uniform() < lambda {
+                    // Roulette on mu.
+                    let mut pick = self.rng.uniform() * mu_sum;
+                    let mut j = n - 1;
+                    for (jj, m) in mu.iter().enumerate() {
+                        if pick < *m {
+                            j = jj;
+                            break;
+                        }
+                        pick -= m;
+                    }
+                    v = self.x[j * dim + d];
+                }
+                if self.rng.uniform() < self.s.m_max {
+                    v = self.rng.range(self.b.lower[d], self.b.upper[d]);
+                }
+                cand.push(v);
+            }
+        }
+        self.cand = cand;
+        self.cand.clone()
+    }
+
+    fn tell(&mut self, fitness: &[f64]) {
+        let dim = self.b.dim();
+        let n = self.s.population;
+        let first = !self.told;
+        self.told = true;
+        let (all_x, all_f) = if first {
+            (self.cand.clone(), fitness.to_vec())
+        } else {
+            let e = self.s.elites;
+            let mut xs = self.x[..e * dim].to_vec();
+            xs.extend_from_slice(&self.cand);
+            let mut fs = self.f[..e].to_vec();
+            fs.extend_from_slice(fitness);
+            (xs, fs)
+        };
+        let order = argsort(&all_f);
+        self.x = Vec::with_capacity(n * dim);
+        self.f = Vec::with_capacity(n);
+        for &i in &order {
+            self.x.extend_from_slice(&all_x[i * dim..(i + 1) * dim]);
+            self.f.push(all_f[i]);
+        }
+        if self.f[0] < self.best.1 {
+            self.best = (self.x[..dim].to_vec(), self.f[0]);
+        }
+    }
+
+    fn population_fitness(&self) -> Vec<f64> {
+        self.f.clone()
+    }
+
+    fn best(&self) -> (Vec<f64>, f64) {
+        self.best.clone()
+    }
+}

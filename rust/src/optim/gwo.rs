@@ -1,0 +1,120 @@
+//! Grey wolf optimiser (Mirjalili, Mirjalili and Lewis 2014), eq. 21-27 of
+//! the paper as written, with no greedy acceptance: every wolf moves.
+//!
+//! Leaders alpha, beta, delta are the three best positions found so far.
+//! For move t = 1..T, `a = 2 - 2 (t - 1) / T` (2 at the first move, as in
+//! Mirjalili's reference code where the loop counter starts at 0).
+
+use super::settings::GwoSettings;
+use super::{Bounds, Optimizer, Rng};
+
+pub struct Gwo {
+    s: GwoSettings,
+    b: Bounds,
+    iterations: usize,
+    rng: Rng,
+    x: Vec<f64>,
+    f: Vec<f64>,
+    /// Leaders (alpha, beta, delta), best first.
+    leaders: [(Vec<f64>, f64); 3],
+    moves: usize,
+    started: bool,
+}
+
+impl Gwo {
+    pub fn new(
+        s: GwoSettings,
+        b: Bounds,
+        iterations: usize,
+        mut rng: Rng,
+        init: Option<Vec<f64>>,
+    ) -> Gwo {
+        let n = s.population;
+        let dim = b.dim();
+        let x = init.unwrap_or_else(|| {
+            let mut x = Vec::with_capacity(n * dim);
+            for _ in 0..n {
+                b.random_point(&mut rng, &mut x);
+            }
+            x
+        });
+        // Until candidates are evaluated the leaders are the first three
+        // wolves (with unknown fitness), so every move has positions to follow.
+        let leader = |i: usize| (x[i * dim..(i + 1) * dim].to_vec(), f64::INFINITY);
+        Gwo {
+            f: vec![f64::INFINITY; n],
+            leaders: [leader(0), leader(1), leader(2)],
+            x,
+            s,
+            b,
+            iterations: iterations.max(1),
+            rng,
+            moves: 0,
+            started: false,
+        }
+    }
+
+    /// The convergence factor of move `t` (1-based).
+    pub fn a_of(t: usize, iterations: usize) -> f64 {
+        2.0 - 2.0 * (t as f64 - 1.0) / iterations.max(1) as f64
+    }
+
+    pub fn current_a(&self) -> f64 {
+        Self::a_of(self.moves, self.iterations)
+    }
+}
+
+impl Optimizer for Gwo {
+    fn ask(&mut self) -> Vec<f64> {
+        if self.started {
+            self.moves += 1;
+            let a = Self::a_of(self.moves, self.iterations);
+            let dim = self.b.dim();
+            for i in 0..self.s.population {
+                for d in 0..dim {
+                    let k = i * dim + d;
+                    let xk = self.x[k];
+                    let mut sum = 0.0;
+                    for l in 0..3 {
+                        let r1 = self.rng.uniform();
+                        let r2 = self.rng.uniform();
+                        let big_a = 2.0 * a * r1 - a;
+                        let c = 2.0 * r2;
+                        let xl = self.leaders[l].0[d];
+                        let dist = (c * xl - xk).abs();
+                        sum += xl - big_a * dist;
+                    }
+                    self.x[k] = self.b.clamp(d, sum / 3.0);
+                }
+            }
+        }
+        self.started = true;
+        self.x.clone()
+    }
+
+    fn tell(&mut self, fitness: &[f64]) {
+        let dim = self.b.dim();
+        for (i, &fi) in fitness.iter().enumerate() {
+            self.f[i] = fi;
+            let xi = &self.x[i * dim..(i + 1) * dim];
+            if fi < self.leaders[0].1 {
+                self.leaders[2] = std::mem::take(&mut self.leaders[1]);
+                self.leaders[1] = std::mem::take(&mut self.leaders[0]);
+                self.leaders[0] = (xi.to_vec(), fi);
+            } else if fi < self.leaders[1].1 {
+                self.leaders[2] = std::mem::take(&mut self.leaders[1]);
+                self.leaders[1] = (xi.to_vec(), fi);
+            } else if fi < self.leaders[2].1 {
+                self.leaders[2] = (xi.to_vec(), fi);
+            }
+        }
+    }
+
+    fn population_fitness(&self) -> Vec<f64> {
+        self.f.clone()
+    }
+
+    fn best(&self) -> (Vec<f64>, f64) {
+        self.leaders[0].clone()
+    }
+}

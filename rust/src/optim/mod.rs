@@ -1,0 +1,331 @@
+//! Metaheuristics (SPEC section 10): a population-at-once [`Problem`], a
+//! step-wise ask/tell [`Optimizer`], the run driver with budgets and history,
+//! and seeding.
+//!
+//! Determinism: every random number is drawn inside `ask` (sequential); the
+//! driver evaluates the asked population with an order-preserving map, so a
+//! seed gives bit-identical runs for any thread count.
+
+pub mod bbo;
+pub mod functions;
+pub mod gwo;
+pub mod iwo;
+pub mod pso;
+pub mod settings;
+
+use crate::error::{Error, Result};
+use rand_chacha::rand_core::{RngCore, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::{Duration, Instant};
+
+pub use settings::{Algorithm, Settings};
+
+/// A minimisation problem on a box, evaluated a whole population at a time.
+pub trait Problem: Sync {
+    fn dim(&self) -> usize;
+    fn lower(&self) -> &[f64];
+    fn upper(&self) -> &[f64];
+    /// Fitness of each row of the row-major `(rows, dim)` array `pop`.
+    fn evaluate(&self, pop: &[f64]) -> Vec<f64>;
+}
+
+/// The random source of an optimiser: ChaCha8 seeded from a u64.
+#[derive(Debug, Clone)]
+pub struct Rng(ChaCha8Rng);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(ChaCha8Rng::seed_from_u64(seed))
+    }
+    /// Uniform in [0, 1) with 53 random bits.
+    #[inline]
+    pub fn uniform(&mut self) -> f64 {
+        (self.0.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+    #[inline]
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    /// Standard normal by the Box-Muller transform (one value per call).
+    pub fn normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.uniform(); // (0, 1]
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// Box bounds shared by the algorithms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bounds {
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+impl Bounds {
+    pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Bounds> {
+        if lower.len() != upper.len() || lower.is_empty() {
+            return Err(Error::params(
+                "bounds",
+                format!(
+                    "lower and upper must have the same, non-zero length, got {} and {}",
+                    lower.len(),
+                    upper.len()
+                ),
+            ));
+        }
+        for (i, (l, u)) in lower.iter().zip(&upper).enumerate() {
+            if !(l.is_finite() && u.is_finite()) || l >= u {
+                return Err(Error::params(
+                    "bounds",
+                    format!("dimension {i}: need finite lower < upper, got [{l}, {u}]"),
+                ));
+            }
+        }
+        Ok(Bounds { lower, upper })
+    }
+    pub fn dim(&self) -> usize {
+        self.lower.len()
+    }
+    #[inline]
+    pub fn clamp(&self, d: usize, x: f64) -> f64 {
+        x.clamp(self.lower[d], self.upper[d])
+    }
+    pub fn random_point(&self, rng: &mut Rng, out: &mut Vec<f64>) {
+        for d in 0..self.dim() {
+            out.push(rng.range(self.lower[d], self.upper[d]));
+        }
+    }
+}
+
+/// An ask/tell optimiser. `ask` returns the next candidates (row-major);
+/// `tell` receives their fitness in the same order (+inf for candidates the
+/// budget did not allow to be evaluated).
+pub trait Optimizer: Send {
+    fn ask(&mut self) -> Vec<f64>;
+    fn tell(&mut self, fitness: &[f64]);
+    /// Fitness of the current population (for the history's mean and std).
+    fn population_fitness(&self) -> Vec<f64>;
+    /// Best point and fitness found so far.
+    fn best(&self) -> (Vec<f64>, f64);
+}
+
+/// Build an optimiser for `bounds`; `iterations` sets the schedules (GWO's
+/// `a`, IWO's sigma); `initial` (row-major) replaces the random initial
+/// population (its first rows are used).
+pub fn build(
+    settings: &Settings,
+    bounds: Bounds,
+    iterations: usize,
+    seed: u64,
+    initial: Option<&[f64]>,
+) -> Result<Box<dyn Optimizer>> {
+    settings.validate()?;
+    let rng = Rng::new(seed);
+    let dim = bounds.dim();
+    let needed = settings.initial_population();
+    let init = match initial {
+        Some(x) => {
+            if x.len() % dim != 0 || x.len() / dim < needed {
+                return Err(Error::params(
+                    "initial",
+                    format!(
+                        "need at least {needed} rows of {dim} values, got {} values",
+                        x.len()
+                    ),
+                ));
+            }
+            if let Some(v) = x.iter().find(|v| !v.is_finite()) {
+                return Err(Error::params(
+                    "initial",
+                    format!("values must be finite, got {v}"),
+                ));
+            }
+            Some(x[..needed * dim].to_vec())
+        }
+        None => None,
+    };
+    Ok(match settings {
+        Settings::Pso(s) => Box::new(pso::Pso::new(s.clone(), bounds, rng, init)),
+        Settings::Gwo(s) => Box::new(gwo::Gwo::new(s.clone(), bounds, iterations, rng, init)),
+        Settings::Iwo(s) => Box::new(iwo::Iwo::new(s.clone(), bounds, iterations, rng, init)),
+        Settings::Bbo(s) => Box::new(bbo::Bbo::new(s.clone(), bounds, rng, init)),
+    })
+}
+
+/// When to stop.
+#[derive(Debug, Clone, Default)]
+pub struct Budget {
+    /// Update steps after the initial population.
+    pub iterations: usize,
+    /// Evaluation cap, met exactly (the last batch is cut short).
+    pub max_evaluations: Option<usize>,
+    /// Stop once the best fitness is at or below this.
+    pub target: Option<f64>,
+    pub time_limit: Option<Duration>,
+}
+
+/// One row of the history.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    /// 0 for the initial population, then 1, 2, ...
+    pub iteration: usize,
+    pub evaluations: usize,
+    pub best: f64,
+    pub mean: f64,
+    pub std: f64,
+    pub best_x: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    Iterations,
+    MaxEvaluations,
+    Target,
+    TimeLimit,
+    /// The caller stopped the run (callback or signal).
+    Stopped,
+}
+
+/// A run in progress: drive it with [`Run::step`] until it returns `None`.
+pub struct Run {
+    opt: Box<dyn Optimizer>,
+    dim: usize,
+    budget: Budget,
+    pub evaluations: usize,
+    pub iteration: usize,
+    pub history: Vec<Record>,
+    started: Instant,
+    pub stop: Option<StopReason>,
+}
+
+impl Run {
+    pub fn new(opt: Box<dyn Optimizer>, dim: usize, budget: Budget) -> Run {
+        Run {
+            opt,
+            dim,
+            budget,
+            evaluations: 0,
+            iteration: 0,
+            history: Vec::new(),
+            started: Instant::now(),
+            stop: None,
+        }
+    }
+
+    pub fn finished(&self) -> bool {
+        self.stop.is_some()
+    }
+
+    /// Ask for the next batch, cut to the remaining evaluation budget.
+    /// Returns `(candidates, rows to evaluate)`.
+    pub fn ask(&mut self) -> (Vec<f64>, usize) {
+        let cand = self.opt.ask();
+        let rows = cand.len() / self.dim;
+        let allowed = match self.budget.max_evaluations {
+            Some(m) => rows.min(m.saturating_sub(self.evaluations)),
+            None => rows,
+        };
+        (cand, allowed)
+    }
+
+    /// Report the fitness of the first `values.len()` rows of the last ask
+    /// (NaN counts as +inf) and record the iteration.
+    pub fn tell(&mut self, rows: usize, values: &[f64]) -> &Record {
+        let mut fit: Vec<f64> = values
+            .iter()
+            .map(|v| if v.is_nan() { f64::INFINITY } else { *v })
+            .collect();
+        let evaluated = fit.len();
+        fit.resize(rows, f64::INFINITY);
+        self.opt.tell(&fit);
+        self.evaluations += evaluated;
+        let (best_x, best) = self.opt.best();
+        let pf = self.opt.population_fitness();
+        let (mean, std) = mean_std(&pf);
+        self.history.push(Record {
+            iteration: self.iteration,
+            evaluations: self.evaluations,
+            best,
+            mean,
+            std,
+            best_x,
+        });
+        self.iteration += 1;
+        if self.iteration > self.budget.iterations {
+            self.stop = Some(StopReason::Iterations);
+        }
+        if let Some(m) = self.budget.max_evaluations {
+            if self.evaluations >= m {
+                self.stop = Some(StopReason::MaxEvaluations);
+            }
+        }
+        if let Some(t) = self.budget.target {
+            if best <= t {
+                self.stop = Some(StopReason::Target);
+            }
+        }
+        if let Some(l) = self.budget.time_limit {
+            if self.started.elapsed() >= l {
+                self.stop = Some(StopReason::TimeLimit);
+            }
+        }
+        self.history.last().expect("just pushed")
+    }
+
+    /// One iteration with a Rust problem. Returns `None` once finished.
+    pub fn step(&mut self, problem: &dyn Problem) -> Option<&Record> {
+        if self.finished() {
+            return None;
+        }
+        let (cand, allowed) = self.ask();
+        let rows = cand.len() / self.dim;
+        let fit = if allowed > 0 {
+            problem.evaluate(&cand[..allowed * self.dim])
+        } else {
+            Vec::new()
+        };
+        Some(self.tell(rows, &fit))
+    }
+
+    pub fn best(&self) -> (Vec<f64>, f64) {
+        self.opt.best()
+    }
+
+    pub fn elapsed(&self) -> Duration {
+        self.started.elapsed()
+    }
+}
+
+/// Mean and population standard deviation over the finite values (NaN if none).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if finite.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = finite.len() as f64;
+    let mean = finite.iter().sum::<f64>() / n;
+    let var = finite.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Run to completion on a Rust problem.
+pub fn minimize(
+    problem: &dyn Problem,
+    settings: &Settings,
+    budget: Budget,
+    seed: u64,
+    initial: Option<&[f64]>,
+) -> Result<Run> {
+    let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
+    let opt = build(settings, bounds, budget.iterations, seed, initial)?;
+    let mut run = Run::new(opt, problem.dim(), budget);
+    while run.step(problem).is_some() {}
+    Ok(run)
+}
+
+/// Indices sorting `f` ascending (stable: ties keep their order).
+pub(crate) fn argsort(f: &[f64]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..f.len()).collect();
+    idx.sort_by(|&a, &b| f[a].total_cmp(&f[b]));
+    idx
+}

@@ -1,0 +1,101 @@
+//! Particle swarm optimisation (Kennedy and Eberhart 1995) with an inertia
+//! weight and an absolute velocity clamp.
+//!
+//! `v <- w v + c1 r1 (p - x) + c2 r2 (g - x)` per dimension (r1, r2 uniform
+//! in [0, 1) per dimension), `v` clamped to `[-vmax, vmax]`, `x <- x + v`
+//! clamped to the box (the velocity is kept). Initial velocities are uniform
+//! in `[-vmax, vmax]`.
+
+use super::settings::PsoSettings;
+use super::{Bounds, Optimizer, Rng};
+
+pub struct Pso {
+    s: PsoSettings,
+    b: Bounds,
+    rng: Rng,
+    x: Vec<f64>,
+    v: Vec<f64>,
+    f: Vec<f64>,
+    pbest: Vec<f64>,
+    pbest_f: Vec<f64>,
+    gbest: Vec<f64>,
+    gbest_f: f64,
+    started: bool,
+}
+
+impl Pso {
+    pub fn new(s: PsoSettings, b: Bounds, mut rng: Rng, init: Option<Vec<f64>>) -> Pso {
+        let n = s.population;
+        let dim = b.dim();
+        let x = init.unwrap_or_else(|| {
+            let mut x = Vec::with_capacity(n * dim);
+            for _ in 0..n {
+                b.random_point(&mut rng, &mut x);
+            }
+            x
+        });
+        let v = (0..n * dim).map(|_| rng.range(-s.vmax, s.vmax)).collect();
+        Pso {
+            pbest: x.clone(),
+            pbest_f: vec![f64::INFINITY; n],
+            gbest: x[..dim].to_vec(),
+            gbest_f: f64::INFINITY,
+            f: vec![f64::INFINITY; n],
+            x,
+            v,
+            s,
+            b,
+            rng,
+            started: false,
+        }
+    }
+
+    pub fn velocities(&self) -> &[f64] {
+        &self.v
+    }
+}
+
+impl Optimizer for Pso {
+    fn ask(&mut self) -> Vec<f64> {
+        if self.started {
+            let dim = self.b.dim();
+            for i in 0..self.s.population {
+                for d in 0..dim {
+                    let k = i * dim + d;
+                    let r1 = self.rng.uniform();
+                    let r2 = self.rng.uniform();
+                    let v = self.s.w * self.v[k]
+                        + self.s.c1 * r1 * (self.pbest[k] - self.x[k])
+                        + self.s.c2 * r2 * (self.gbest[d] - self.x[k]);
+                    self.v[k] = v.clamp(-self.s.vmax, self.s.vmax);
+                    self.x[k] = self.b.clamp(d, self.x[k] + self.v[k]);
+                }
+            }
+        }
+        self.started = true;
+        self.x.clone()
+    }
+
+    fn tell(&mut self, fitness: &[f64]) {
+        let dim = self.b.dim();
+        for (i, &fi) in fitness.iter().enumerate() {
+            self.f[i] = fi;
+            if fi < self.pbest_f[i] {
+                self.pbest_f[i] = fi;
+                self.pbest[i * dim..(i + 1) * dim].copy_from_slice(&self.x[i * dim..(i + 1) * dim]);
+            }
+            if fi < self.gbest_f {
+                self.gbest_f = fi;
+                self.gbest.copy_from_slice(&self.x[i * dim..(i + 1) * dim]);
+            }
+        }
+    }
+
+    fn population_fitness(&self) -> Vec<f64> {
+        self.f.clone()
+    }
+
+    fn best(&self) -> (Vec<f64>, f64) {
+        (self.gbest.clone(), self.gbest_f)
+    }
+}

@@ -1,0 +1,74 @@
+//! The gantry as an optimisation [`Problem`]: eq. 29's fitness over a set of
+//! contours, the population evaluated with rayon's order-preserving map.
+
+use crate::config::Config;
+use crate::controller::GAIN_BOUNDS;
+use crate::error::Result;
+use crate::optim::{minimize, Budget, Problem, Run, Settings};
+use crate::sim::{Scenario, Simulator};
+
+pub struct GantryProblem {
+    pub sim: Simulator,
+    pub scenarios: Vec<Scenario>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+}
+
+impl GantryProblem {
+    /// 18 gains in [0.1, 1.9] (Table 3), plus `kc` in `kc_bounds` when
+    /// `tune_kc` is set.
+    pub fn new(cfg: &Config, scenarios: Vec<Scenario>) -> Result<GantryProblem> {
+        let sim = Simulator::new(cfg)?;
+        let mut lower = vec![GAIN_BOUNDS[0]; 18];
+        let mut upper = vec![GAIN_BOUNDS[1]; 18];
+        if cfg.tune_kc {
+            lower.push(cfg.kc_bounds[0]);
+            upper.push(cfg.kc_bounds[1]);
+        }
+        Ok(GantryProblem {
+            sim,
+            scenarios,
+            lower,
+            upper,
+        })
+    }
+
+    pub fn named(cfg: &Config, contours: &[&str]) -> Result<GantryProblem> {
+        let sim = Simulator::new(cfg)?;
+        let sc = sim.scenarios(contours)?;
+        Self::new(cfg, sc)
+    }
+}
+
+impl Problem for GantryProblem {
+    fn dim(&self) -> usize {
+        self.lower.len()
+    }
+    fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+    fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+    fn evaluate(&self, pop: &[f64]) -> Vec<f64> {
+        // In-box vectors cannot fail validation; a failure would be a bug,
+        // and is ranked last rather than aborting the run.
+        self.sim
+            .fitness_batch(pop, self.dim(), &self.scenarios)
+            .into_iter()
+            .map(|r| r.unwrap_or(f64::INFINITY))
+            .collect()
+    }
+}
+
+/// Tune the gantry to completion (Rust API; Python drives [`Run`] itself).
+pub fn tune(
+    cfg: &Config,
+    contours: &[&str],
+    settings: &Settings,
+    budget: Budget,
+    seed: u64,
+) -> Result<Run> {
+    let p = GantryProblem::named(cfg, contours)?;
+    minimize(&p, settings, budget, seed, None)
+}
