@@ -1,6 +1,6 @@
 """Typed stubs of the Rust extension ``gantry_rs._core`` (internal API)."""
 
-from typing import Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -68,3 +68,33 @@ def fuzzy_eval(
     e: _F64, de: _F64, t_norm: str = "min", aggregation: str = "max", plain: bool = False
 ) -> _F64: ...
 def rule_table() -> npt.NDArray[np.int64]: ...
+def algorithm_defaults() -> List[Tuple[str, str]]: ...
+def algorithm_settings(algorithm: str, settings_json: str) -> str: ...
+def tune_gantry(
+    algorithm: str,
+    settings_json: str,
+    curves: List[_Curve],
+    config_json: Optional[str],
+    iterations: int,
+    seed: int,
+    max_evaluations: Optional[int] = None,
+    target: Optional[float] = None,
+    time_limit: Optional[float] = None,
+    initial: Optional[_F64] = None,
+    callback: Optional[Callable[[int, int, float, _F64], bool]] = None,
+    threads: Optional[int] = None,
+) -> Dict[str, Any]: ...
+def optimize_fn(
+    func: Callable[[_F64], Any],
+    lower: List[float],
+    upper: List[float],
+    algorithm: str,
+    settings_json: str,
+    iterations: int,
+    seed: int,
+    max_evaluations: Optional[int] = None,
+    target: Optional[float] = None,
+    time_limit: Optional[float] = None,
+    initial: Optional[_F64] = None,
+    callback: Optional[Callable[[int, int, float, _F64], bool]] = None,
+) -> Dict[str, Any]: ...
