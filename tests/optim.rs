@@ -280,3 +280,24 @@ fn settings_validation() {
     );
     assert!(Bounds::new(vec![0.0, 1.0], vec![1.0, 1.0]).is_err());
 }
+
+#[test]
+fn checkpoint_round_trip_resumes_bit_identically() {
+    let p = Shifted::new(Function::Rastrigin, 7, -5.0, 5.0);
+    for a in ALL {
+        let b = Bounds::new(p.lower.clone(), p.upper.clone()).unwrap();
+        let opt = build(&Settings::default_for(a), b, 25, 9, None).unwrap();
+        let mut whole = Run::new(opt, 7, budget(25));
+        let mut split = whole.clone();
+        while whole.step(&p).is_some() {}
+        for _ in 0..10 {
+            split.step(&p);
+        }
+        let text = split.to_json();
+        let mut resumed = Run::from_json(&text).unwrap();
+        while resumed.step(&p).is_some() {}
+        assert_eq!(history_bits(&whole), history_bits(&resumed), "{a:?}");
+        assert_eq!(whole.evaluations, resumed.evaluations);
+    }
+    assert!(Run::from_json("{\"not\": 1}").is_err());
+}

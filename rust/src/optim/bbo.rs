@@ -10,21 +10,24 @@
 //! probability `m_max` to a uniform value in the box.
 
 use super::settings::BboSettings;
-use super::{argsort, Bounds, Optimizer, Rng};
+use super::{argsort, Bounds, Optimizer, Rng, Scored};
+use serde::{Deserialize, Serialize};
 
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Bbo {
     s: BboSettings,
     b: Bounds,
     rng: Rng,
     /// Habitats sorted best first, and their fitness.
     x: Vec<f64>,
+    #[serde(with = "super::nonfinite::vec")]
     f: Vec<f64>,
     /// Candidates of the last ask (all habitats at the start, then the
     /// non-elites).
     cand: Vec<f64>,
     started: bool,
     told: bool,
-    best: (Vec<f64>, f64),
+    best: Scored,
 }
 
 impl Bbo {
@@ -38,7 +41,7 @@ impl Bbo {
             x
         });
         Bbo {
-            best: (x[..dim].to_vec(), f64::INFINITY),
+            best: Scored::unknown(&x[..dim]),
             cand: x.clone(),
             x,
             f: vec![f64::INFINITY; s.population],
@@ -118,8 +121,11 @@ impl Optimizer for Bbo {
             self.x.extend_from_slice(&all_x[i * dim..(i + 1) * dim]);
             self.f.push(all_f[i]);
         }
-        if self.f[0] < self.best.1 {
-            self.best = (self.x[..dim].to_vec(), self.f[0]);
+        if self.f[0] < self.best.f {
+            self.best = Scored {
+                x: self.x[..dim].to_vec(),
+                f: self.f[0],
+            };
         }
     }
 
@@ -128,6 +134,6 @@ impl Optimizer for Bbo {
     }
 
     fn best(&self) -> (Vec<f64>, f64) {
-        self.best.clone()
+        (self.best.x.clone(), self.best.f)
     }
 }

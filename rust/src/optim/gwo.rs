@@ -6,17 +6,20 @@
 //! Mirjalili's reference code where the loop counter starts at 0).
 
 use super::settings::GwoSettings;
-use super::{Bounds, Optimizer, Rng};
+use super::{Bounds, Optimizer, Rng, Scored};
+use serde::{Deserialize, Serialize};
 
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Gwo {
     s: GwoSettings,
     b: Bounds,
     iterations: usize,
     rng: Rng,
     x: Vec<f64>,
+    #[serde(with = "super::nonfinite::vec")]
     f: Vec<f64>,
     /// Leaders (alpha, beta, delta), best first.
-    leaders: [(Vec<f64>, f64); 3],
+    leaders: [Scored; 3],
     moves: usize,
     started: bool,
 }
@@ -40,7 +43,7 @@ impl Gwo {
         });
         // Until candidates are evaluated the leaders are the first three
         // wolves (with unknown fitness), so every move has positions to follow.
-        let leader = |i: usize| (x[i * dim..(i + 1) * dim].to_vec(), f64::INFINITY);
+        let leader = |i: usize| Scored::unknown(&x[i * dim..(i + 1) * dim]);
         Gwo {
             f: vec![f64::INFINITY; n],
             leaders: [leader(0), leader(1), leader(2)],
@@ -80,7 +83,7 @@ impl Optimizer for Gwo {
                         let r2 = self.rng.uniform();
                         let big_a = 2.0 * a * r1 - a;
                         let c = 2.0 * r2;
-                        let xl = self.leaders[l].0[d];
+                        let xl = self.leaders[l].x[d];
                         let dist = (c * xl - xk).abs();
                         sum += xl - big_a * dist;
                     }
@@ -97,15 +100,17 @@ impl Optimizer for Gwo {
         for (i, &fi) in fitness.iter().enumerate() {
             self.f[i] = fi;
             let xi = &self.x[i * dim..(i + 1) * dim];
-            if fi < self.leaders[0].1 {
-                self.leaders[2] = std::mem::take(&mut self.leaders[1]);
-                self.leaders[1] = std::mem::take(&mut self.leaders[0]);
-                self.leaders[0] = (xi.to_vec(), fi);
-            } else if fi < self.leaders[1].1 {
-                self.leaders[2] = std::mem::take(&mut self.leaders[1]);
-                self.leaders[1] = (xi.to_vec(), fi);
-            } else if fi < self.leaders[2].1 {
-                self.leaders[2] = (xi.to_vec(), fi);
+            let new = Scored {
+                x: xi.to_vec(),
+                f: fi,
+            };
+            if fi < self.leaders[0].f {
+                self.leaders.rotate_right(1);
+                self.leaders[0] = new;
+            } else if fi < self.leaders[1].f {
+                self.leaders[2] = std::mem::replace(&mut self.leaders[1], new);
+            } else if fi < self.leaders[2].f {
+                self.leaders[2] = new;
             }
         }
     }
@@ -115,6 +120,6 @@ impl Optimizer for Gwo {
     }
 
     fn best(&self) -> (Vec<f64>, f64) {
-        self.leaders[0].clone()
+        (self.leaders[0].x.clone(), self.leaders[0].f)
     }
 }

@@ -9,8 +9,10 @@
 //! seeds together. The population grows from `initial_population`.
 
 use super::settings::IwoSettings;
-use super::{argsort, Bounds, Optimizer, Rng};
+use super::{argsort, Bounds, Optimizer, Rng, Scored};
+use serde::{Deserialize, Serialize};
 
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Iwo {
     s: IwoSettings,
     b: Bounds,
@@ -18,13 +20,14 @@ pub struct Iwo {
     rng: Rng,
     /// Current plants (row-major) and their fitness.
     x: Vec<f64>,
+    #[serde(with = "super::nonfinite::vec")]
     f: Vec<f64>,
     /// Seeds of the last ask.
     seeds: Vec<f64>,
     t: usize,
     started: bool,
     initial: Vec<f64>,
-    best: (Vec<f64>, f64),
+    best: Scored,
 }
 
 impl Iwo {
@@ -44,7 +47,7 @@ impl Iwo {
             x
         });
         Iwo {
-            best: (initial[..dim].to_vec(), f64::INFINITY),
+            best: Scored::unknown(&initial[..dim]),
             s,
             b,
             iterations: iterations.max(1),
@@ -117,8 +120,11 @@ impl Optimizer for Iwo {
             self.f.push(all_f[i]);
         }
         if let Some(&f0) = self.f.first() {
-            if f0 < self.best.1 {
-                self.best = (self.x[..dim].to_vec(), f0);
+            if f0 < self.best.f {
+                self.best = Scored {
+                    x: self.x[..dim].to_vec(),
+                    f: f0,
+                };
             }
         }
     }
@@ -128,6 +134,6 @@ impl Optimizer for Iwo {
     }
 
     fn best(&self) -> (Vec<f64>, f64) {
-        self.best.clone()
+        (self.best.x.clone(), self.best.f)
     }
 }

@@ -10,12 +10,14 @@ pub mod bbo;
 pub mod functions;
 pub mod gwo;
 pub mod iwo;
+pub mod nonfinite;
 pub mod pso;
 pub mod settings;
 
 use crate::error::{Error, Result};
 use rand_chacha::rand_core::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
 pub use settings::{Algorithm, Settings};
@@ -30,8 +32,40 @@ pub trait Problem: Sync {
 }
 
 /// The random source of an optimiser: ChaCha8 seeded from a u64.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(into = "RngState", try_from = "RngState")]
 pub struct Rng(ChaCha8Rng);
+
+/// Serialised form of [`Rng`]: seed, stream and position (the 128-bit word
+/// position as a decimal string, which JSON numbers cannot hold).
+#[derive(Serialize, Deserialize)]
+struct RngState {
+    seed: Vec<u8>,
+    stream: u64,
+    word_pos: String,
+}
+
+impl From<Rng> for RngState {
+    fn from(r: Rng) -> RngState {
+        RngState {
+            seed: r.0.get_seed().to_vec(),
+            stream: r.0.get_stream(),
+            word_pos: r.0.get_word_pos().to_string(),
+        }
+    }
+}
+
+impl TryFrom<RngState> for Rng {
+    type Error = String;
+    fn try_from(s: RngState) -> std::result::Result<Rng, String> {
+        let seed: [u8; 32] = s.seed.try_into().map_err(|_| "rng seed must be 32 bytes".to_string())?;
+        let pos: u128 = s.word_pos.parse().map_err(|e| format!("rng word_pos: {e}"))?;
+        let mut r = ChaCha8Rng::from_seed(seed);
+        r.set_stream(s.stream);
+        r.set_word_pos(pos);
+        Ok(Rng(r))
+    }
+}
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
@@ -54,8 +88,25 @@ impl Rng {
     }
 }
 
+/// A point and its fitness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scored {
+    pub x: Vec<f64>,
+    #[serde(with = "nonfinite::num")]
+    pub f: f64,
+}
+
+impl Scored {
+    pub fn unknown(x: &[f64]) -> Scored {
+        Scored {
+            x: x.to_vec(),
+            f: f64::INFINITY,
+        }
+    }
+}
+
 /// Box bounds shared by the algorithms.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Bounds {
     pub lower: Vec<f64>,
     pub upper: Vec<f64>,
@@ -109,6 +160,43 @@ pub trait Optimizer: Send {
     fn best(&self) -> (Vec<f64>, f64);
 }
 
+/// Any of the four optimisers; serialisable with its full state (RNG
+/// included) for checkpoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "algorithm", rename_all = "lowercase")]
+pub enum AnyOptimizer {
+    Pso(pso::Pso),
+    Iwo(iwo::Iwo),
+    Gwo(gwo::Gwo),
+    Bbo(bbo::Bbo),
+}
+
+macro_rules! each {
+    ($self:ident, $o:ident => $e:expr) => {
+        match $self {
+            AnyOptimizer::Pso($o) => $e,
+            AnyOptimizer::Iwo($o) => $e,
+            AnyOptimizer::Gwo($o) => $e,
+            AnyOptimizer::Bbo($o) => $e,
+        }
+    };
+}
+
+impl Optimizer for AnyOptimizer {
+    fn ask(&mut self) -> Vec<f64> {
+        each!(self, o => o.ask())
+    }
+    fn tell(&mut self, fitness: &[f64]) {
+        each!(self, o => o.tell(fitness))
+    }
+    fn population_fitness(&self) -> Vec<f64> {
+        each!(self, o => o.population_fitness())
+    }
+    fn best(&self) -> (Vec<f64>, f64) {
+        each!(self, o => o.best())
+    }
+}
+
 /// Build an optimiser for `bounds`; `iterations` sets the schedules (GWO's
 /// `a`, IWO's sigma); `initial` (row-major) replaces the random initial
 /// population (its first rows are used).
@@ -118,7 +206,7 @@ pub fn build(
     iterations: usize,
     seed: u64,
     initial: Option<&[f64]>,
-) -> Result<Box<dyn Optimizer>> {
+) -> Result<AnyOptimizer> {
     settings.validate()?;
     let rng = Rng::new(seed);
     let dim = bounds.dim();
@@ -145,15 +233,19 @@ pub fn build(
         None => None,
     };
     Ok(match settings {
-        Settings::Pso(s) => Box::new(pso::Pso::new(s.clone(), bounds, rng, init)),
-        Settings::Gwo(s) => Box::new(gwo::Gwo::new(s.clone(), bounds, iterations, rng, init)),
-        Settings::Iwo(s) => Box::new(iwo::Iwo::new(s.clone(), bounds, iterations, rng, init)),
-        Settings::Bbo(s) => Box::new(bbo::Bbo::new(s.clone(), bounds, rng, init)),
+        Settings::Pso(s) => AnyOptimizer::Pso(pso::Pso::new(s.clone(), bounds, rng, init)),
+        Settings::Gwo(s) => {
+            AnyOptimizer::Gwo(gwo::Gwo::new(s.clone(), bounds, iterations, rng, init))
+        }
+        Settings::Iwo(s) => {
+            AnyOptimizer::Iwo(iwo::Iwo::new(s.clone(), bounds, iterations, rng, init))
+        }
+        Settings::Bbo(s) => AnyOptimizer::Bbo(bbo::Bbo::new(s.clone(), bounds, rng, init)),
     })
 }
 
 /// When to stop.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Budget {
     /// Update steps after the initial population.
     pub iterations: usize,
@@ -165,18 +257,22 @@ pub struct Budget {
 }
 
 /// One row of the history.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Record {
     /// 0 for the initial population, then 1, 2, ...
     pub iteration: usize,
     pub evaluations: usize,
+    #[serde(with = "nonfinite::num")]
     pub best: f64,
+    #[serde(with = "nonfinite::num")]
     pub mean: f64,
+    #[serde(with = "nonfinite::num")]
     pub std: f64,
     pub best_x: Vec<f64>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum StopReason {
     Iterations,
     MaxEvaluations,
@@ -187,19 +283,25 @@ pub enum StopReason {
 }
 
 /// A run in progress: drive it with [`Run::step`] until it returns `None`.
+/// Serialisable (optimiser and RNG state included), so a run can be
+/// checkpointed between iterations and resumed bit-identically.
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Run {
-    opt: Box<dyn Optimizer>,
+    opt: AnyOptimizer,
     dim: usize,
     budget: Budget,
     pub evaluations: usize,
     pub iteration: usize,
     pub history: Vec<Record>,
+    /// Wall time spent before the current process took the run over.
+    elapsed_before: f64,
+    #[serde(skip, default = "Instant::now")]
     started: Instant,
     pub stop: Option<StopReason>,
 }
 
 impl Run {
-    pub fn new(opt: Box<dyn Optimizer>, dim: usize, budget: Budget) -> Run {
+    pub fn new(opt: AnyOptimizer, dim: usize, budget: Budget) -> Run {
         Run {
             opt,
             dim,
@@ -207,9 +309,18 @@ impl Run {
             evaluations: 0,
             iteration: 0,
             history: Vec::new(),
+            elapsed_before: 0.0,
             started: Instant::now(),
             stop: None,
         }
+    }
+
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+
+    pub fn budget(&self) -> &Budget {
+        &self.budget
     }
 
     pub fn finished(&self) -> bool {
@@ -265,7 +376,7 @@ impl Run {
             }
         }
         if let Some(l) = self.budget.time_limit {
-            if self.started.elapsed() >= l {
+            if self.elapsed() >= l {
                 self.stop = Some(StopReason::TimeLimit);
             }
         }
@@ -291,8 +402,23 @@ impl Run {
         self.opt.best()
     }
 
+    /// The run as JSON (full optimiser and RNG state), for a checkpoint.
+    pub fn to_json(&self) -> String {
+        let mut r = self.clone();
+        r.elapsed_before = self.elapsed().as_secs_f64();
+        serde_json::to_string(&r).expect("a run always serialises")
+    }
+
+    /// Restore a run from [`Run::to_json`]; its clock continues from the
+    /// stored elapsed time.
+    pub fn from_json(text: &str) -> Result<Run> {
+        serde_json::from_str(text)
+            .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))
+    }
+
+    /// Wall time of the run, across resumes.
     pub fn elapsed(&self) -> Duration {
-        self.started.elapsed()
+        Duration::from_secs_f64(self.elapsed_before) + self.started.elapsed()
     }
 }
 

@@ -8,17 +8,22 @@
 
 use super::settings::PsoSettings;
 use super::{Bounds, Optimizer, Rng};
+use serde::{Deserialize, Serialize};
 
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Pso {
     s: PsoSettings,
     b: Bounds,
     rng: Rng,
     x: Vec<f64>,
     v: Vec<f64>,
+    #[serde(with = "super::nonfinite::vec")]
     f: Vec<f64>,
     pbest: Vec<f64>,
+    #[serde(with = "super::nonfinite::vec")]
     pbest_f: Vec<f64>,
     gbest: Vec<f64>,
+    #[serde(with = "super::nonfinite::num")]
     gbest_f: f64,
     started: bool,
 }
