@@ -26,6 +26,7 @@ from .contours import Nurbs
 from .optim import ALGORITHMS, OptimizeResult, Progress, TuneResult, algorithms, optimize, tune
 from .params import AxisGains, Params
 from .results import METRIC_KEYS, TRACE_COLUMNS, SimResult, evaluate, fitness, simulate
+from .runs import TuningRun, load_run
 
 __all__ = [
     "__version__",
@@ -59,4 +60,6 @@ __all__ = [
     "TuneResult",
     "OptimizeResult",
     "Progress",
+    "load_run",
+    "TuningRun",
 ]

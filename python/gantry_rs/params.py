@@ -3,7 +3,8 @@
 Vector order (paper section 4.1, step 2): per axis
 ``(Ke, Kde, alpha, beta, mu, lambda)``, axes X, YM, YS; an optional 19th entry
 is the cross-coupling gain ``kc``. The paper's Table 4 uses another column
-order (Ke, mu, Kde, lambda, beta, alpha), so its presets are entered by name.
+order (Ke, mu, Kde, lambda, beta, alpha), so its presets are entered by name
+(in ``rust/src/presets.rs``, shared with the ``gantry-tune`` binary).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Dict, Iterator, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import _core
 from ._core import AXIS_NAMES, GAIN_BOUNDS, GAIN_NAMES, ParamsError
 
 __all__ = ["AxisGains", "Params", "PRESETS"]
@@ -147,32 +149,8 @@ class Params:
         return PRESETS[key]
 
 
-def _t4(ke: float, mu: float, kde: float, lam: float, beta: float, alpha: float) -> AxisGains:
-    """One Table 4 row, in the table's own column order, entered by name."""
-    return AxisGains(ke=ke, kde=kde, alpha=alpha, beta=beta, mu=mu, lambda_=lam)
-
-
-#: Table 4 of the paper. Each row is passed in the table's column order
-#: (Ke, mu, Kde, lambda, beta, alpha) and bound by name in ``_t4``.
+#: Table 4 of the paper, from the Rust core (entered there by name, in the
+#: table's own column order Ke, mu, Kde, lambda, beta, alpha).
 PRESETS: Dict[str, Params] = {
-    "PSO": Params(
-        x=_t4(1.8931, 0.1097, 0.4520, 1.5940, 1.9000, 0.9726),
-        ym=_t4(0.4488, 0.1000, 1.9000, 1.4877, 1.9000, 0.8245),
-        ys=_t4(1.2828, 0.142, 1.9000, 1.4889, 1.4156, 0.6118),
-    ),
-    "IWO": Params(
-        x=_t4(1.8237, 0.2757, 1.8330, 1.6256, 1.4351, 1.1889),
-        ym=_t4(1.8866, 0.1012, 1.6841, 1.5311, 1.8837, 0.7184),
-        ys=_t4(1.8302, 0.1000, 1.7325, 1.5320, 1.9000, 0.7267),
-    ),
-    "BBO": Params(
-        x=_t4(1.8980, 0.1006, 1.8914, 1.6927, 1.9000, 0.6967),
-        ym=_t4(1.7297, 0.4819, 0.7888, 1.4647, 1.6594, 0.8007),
-        ys=_t4(1.8914, 0.4146, 1.1917, 1.4872, 1.3578, 0.6606),
-    ),
-    "GWO": Params(
-        x=_t4(1.3132, 0.1285, 1.8970, 1.6103, 1.8326, 1.0344),
-        ym=_t4(1.8825, 0.1085, 1.4989, 1.3023, 1.8645, 1.4217),
-        ys=_t4(1.8992, 0.2610, 1.7539, 1.3435, 1.8493, 1.3241),
-    ),
+    name: Params.from_dict(dict(_core.paper_preset(name))) for name in _core.PRESET_NAMES
 }

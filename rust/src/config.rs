@@ -221,9 +221,11 @@ impl Config {
     }
 
     pub fn from_toml(text: &str) -> Result<Config> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            Error::config("", format!("invalid TOML: {}", e.message()))
-        })?;
+        Self::from_toml_table(parse_toml(text)?)
+    }
+
+    /// From an already parsed TOML table (validated).
+    pub fn from_toml_table(table: toml::Table) -> Result<Config> {
         let cfg: Config = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| serde_error(e.path().to_string(), e.inner().to_string()))?;
         cfg.validate()?;
@@ -247,9 +249,63 @@ impl Config {
     }
 }
 
-fn serde_error(path: String, msg: String) -> Error {
+/// Parse TOML text into a table; syntax errors name the line.
+pub fn parse_toml(text: &str) -> Result<toml::Table> {
+    text.parse().map_err(|e: toml::de::Error| {
+        let line = e
+            .span()
+            .map(|s| {
+                format!(
+                    " (line {})",
+                    text[..s.start.min(text.len())].lines().count().max(1)
+                )
+            })
+            .unwrap_or_default();
+        Error::config("", format!("invalid TOML{line}: {}", e.message()))
+    })
+}
+
+/// Map a serde error at `path` to a config error; for an unknown key, name
+/// the nearest valid one.
+pub(crate) fn serde_error(path: String, msg: String) -> Error {
     let path = if path == "." { String::new() } else { path };
+    let msg = msg.trim().to_string();
+    let msg = match suggest(&msg) {
+        Some(s) => format!("{msg} (did you mean `{s}`?)"),
+        None => msg,
+    };
     Error::config(path, msg)
+}
+
+/// For serde's "unknown field `x`, expected one of `a`, `b`" (or "expected
+/// `a` or `b`"), the valid name nearest to `x` by edit distance.
+fn suggest(msg: &str) -> Option<String> {
+    if !msg.starts_with("unknown field") && !msg.starts_with("unknown variant") {
+        return None;
+    }
+    let names: Vec<&str> = msg.split('`').skip(1).step_by(2).collect();
+    let (bad, valid) = names.split_first()?;
+    valid
+        .iter()
+        .map(|v| (edit_distance(bad, v), *v))
+        .min()
+        .filter(|(d, v)| *d <= v.len().max(bad.len()) / 2 + 1)
+        .map(|(_, v)| v.to_string())
+}
+
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.chars().collect();
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for i in 1..=a.len() {
+        let mut cur = vec![i; b.len() + 1];
+        for j in 1..=b.len() {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
 }
 
 #[cfg(test)]
@@ -279,6 +335,16 @@ mod tests {
         assert!(e.field.contains("oustaloup"), "{e:?}");
         let e = Config::from_toml("[axes.x]\nscale = 3.0\n").unwrap_err();
         assert!(e.to_string().contains("scale"), "{e}");
+    }
+
+    #[test]
+    fn unknown_key_suggests_nearest() {
+        let e = Config::from_toml("tss = 1e-3\n").unwrap_err();
+        assert!(e.to_string().contains("did you mean `ts`?"), "{e}");
+        let e = Config::from_toml("[oustaloup]\nmethd = \"zoh\"\n").unwrap_err();
+        assert!(e.to_string().contains("did you mean `method`?"), "{e}");
+        let e = Config::from_toml("sync = \"paralel\"\n").unwrap_err();
+        assert!(e.to_string().contains("did you mean `parallel`?"), "{e}");
     }
 
     #[test]

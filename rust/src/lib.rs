@@ -16,6 +16,8 @@ pub mod metrics;
 pub mod nurbs;
 pub mod optim;
 pub mod plant;
+pub mod presets;
+pub mod rundir;
 pub mod sim;
 pub mod trajectory;
 pub mod tuning;

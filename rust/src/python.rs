@@ -548,6 +548,27 @@ fn fuzzy_eval<'py>(
     Ok(vec1(py, out))
 }
 
+/// Parse a run file (SimConfig schema plus `[optimizer]`): (sim JSON,
+/// optimizer section JSON), both resolved.
+#[pyfunction]
+fn run_config_from_toml(text: &str) -> Res<(String, String)> {
+    let rc = crate::rundir::RunConfig::from_toml(text).map_err(to_py)?;
+    let opt =
+        serde_json::to_string(&rc.optimizer).map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+    Ok((rc.sim.to_json(), opt))
+}
+
+/// A Table 4 preset as `{name: value}` (names as in `Params.names()`).
+#[pyfunction]
+fn paper_preset(name: &str) -> Res<Vec<(String, f64)>> {
+    let p = crate::presets::paper(name).map_err(to_py)?;
+    Ok(p.to_vector()
+        .into_iter()
+        .enumerate()
+        .map(|(i, v)| (controller::param_name(i), v))
+        .collect())
+}
+
 /// Rule table: output label index of rule (i, j), a 5x5 array.
 #[pyfunction]
 fn rule_table<'py>(py: Python<'py>) -> Res<Bound<'py, PyArray2<i64>>> {
@@ -839,6 +860,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(oustaloup_zpk, m)?)?;
     m.add_function(wrap_pyfunction!(fuzzy_eval, m)?)?;
     m.add_function(wrap_pyfunction!(rule_table, m)?)?;
+    m.add_function(wrap_pyfunction!(paper_preset, m)?)?;
+    m.add_function(wrap_pyfunction!(run_config_from_toml, m)?)?;
+    m.add("PRESET_NAMES", crate::presets::PRESET_NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(algorithm_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
     m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;

@@ -58,8 +58,14 @@ impl From<Rng> for RngState {
 impl TryFrom<RngState> for Rng {
     type Error = String;
     fn try_from(s: RngState) -> std::result::Result<Rng, String> {
-        let seed: [u8; 32] = s.seed.try_into().map_err(|_| "rng seed must be 32 bytes".to_string())?;
-        let pos: u128 = s.word_pos.parse().map_err(|e| format!("rng word_pos: {e}"))?;
+        let seed: [u8; 32] = s
+            .seed
+            .try_into()
+            .map_err(|_| "rng seed must be 32 bytes".to_string())?;
+        let pos: u128 = s
+            .word_pos
+            .parse()
+            .map_err(|e| format!("rng word_pos: {e}"))?;
         let mut r = ChaCha8Rng::from_seed(seed);
         r.set_stream(s.stream);
         r.set_word_pos(pos);

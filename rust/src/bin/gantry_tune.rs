@@ -1,0 +1,441 @@
+//! `gantry-tune`: headless tuning runs with TOML configs, progress,
+//! checkpoints and resume. Exit codes: 0 done, 2 bad config or arguments,
+//! 130 interrupted (checkpoint written), 1 other failure.
+
+use clap::{Args, Parser, Subcommand};
+use gantry_rs::optim::nonfinite::F;
+use gantry_rs::optim::{Record, Run};
+use gantry_rs::rundir::{
+    metrics_json, params_from_json, params_json, read_text, RunConfig, RunDir, DEFAULT_RUN_FILE,
+};
+use gantry_rs::tuning::GantryProblem;
+use gantry_rs::{Config, Params, Scenario, Simulator, Trace};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "gantry-tune",
+    version,
+    about = "Headless FOFPID gantry tuning (gantry_rs)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+    /// No progress bar.
+    #[arg(long, global = true)]
+    quiet: bool,
+    /// Print one JSON line per iteration on stdout.
+    #[arg(long, global = true)]
+    json_progress: bool,
+    /// Worker threads for the population evaluation (default: all cores).
+    #[arg(long, global = true)]
+    threads: Option<usize>,
+}
+
+#[derive(Args)]
+#[group(required = true, multiple = false)]
+struct ParamsSource {
+    /// JSON file of parameters by name (or a best.json).
+    #[arg(long)]
+    params: Option<PathBuf>,
+    /// A paper preset: paper:PSO, paper:IWO, paper:BBO or paper:GWO.
+    #[arg(long)]
+    preset: Option<String>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Tune the 18 (19) parameters; writes a run directory.
+    Tune {
+        #[arg(long)]
+        config: PathBuf,
+        /// Override [optimizer].algorithm.
+        #[arg(long)]
+        algorithm: Option<String>,
+        /// Override [optimizer].seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Run directory (default: runs/<algorithm>-seed<seed>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Simulate one contour; writes trace_<contour>.csv and metrics_<contour>.json.
+    Simulate {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        source: ParamsSource,
+        #[arg(long)]
+        contour: String,
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Print the per-contour metrics table of a parameter set.
+    Evaluate {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        source: ParamsSource,
+        /// Contours (default: the config's [optimizer].contours).
+        #[arg(long, value_delimiter = ',')]
+        contours: Option<Vec<String>>,
+    },
+    /// Continue an interrupted run from its checkpoint.
+    Resume { dir: PathBuf },
+    /// Config helpers.
+    Config {
+        /// Write the default run file, every field commented, to stdout.
+        #[arg(long)]
+        print_default: bool,
+    },
+}
+
+enum Fail {
+    /// Bad config or arguments: exit 2.
+    Usage(String),
+    /// Interrupted, checkpoint written: exit 130.
+    Interrupted,
+    /// Anything else: exit 1.
+    Other(String),
+}
+
+impl From<gantry_rs::Error> for Fail {
+    fn from(e: gantry_rs::Error) -> Fail {
+        Fail::Usage(e.to_string())
+    }
+}
+
+fn io(e: std::io::Error, what: &Path) -> Fail {
+    Fail::Other(format!("cannot write {}: {e}", what.display()))
+}
+
+struct Ui {
+    quiet: bool,
+    json: bool,
+    stop: Arc<AtomicBool>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        if n == 0
+            || rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build_global()
+                .is_err()
+        {
+            eprintln!("error: --threads: must be >= 1, got {n}");
+            return ExitCode::from(2);
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let s = stop.clone();
+        // SIGINT and SIGTERM set the flag; the run stops after the current
+        // iteration and writes its checkpoint.
+        let _ = ctrlc::set_handler(move || s.store(true, Ordering::SeqCst));
+    }
+    let ui = Ui {
+        quiet: cli.quiet,
+        json: cli.json_progress,
+        stop,
+    };
+    let r = match cli.cmd {
+        Cmd::Tune {
+            config,
+            algorithm,
+            seed,
+            out,
+        } => tune(&ui, &config, algorithm, seed, out),
+        Cmd::Simulate {
+            config,
+            source,
+            contour,
+            out,
+        } => simulate(config.as_deref(), &source, &contour, &out),
+        Cmd::Evaluate {
+            config,
+            source,
+            contours,
+        } => evaluate(config.as_deref(), &source, contours),
+        Cmd::Resume { dir } => resume(&ui, &dir),
+        Cmd::Config { print_default } => {
+            if print_default {
+                print!("{DEFAULT_RUN_FILE}");
+                Ok(())
+            } else {
+                Err(Fail::Usage(
+                    "config: nothing to do (use --print-default)".into(),
+                ))
+            }
+        }
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Fail::Usage(m)) => {
+            eprintln!("error: {m}");
+            ExitCode::from(2)
+        }
+        Err(Fail::Interrupted) => ExitCode::from(130),
+        Err(Fail::Other(m)) => {
+            eprintln!("error: {m}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn load_run_config(path: Option<&Path>) -> Result<RunConfig, Fail> {
+    match path {
+        Some(p) => Ok(RunConfig::from_toml(&read_text(p, "--config")?)?),
+        None => Ok(RunConfig::resolve(Config::default(), Default::default())?),
+    }
+}
+
+fn load_params(src: &ParamsSource) -> Result<Params, Fail> {
+    if let Some(p) = &src.params {
+        return Ok(params_from_json(&read_text(p, "--params")?, "--params")?);
+    }
+    let name = src.preset.as_deref().unwrap_or_default();
+    Ok(gantry_rs::presets::paper(name)?)
+}
+
+fn tune(
+    ui: &Ui,
+    config: &Path,
+    algorithm: Option<String>,
+    seed: Option<u64>,
+    out: Option<PathBuf>,
+) -> Result<(), Fail> {
+    let rc = RunConfig::from_toml(&read_text(config, "--config")?)?;
+    let mut opt = rc.optimizer.clone();
+    if let Some(a) = algorithm {
+        if !a.eq_ignore_ascii_case(&opt.algorithm) {
+            opt.algorithm = a;
+        }
+    }
+    if let Some(s) = seed {
+        opt.seed = s;
+    }
+    let rc = RunConfig::resolve(rc.sim, opt)?;
+    let out = out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!(
+            "{}-seed{}",
+            rc.optimizer.algorithm, rc.optimizer.seed
+        ))
+    });
+    if out.join(gantry_rs::rundir::CHECKPOINT).exists() {
+        return Err(Fail::Usage(format!(
+            "--out: {} already holds a run; continue it with `gantry-tune resume {}` or choose another directory",
+            out.display(),
+            out.display()
+        )));
+    }
+    let dir = RunDir::create(&out).map_err(|e| io(e, &out))?;
+    dir.write_config(&rc)
+        .map_err(|e| io(e, &dir.file("config.toml")))?;
+    let problem = rc.problem()?;
+    let run = rc.new_run(&problem)?;
+    drive(ui, &rc, &problem, run, &dir)
+}
+
+fn resume(ui: &Ui, path: &Path) -> Result<(), Fail> {
+    let dir = RunDir::open(path)?;
+    let rc = dir.read_config()?;
+    let run = dir.read_checkpoint()?;
+    let problem = rc.problem()?;
+    if run.dim() != gantry_rs::optim::Problem::dim(&problem) {
+        return Err(Fail::Usage(format!(
+            "checkpoint: dimension {} does not match config.toml's problem ({})",
+            run.dim(),
+            gantry_rs::optim::Problem::dim(&problem)
+        )));
+    }
+    drive(ui, &rc, &problem, run, &dir)
+}
+
+fn progress_bar(ui: &Ui, rc: &RunConfig, run: &Run) -> ProgressBar {
+    let total = rc.optimizer.iterations as u64 + 1;
+    let pb = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+    if ui.quiet || !std::io::stderr().is_terminal() {
+        pb.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(rc.optimizer.algorithm.clone());
+    pb.set_position(run.iteration as u64);
+    pb
+}
+
+fn json_line(r: &Record, run: &Run) {
+    let line = serde_json::json!({
+        "iteration": r.iteration,
+        "evaluations": r.evaluations,
+        "best": F(r.best),
+        "mean": F(r.mean),
+        "std": F(r.std),
+        "elapsed_s": run.elapsed().as_secs_f64(),
+    });
+    println!("{line}");
+}
+
+fn save_progress(dir: &RunDir, run: &Run) -> Result<(), Fail> {
+    dir.write_history(run)
+        .map_err(|e| io(e, &dir.file("history.csv")))?;
+    dir.write_checkpoint(run)
+        .map_err(|e| io(e, &dir.file(gantry_rs::rundir::CHECKPOINT)))
+}
+
+fn drive(
+    ui: &Ui,
+    rc: &RunConfig,
+    problem: &GantryProblem,
+    mut run: Run,
+    dir: &RunDir,
+) -> Result<(), Fail> {
+    let pb = progress_bar(ui, rc, &run);
+    let every = rc.optimizer.checkpoint_every;
+    while let Some(rec) = run.step(problem).cloned() {
+        pb.set_position(run.iteration as u64);
+        pb.set_message(format!("best {:.4} ({} evals)", rec.best, rec.evaluations));
+        if ui.json {
+            json_line(&rec, &run);
+        }
+        if every > 0 && rec.iteration % every == 0 {
+            save_progress(dir, &run)?;
+        }
+        if ui.stop.load(Ordering::SeqCst) && !run.finished() {
+            save_progress(dir, &run)?;
+            pb.abandon();
+            eprintln!(
+                "interrupted after iteration {}; checkpoint written. Continue with: gantry-tune resume {}",
+                rec.iteration,
+                dir.path.display()
+            );
+            return Err(Fail::Interrupted);
+        }
+    }
+    pb.finish_and_clear();
+    save_progress(dir, &run)?;
+    finish(rc, problem, &run, dir)
+}
+
+/// Traces and metrics of the best parameters; best.json.
+fn finish(rc: &RunConfig, problem: &GantryProblem, run: &Run, dir: &RunDir) -> Result<(), Fail> {
+    let (bx, bf) = run.best();
+    let best = Params::from_vector(&bx)?;
+    let mut metrics = serde_json::Map::new();
+    for sc in &problem.scenarios {
+        let mut tr = Trace::default();
+        let m = problem.sim.run(&best, sc, Some(&mut tr))?;
+        let name = sc.name.clone();
+        dir.write_trace(&name, &tr)
+            .map_err(|e| io(e, &dir.file(&format!("trace_{name}.csv"))))?;
+        metrics.insert(name, metrics_json(&m));
+    }
+    let doc = serde_json::json!({
+        "algorithm": rc.optimizer.algorithm,
+        "seed": rc.optimizer.seed,
+        "fitness": F(bf),
+        "params": params_json(&best),
+        "metrics": metrics,
+        "evaluations": run.evaluations,
+        "iterations": run.iteration.saturating_sub(1),
+        "stop": run.stop,
+        "wall_time_s": run.elapsed().as_secs_f64(),
+        "version": env!("CARGO_PKG_VERSION"),
+        "git": option_env!("GANTRY_GIT_DESCRIBE"),
+    });
+    dir.write_best(&doc)
+        .map_err(|e| io(e, &dir.file("best.json")))?;
+    eprintln!(
+        "{}: best fitness {bf:.6} after {} evaluations; results in {}",
+        rc.optimizer.algorithm,
+        run.evaluations,
+        dir.path.display()
+    );
+    Ok(())
+}
+
+fn simulate(
+    config: Option<&Path>,
+    src: &ParamsSource,
+    contour: &str,
+    out: &Path,
+) -> Result<(), Fail> {
+    let rc = load_run_config(config)?;
+    let p = load_params(src)?;
+    let sim = Simulator::new(&rc.sim)?;
+    let sc = Scenario::named(contour, &rc.sim)?;
+    let mut tr = Trace::default();
+    let m = sim.run(&p, &sc, Some(&mut tr))?;
+    let dir = RunDir::create(out).map_err(|e| io(e, out))?;
+    dir.write_trace(contour, &tr)
+        .map_err(|e| io(e, &dir.file(&format!("trace_{contour}.csv"))))?;
+    let mj = serde_json::to_string_pretty(&metrics_json(&m)).unwrap_or_default();
+    let mpath = dir.file(&format!("metrics_{contour}.json"));
+    gantry_rs::rundir::write_atomic(&mpath, mj.as_bytes()).map_err(|e| io(e, &mpath))?;
+    println!("{mj}");
+    Ok(())
+}
+
+fn evaluate(
+    config: Option<&Path>,
+    src: &ParamsSource,
+    contours: Option<Vec<String>>,
+) -> Result<(), Fail> {
+    let rc = load_run_config(config)?;
+    let p = load_params(src)?;
+    let names = contours.unwrap_or_else(|| rc.optimizer.contours.clone());
+    let sim = Simulator::new(&rc.sim)?;
+    println!(
+        "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>9}",
+        "contour", "itae", "ate", "tesd", "max_sync", "max_error", "ce_mean", "diverged"
+    );
+    let mut sum = [0.0f64; 7];
+    let mut any_div = false;
+    for n in &names {
+        let sc = Scenario::named(n, &rc.sim)?;
+        let mut tr = Trace::default();
+        let m = sim.run(&p, &sc, Some(&mut tr))?;
+        let row = [
+            m.itae,
+            m.ate,
+            m.tesd,
+            m.max_sync,
+            m.max_error,
+            m.contour_error_mean,
+            0.0,
+        ];
+        for (s, v) in sum.iter_mut().zip(row) {
+            *s += v;
+        }
+        any_div |= m.diverged;
+        println!(
+            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
+            n, m.itae, m.ate, m.tesd, m.max_sync, m.max_error, m.contour_error_mean, m.diverged
+        );
+    }
+    let k = names.len() as f64;
+    println!(
+        "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
+        "average",
+        sum[0] / k,
+        sum[1] / k,
+        sum[2] / k,
+        sum[3] / k,
+        sum[4] / k,
+        sum[5] / k,
+        any_div
+    );
+    Ok(())
+}

@@ -1,0 +1,441 @@
+//! Tuning runs on disk: the run file (the simulation config plus an
+//! `[optimizer]` table) and the run directory the `gantry-tune` binary
+//! writes (config.toml, history.csv, best.json, trace_<contour>.csv,
+//! checkpoint.json).
+//!
+//! Every file is written atomically (temporary file, fsync, rename), so an
+//! interrupted or killed process leaves the previous version intact.
+
+use crate::config::{parse_toml, serde_error, Config};
+use crate::contours::CONTOUR_NAMES;
+use crate::controller::{param_name, Params};
+use crate::error::{Error, Result};
+use crate::metrics::Metrics;
+use crate::optim::{build, Bounds, Budget, Problem, Run, Settings};
+use crate::sim::{Trace, TRACE_COLUMNS};
+use crate::tuning::GantryProblem;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The default run file with every field commented (unit and source):
+/// `gantry-tune config --print-default`.
+pub const DEFAULT_RUN_FILE: &str = include_str!("default_run.toml");
+
+/// The `[optimizer]` table of a run file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OptimizerSection {
+    /// pso | iwo | gwo | bbo
+    pub algorithm: String,
+    pub seed: u64,
+    /// Update steps after the initial population.
+    pub iterations: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_evaluations: Option<usize>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target: Option<f64>,
+    /// Seconds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub time_limit: Option<f64>,
+    pub contours: Vec<String>,
+    /// Write checkpoint.json every this many iterations (0: only on exit
+    /// and on SIGINT/SIGTERM).
+    pub checkpoint_every: usize,
+    /// The algorithm's own settings by name (defaults: the paper's).
+    pub settings: toml::Table,
+}
+
+impl Default for OptimizerSection {
+    fn default() -> Self {
+        OptimizerSection {
+            algorithm: "gwo".into(),
+            seed: 0,
+            iterations: 200,
+            max_evaluations: None,
+            target: None,
+            time_limit: None,
+            contours: CONTOUR_NAMES.iter().map(|s| s.to_string()).collect(),
+            checkpoint_every: 10,
+            settings: toml::Table::new(),
+        }
+    }
+}
+
+/// A whole run file, resolved and validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunConfig {
+    pub sim: Config,
+    pub optimizer: OptimizerSection,
+    pub settings: Settings,
+}
+
+impl RunConfig {
+    pub fn from_toml(text: &str) -> Result<RunConfig> {
+        let mut table = parse_toml(text)?;
+        let opt = match table.remove("optimizer") {
+            None => OptimizerSection::default(),
+            Some(v) => serde_path_to_error::deserialize(v).map_err(|e| {
+                serde_error(format!("optimizer.{}", e.path()), e.inner().to_string())
+            })?,
+        };
+        let sim = Config::from_toml_table(table)?;
+        Self::resolve(sim, opt)
+    }
+
+    /// Validate the optimizer section and resolve its settings.
+    pub fn resolve(sim: Config, mut optimizer: OptimizerSection) -> Result<RunConfig> {
+        let json = serde_json::to_string(&optimizer.settings)
+            .map_err(|e| Error::config("optimizer.settings", e.to_string()))?;
+        let settings = Settings::from_json(&optimizer.algorithm, &json).map_err(|e| {
+            let field = if e.field == "algorithm" {
+                "optimizer.algorithm".to_string()
+            } else {
+                format!("optimizer.settings.{}", e.field)
+            };
+            Error::config(field, e.message)
+        })?;
+        optimizer.algorithm = settings.algorithm().name().to_string();
+        optimizer.settings = serde_json::from_str(&settings.to_json())
+            .map_err(|e| Error::config("optimizer.settings", e.to_string()))?;
+        if optimizer.contours.is_empty() {
+            return Err(Error::config(
+                "optimizer.contours",
+                "need at least one contour",
+            ));
+        }
+        for c in &optimizer.contours {
+            if !CONTOUR_NAMES.contains(&c.as_str()) {
+                return Err(Error::config(
+                    "optimizer.contours",
+                    format!("unknown contour {c:?}; valid: {}", CONTOUR_NAMES.join(", ")),
+                ));
+            }
+        }
+        if optimizer.max_evaluations == Some(0) {
+            return Err(Error::config(
+                "optimizer.max_evaluations",
+                "must be >= 1, got 0",
+            ));
+        }
+        if let Some(t) = optimizer.time_limit {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(Error::config(
+                    "optimizer.time_limit",
+                    format!("must be finite and > 0 seconds, got {t}"),
+                ));
+            }
+        }
+        Ok(RunConfig {
+            sim,
+            optimizer,
+            settings,
+        })
+    }
+
+    /// The resolved run file (every field written out).
+    pub fn to_toml(&self) -> String {
+        let mut t = match toml::Value::try_from(&self.sim) {
+            Ok(toml::Value::Table(t)) => t,
+            _ => toml::Table::new(),
+        };
+        if let Ok(v) = toml::Value::try_from(&self.optimizer) {
+            t.insert("optimizer".into(), v);
+        }
+        toml::to_string(&t).unwrap_or_default()
+    }
+
+    pub fn budget(&self) -> Budget {
+        Budget {
+            iterations: self.optimizer.iterations,
+            max_evaluations: self.optimizer.max_evaluations,
+            target: self.optimizer.target,
+            time_limit: self
+                .optimizer
+                .time_limit
+                .map(std::time::Duration::from_secs_f64),
+        }
+    }
+
+    pub fn problem(&self) -> Result<GantryProblem> {
+        let names: Vec<&str> = self.optimizer.contours.iter().map(|s| s.as_str()).collect();
+        GantryProblem::named(&self.sim, &names)
+    }
+
+    /// A fresh run (not started).
+    pub fn new_run(&self, problem: &GantryProblem) -> Result<Run> {
+        let b = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
+        let opt = build(
+            &self.settings,
+            b,
+            self.optimizer.iterations,
+            self.optimizer.seed,
+            None,
+        )?;
+        Ok(Run::new(opt, problem.dim(), self.budget()))
+    }
+}
+
+pub fn read_text(path: &Path, field: &str) -> Result<String> {
+    fs::read_to_string(path)
+        .map_err(|e| Error::config(field, format!("cannot read {}: {e}", path.display())))
+}
+
+/// Write `data` to `path` atomically: a temporary file in the same
+/// directory, fsync, rename over the target, fsync the directory.
+pub fn write_atomic(path: &Path, data: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
+    {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(data)?;
+        f.sync_all()?;
+    }
+    fs::rename(&tmp, path)?;
+    if let Ok(d) = fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// The files of a run directory.
+pub struct RunDir {
+    pub path: PathBuf,
+}
+
+pub const CHECKPOINT: &str = "checkpoint.json";
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    format: u32,
+    version: String,
+    run: serde_json::Value,
+}
+
+impl RunDir {
+    pub fn create(path: &Path) -> std::io::Result<RunDir> {
+        fs::create_dir_all(path)?;
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    pub fn open(path: &Path) -> Result<RunDir> {
+        if !path.join("config.toml").is_file() {
+            return Err(Error::config(
+                "dir",
+                format!("{} is not a run directory (no config.toml)", path.display()),
+            ));
+        }
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.path.join(name)
+    }
+
+    pub fn write_config(&self, rc: &RunConfig) -> std::io::Result<()> {
+        let text = format!(
+            "# Resolved configuration of this run (gantry_rs {}); `gantry-tune resume` reads it.\n{}",
+            env!("CARGO_PKG_VERSION"),
+            rc.to_toml()
+        );
+        write_atomic(&self.file("config.toml"), text.as_bytes())
+    }
+
+    pub fn read_config(&self) -> Result<RunConfig> {
+        RunConfig::from_toml(&read_text(&self.file("config.toml"), "config.toml")?)
+    }
+
+    pub fn write_checkpoint(&self, run: &Run) -> std::io::Result<()> {
+        let cp = Checkpoint {
+            format: 1,
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            run: serde_json::from_str(&run.to_json()).map_err(std::io::Error::other)?,
+        };
+        let text = serde_json::to_string(&cp).map_err(std::io::Error::other)?;
+        write_atomic(&self.file(CHECKPOINT), text.as_bytes())
+    }
+
+    pub fn read_checkpoint(&self) -> Result<Run> {
+        let text = read_text(&self.file(CHECKPOINT), CHECKPOINT)?;
+        let cp: Checkpoint = serde_json::from_str(&text)
+            .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))?;
+        if cp.format != 1 {
+            return Err(Error::config(
+                "checkpoint",
+                format!("unsupported format {}", cp.format),
+            ));
+        }
+        Run::from_json(&cp.run.to_string())
+    }
+
+    pub fn write_history(&self, run: &Run) -> std::io::Result<()> {
+        write_atomic(&self.file("history.csv"), history_csv(run).as_bytes())
+    }
+
+    pub fn write_trace(&self, contour: &str, tr: &Trace) -> std::io::Result<()> {
+        write_atomic(
+            &self.file(&format!("trace_{contour}.csv")),
+            trace_csv(tr).as_bytes(),
+        )
+    }
+
+    pub fn write_best(&self, best: &serde_json::Value) -> std::io::Result<()> {
+        let text = serde_json::to_string_pretty(best).map_err(std::io::Error::other)?;
+        write_atomic(&self.file("best.json"), text.as_bytes())
+    }
+}
+
+/// history.csv: iteration, evaluations, best, mean, std, then the best
+/// vector by parameter name.
+pub fn history_csv(run: &Run) -> String {
+    let mut s = String::from("iteration,evaluations,best,mean,std");
+    for i in 0..run.dim() {
+        let _ = write!(s, ",best.{}", param_name(i));
+    }
+    s.push('\n');
+    for r in &run.history {
+        let _ = write!(
+            s,
+            "{},{},{},{},{}",
+            r.iteration, r.evaluations, r.best, r.mean, r.std
+        );
+        for v in &r.best_x {
+            let _ = write!(s, ",{v}");
+        }
+        s.push('\n');
+    }
+    s
+}
+
+pub fn trace_csv(tr: &Trace) -> String {
+    let cols = tr.columns();
+    let n = cols[0].1.len();
+    let mut s = TRACE_COLUMNS.join(",");
+    s.push('\n');
+    for i in 0..n {
+        for (j, (_, c)) in cols.iter().enumerate() {
+            if j > 0 {
+                s.push(',');
+            }
+            let _ = write!(s, "{}", c[i]);
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Metrics as a JSON object with the SPEC section 12 keys.
+pub fn metrics_json(m: &Metrics) -> serde_json::Value {
+    let num = |v: f64| {
+        serde_json::Number::from_f64(v)
+            .map(serde_json::Value::Number)
+            .unwrap_or(serde_json::Value::Null)
+    };
+    serde_json::json!({
+        "itae": num(m.itae),
+        "itae_x": num(m.itae_x),
+        "itae_ym": num(m.itae_ym),
+        "itae_ys": num(m.itae_ys),
+        "itae_sync": num(m.itae_sync),
+        "ate": num(m.ate),
+        "tesd": num(m.tesd),
+        "max_sync": num(m.max_sync),
+        "max_error": num(m.max_error),
+        "contour_error_mean": num(m.contour_error_mean),
+        "contour_error_max": num(m.contour_error_max),
+        "diverged": m.diverged,
+        "diverged_at": m.diverged_at,
+    })
+}
+
+/// Params by name, as best.json and `--params` files hold them.
+pub fn params_json(p: &Params) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for (i, v) in p.to_vector().into_iter().enumerate() {
+        m.insert(param_name(i), serde_json::json!(v));
+    }
+    serde_json::Value::Object(m)
+}
+
+/// Read params by name from a JSON file: either `{"x.ke": ...}` or a
+/// best.json (`{"params": {...}}`).
+pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
+    let v: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| Error::params(field, format!("invalid JSON: {e}")))?;
+    let obj = v.get("params").unwrap_or(&v);
+    let obj = obj
+        .as_object()
+        .ok_or_else(|| Error::params(field, "expected an object of parameters by name"))?;
+    let mut vec = Vec::with_capacity(19);
+    for i in 0..18 {
+        let n = param_name(i);
+        let x = obj.get(&n).and_then(|x| x.as_f64()).ok_or_else(|| {
+            Error::params(field, format!("missing or non-numeric parameter {n:?}"))
+        })?;
+        vec.push(x);
+    }
+    if let Some(kc) = obj.get("kc") {
+        vec.push(
+            kc.as_f64()
+                .ok_or_else(|| Error::params(field, "kc must be a number"))?,
+        );
+    }
+    for k in obj.keys() {
+        if !(0..19).any(|i| param_name(i) == *k) {
+            return Err(Error::params(
+                field,
+                format!("unknown parameter name {k:?}"),
+            ));
+        }
+    }
+    Params::from_vector(&vec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_file_round_trip_and_errors() {
+        let rc = RunConfig::from_toml(
+            "ts = 1e-3\n[optimizer]\nalgorithm = \"PSO\"\n[optimizer.settings]\nw = 0.5\n",
+        )
+        .unwrap();
+        assert_eq!(rc.optimizer.algorithm, "pso");
+        let back = RunConfig::from_toml(&rc.to_toml()).unwrap();
+        assert_eq!(back, rc);
+        let e = RunConfig::from_toml("[optimizer]\nalgoritm = \"gwo\"\n").unwrap_err();
+        assert!(
+            e.field.starts_with("optimizer") && e.to_string().contains("did you mean `algorithm`?"),
+            "{e}"
+        );
+        let e = RunConfig::from_toml("[optimizer.settings]\npopulation = 2\n").unwrap_err();
+        assert_eq!(e.field, "optimizer.settings.gwo.population");
+        let e = RunConfig::from_toml("[optimizer]\ncontours = [\"square\"]\n").unwrap_err();
+        assert_eq!(e.field, "optimizer.contours");
+    }
+
+    #[test]
+    fn default_run_file_parses_to_defaults() {
+        let rc = RunConfig::from_toml(DEFAULT_RUN_FILE).unwrap();
+        let d = RunConfig::resolve(Config::default(), OptimizerSection::default()).unwrap();
+        assert_eq!(rc, d);
+    }
+
+    #[test]
+    fn params_file_by_name() {
+        let p = crate::presets::paper("GWO").unwrap();
+        let j = params_json(&p).to_string();
+        assert_eq!(params_from_json(&j, "params").unwrap(), p);
+        let wrapped = serde_json::json!({"params": params_json(&p), "fitness": 1.0}).to_string();
+        assert_eq!(params_from_json(&wrapped, "params").unwrap(), p);
+        assert!(params_from_json("{\"x.ke\": 1}", "params").is_err());
+    }
+}

@@ -1,0 +1,339 @@
+//! The `gantry-tune` binary, run as a user would (needs `--features cli`).
+#![cfg(feature = "cli")]
+
+use gantry_rs::rundir::{RunConfig, RunDir, DEFAULT_RUN_FILE};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_gantry-tune");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gantry-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+const SMALL: &str = "duration = 1.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 4\ncontours = [\"star\"]\n[optimizer.settings]\npopulation = 5\n";
+
+#[test]
+fn short_tune_writes_the_run_directory() {
+    let d = tmp("short");
+    let cfg = write(&d, "c.toml", SMALL);
+    let out = d.join("run");
+    let o = run(&[
+        "tune",
+        "--config",
+        &cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--json-progress",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines: Vec<String> = String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(lines.len(), 5, "one JSON line per iteration");
+    for (i, l) in lines.iter().enumerate() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(v["iteration"], i);
+    }
+    for f in [
+        "config.toml",
+        "history.csv",
+        "best.json",
+        "trace_star.csv",
+        "checkpoint.json",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap();
+    assert_eq!(best["evaluations"], 25);
+    assert!(best["params"]["ym.lambda"].is_number());
+    assert!(best["metrics"]["star"]["itae"].as_f64().unwrap() > 0.0);
+    // The run is reproducible from its directory alone.
+    let rc = RunDir::open(&out).unwrap().read_config().unwrap();
+    assert_eq!(rc.optimizer.iterations, 4);
+    let hist = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    assert_eq!(hist.lines().count(), 6);
+    assert!(hist.starts_with("iteration,evaluations,best,mean,std,best.x.ke"));
+}
+
+fn wait_for(path: &Path, limit: Duration) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        assert!(
+            t0.elapsed() < limit,
+            "timed out waiting for {}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(child: &Child, sig: i32) {
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+fn strip_wall_time(text: &str) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
+    v.as_object_mut().unwrap().remove("wall_time_s");
+    v
+}
+
+#[test]
+fn sigint_then_resume_equals_uninterrupted() {
+    let d = tmp("resume");
+    let text = "duration = 3.0\n[optimizer]\nalgorithm = \"bbo\"\niterations = 150\ncontours = [\"circle\", \"heart\"]\ncheckpoint_every = 3\n[optimizer.settings]\npopulation = 12\n";
+    let cfg = write(&d, "c.toml", text);
+    let a = d.join("a");
+    let b = d.join("b");
+    let o = run(&[
+        "tune",
+        "--config",
+        &cfg,
+        "--out",
+        a.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success());
+
+    let child = Command::new(BIN)
+        .args([
+            "tune",
+            "--config",
+            &cfg,
+            "--out",
+            b.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(&b.join("checkpoint.json"), Duration::from_secs(60));
+    signal(&child, libc::SIGINT);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("resume"));
+    assert!(!b.join("best.json").exists(), "stopped mid-way");
+    let partial = std::fs::read_to_string(b.join("history.csv")).unwrap();
+    assert!(partial.lines().count() < 152);
+
+    let o = run(&["resume", b.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["history.csv", "trace_circle.csv", "trace_heart.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(a.join(f)).unwrap(),
+            std::fs::read_to_string(b.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    assert_eq!(
+        strip_wall_time(&std::fs::read_to_string(a.join("best.json")).unwrap()),
+        strip_wall_time(&std::fs::read_to_string(b.join("best.json")).unwrap())
+    );
+}
+
+#[test]
+fn sigterm_also_checkpoints() {
+    let d = tmp("term");
+    let text = "duration = 2.0\n[optimizer]\nalgorithm = \"pso\"\niterations = 100\ncontours = [\"bow\"]\ncheckpoint_every = 0\n[optimizer.settings]\npopulation = 10\n";
+    let cfg = write(&d, "c.toml", text);
+    let out = d.join("r");
+    let child = Command::new(BIN)
+        .args([
+            "tune",
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(&out.join("config.toml"), Duration::from_secs(30));
+    std::thread::sleep(Duration::from_millis(300));
+    signal(&child, libc::SIGTERM);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    let run = RunDir::open(&out).unwrap().read_checkpoint().unwrap();
+    assert!(!run.finished() && run.iteration > 0);
+}
+
+#[test]
+fn kill_9_never_corrupts_the_checkpoint() {
+    let d = tmp("kill9");
+    let text = "duration = 0.5\n[optimizer]\nalgorithm = \"iwo\"\niterations = 100000\ncontours = [\"star\"]\ncheckpoint_every = 1\n[optimizer.settings]\nmax_population = 8\ninitial_population = 4\n";
+    let cfg = write(&d, "c.toml", text);
+    let out = d.join("r");
+    let mut first = true;
+    for delay in [150u64, 230, 310, 170, 410, 260, 330, 190] {
+        let args: Vec<String> = if first {
+            vec![
+                "tune".into(),
+                "--config".into(),
+                cfg.clone(),
+                "--out".into(),
+                out.to_string_lossy().into(),
+                "--quiet".into(),
+            ]
+        } else {
+            vec![
+                "resume".into(),
+                out.to_string_lossy().into(),
+                "--quiet".into(),
+            ]
+        };
+        let mut child = Command::new(BIN)
+            .args(&args)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        if first {
+            wait_for(&out.join("checkpoint.json"), Duration::from_secs(30));
+            first = false;
+        }
+        std::thread::sleep(Duration::from_millis(delay));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        let run = RunDir::open(&out).unwrap().read_checkpoint();
+        assert!(
+            run.is_ok(),
+            "checkpoint unreadable after kill -9: {:?}",
+            run.err()
+        );
+    }
+}
+
+fn expect_usage_error(config: &str, needle: &str) {
+    let d = tmp(&format!("bad{}", needle.len()));
+    let cfg = write(&d, "c.toml", config);
+    let o = run(&[
+        "tune",
+        "--config",
+        &cfg,
+        "--out",
+        d.join("r").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{config}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains(needle), "{config}: {err}");
+}
+
+#[test]
+fn bad_configs_exit_2_naming_the_problem() {
+    expect_usage_error("tss = 1e-3\n", "did you mean `ts`");
+    expect_usage_error(
+        "[optimizer]\nalgoritm = \"gwo\"\n",
+        "did you mean `algorithm`",
+    );
+    expect_usage_error("ts = \"fast\"\n", "ts");
+    expect_usage_error("duration = -1.0\n", "duration");
+    expect_usage_error("[oustaloup]\nwh = 5000.0\n", "oustaloup.wh");
+    expect_usage_error(
+        "[optimizer.settings]\npopulation = 2\n",
+        "optimizer.settings.gwo.population",
+    );
+    expect_usage_error("[optimizer]\nalgorithm = \"aco\"\n", "optimizer.algorithm");
+    expect_usage_error("ts = [\n", "invalid TOML");
+    let o = run(&["tune", "--config", "/nonexistent/c.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read"));
+    let o = run(&["tune"]);
+    assert_eq!(o.status.code(), Some(2), "clap usage errors exit 2");
+    let o = run(&["evaluate", "--preset", "paper:ACO"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown preset"));
+}
+
+#[test]
+fn print_default_parses_back_to_defaults() {
+    let o = run(&["config", "--print-default"]);
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(text, DEFAULT_RUN_FILE);
+    let rc = RunConfig::from_toml(&text).unwrap();
+    let d = RunConfig::resolve(gantry_rs::Config::default(), Default::default()).unwrap();
+    assert_eq!(rc, d);
+    let example =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/paper.toml"))
+            .unwrap();
+    assert_eq!(
+        example, text,
+        "examples/paper.toml is the commented default run file"
+    );
+}
+
+#[test]
+fn simulate_and_evaluate() {
+    let d = tmp("sim");
+    let cfg = write(&d, "c.toml", "duration = 1.0\n");
+    let out = d.join("s");
+    let o = run(&[
+        "simulate",
+        "--config",
+        &cfg,
+        "--preset",
+        "paper:GWO",
+        "--contour",
+        "heart",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let trace = std::fs::read_to_string(out.join("trace_heart.csv")).unwrap();
+    assert!(trace.starts_with("t,rx,ry,x,ym,ys,ex,eym,eys,esync,ux,uym,uys\n"));
+    assert_eq!(trace.lines().count(), 1002);
+    let m: serde_json::Value = serde_json::from_str(&String::from_utf8_lossy(&o.stdout)).unwrap();
+    assert!(m["itae"].as_f64().unwrap() > 0.0);
+    let params = write(
+        &d,
+        "p.json",
+        &gantry_rs::rundir::params_json(&gantry_rs::presets::paper("GWO").unwrap()).to_string(),
+    );
+    let o = run(&[
+        "evaluate",
+        "--config",
+        &cfg,
+        "--params",
+        &params,
+        "--contours",
+        "star,bow",
+    ]);
+    assert!(o.status.success());
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(table.lines().count(), 4, "{table}");
+    assert!(table.contains("star") && table.contains("bow") && table.contains("average"));
+    let o2 = run(&[
+        "evaluate",
+        "--config",
+        &cfg,
+        "--preset",
+        "paper:GWO",
+        "--contours",
+        "star,bow",
+    ]);
+    assert_eq!(o.stdout, o2.stdout, "params file and preset agree");
+}
