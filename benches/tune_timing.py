@@ -25,7 +25,10 @@ def main() -> None:
         t0 = time.perf_counter()
         r = g.tune(a, iterations=args.iterations, seed=args.seed)
         dt = time.perf_counter() - t0
-        print(f"{a:>9} {dt:8.2f} {r.evaluations:12d} {1e3 * dt / r.evaluations:8.2f} {r.fitness:12.3f}")
+        print(
+            f"{a:>9} {dt:8.2f} {r.evaluations:12d} "
+            f"{1e3 * dt / r.evaluations:8.2f} {r.fitness:12.3f}"
+        )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
-"""Command line: ``python -m gantry_rs [presets] [--config FILE] [--out CSV]``.
+"""Command line: ``python -m gantry_rs`` (also installed as ``gantry-rs``).
 
-``presets`` (the default) runs the paper's Table 4 gains in this simulator on
-the four contours and prints them beside the paper's Table 5.
+reproduce   the paper's study: four algorithms, tables, figures, report
+presets     the paper's Table 4 gains in this simulator beside its Table 5
 """
 
 from __future__ import annotations
@@ -9,58 +9,111 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 from typing import List, Optional
 
 import polars as pl
 
-from . import paper
 from .config import SimConfig
-from .params import PRESETS
-from .results import evaluate
 
 
-def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
-    """Every Table 4 preset on every contour, joined with the paper's Table 5."""
-    cfg = config or SimConfig()
-    frames = []
-    for name, params in PRESETS.items():
-        df = evaluate(params, config=cfg).with_columns(pl.lit(name).alias("algorithm"))
-        frames.append(df)
-    ours = pl.concat(frames).select(
-        "algorithm",
-        "contour",
-        "ate",
-        "tesd",
-        "itae",
-        "max_sync",
-        "contour_error_mean",
-        "diverged",
-    )
-    return ours.join(paper.table5(), on=["algorithm", "contour"], how="left")
+def _config(path: Optional[str]) -> SimConfig:
+    if not path:
+        return SimConfig()
+    return SimConfig.from_toml(Path(path).read_text(encoding="utf-8"))
 
 
-def main(argv: Optional[List[str]] = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m gantry_rs", description=__doc__)
-    sub = ap.add_subparsers(dest="command")
-    p = sub.add_parser("presets", help="the paper's Table 4 gains in this simulator vs Table 5")
-    for parser in (ap, p):
-        parser.add_argument("--config", help="TOML config file (SimConfig schema)")
-        parser.add_argument("--out", help="also write the table to this CSV file")
-    args = ap.parse_args(argv)
-    cfg = SimConfig()
-    if args.config:
-        with open(args.config, encoding="utf-8") as fh:
-            cfg = SimConfig.from_toml(fh.read())
+def cmd_presets(args: argparse.Namespace) -> int:
+    from .report import presets_table
+
     t0 = time.perf_counter()
-    table = presets_table(cfg)
-    dt = time.perf_counter() - t0
+    table = presets_table(_config(args.config))
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
         print("Paper Table 4 gains simulated here (ate, tesd, itae) beside Table 5 (paper_*)")
         print(table)
-    print(f"{len(PRESETS)} presets x 4 contours in {dt:.2f} s", file=sys.stderr)
+    print(f"4 presets x 4 contours in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
     if args.out:
         table.write_csv(args.out)
     return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .report import require_report_extra, write_report
+    from .study import StudySpec, run_study
+
+    require_report_extra()
+    iterations = args.iterations if args.iterations is not None else (10 if args.quick else 200)
+    population = args.population if args.population is not None else (10 if args.quick else 30)
+    spec = StudySpec(
+        algorithms=tuple(a.strip().lower() for a in args.algorithms.split(",")),
+        seeds=tuple(range(args.seeds)),
+        iterations=iterations,
+        population=population,
+        config=_config(args.config),
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(
+        f"reproduce: {len(spec.algorithms)} algorithms x {len(spec.seeds)} seed(s), "
+        f"{spec.evaluations} evaluations each (population {population}, {iterations} iterations), "
+        f"scheduler {args.scheduler or 'LocalCluster'} -> {out}",
+        file=sys.stderr,
+    )
+    t0 = time.perf_counter()
+    outcome = run_study(spec, out, scheduler=args.scheduler, n_workers=args.workers)
+    if not outcome.results:
+        print("no run finished; nothing to report", file=sys.stderr)
+        return 1
+    rep = write_report(spec, outcome, out)
+    t5 = rep.tables["table5_metrics"].filter(pl.col("contour") == "average")
+    with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
+        print(t5.drop("contour"))
+    print(
+        f"done in {time.perf_counter() - t0:.1f} s: {rep.html} ({len(rep.figures)} figures)",
+        file=sys.stderr,
+    )
+    return 1 if outcome.failed else 0
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="gantry-rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = ap.add_subparsers(dest="command")
+    r = sub.add_parser("reproduce", help="the paper's study with tables, figures and a report")
+    r.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")
+    r.add_argument(
+        "--seeds", type=int, default=1, help="seeds 0..N-1 (default 1; 30 is the standard protocol)"
+    )
+    r.add_argument(
+        "--iterations", type=int, help="the paper's iterations (default 200; --quick: 10)"
+    )
+    r.add_argument("--population", type=int, help="population size (default 30; --quick: 10)")
+    r.add_argument(
+        "--quick", action="store_true", help="a reduced budget that finishes in under a minute"
+    )
+    r.add_argument("--algorithms", default="pso,iwo,gwo,bbo")
+    r.add_argument(
+        "--scheduler",
+        help="Dask scheduler address (tcp://host:8786); 'inline' runs in this process; "
+        "default: a LocalCluster on this machine",
+    )
+    r.add_argument(
+        "--workers", type=int, default=2, help="LocalCluster worker processes (default 2)"
+    )
+    r.add_argument("--config", help="TOML SimConfig file")
+    p = sub.add_parser("presets", help="the paper's Table 4 gains in this simulator vs its Table 5")
+    p.add_argument("--config", help="TOML SimConfig file")
+    p.add_argument("--out", help="also write the table to this CSV file")
+    args = ap.parse_args(argv)
+    if args.command == "reproduce":
+        if args.seeds < 1:
+            ap.error("--seeds: must be >= 1")
+        return cmd_reproduce(args)
+    if args.command == "presets":
+        return cmd_presets(args)
+    ap.print_help()
+    return 2
 
 
 if __name__ == "__main__":

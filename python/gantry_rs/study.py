@@ -1,0 +1,418 @@
+"""The paper's study: every algorithm, several seeds, equal budgets.
+
+A study is a set of independent (algorithm, seed) runs. Each run tunes the
+gantry on eq. 29's fitness with
+
+- the same evaluation budget for every algorithm, ``population x
+  (iterations + 1)`` evaluations (6 030 with the paper's 200 iterations and
+  30 agents), met exactly; each algorithm's own schedule (GWO's ``a``, IWO's
+  sigma) is laid over the iterations that budget buys it (see
+  :func:`iterations_for_budget`);
+- the same initial population for every algorithm within a seed
+  (:func:`initial_population`; IWO starts from its first 10 rows).
+
+Runs execute in-process (``scheduler="inline"``) or as Dask tasks (a
+``LocalCluster`` by default, or an existing cluster's address). Each finished
+run is written to ``<out>/runs/<algorithm>-seed<seed>.json`` as it arrives; a
+rerun with the same settings skips the runs already there.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from .config import SimConfig
+from .contours import CONTOUR_NAMES
+
+__all__ = [
+    "StudySpec",
+    "RunResult",
+    "iterations_for_budget",
+    "initial_population",
+    "run_task",
+    "run_study",
+    "summary_statistics",
+    "pairwise_ranksums",
+    "friedman",
+]
+
+ALGORITHMS = ("pso", "iwo", "gwo", "bbo")
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What to run. ``budget`` defaults to ``population * (iterations + 1)``."""
+
+    algorithms: Tuple[str, ...] = ALGORITHMS
+    seeds: Tuple[int, ...] = (0,)
+    iterations: int = 200
+    population: int = 30
+    contours: Tuple[str, ...] = tuple(CONTOUR_NAMES)
+    config: SimConfig = field(default_factory=SimConfig)
+    budget: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        if self.iterations < 1:
+            raise ValueError(f"iterations: must be >= 1, got {self.iterations}")
+        if self.population < 4:
+            raise ValueError(f"population: must be >= 4 (GWO's minimum), got {self.population}")
+        if not self.seeds:
+            raise ValueError("seeds: need at least one seed")
+        bad = [a for a in self.algorithms if a not in ALGORITHMS]
+        if bad:
+            raise ValueError(f"algorithms: unknown {bad[0]!r}; valid: {', '.join(ALGORITHMS)}")
+
+    @property
+    def evaluations(self) -> int:
+        return self.budget if self.budget is not None else self.population * (self.iterations + 1)
+
+    def tasks(self) -> List[Dict[str, Any]]:
+        """One JSON-serialisable task per (algorithm, seed)."""
+        cfg = self.config.to_toml()
+        out = []
+        for seed in self.seeds:
+            for a in self.algorithms:
+                t = {
+                    "algorithm": a,
+                    "seed": int(seed),
+                    "population": self.population,
+                    "iterations": iterations_for_budget(a, self.evaluations, self.population),
+                    "budget": self.evaluations,
+                    "contours": list(self.contours),
+                    "config": cfg,
+                }
+                t["key"] = task_key(t)
+                out.append(t)
+        return out
+
+
+def task_key(task: Dict[str, Any]) -> str:
+    """A hash of everything that determines a run's result."""
+    payload = {k: task[k] for k in sorted(task) if k != "key"}
+    payload["version"] = _core.__version__
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def iterations_for_budget(algorithm: str, budget: int, population: int) -> int:
+    """Update steps an algorithm needs to spend ``budget`` evaluations with its
+    default settings: PSO and GWO ``budget/population - 1``; BBO
+    ``(budget - population)/(population - 2)`` (its two elites are not
+    re-evaluated); IWO by following its population growth from 10 plants
+    (seeds per plant linear in rank from 5 to 0), capped at ``population``."""
+    if algorithm in ("pso", "gwo"):
+        return max(1, math.ceil(budget / population) - 1)
+    if algorithm == "bbo":
+        return max(1, math.ceil((budget - population) / (population - 2)))
+    if algorithm == "iwo":
+        m, spent, t = min(10, population), min(10, population), 0
+        while spent < budget:
+            seeds = sum(int(5 * (m - 1 - r) / (m - 1)) for r in range(m)) if m > 1 else 5
+            spent += seeds
+            m = min(population, m + seeds)
+            t += 1
+        return max(1, t)
+    raise ValueError(f"algorithm: unknown {algorithm!r}")
+
+
+def initial_population(seed: int, population: int, dim: int = 18) -> np.ndarray:
+    """The common starting population of a seed: uniform in [0.1, 1.9]."""
+    rng = np.random.default_rng([int(seed), 0x6A47])
+    return rng.uniform(0.1, 1.9, size=(population, dim))
+
+
+@dataclass(frozen=True)
+class RunResult:
+    algorithm: str
+    seed: int
+    fitness: float
+    best: List[float]
+    evaluations: int
+    iterations: int
+    history: Dict[str, List[float]]
+    elapsed: float
+    key: str
+
+    @classmethod
+    def from_dict(cls, d: Dict[str, Any]) -> RunResult:
+        return cls(**{k: d[k] for k in cls.__dataclass_fields__})
+
+
+def run_task(
+    task: Dict[str, Any], progress: Optional[Callable[[Any], Any]] = None
+) -> Dict[str, Any]:
+    """Run one (algorithm, seed) task; a pure function of the task (Dask-safe)."""
+    from .optim import tune
+
+    cfg = SimConfig.from_toml(task["config"])
+    dim = 19 if cfg.tune_kc else 18
+    init = initial_population(task["seed"], task["population"], dim)
+    if cfg.tune_kc:
+        lo, hi = cfg.kc_bounds
+        init[:, 18] = lo + (hi - lo) * (init[:, 18] - 0.1) / 1.8
+    r = tune(
+        task["algorithm"],
+        contours=task["contours"],
+        config=cfg,
+        iterations=task["iterations"],
+        population=task["population"],
+        seed=task["seed"],
+        max_evaluations=task["budget"],
+        initial=init,
+        callback=progress,
+    )
+    h = r.history
+    return asdict(
+        RunResult(
+            algorithm=task["algorithm"],
+            seed=task["seed"],
+            fitness=r.fitness,
+            best=[float(v) for v in r.best.to_vector()],
+            evaluations=r.evaluations,
+            iterations=r.iterations,
+            history={
+                "iteration": h["iteration"].to_list(),
+                "evaluations": h["evaluations"].to_list(),
+                "best": h["best"].to_list(),
+                "mean": h["mean"].to_list(),
+            },
+            elapsed=r.elapsed,
+            key=task["key"],
+        )
+    )
+
+
+def _result_path(out: Path, task: Dict[str, Any]) -> Path:
+    return out / "runs" / f"{task['algorithm']}-seed{task['seed']}.json"
+
+
+def _load_cached(out: Path, task: Dict[str, Any]) -> Optional[RunResult]:
+    p = _result_path(out, task)
+    if not p.is_file():
+        return None
+    try:
+        d = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if d.get("key") != task["key"]:
+        return None
+    return RunResult.from_dict(d)
+
+
+def _save(out: Path, task: Dict[str, Any], result: Dict[str, Any]) -> None:
+    p = _result_path(out, task)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(result), encoding="utf-8")
+    tmp.replace(p)
+
+
+@dataclass
+class StudyOutcome:
+    results: List[RunResult]
+    skipped: int
+    failed: List[Tuple[str, str]]
+    wall: float
+
+
+class _Bar:
+    """A one-line per-iteration bar on a terminal; silent otherwise."""
+
+    def __init__(self, label: str, total: int, enabled: bool) -> None:
+        self.label, self.total, self.enabled = label, total, enabled
+
+    def __call__(self, p: Any) -> bool:
+        if self.enabled:
+            n = min(p.iteration + 1, self.total + 1)
+            width = 30
+            fill = int(width * n / (self.total + 1))
+            sys.stderr.write(
+                f"\r  {self.label} [{'=' * fill}{' ' * (width - fill)}] "
+                f"{p.evaluations} evals, best {p.best:.4g}"
+            )
+            sys.stderr.flush()
+        return True
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r" + " " * 100 + "\r")
+
+
+def run_study(
+    spec: StudySpec,
+    out: Path,
+    scheduler: Optional[str] = None,
+    log: Callable[[str], None] = lambda s: print(s, file=sys.stderr, flush=True),
+    n_workers: int = 2,
+) -> StudyOutcome:
+    """Run every task not already in ``out/runs``; return all results.
+
+    ``scheduler``: None for a Dask ``LocalCluster`` with ``n_workers``
+    processes, ``"inline"`` to run in this process, or a Dask scheduler
+    address such as ``tcp://host:8786``.
+    """
+    out = Path(out)
+    t0 = time.perf_counter()
+    tasks = spec.tasks()
+    results: Dict[str, RunResult] = {}
+    todo = []
+    for t in tasks:
+        cached = _load_cached(out, t)
+        if cached is not None:
+            results[t["key"]] = cached
+        else:
+            todo.append(t)
+    skipped = len(tasks) - len(todo)
+    if skipped:
+        log(f"{skipped} of {len(tasks)} runs already in {out / 'runs'}; skipping them")
+    failed: List[Tuple[str, str]] = []
+    done = skipped
+
+    def report(t: Dict[str, Any], r: Dict[str, Any]) -> None:
+        nonlocal done
+        done += 1
+        _save(out, t, r)
+        results[t["key"]] = RunResult.from_dict(r)
+        log(
+            f"[{done}/{len(tasks)}] {t['algorithm']} seed {t['seed']}: fitness {r['fitness']:.4f} "
+            f"({r['evaluations']} evaluations, {r['elapsed']:.1f} s)"
+        )
+
+    if todo and scheduler == "inline":
+        tty = sys.stderr.isatty()
+        for t in todo:
+            bar = _Bar(f"{t['algorithm']} seed {t['seed']}", t["iterations"], tty)
+            try:
+                r = run_task(t, bar)
+            finally:
+                bar.close()
+            report(t, r)
+    elif todo:
+        _run_dask(todo, scheduler, n_workers, report, failed, log)
+    ordered = [results[t["key"]] for t in tasks if t["key"] in results]
+    return StudyOutcome(ordered, skipped, failed, time.perf_counter() - t0)
+
+
+def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:  # pragma: no cover - exercised by users without the extra
+        raise ImportError(
+            "the study runs on Dask by default; install the extra with "
+            "pip install 'gantry_rs[report]' (or pass --scheduler inline)"
+        ) from None
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        futures = {}
+        for t in todo:
+            f = client.submit(run_task, t, key=f"gantry-{t['key']}", retries=1, pure=False)
+            futures[f] = t
+        for f in as_completed(list(futures)):
+            t = futures[f]
+            try:
+                report(t, f.result())
+            except Exception as e:  # a task failed twice: report it, keep the rest
+                failed.append((f"{t['algorithm']}-seed{t['seed']}", repr(e)))
+                log(f"FAILED {t['algorithm']} seed {t['seed']} (after one retry): {e!r}")
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ------------------------------------------------------------------ statistics
+
+
+def summary_statistics(results: Sequence[RunResult]) -> pl.DataFrame:
+    """Per algorithm: runs, median, q1, q3, iqr, best, worst final fitness,
+    and the mean Friedman rank over the seeds every algorithm finished."""
+    df = pl.DataFrame(
+        {
+            "algorithm": [r.algorithm for r in results],
+            "seed": [r.seed for r in results],
+            "fitness": [r.fitness for r in results],
+        }
+    )
+    ranks = friedman(results)["mean_rank"]
+    rows = []
+    for a in dict.fromkeys(r.algorithm for r in results):
+        f = df.filter(pl.col("algorithm") == a)["fitness"].to_numpy()
+        q1, med, q3 = np.percentile(f, [25, 50, 75])
+        rows.append(
+            {
+                "algorithm": a,
+                "runs": len(f),
+                "median": float(med),
+                "q1": float(q1),
+                "q3": float(q3),
+                "iqr": float(q3 - q1),
+                "best": float(f.min()),
+                "worst": float(f.max()),
+                "mean_rank": ranks.get(a, float("nan")),
+            }
+        )
+    return pl.DataFrame(rows)
+
+
+def _by_algorithm(results: Sequence[RunResult]) -> Dict[str, Dict[int, float]]:
+    out: Dict[str, Dict[int, float]] = {}
+    for r in results:
+        out.setdefault(r.algorithm, {})[r.seed] = r.fitness
+    return out
+
+
+def pairwise_ranksums(results: Sequence[RunResult]) -> pl.DataFrame:
+    """Two-sided Wilcoxon rank-sum p-values between every pair of algorithms
+    (scipy.stats.ranksums); NaN on the diagonal."""
+    from scipy import stats
+
+    by = _by_algorithm(results)
+    algs = list(by)
+    cols: Dict[str, List[float]] = {"algorithm": algs}  # type: ignore[dict-item]
+    for b in algs:
+        col = []
+        for a in algs:
+            if a == b:
+                col.append(float("nan"))
+            else:
+                col.append(float(stats.ranksums(list(by[a].values()), list(by[b].values())).pvalue))
+        cols[b] = col
+    return pl.DataFrame(cols)
+
+
+def friedman(results: Sequence[RunResult]) -> Dict[str, Any]:
+    """Friedman test over the seeds that every algorithm finished: mean rank
+    per algorithm (1 = best), the statistic and p-value (None with fewer than
+    three algorithms or two seeds)."""
+    from scipy import stats
+
+    by = _by_algorithm(results)
+    algs = list(by)
+    common = sorted(set.intersection(*(set(v) for v in by.values()))) if by else []
+    if not common:
+        return {"mean_rank": {}, "statistic": None, "pvalue": None, "seeds": 0}
+    table = np.array([[by[a][s] for a in algs] for s in common])
+    ranks = np.apply_along_axis(stats.rankdata, 1, table)
+    mean_rank = {a: float(ranks[:, i].mean()) for i, a in enumerate(algs)}
+    stat = p = None
+    if len(algs) >= 3 and len(common) >= 2:
+        res = stats.friedmanchisquare(*[table[:, i] for i in range(len(algs))])
+        stat, p = float(res.statistic), float(res.pvalue)
+    return {"mean_rank": mean_rank, "statistic": stat, "pvalue": p, "seeds": len(common)}

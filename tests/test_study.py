@@ -1,0 +1,197 @@
+"""The paper's study: budgets, statistics, the Dask path and the report."""
+
+import json
+from html.parser import HTMLParser
+
+import gantry_rs as g
+import numpy as np
+import polars as pl
+import pytest
+from gantry_rs import study
+from gantry_rs.__main__ import main
+from gantry_rs.study import RunResult, StudySpec
+
+FAST = g.SimConfig(duration=1.0)
+
+
+@pytest.mark.parametrize("alg", ["pso", "iwo", "gwo", "bbo"])
+@pytest.mark.parametrize("population,iterations", [(10, 10), (30, 200)])
+def test_iterations_for_budget_spends_the_budget_exactly(alg, population, iterations):
+    budget = population * (iterations + 1)
+    it = study.iterations_for_budget(alg, budget, population)
+    if alg in ("pso", "gwo"):
+        assert it == iterations
+    if population == 30 and iterations == 200:
+        # Measured: the budget each algorithm's schedule is laid over.
+        expected = {"pso": 200, "gwo": 200, "bbo": 215}
+        if alg in expected:
+            assert it == expected[alg]
+    if population == 10:
+        r = g.tune(
+            alg,
+            ["star"],
+            FAST,
+            iterations=it,
+            population=population,
+            seed=1,
+            max_evaluations=budget,
+        )
+        assert r.evaluations == budget
+        # The budget runs out in the last scheduled iteration, not before.
+        assert r.iterations in (it, it + 1) or r.stop == "max_evaluations"
+        assert r.iterations >= it - 1
+
+
+def test_common_initial_population_per_seed():
+    a = study.initial_population(3, 30)
+    b = study.initial_population(3, 30)
+    c = study.initial_population(4, 30)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert a.min() >= 0.1 and a.max() <= 1.9 and a.shape == (30, 18)
+
+
+def fake(alg, seed, fitness):
+    return RunResult(
+        alg, seed, fitness, [1.0] * 18, 10, 1, {"evaluations": [10], "best": [fitness]}, 0.0, "k"
+    )
+
+
+def test_statistics_on_synthetic_results():
+    rng = np.random.default_rng(0)
+    res = []
+    for s in range(15):
+        res.append(fake("good", s, 100 + rng.normal()))
+        res.append(fake("mid", s, 110 + rng.normal()))
+        res.append(fake("bad", s, 120 + rng.normal()))
+    st = study.summary_statistics(res)
+    assert st["algorithm"].to_list() == ["good", "mid", "bad"]
+    ranks = dict(zip(st["algorithm"], st["mean_rank"]))
+    assert ranks == {"good": 1.0, "mid": 2.0, "bad": 3.0}
+    good = st.filter(pl.col("algorithm") == "good").row(0, named=True)
+    assert good["runs"] == 15 and good["best"] < good["median"] < good["worst"]
+    p = study.pairwise_ranksums(res)
+    row = p.filter(pl.col("algorithm") == "good")
+    assert row["bad"][0] < 1e-4 and row["mid"][0] < 1e-4
+    fr = study.friedman(res)
+    assert fr["pvalue"] < 1e-4 and fr["seeds"] == 15
+    # Indistinguishable algorithms: large p.
+    same = [fake(a, s, float(rng.normal())) for s in range(15) for a in ("a", "b")]
+    assert study.pairwise_ranksums(same).filter(pl.col("algorithm") == "a")["b"][0] > 0.01
+
+
+def spec(**kw):
+    base = dict(
+        algorithms=("gwo", "pso"),
+        seeds=(0, 1),
+        iterations=3,
+        population=5,
+        contours=("star", "circle"),
+        config=FAST,
+    )
+    base.update(kw)
+    return StudySpec(**base)
+
+
+def test_dask_path_matches_inline_and_rerun_skips(tmp_path):
+    pytest.importorskip("distributed")
+    logs = []
+    inline = study.run_study(spec(), tmp_path / "inline", scheduler="inline", log=logs.append)
+    dask = study.run_study(spec(), tmp_path / "dask", scheduler=None, n_workers=2, log=logs.append)
+    assert not dask.failed and len(dask.results) == 4
+    for a, b in zip(inline.results, dask.results):
+        assert (a.algorithm, a.seed) == (b.algorithm, b.seed)
+        assert a.fitness == b.fitness and a.best == b.best
+        assert a.history["best"] == b.history["best"]
+    again = study.run_study(spec(), tmp_path / "dask", scheduler="inline", log=logs.append)
+    assert again.skipped == 4 and [r.fitness for r in again.results] == [
+        r.fitness for r in dask.results
+    ]
+    # Changing a setting invalidates the stored runs.
+    changed = study.run_study(
+        spec(iterations=2), tmp_path / "dask", scheduler="inline", log=logs.append
+    )
+    assert changed.skipped == 0
+
+
+class _Images(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.srcs = []
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "img":
+            self.srcs.append(dict(attrs)["src"])
+
+
+def test_reproduce_quick_end_to_end(tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert (
+        main(["reproduce", "--quick", "--out", str(out), "--scheduler", "inline", "--seeds", "2"])
+        == 0
+    )
+    for f in [
+        "report.html",
+        "report.md",
+        "study.json",
+        "figures/fig08_contours.png",
+        "figures/fig09_learning_curves.png",
+        "tables/table4_gains.csv",
+        "tables/table5_metrics.csv",
+        "tables/published_gains.csv",
+        "tables/statistics.csv",
+        "tables/ranksum_pvalues.csv",
+        "tables/runs.md",
+    ]:
+        assert (out / f).is_file(), f
+    for a in ("pso", "iwo", "gwo", "bbo"):
+        for c in g.CONTOUR_NAMES:
+            assert (out / "figures" / f"tracking_{a}_{c}.png").is_file()
+        for s in (0, 1):
+            assert (out / "runs" / f"{a}-seed{s}.json").is_file()
+    t5 = pl.read_csv(out / "tables/table5_metrics.csv")
+    assert {
+        "algorithm",
+        "contour",
+        "ate",
+        "paper_ate",
+        "tesd",
+        "paper_tesd",
+        "itae",
+        "paper_itae",
+        "max_sync",
+        "contour_error_mean",
+    } <= set(t5.columns)
+    assert t5.height == 4 * 5  # four contours and the average, per algorithm
+    assert set(t5["algorithm"]) == {"PSO", "IWO", "GWO", "BBO"}
+    t4 = pl.read_csv(out / "tables/table4_gains.csv")
+    assert t4.columns == [
+        "algorithm",
+        "source",
+        "axis",
+        "ke",
+        "mu",
+        "kde",
+        "lambda",
+        "beta",
+        "alpha",
+    ]
+    assert t4.height == 4 * 2 * 3
+    pub = pl.read_csv(out / "tables/published_gains.csv")
+    assert pub.height == 4 * 5 and "paper_itae" in pub.columns
+    st = pl.read_csv(out / "tables/statistics.csv")
+    assert st["runs"].to_list() == [2, 2, 2, 2]
+    runs = pl.read_csv(out / "tables/runs.csv")
+    assert runs["evaluations"].to_list() == [110] * 8, "equal budgets, IWO included"
+    parser = _Images()
+    parser.feed((out / "report.html").read_text())
+    assert len(parser.srcs) == 2 + 16
+    assert all(s.startswith("data:image/png;base64,") for s in parser.srcs)
+    meta = json.loads((out / "study.json").read_text())
+    assert meta["evaluation budget per run"] == 110
+    # The tuned ITAE in the table is the run's fitness on those contours.
+    best_gwo = (
+        pl.read_csv(out / "tables/runs.csv").filter(pl.col("algorithm") == "gwo")["fitness"].min()
+    )
+    avg = t5.filter((pl.col("algorithm") == "GWO") & (pl.col("contour") == "average"))["itae"][0]
+    assert avg == pytest.approx(best_gwo, rel=1e-12)
