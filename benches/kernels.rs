@@ -3,27 +3,21 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use gantry_rs::fractional::{FracOp, OustaloupConfig};
 use gantry_rs::fuzzy::{Fuzzy, FuzzyConfig};
-use gantry_rs::{Config, Params, Simulator};
+use gantry_rs::{Config, Simulator};
 use std::hint::black_box;
-
-/// The paper's GWO gains (Table 4) in vector order.
-const GWO: [f64; 18] = [
-    1.3132, 1.8970, 1.0344, 1.8326, 0.1285, 1.6103, // X
-    1.8825, 1.4989, 1.4217, 1.8645, 0.1085, 1.3023, // YM
-    1.8992, 1.7539, 1.3241, 1.8493, 0.2610, 1.3435, // YS
-];
 
 fn closed_loop(c: &mut Criterion) {
     let cfg = Config::default();
     let sim = Simulator::new(&cfg).unwrap();
     let sc = sim.scenarios(&["star"]).unwrap();
-    let p = Params::from_vector(&GWO).unwrap();
+    let p = gantry_rs::presets::paper("GWO").unwrap();
+    let gwo = p.to_vector();
     c.bench_function("closed_loop_star_10s_1kHz", |b| {
         b.iter(|| black_box(sim.run(black_box(&p), &sc[0], None).unwrap()))
     });
     let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
     c.bench_function("fitness_four_contours", |b| {
-        b.iter(|| black_box(sim.fitness(black_box(&GWO), &all).unwrap()))
+        b.iter(|| black_box(sim.fitness(black_box(&gwo), &all).unwrap()))
     });
 }
 
@@ -67,8 +61,9 @@ fn population(c: &mut Criterion) {
     let sim = Simulator::new(&cfg).unwrap();
     let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
     // 30 candidates: the GWO preset with small deterministic perturbations.
+    let gwo = gantry_rs::presets::paper("GWO").unwrap().to_vector();
     let pop: Vec<f64> = (0..30 * 18)
-        .map(|i| (GWO[i % 18] + 0.01 * ((i * 7919 % 13) as f64 - 6.0)).clamp(0.1, 1.9))
+        .map(|i| (gwo[i % 18] + 0.01 * ((i * 7919 % 13) as f64 - 6.0)).clamp(0.1, 1.9))
         .collect();
     let mut group = c.benchmark_group("population_30x4");
     group.sample_size(10);

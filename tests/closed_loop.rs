@@ -1,11 +1,7 @@
 //! Rust-side integration tests of the closed loop (no Python needed).
 
+use gantry_rs::presets::paper;
 use gantry_rs::{Config, Params, Simulator};
-
-const GWO: [f64; 18] = [
-    1.3132, 1.8970, 1.0344, 1.8326, 0.1285, 1.6103, 1.8825, 1.4989, 1.4217, 1.8645, 0.1085, 1.3023,
-    1.8992, 1.7539, 1.3241, 1.8493, 0.2610, 1.3435,
-];
 
 fn short() -> Config {
     Config {
@@ -55,9 +51,7 @@ fn divergence_penalty_is_finite_and_ranked() {
     };
     let sim = Simulator::new(&cfg).unwrap();
     let sc = sim.scenarios(&["circle"]).unwrap();
-    let m = sim
-        .run(&Params::from_vector(&GWO).unwrap(), &sc[0], None)
-        .unwrap();
+    let m = sim.run(&paper("GWO").unwrap(), &sc[0], None).unwrap();
     assert!(m.diverged);
     let k = (m.diverged_at.unwrap() / cfg.ts).round() as usize;
     let n = sc[0].n();
@@ -67,7 +61,7 @@ fn divergence_penalty_is_finite_and_ranked() {
 
 #[test]
 fn errors_name_fields() {
-    let mut v = GWO.to_vec();
+    let mut v = paper("GWO").unwrap().to_vector();
     v[10] = 2.0;
     let e = Params::from_vector(&v).unwrap_err();
     assert_eq!(e.field, "ym.mu");
