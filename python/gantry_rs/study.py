@@ -148,11 +148,47 @@ class RunResult:
         return cls(**{k: d[k] for k in cls.__dataclass_fields__})
 
 
+PROGRESS_TOPIC = "gantry-rs-progress"
+
+
+def _dask_progress(task: Dict[str, Any]) -> Callable[[Any], bool]:
+    """A tune callback that reports progress to the Dask client as worker
+    events (at most about four a second)."""
+    from distributed import get_worker
+
+    worker = get_worker()
+    last = [0.0]
+
+    def cb(p: Any) -> bool:
+        now = time.monotonic()
+        if now - last[0] > 0.25 or p.iteration >= task["iterations"]:
+            last[0] = now
+            worker.log_event(
+                PROGRESS_TOPIC,
+                {
+                    "run": f"{task['algorithm']} s{task['seed']}",
+                    "iteration": p.iteration,
+                    "iterations": task["iterations"],
+                    "best": p.best,
+                },
+            )
+        return True
+
+    return cb
+
+
 def run_task(
-    task: Dict[str, Any], progress: Optional[Callable[[Any], Any]] = None
+    task: Dict[str, Any],
+    progress: Optional[Callable[[Any], Any]] = None,
+    dask_progress: bool = False,
 ) -> Dict[str, Any]:
-    """Run one (algorithm, seed) task; a pure function of the task (Dask-safe)."""
+    """Run one (algorithm, seed) task; a pure function of the task (Dask-safe).
+    With ``dask_progress`` (on a Dask worker) it reports per-iteration
+    progress to the client as worker events."""
     from .optim import tune
+
+    if dask_progress:
+        progress = _dask_progress(task)
 
     cfg = SimConfig.from_toml(task["config"])
     dim = 19 if cfg.tune_kc else 18
@@ -319,13 +355,29 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
         client = Client(cluster)
     else:
         client = Client(scheduler)
+    tty = sys.stderr.isatty()
+    status: Dict[str, str] = {}
+
+    def show(event: Any) -> None:
+        _, msg = event
+        status[msg["run"]] = f"{msg['run']} {msg['iteration']}/{msg['iterations']}"
+        sys.stderr.write("\r  " + " | ".join(status.values())[:150].ljust(150))
+        sys.stderr.flush()
+
     try:
+        if tty:
+            client.subscribe_topic(PROGRESS_TOPIC, show)
         futures = {}
         for t in todo:
-            f = client.submit(run_task, t, key=f"gantry-{t['key']}", retries=1, pure=False)
+            f = client.submit(
+                run_task, t, None, tty, key=f"gantry-{t['key']}", retries=1, pure=False
+            )
             futures[f] = t
         for f in as_completed(list(futures)):
             t = futures[f]
+            status.pop(f"{t['algorithm']} s{t['seed']}", None)
+            if tty:
+                sys.stderr.write("\r" + " " * 152 + "\r")
             try:
                 report(t, f.result())
             except Exception as e:  # a task failed twice: report it, keep the rest
