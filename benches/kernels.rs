@@ -12,8 +12,18 @@ fn closed_loop(c: &mut Criterion) {
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
     let gwo = p.to_vector();
-    c.bench_function("closed_loop_star_10s_1kHz", |b| {
+    c.bench_function("closed_loop_reference_star_10s_1kHz", |b| {
         b.iter(|| black_box(sim.run(black_box(&p), &sc[0], None).unwrap()))
+    });
+    let fast = gantry_rs::fast::FastLoop::<3>::new(&sim, &p)
+        .unwrap()
+        .unwrap();
+    c.bench_function("closed_loop_fast_star_10s_1kHz", |b| {
+        b.iter(|| black_box(fast.run(black_box(&sc[0]))))
+    });
+    let lanes = gantry_rs::fast::LaneLoop::<3, 4>::new([&fast; 4]);
+    c.bench_function("closed_loop_lanes4_star_10s_1kHz", |b| {
+        b.iter(|| black_box(lanes.run(black_box(&sc[0]))))
     });
     let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
     c.bench_function("fitness_four_contours", |b| {

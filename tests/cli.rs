@@ -99,7 +99,7 @@ fn strip_wall_time(text: &str) -> serde_json::Value {
 #[test]
 fn sigint_then_resume_equals_uninterrupted() {
     let d = tmp("resume");
-    let text = "duration = 3.0\n[optimizer]\nalgorithm = \"bbo\"\niterations = 150\ncontours = [\"circle\", \"heart\"]\ncheckpoint_every = 3\n[optimizer.settings]\npopulation = 12\n";
+    let text = "duration = 3.0\n[optimizer]\nalgorithm = \"bbo\"\niterations = 400\ncontours = [\"circle\", \"heart\"]\ncheckpoint_every = 3\n[optimizer.settings]\npopulation = 12\n";
     let cfg = write(&d, "c.toml", text);
     let a = d.join("a");
     let b = d.join("b");
@@ -138,7 +138,7 @@ fn sigint_then_resume_equals_uninterrupted() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("resume"));
     assert!(!b.join("best.json").exists(), "stopped mid-way");
     let partial = std::fs::read_to_string(b.join("history.csv")).unwrap();
-    assert!(partial.lines().count() < 152);
+    assert!(partial.lines().count() < 402);
 
     let o = run(&["resume", b.to_str().unwrap(), "--quiet"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -158,7 +158,7 @@ fn sigint_then_resume_equals_uninterrupted() {
 #[test]
 fn sigterm_also_checkpoints() {
     let d = tmp("term");
-    let text = "duration = 2.0\n[optimizer]\nalgorithm = \"pso\"\niterations = 100\ncontours = [\"bow\"]\ncheckpoint_every = 0\n[optimizer.settings]\npopulation = 10\n";
+    let text = "duration = 2.0\n[optimizer]\nalgorithm = \"pso\"\niterations = 100000\ncontours = [\"bow\"]\ncheckpoint_every = 0\n[optimizer.settings]\npopulation = 10\n";
     let cfg = write(&d, "c.toml", text);
     let out = d.join("r");
     let child = Command::new(BIN)
@@ -169,13 +169,21 @@ fn sigterm_also_checkpoints() {
             "--out",
             out.to_str().unwrap(),
             "--quiet",
+            "--json-progress",
         ])
+        .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    wait_for(&out.join("config.toml"), Duration::from_secs(30));
-    std::thread::sleep(Duration::from_millis(300));
+    // Signal once the run is a few iterations in (it would run for hours).
+    let mut child = child;
+    let stdout = child.stdout.take().unwrap();
+    let mut lines = std::io::BufRead::lines(std::io::BufReader::new(stdout));
+    for _ in 0..3 {
+        lines.next().unwrap().unwrap();
+    }
     signal(&child, libc::SIGTERM);
+    for _ in lines {}
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130));
     let run = RunDir::open(&out).unwrap().read_checkpoint().unwrap();

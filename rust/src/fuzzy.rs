@@ -109,41 +109,48 @@ impl Fuzzy {
     /// Bit-identical to [`Fuzzy::eval_plain`]: the skipped rules have zero
     /// strength, which neither max nor sum aggregation (in the same order)
     /// nor the centre-average changes.
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, e: f64, de: f64) -> f64 {
-        let e = sat(e);
-        let de = sat(de);
-        let i0 = lower_set(e);
-        let j0 = lower_set(de);
-        let a = [membership(e, i0), membership(e, i0 + 1)];
-        let b = [membership(de, j0), membership(de, j0 + 1)];
-        // Labels i0+j0 .. i0+j0+2; the middle one gets rules (0,1) and (1,0),
-        // aggregated in the plain path's order: (i0, j0+1) before (i0+1, j0).
-        let m0 = self.agg(0.0, self.and(a[0], b[0]));
-        let m1 = self.agg(self.agg(0.0, self.and(a[0], b[1])), self.and(a[1], b[0]));
-        let m2 = self.agg(0.0, self.and(a[1], b[1]));
-        let k = i0 + j0;
-        // The plain path sums nine labels in order; the six zero labels add
-        // exact zeros, so summing these three in order is identical.
-        let num = OUTPUT_SINGLETONS[k] * m0
-            + OUTPUT_SINGLETONS[k + 1] * m1
-            + OUTPUT_SINGLETONS[k + 2] * m2;
-        let den = m0 + m1 + m2;
-        num / den
+        match (self.cfg.t_norm, self.cfg.aggregation) {
+            (TNorm::Min, Aggregation::Max) => eval_k::<false, false>(e, de),
+            (TNorm::Min, Aggregation::Sum) => eval_k::<false, true>(e, de),
+            (TNorm::Product, Aggregation::Max) => eval_k::<true, false>(e, de),
+            (TNorm::Product, Aggregation::Sum) => eval_k::<true, true>(e, de),
+        }
     }
+}
+
+/// The fast path for one (t-norm, aggregation) pair.
+#[inline(always)]
+fn eval_k<const PRODUCT: bool, const SUM: bool>(e: f64, de: f64) -> f64 {
+    let and = |a: f64, b: f64| if PRODUCT { a * b } else { a.min(b) };
+    let agg = |acc: f64, w: f64| if SUM { acc + w } else { acc.max(w) };
+    let e = sat(e);
+    let de = sat(de);
+    let i0 = lower_set(e);
+    let j0 = lower_set(de);
+    let a = [membership(e, i0), membership(e, i0 + 1)];
+    let b = [membership(de, j0), membership(de, j0 + 1)];
+    // Labels i0+j0 .. i0+j0+2; the middle one gets rules (0,1) and (1,0),
+    // aggregated in the plain path's order: (i0, j0+1) before (i0+1, j0).
+    let m0 = agg(0.0, and(a[0], b[0]));
+    let m1 = agg(agg(0.0, and(a[0], b[1])), and(a[1], b[0]));
+    let m2 = agg(0.0, and(a[1], b[1]));
+    let k = i0 + j0;
+    // The plain path sums nine labels in order; the six zero labels add
+    // exact zeros, so summing these three in order is identical.
+    let num =
+        OUTPUT_SINGLETONS[k] * m0 + OUTPUT_SINGLETONS[k + 1] * m1 + OUTPUT_SINGLETONS[k + 2] * m2;
+    let den = m0 + m1 + m2;
+    num / den
 }
 
 /// Index of the lower of the two sets whose support contains `x` in [-1, 1].
 #[inline]
 fn lower_set(x: f64) -> usize {
-    let f = ((x + 1.0) * 2.0).floor();
-    let i = if f >= 3.0 {
-        3
-    } else if f <= 0.0 {
-        0
-    } else {
-        f as usize
-    };
+    // (x + 1) * 2 is in [0, 4] for saturated x, so truncation is floor (a
+    // NaN converts to 0, as floor's NaN fell through to 0 before).
+    let i = (((x + 1.0) * 2.0) as usize).min(3);
     // Rounding in `(x + 1) * 2` can land one set too high just below a peak;
     // the membership formula decides, as in the plain path.
     if i > 0 && membership(x, i - 1) > 0.0 {

@@ -223,8 +223,15 @@ impl Simulator {
         Ok(acc.finish(ts, n, stopped))
     }
 
-    /// Fitness of eq. 29: mean contour ITAE over `scenarios`.
+    /// Fitness of eq. 29: mean contour ITAE over `scenarios`, on the fast
+    /// path ([`crate::fast`]) where the config allows; bit-identical to
+    /// [`Simulator::fitness_reference`].
     pub fn fitness(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
+        crate::fast::fitness(self, v, scenarios)
+    }
+
+    /// Fitness of eq. 29 by the plain reference loop ([`Simulator::run`]).
+    pub fn fitness_reference(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
         let p = Params::from_vector(v)?;
         let mut sum = 0.0;
         for sc in scenarios {
@@ -235,15 +242,26 @@ impl Simulator {
 
     /// Fitness of every row of a row-major `(rows, dim)` population, in
     /// parallel with rayon's order-preserving map (deterministic for any
-    /// thread count: each value is computed by the same sequential code).
+    /// thread count: each value is computed by the same sequential code),
+    /// on the lane-batched fast path ([`crate::fast::fitness_batch`]).
     pub fn fitness_batch(
         &self,
         pop: &[f64],
         dim: usize,
         scenarios: &[Scenario],
     ) -> Vec<Result<f64>> {
+        crate::fast::fitness_batch(self, pop, dim, scenarios)
+    }
+
+    /// [`Simulator::fitness_batch`] by the reference loop, row by row.
+    pub fn fitness_batch_reference(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+    ) -> Vec<Result<f64>> {
         pop.par_chunks(dim)
-            .map(|v| self.fitness(v, scenarios))
+            .map(|v| self.fitness_reference(v, scenarios))
             .collect()
     }
 }

@@ -1,0 +1,26 @@
+//! Runs the fast closed loop on the star many times, for profilers:
+//! `cargo build --release --example fast_profile && perf record target/release/examples/fast_profile`
+use gantry_rs::fast::FastLoop;
+use gantry_rs::{Config, Simulator};
+
+fn main() {
+    let reps: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(200);
+    let sim = Simulator::new(&Config::default()).unwrap();
+    let sc = sim.scenarios(&["star"]).unwrap();
+    let p = gantry_rs::presets::paper("GWO").unwrap();
+    let fl = FastLoop::<3>::new(&sim, &p).unwrap().unwrap();
+    let mut acc = 0.0;
+    let t0 = std::time::Instant::now();
+    for _ in 0..reps {
+        acc += fl.run(&sc[0]).itae;
+    }
+    let dt = t0.elapsed().as_secs_f64() / reps as f64;
+    println!(
+        "{reps} runs, {:.3} ms per contour, {:.1} ns per axis-step (checksum {acc:.6e})",
+        dt * 1e3,
+        dt * 1e9 / 30_003.0
+    );
+}

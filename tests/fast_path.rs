@@ -1,0 +1,189 @@
+//! The fast closed loop against the reference loop: bit-identical metrics on
+//! random parameter vectors, contours and configs.
+
+use gantry_rs::config::Sync;
+use gantry_rs::contours::CONTOUR_NAMES;
+use gantry_rs::fast::FastLoop;
+use gantry_rs::fractional::{IntegralMode, Method};
+use gantry_rs::fuzzy::{Aggregation, TNorm};
+use gantry_rs::plant::TransferFunction;
+use gantry_rs::trajectory::TimeLaw;
+use gantry_rs::{Config, Metrics, Params, Simulator};
+
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
+        v[((self.next() * v.len() as f64) as usize).min(v.len() - 1)]
+    }
+}
+
+fn bits(m: &Metrics) -> Vec<u64> {
+    let mut v: Vec<u64> = [
+        m.itae,
+        m.itae_x,
+        m.itae_ym,
+        m.itae_ys,
+        m.itae_sync,
+        m.ate,
+        m.tesd,
+        m.max_sync,
+        m.max_error,
+    ]
+    .iter()
+    .map(|x| x.to_bits())
+    .collect();
+    v.push(m.diverged as u64);
+    v.push(m.diverged_at.map(|t| t.to_bits()).unwrap_or(u64::MAX));
+    v.push(m.samples as u64);
+    v
+}
+
+fn random_config(r: &mut Lcg) -> Config {
+    let mut c = Config {
+        duration: r.pick(&[0.5, 1.0, 2.0]),
+        ts: r.pick(&[1e-3, 5e-4, 2e-3]),
+        sync: r.pick(&[Sync::Parallel, Sync::MasterSlave, Sync::CrossCoupled]),
+        kc: r.pick(&[-5.0, -1.0, 2.0]),
+        integral_mode: r.pick(&[IntegralMode::Paper, IntegralMode::ExactIntegrator]),
+        time_law: r.pick(&[TimeLaw::MinJerkArc, TimeLaw::UniformU]),
+        abort_error: r.pick(&[225_000.0, 2_000.0, 300.0]),
+        ..Config::default()
+    };
+    c.oustaloup.method = r.pick(&[Method::Tustin, Method::Matched, Method::Zoh]);
+    c.oustaloup.n = r.pick(&[0, 2, 3, 5]);
+    c.fuzzy.t_norm = r.pick(&[TNorm::Min, TNorm::Product]);
+    c.fuzzy.aggregation = r.pick(&[Aggregation::Max, Aggregation::Sum]);
+    c.axes.x.e_scale *= r.pick(&[0.5, 1.0, 2.0]);
+    c.axes.ym.de_scale *= r.pick(&[0.5, 1.0, 2.0]);
+    c
+}
+
+#[test]
+fn fast_equals_reference_bitwise() {
+    let mut r = Lcg(42);
+    for case in 0..60 {
+        let cfg = random_config(&mut r);
+        let sim = Simulator::new(&cfg).unwrap();
+        let name = r.pick(&CONTOUR_NAMES);
+        let sc = sim.scenarios(&[name]).unwrap();
+        let dim = if r.next() < 0.3 { 19 } else { 18 };
+        let v: Vec<f64> = (0..dim)
+            .map(|i| {
+                if i == 18 {
+                    -8.0 + 16.0 * r.next()
+                } else {
+                    0.1 + 1.8 * r.next()
+                }
+            })
+            .collect();
+        let p = Params::from_vector(&v).unwrap();
+        let fast = FastLoop::<3>::new(&sim, &p)
+            .unwrap()
+            .expect("paper plant fits the fast path");
+        let a = fast.run(&sc[0]);
+        let b = sim.run(&p, &sc[0], None).unwrap();
+        assert_eq!(bits(&a), bits(&b), "case {case}: {cfg:?} {name} {v:?}");
+        assert_eq!(
+            sim.fitness(&v, &sc).unwrap().to_bits(),
+            sim.fitness_reference(&v, &sc).unwrap().to_bits()
+        );
+    }
+}
+
+#[test]
+fn other_plant_orders() {
+    let mut r = Lcg(7);
+    for (num, den) in [
+        (vec![2.0e4], vec![1.0, 0.0]),                              // order 1
+        (vec![1.0e6], vec![1.0, 50.0, 0.0]),                        // order 2
+        (vec![1.0e11], vec![1.0, 300.0, 3.0e4, 1.0e6, 0.0]),        // order 4
+        (vec![1.0e13], vec![1.0, 400.0, 6.0e4, 4.0e6, 1.0e8, 0.0]), // order 5: reference path
+    ] {
+        let mut cfg = Config {
+            duration: 1.0,
+            ..Config::default()
+        };
+        cfg.plant.x = TransferFunction::new(num, den);
+        let sim = Simulator::new(&cfg).unwrap();
+        let sc = sim.scenarios(&["circle", "bow"]).unwrap();
+        for _ in 0..3 {
+            let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
+            assert_eq!(
+                sim.fitness(&v, &sc).unwrap().to_bits(),
+                sim.fitness_reference(&v, &sc).unwrap().to_bits()
+            );
+        }
+    }
+}
+
+#[test]
+fn lane_batched_equals_reference_bitwise() {
+    let mut r = Lcg(99);
+    for case in 0..25 {
+        let cfg = random_config(&mut r);
+        let sim = Simulator::new(&cfg).unwrap();
+        let names = [r.pick(&CONTOUR_NAMES), r.pick(&CONTOUR_NAMES)];
+        let sc = sim.scenarios(&names).unwrap();
+        let dim = if r.next() < 0.3 { 19 } else { 18 };
+        let rows = 4 + (r.next() * 7.0) as usize; // full groups of 4 and a remainder
+        let mut pop = Vec::new();
+        for _ in 0..rows {
+            for i in 0..dim {
+                // Orders of 1.0 exactly (no filter) in some rows, to mix
+                // filtered and unfiltered lanes.
+                let v = if i == 18 {
+                    -8.0 + 16.0 * r.next()
+                } else if (i % 6 == 4 || i % 6 == 5) && r.next() < 0.15 {
+                    1.0
+                } else {
+                    0.1 + 1.8 * r.next()
+                };
+                pop.push(v);
+            }
+        }
+        let fast: Vec<u64> = sim
+            .fitness_batch(&pop, dim, &sc)
+            .into_iter()
+            .map(|v| v.unwrap().to_bits())
+            .collect();
+        let refr: Vec<u64> = sim
+            .fitness_batch_reference(&pop, dim, &sc)
+            .into_iter()
+            .map(|v| v.unwrap().to_bits())
+            .collect();
+        assert_eq!(fast, refr, "case {case}: {cfg:?}");
+    }
+}
+
+#[test]
+fn lane_loop_metrics_equal_scalar() {
+    let mut r = Lcg(5);
+    let cfg = Config {
+        duration: 2.0,
+        abort_error: 3000.0,
+        ..Config::default()
+    };
+    let sim = Simulator::new(&cfg).unwrap();
+    let sc = sim.scenarios(&["heart"]).unwrap();
+    let loops: Vec<FastLoop<3>> = (0..4)
+        .map(|_| {
+            let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
+            FastLoop::<3>::new(&sim, &Params::from_vector(&v).unwrap())
+                .unwrap()
+                .unwrap()
+        })
+        .collect();
+    let lanes =
+        gantry_rs::fast::LaneLoop::<3, 4>::new([&loops[0], &loops[1], &loops[2], &loops[3]]);
+    let m = lanes.run(&sc[0]);
+    for l in 0..4 {
+        assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])), "lane {l}");
+    }
+}
