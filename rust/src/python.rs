@@ -5,6 +5,7 @@ use crate::config::Config;
 use crate::contours::{self, Variant};
 use crate::controller::{self, Params};
 use crate::error::{Error, ErrorKind};
+use crate::fast::LANES;
 use crate::fractional::{integral_op, FracOp};
 use crate::fuzzy::{Aggregation, Fuzzy, FuzzyConfig, TNorm};
 use crate::metrics::Metrics;
@@ -45,6 +46,43 @@ create_exception!(
     "Invalid controller parameters."
 );
 create_exception!(_core, PlantError, GantryError, "Invalid plant model.");
+
+/// Sampled references are a pure function of the curve and the time-law
+/// fields of the config; building one takes about 20 ms, so repeated calls
+/// from Python (evaluate, tune) reuse them. Bounded: cleared past 64 entries.
+static SCENARIOS: std::sync::Mutex<Option<std::collections::HashMap<String, Scenario>>> =
+    std::sync::Mutex::new(None);
+
+fn scenario_cached(name: &str, c: &Nurbs, cfg: &Config) -> crate::Result<Scenario> {
+    let key = format!(
+        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
+        c.degree,
+        c.points,
+        c.knots,
+        c.weights,
+        cfg.ts,
+        cfg.duration,
+        cfg.time_law,
+        cfg.feed,
+        cfg.ramp
+    );
+    if let Ok(guard) = SCENARIOS.lock() {
+        if let Some(sc) = guard.as_ref().and_then(|m| m.get(&key)) {
+            let mut sc = sc.clone();
+            sc.name = name.to_string();
+            return Ok(sc);
+        }
+    }
+    let sc = Scenario::new(name, c, cfg)?;
+    if let Ok(mut guard) = SCENARIOS.lock() {
+        let map = guard.get_or_insert_with(Default::default);
+        if map.len() >= 64 {
+            map.clear();
+        }
+        map.insert(key, sc.clone());
+    }
+    Ok(sc)
+}
 
 fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
@@ -266,7 +304,7 @@ fn simulate<'py>(
     let (tr, m) = py
         .detach(|| -> crate::Result<(Trace, Metrics)> {
             let sim = Simulator::new(&cfg)?;
-            let sc = Scenario::new("custom", &c, &cfg)?;
+            let sc = scenario_cached("custom", &c, &cfg)?;
             let mut tr = Trace::default();
             let m = sim.run(&p, &sc, Some(&mut tr))?;
             Ok((tr, m))
@@ -315,7 +353,7 @@ fn evaluate_contours<'py>(
                 let sim = Simulator::new(&cfg)?;
                 cs.par_iter()
                     .map(|c| {
-                        let sc = Scenario::new("custom", c, &cfg)?;
+                        let sc = scenario_cached("custom", c, &cfg)?;
                         let mut tr = Trace::default();
                         sim.run(&p, &sc, Some(&mut tr))
                     })
@@ -365,7 +403,7 @@ fn fitness_batch<'py>(
             let scs = cs
                 .iter()
                 .enumerate()
-                .map(|(i, c)| Scenario::new(&format!("contour{i}"), c, &cfg))
+                .map(|(i, c)| scenario_cached(&format!("contour{i}"), c, &cfg))
                 .collect::<crate::Result<Vec<_>>>()?;
             Ok((sim, scs))
         })
@@ -374,7 +412,9 @@ fn fitness_batch<'py>(
         .as_ref()
         .map(|p| p.current_num_threads())
         .unwrap_or_else(rayon::current_num_threads);
-    let chunk_rows = (4 * nthreads).max(1);
+    // Large enough to keep every lane group and thread busy, small enough
+    // (about 0.1 s of work) for Ctrl-C to be honoured promptly.
+    let chunk_rows = (16 * nthreads).max(LANES);
     let mut out = Vec::with_capacity(shape[0]);
     for chunk in pop.chunks(chunk_rows * dim) {
         let part = py.detach(|| in_pool(&pool, || sim.fitness_batch(chunk, dim, &scs)));
@@ -761,7 +801,7 @@ fn tune_gantry<'py>(
             let scs = cs
                 .iter()
                 .enumerate()
-                .map(|(i, c)| Scenario::new(&format!("contour{i}"), c, &cfg))
+                .map(|(i, c)| scenario_cached(&format!("contour{i}"), c, &cfg))
                 .collect::<crate::Result<Vec<_>>>()?;
             GantryProblem::new(&cfg, scs)
         })
