@@ -8,6 +8,47 @@ import numpy.typing as npt
 _F64 = npt.NDArray[np.float64]
 _Curve = Tuple[int, List[List[float]], List[float], List[float]]
 
+__all__ = [
+    "AXIS_NAMES",
+    "CONTOUR_NAMES",
+    "ConfigError",
+    "ContourError",
+    "GAIN_BOUNDS",
+    "GAIN_NAMES",
+    "GantryError",
+    "INPUT_LABELS",
+    "OUTPUT_LABELS",
+    "PRESET_NAMES",
+    "ParamsError",
+    "PlantError",
+    "TRACE_COLUMNS",
+    "__version__",
+    "algorithm_defaults",
+    "algorithm_settings",
+    "config_from_toml",
+    "config_normalize_json",
+    "config_to_toml",
+    "contour_definition",
+    "default_config_json",
+    "evaluate_contours",
+    "fitness_batch",
+    "frac_filter",
+    "frac_response",
+    "fuzzy_eval",
+    "nurbs_evaluate",
+    "nurbs_project",
+    "nurbs_validate",
+    "open_loop",
+    "optimize_fn",
+    "oustaloup_zpk",
+    "paper_preset",
+    "reference",
+    "rule_table",
+    "run_config_from_toml",
+    "simulate",
+    "tune_gantry",
+    "velocity_gain",
+]
 __version__: str
 TRACE_COLUMNS: List[str]
 GAIN_NAMES: List[str]

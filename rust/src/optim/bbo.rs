@@ -33,13 +33,7 @@ pub struct Bbo {
 impl Bbo {
     pub fn new(s: BboSettings, b: Bounds, mut rng: Rng, init: Option<Vec<f64>>) -> Bbo {
         let dim = b.dim();
-        let x = init.unwrap_or_else(|| {
-            let mut x = Vec::with_capacity(s.population * dim);
-            for _ in 0..s.population {
-                b.random_point(&mut rng, &mut x);
-            }
-            x
-        });
+        let x = b.initial_population(init, s.population, &mut rng);
         Bbo {
             best: Scored::unknown(&x[..dim]),
             cand: x.clone(),

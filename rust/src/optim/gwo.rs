@@ -34,13 +34,7 @@ impl Gwo {
     ) -> Gwo {
         let n = s.population;
         let dim = b.dim();
-        let x = init.unwrap_or_else(|| {
-            let mut x = Vec::with_capacity(n * dim);
-            for _ in 0..n {
-                b.random_point(&mut rng, &mut x);
-            }
-            x
-        });
+        let x = b.initial_population(init, n, &mut rng);
         // Until candidates are evaluated the leaders are the first three
         // wolves (with unknown fitness), so every move has positions to follow.
         let leader = |i: usize| Scored::unknown(&x[i * dim..(i + 1) * dim]);

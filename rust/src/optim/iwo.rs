@@ -39,13 +39,7 @@ impl Iwo {
         init: Option<Vec<f64>>,
     ) -> Iwo {
         let dim = b.dim();
-        let initial = init.unwrap_or_else(|| {
-            let mut x = Vec::with_capacity(s.initial_population * dim);
-            for _ in 0..s.initial_population {
-                b.random_point(&mut rng, &mut x);
-            }
-            x
-        });
+        let initial = b.initial_population(init, s.initial_population, &mut rng);
         Iwo {
             best: Scored::unknown(&initial[..dim]),
             s,

@@ -152,6 +152,17 @@ impl Bounds {
             out.push(rng.range(self.lower[d], self.upper[d]));
         }
     }
+
+    /// `init` if given, else `n` points uniform in the box (row-major).
+    pub fn initial_population(&self, init: Option<Vec<f64>>, n: usize, rng: &mut Rng) -> Vec<f64> {
+        init.unwrap_or_else(|| {
+            let mut x = Vec::with_capacity(n * self.dim());
+            for _ in 0..n {
+                self.random_point(rng, &mut x);
+            }
+            x
+        })
+    }
 }
 
 /// An ask/tell optimiser. `ask` returns the next candidates (row-major);

@@ -32,13 +32,7 @@ impl Pso {
     pub fn new(s: PsoSettings, b: Bounds, mut rng: Rng, init: Option<Vec<f64>>) -> Pso {
         let n = s.population;
         let dim = b.dim();
-        let x = init.unwrap_or_else(|| {
-            let mut x = Vec::with_capacity(n * dim);
-            for _ in 0..n {
-                b.random_point(&mut rng, &mut x);
-            }
-            x
-        });
+        let x = b.initial_population(init, n, &mut rng);
         let v = (0..n * dim).map(|_| rng.range(-s.vmax, s.vmax)).collect();
         Pso {
             pbest: x.clone(),
