@@ -1,5 +1,6 @@
 //! Runs the fast closed loop on the star many times, for profilers:
-//! `cargo build --release --example fast_profile && perf record target/release/examples/fast_profile`
+//! `cargo build --release --example fast_profile && target/release/examples/fast_profile 200 [lanes]`
+//! (with `lanes`, four candidates per run through the lane-batched loop).
 use gantry_rs::fast::FastLoop;
 use gantry_rs::{Config, Simulator};
 
@@ -12,10 +13,16 @@ fn main() {
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
     let fl = FastLoop::<3>::new(&sim, &p).unwrap().unwrap();
+    let lanes_mode = std::env::args().nth(2).as_deref() == Some("lanes");
+    let lanes = gantry_rs::fast::LaneLoop::<3, 4>::new([&fl; 4]);
     let mut acc = 0.0;
     let t0 = std::time::Instant::now();
     for _ in 0..reps {
-        acc += fl.run(&sc[0]).itae;
+        if lanes_mode {
+            acc += lanes.run_itae(&sc[0])[0];
+        } else {
+            acc += fl.run(&sc[0]).itae;
+        }
     }
     let dt = t0.elapsed().as_secs_f64() / reps as f64;
     println!(

@@ -187,3 +187,28 @@ fn lane_loop_metrics_equal_scalar() {
         assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])), "lane {l}");
     }
 }
+
+#[test]
+fn itae_only_lanes_equal_full_metrics() {
+    let mut r = Lcg(11);
+    for _ in 0..6 {
+        let cfg = random_config(&mut r);
+        let sim = Simulator::new(&cfg).unwrap();
+        let sc = sim.scenarios(&[r.pick(&CONTOUR_NAMES)]).unwrap();
+        let loops: Vec<FastLoop<3>> = (0..4)
+            .map(|_| {
+                let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
+                FastLoop::<3>::new(&sim, &Params::from_vector(&v).unwrap())
+                    .unwrap()
+                    .unwrap()
+            })
+            .collect();
+        let lanes =
+            gantry_rs::fast::LaneLoop::<3, 4>::new([&loops[0], &loops[1], &loops[2], &loops[3]]);
+        let full = lanes.run(&sc[0]);
+        let itae = lanes.run_itae(&sc[0]);
+        for l in 0..4 {
+            assert_eq!(full[l].itae.to_bits(), itae[l].to_bits());
+        }
+    }
+}

@@ -523,7 +523,18 @@ impl<const N: usize, const L: usize> LaneLoop<N, L> {
         }
     }
 
+    /// Every metric (but contour errors) of each lane.
     pub fn run(&self, sc: &Scenario) -> [Metrics; L] {
+        self.run_k::<true>(sc)
+    }
+
+    /// Only each lane's contour ITAE (the fitness's term), bit-identical to
+    /// `run(sc)[l].itae`; skips the ATE/TESD and maxima accumulators.
+    pub fn run_itae(&self, sc: &Scenario) -> [f64; L] {
+        self.run_k::<false>(sc).map(|m| m.itae)
+    }
+
+    fn run_k<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
         let [px, pmm, pms, pss, psm] = &self.plant;
         let mut x = [[[0.0f64; L]; N]; 5];
         let mut fs = [FracStL::<L>::ZERO; 6];
@@ -546,15 +557,16 @@ impl<const N: usize, const L: usize> LaneLoop<N, L> {
         };
         let adv = |p: &Siso<N>, s: &mut [[f64; L]; N], u: &[f64; L]| {
             let mut t = [[0.0; L]; N];
-            for i in 0..N {
-                for l in 0..L {
-                    t[i][l] = p.bd[i] * u[l];
-                }
-                for j in 0..N {
+            for (i, ti) in t.iter_mut().enumerate() {
+                // One row for all lanes in a register-sized accumulator.
+                let mut acc: [f64; L] = std::array::from_fn(|l| p.bd[i] * u[l]);
+                for (j, sj) in s.iter().enumerate() {
+                    let a = p.ad[i][j];
                     for l in 0..L {
-                        t[i][l] += p.ad[i][j] * s[j][l];
+                        acc[l] += a * sj[l];
                     }
                 }
+                *ti = acc;
             }
             *s = t;
         };
@@ -600,7 +612,11 @@ impl<const N: usize, const L: usize> LaneLoop<N, L> {
                     stopped[l] = Some(k);
                     alive -= 1;
                 } else {
-                    acc[l].add(t, ex[l], em[l], es[l], esync[l]);
+                    if FULL {
+                        acc[l].add(t, ex[l], em[l], es[l], esync[l]);
+                    } else {
+                        acc[l].add_itae(t, ex[l], em[l], es[l], esync[l]);
+                    }
                 }
             }
             if alive == 0 {
@@ -644,9 +660,9 @@ fn lanes_fitness<const N: usize>(
     let lanes = LaneLoop::<N, LANES>::new(refs);
     let mut sum = [0.0; LANES];
     for sc in scenarios {
-        let m = lanes.run(sc);
+        let itae = lanes.run_itae(sc);
         for l in 0..LANES {
-            sum[l] += m[l].itae;
+            sum[l] += itae[l];
         }
     }
     Ok(Some(sum.map(|s| s / scenarios.len() as f64)))

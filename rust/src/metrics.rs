@@ -70,6 +70,18 @@ impl Accumulator {
         self.max_error = self.max_error.max(e);
     }
 
+    /// Only the ITAE sums (and the sample count): what the fitness needs.
+    /// The ITAE values equal those of [`Accumulator::add`] bit for bit; the
+    /// other metrics are not computed.
+    #[inline]
+    pub fn add_itae(&mut self, t: f64, ex: f64, eym: f64, eys: f64, esync: f64) {
+        self.itae[0] += t * ex.abs();
+        self.itae[1] += t * eym.abs();
+        self.itae[2] += t * eys.abs();
+        self.itae[3] += t * esync.abs();
+        self.n += 1;
+    }
+
     pub fn add_contour_error(&mut self, d: f64) {
         self.ce_sum += d;
         self.ce_max = self.ce_max.max(d);
