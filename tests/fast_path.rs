@@ -3,7 +3,7 @@
 
 use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
-use gantry_rs::fast::FastLoop;
+use gantry_rs::fast::{FastLoop, LaneLoop};
 use gantry_rs::fractional::{IntegralMode, Method};
 use gantry_rs::fuzzy::{Aggregation, TNorm};
 use gantry_rs::plant::TransferFunction;
@@ -162,6 +162,20 @@ fn lane_batched_equals_reference_bitwise() {
     }
 }
 
+/// Four random in-box candidates, alone and lane-batched.
+fn random_lanes(sim: &Simulator, r: &mut Lcg) -> (Vec<FastLoop<3>>, LaneLoop<3, 4>) {
+    let loops: Vec<FastLoop<3>> = (0..4)
+        .map(|_| {
+            let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
+            FastLoop::<3>::new(sim, &Params::from_vector(&v).unwrap())
+                .unwrap()
+                .unwrap()
+        })
+        .collect();
+    let lanes = LaneLoop::<3, 4>::new([&loops[0], &loops[1], &loops[2], &loops[3]]);
+    (loops, lanes)
+}
+
 #[test]
 fn lane_loop_metrics_equal_scalar() {
     let mut r = Lcg(5);
@@ -172,16 +186,7 @@ fn lane_loop_metrics_equal_scalar() {
     };
     let sim = Simulator::new(&cfg).unwrap();
     let sc = sim.scenarios(&["heart"]).unwrap();
-    let loops: Vec<FastLoop<3>> = (0..4)
-        .map(|_| {
-            let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
-            FastLoop::<3>::new(&sim, &Params::from_vector(&v).unwrap())
-                .unwrap()
-                .unwrap()
-        })
-        .collect();
-    let lanes =
-        gantry_rs::fast::LaneLoop::<3, 4>::new([&loops[0], &loops[1], &loops[2], &loops[3]]);
+    let (loops, lanes) = random_lanes(&sim, &mut r);
     let m = lanes.run(&sc[0]);
     for l in 0..4 {
         assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])), "lane {l}");
@@ -195,16 +200,7 @@ fn itae_only_lanes_equal_full_metrics() {
         let cfg = random_config(&mut r);
         let sim = Simulator::new(&cfg).unwrap();
         let sc = sim.scenarios(&[r.pick(&CONTOUR_NAMES)]).unwrap();
-        let loops: Vec<FastLoop<3>> = (0..4)
-            .map(|_| {
-                let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
-                FastLoop::<3>::new(&sim, &Params::from_vector(&v).unwrap())
-                    .unwrap()
-                    .unwrap()
-            })
-            .collect();
-        let lanes =
-            gantry_rs::fast::LaneLoop::<3, 4>::new([&loops[0], &loops[1], &loops[2], &loops[3]]);
+        let (_, lanes) = random_lanes(&sim, &mut r);
         let full = lanes.run(&sc[0]);
         let itae = lanes.run_itae(&sc[0]);
         for l in 0..4 {

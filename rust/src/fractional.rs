@@ -286,15 +286,6 @@ pub struct FracState {
     sec: Vec<f64>,
 }
 
-impl FracState {
-    pub fn reset(&mut self) {
-        self.started = false;
-        self.int_prev_in = [0.0; MAX_INT_STAGES];
-        self.int_prev_out = [0.0; MAX_INT_STAGES];
-        self.sec.iter_mut().for_each(|v| *v = 0.0);
-    }
-}
-
 pub fn check_order(q: f64, field: &str) -> Result<()> {
     if !q.is_finite() || q <= -2.0 || q >= 2.0 {
         return Err(Error::params(

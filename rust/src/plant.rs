@@ -308,9 +308,6 @@ impl SisoState {
             tmp: vec![0.0; n],
         }
     }
-    pub fn reset(&mut self) {
-        self.x.iter_mut().for_each(|v| *v = 0.0);
-    }
     #[inline]
     pub fn output(&self, sys: &DiscreteSiso) -> f64 {
         sys.output(&self.x)
@@ -318,9 +315,6 @@ impl SisoState {
     #[inline]
     pub fn advance(&mut self, sys: &DiscreteSiso, u: f64) {
         sys.advance(&mut self.x, &mut self.tmp, u);
-    }
-    pub fn is_finite(&self) -> bool {
-        self.x.iter().all(|v| v.is_finite())
     }
 }
 
@@ -343,13 +337,6 @@ impl PlantState {
             ss: SisoState::new(p.ss.n),
             sm: SisoState::new(p.sm.n),
         }
-    }
-    pub fn reset(&mut self) {
-        self.x.reset();
-        self.mm.reset();
-        self.ms.reset();
-        self.ss.reset();
-        self.sm.reset();
     }
     /// `(x, y_M, y_S)` deviations at the current sample.
     #[inline]

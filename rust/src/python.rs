@@ -689,6 +689,22 @@ fn initial_from(initial: &Option<PyReadonlyArray2<'_, f64>>, dim: usize) -> Res<
     }
 }
 
+/// A fresh run of `settings` on `bounds`, from `initial` when given.
+fn new_run(
+    settings: &Settings,
+    bounds: Bounds,
+    iterations: usize,
+    seed: u64,
+    budget: Budget,
+    initial: &Option<PyReadonlyArray2<'_, f64>>,
+) -> Res<Run> {
+    let dim = bounds.dim();
+    let init = initial_from(initial, dim)?;
+    let opt =
+        crate::optim::build(settings, bounds, iterations, seed, init.as_deref()).map_err(to_py)?;
+    Ok(Run::new(opt, dim, budget))
+}
+
 fn stop_name(s: Option<StopReason>) -> &'static str {
     match s {
         Some(StopReason::Iterations) => "iterations",
@@ -807,11 +823,8 @@ fn tune_gantry<'py>(
         })
         .map_err(to_py)?;
     let dim = problem.dim();
-    let init = initial_from(&initial, dim)?;
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
-    let opt =
-        crate::optim::build(&settings, bounds, iterations, seed, init.as_deref()).map_err(to_py)?;
-    let mut run = Run::new(opt, dim, budget);
+    let mut run = new_run(&settings, bounds, iterations, seed, budget, &initial)?;
     let mut eval = |py: Python<'py>, pop: &[f64]| -> Res<Vec<f64>> {
         Ok(py.detach(|| in_pool(&pool, || problem.evaluate(pop))))
     };
@@ -842,10 +855,7 @@ fn optimize_fn<'py>(
     let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
     let bounds = Bounds::new(lower, upper).map_err(to_py)?;
     let dim = bounds.dim();
-    let init = initial_from(&initial, dim)?;
-    let opt =
-        crate::optim::build(&settings, bounds, iterations, seed, init.as_deref()).map_err(to_py)?;
-    let mut run = Run::new(opt, dim, budget);
+    let mut run = new_run(&settings, bounds, iterations, seed, budget, &initial)?;
     let mut eval = |py: Python<'py>, pop: &[f64]| -> Res<Vec<f64>> {
         let rows = pop.len() / dim;
         let arr = PyArray1::from_slice(py, pop).reshape([rows, dim])?;

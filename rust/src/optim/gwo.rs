@@ -55,10 +55,6 @@ impl Gwo {
     pub fn a_of(t: usize, iterations: usize) -> f64 {
         2.0 - 2.0 * (t as f64 - 1.0) / iterations.max(1) as f64
     }
-
-    pub fn current_a(&self) -> f64 {
-        Self::a_of(self.moves, self.iterations)
-    }
 }
 
 impl Optimizer for Gwo {
