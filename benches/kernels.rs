@@ -21,7 +21,7 @@ fn closed_loop(c: &mut Criterion) {
     c.bench_function("closed_loop_fast_star_10s_1kHz", |b| {
         b.iter(|| black_box(fast.run(black_box(&sc[0]))))
     });
-    let lanes = gantry_rs::fast::LaneLoop::<3, 4>::new([&fast; 4]);
+    let lanes = gantry_rs::fast::LaneLoop::<3>::new([&fast; gantry_rs::fast::LANES]);
     c.bench_function("closed_loop_lanes4_star_10s_1kHz", |b| {
         b.iter(|| black_box(lanes.run(black_box(&sc[0]))))
     });

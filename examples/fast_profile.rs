@@ -14,7 +14,7 @@ fn main() {
     let p = gantry_rs::presets::paper("GWO").unwrap();
     let fl = FastLoop::<3>::new(&sim, &p).unwrap().unwrap();
     let lanes_mode = std::env::args().nth(2).as_deref() == Some("lanes");
-    let lanes = gantry_rs::fast::LaneLoop::<3, 4>::new([&fl; 4]);
+    let lanes = gantry_rs::fast::LaneLoop::<3>::new([&fl; gantry_rs::fast::LANES]);
     let mut acc = 0.0;
     let t0 = std::time::Instant::now();
     for _ in 0..reps {

@@ -3,7 +3,7 @@
 
 use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
-use gantry_rs::fast::{FastLoop, LaneLoop};
+use gantry_rs::fast::{FastLoop, LaneLoop, LANES};
 use gantry_rs::fractional::{IntegralMode, Method};
 use gantry_rs::fuzzy::{Aggregation, TNorm};
 use gantry_rs::plant::TransferFunction;
@@ -132,7 +132,7 @@ fn lane_batched_equals_reference_bitwise() {
         let names = [r.pick(&CONTOUR_NAMES), r.pick(&CONTOUR_NAMES)];
         let sc = sim.scenarios(&names).unwrap();
         let dim = if r.next() < 0.3 { 19 } else { 18 };
-        let rows = 4 + (r.next() * 7.0) as usize; // full groups of 4 and a remainder
+        let rows = LANES + (r.next() * (2 * LANES - 1) as f64) as usize; // full groups and a remainder
         let mut pop = Vec::new();
         for _ in 0..rows {
             for i in 0..dim {
@@ -162,9 +162,9 @@ fn lane_batched_equals_reference_bitwise() {
     }
 }
 
-/// Four random in-box candidates, alone and lane-batched.
-fn random_lanes(sim: &Simulator, r: &mut Lcg) -> (Vec<FastLoop<3>>, LaneLoop<3, 4>) {
-    let loops: Vec<FastLoop<3>> = (0..4)
+/// `LANES` random in-box candidates, alone and lane-batched.
+fn random_lanes(sim: &Simulator, r: &mut Lcg) -> (Vec<FastLoop<3>>, LaneLoop<3>) {
+    let loops: Vec<FastLoop<3>> = (0..LANES)
         .map(|_| {
             let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
             FastLoop::<3>::new(sim, &Params::from_vector(&v).unwrap())
@@ -172,7 +172,7 @@ fn random_lanes(sim: &Simulator, r: &mut Lcg) -> (Vec<FastLoop<3>>, LaneLoop<3, 
                 .unwrap()
         })
         .collect();
-    let lanes = LaneLoop::<3, 4>::new([&loops[0], &loops[1], &loops[2], &loops[3]]);
+    let lanes = LaneLoop::<3>::new(std::array::from_fn(|l| &loops[l]));
     (loops, lanes)
 }
 
@@ -188,7 +188,7 @@ fn lane_loop_metrics_equal_scalar() {
     let sc = sim.scenarios(&["heart"]).unwrap();
     let (loops, lanes) = random_lanes(&sim, &mut r);
     let m = lanes.run(&sc[0]);
-    for l in 0..4 {
+    for l in 0..LANES {
         assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])), "lane {l}");
     }
 }
@@ -203,8 +203,50 @@ fn itae_only_lanes_equal_full_metrics() {
         let (_, lanes) = random_lanes(&sim, &mut r);
         let full = lanes.run(&sc[0]);
         let itae = lanes.run_itae(&sc[0]);
-        for l in 0..4 {
+        for l in 0..LANES {
             assert_eq!(full[l].itae.to_bits(), itae[l].to_bits());
         }
+    }
+}
+
+#[test]
+fn instruction_sets_give_the_same_bits() {
+    use gantry_rs::fast::Isa;
+    let mut r = Lcg(2024);
+    let isas: Vec<Isa> = [Isa::Baseline, Isa::Avx2]
+        .into_iter()
+        .filter(|i| i.available())
+        .collect();
+    for case in 0..12 {
+        let cfg = random_config(&mut r);
+        let sim = Simulator::new(&cfg).unwrap();
+        let sc = sim.scenarios(&[r.pick(&CONTOUR_NAMES)]).unwrap();
+        let (loops, lanes) = random_lanes(&sim, &mut r);
+        let scalar: Vec<Vec<Vec<u64>>> = isas
+            .iter()
+            .map(|&i| {
+                loops
+                    .iter()
+                    .map(|l| bits(&l.clone().with_isa(i).run(&sc[0])))
+                    .collect()
+            })
+            .collect();
+        let batched: Vec<Vec<Vec<u64>>> = isas
+            .iter()
+            .map(|&i| {
+                lanes
+                    .clone()
+                    .with_isa(i)
+                    .run(&sc[0])
+                    .iter()
+                    .map(bits)
+                    .collect()
+            })
+            .collect();
+        for k in 1..isas.len() {
+            assert_eq!(scalar[0], scalar[k], "case {case}: {:?}", isas[k]);
+            assert_eq!(batched[0], batched[k], "case {case}: {:?}", isas[k]);
+        }
+        assert_eq!(scalar[0], batched[0], "case {case}: lanes against scalar");
     }
 }

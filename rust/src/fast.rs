@@ -1,12 +1,20 @@
-//! The fast closed loop used for fitness evaluation.
+//! The fast closed loops used for fitness evaluation.
 //!
-//! Same arithmetic as the reference path in `sim.rs` (the same operations in
-//! the same order, so results are bit-identical; tests check it on random
-//! parameters, contours and configs), with everything the sample loop
-//! touches in fixed-size arrays: the plant order is a const generic (each
-//! model is zero-padded to the largest order, which leaves its output
-//! unchanged), the fractional operators' sections live inline, and the loop
-//! allocates nothing.
+//! Same arithmetic as the reference path in `sim.rs` (per candidate and
+//! axis, the same IEEE operations in the same order, so results are
+//! bit-identical; tests check it on random parameters, contours and
+//! configs), arranged for speed:
+//!
+//! - everything the sample loop touches lives in fixed-size arrays: the
+//!   plant order is a const generic (each model is zero-padded to the
+//!   largest order, which leaves its output unchanged), the fractional
+//!   operators' sections live inline, and the loop allocates nothing;
+//! - the axis controllers run as lanes of one structure-of-arrays [`Bank`]:
+//!   the three axes of one candidate in [`FastLoop`], the three axes of
+//!   [`LANES`] candidates in [`LaneLoop`]; the fuzzy controller and the
+//!   integer stages are branch-free so the lanes vectorise;
+//! - each loop is compiled for the baseline target and again with AVX2, and
+//!   the best the CPU runs is chosen at run time ([`Isa`]).
 
 use crate::config::Sync;
 use crate::controller::{AxisController, Params};
@@ -69,6 +77,7 @@ impl<const N: usize> Siso<N> {
     }
 }
 
+/// One fractional operator's data, as `FracOp` holds it, inline.
 #[derive(Debug, Clone, Copy)]
 struct Frac {
     int_order: i32,
@@ -78,23 +87,6 @@ struct Frac {
     b0: [f64; MAX_SECTIONS],
     b1: [f64; MAX_SECTIONS],
     a1: [f64; MAX_SECTIONS],
-}
-
-#[derive(Debug, Clone, Copy)]
-struct FracSt {
-    started: bool,
-    prev_in: [f64; MAX_INT_STAGES],
-    prev_out: [f64; MAX_INT_STAGES],
-    s: [f64; MAX_SECTIONS],
-}
-
-impl FracSt {
-    const ZERO: FracSt = FracSt {
-        started: false,
-        prev_in: [0.0; MAX_INT_STAGES],
-        prev_out: [0.0; MAX_INT_STAGES],
-        s: [0.0; MAX_SECTIONS],
-    };
 }
 
 impl Frac {
@@ -118,40 +110,9 @@ impl Frac {
         }
         Some(f)
     }
-
-    /// The reference `FracOp::step`, operation for operation.
-    #[inline(always)]
-    fn step(&self, st: &mut FracSt, x: f64) -> f64 {
-        let mut v = x;
-        if self.int_order > 0 {
-            for i in 0..self.int_order as usize {
-                let prev = if st.started { st.prev_in[i] } else { v };
-                st.prev_in[i] = v;
-                v = (v - prev) / self.ts;
-            }
-        } else if self.int_order < 0 {
-            for i in 0..(-self.int_order) as usize {
-                let y = st.prev_out[i] + 0.5 * self.ts * (v + st.prev_in[i]);
-                st.prev_in[i] = v;
-                st.prev_out[i] = y;
-                v = y;
-            }
-        }
-        st.started = true;
-        if self.n > 0 {
-            v *= self.gain;
-            let n = self.n.min(MAX_SECTIONS);
-            let coef = self.b0[..n].iter().zip(&self.b1[..n]).zip(&self.a1[..n]);
-            for (((&b0, &b1), &a1), s) in coef.zip(&mut st.s[..n]) {
-                let y = b0 * v + *s;
-                *s = b1 * v - a1 * y;
-                v = y;
-            }
-        }
-        v
-    }
 }
 
+/// One axis's controller data, as `AxisController` holds it.
 #[derive(Debug, Clone, Copy)]
 struct Axis {
     ke: f64,
@@ -183,33 +144,273 @@ impl Axis {
             flc: c.flc,
         })
     }
+}
 
-    /// The reference `AxisController::step`, operation for operation.
-    #[inline(always)]
-    fn step(&self, d: &mut FracSt, i: &mut FracSt, e: f64) -> f64 {
-        let de = self.d.step(d, e);
-        let en = self.ke * e / self.e_scale;
-        let den = self.kde * de / self.de_scale;
-        let c = self.flc.eval(en, den);
-        let ic = self.i.step(i, c);
-        let u = self.u_scale * (self.alpha * c + self.beta * ic);
-        if u.is_nan() {
-            u
-        } else {
-            u.clamp(-self.u_max, self.u_max)
+// ------------------------------------------------------------ instruction sets
+
+/// The instruction set the fast loops run with. The loops are compiled
+/// twice, for the baseline target and with AVX2 enabled, and the faster one
+/// available is chosen at run time. Both execute the same IEEE operations
+/// (Rust never fuses a multiply and an add into an FMA on its own), so the
+/// results are bit-identical whichever runs; the AVX2 build only packs four
+/// lanes in one register where the baseline packs two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// The target's baseline (SSE2 on x86_64).
+    Baseline,
+    /// x86_64 with AVX2.
+    Avx2,
+}
+
+impl Isa {
+    /// The best instruction set this CPU runs, unless the environment
+    /// variable `GANTRY_RS_ISA=baseline` asks for the baseline. Read once.
+    pub fn detect() -> Isa {
+        static ISA: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *ISA.get_or_init(|| {
+            let forced = std::env::var("GANTRY_RS_ISA").ok();
+            if forced.as_deref() != Some("baseline") && Isa::Avx2.available() {
+                Isa::Avx2
+            } else {
+                Isa::Baseline
+            }
+        })
+    }
+
+    /// Whether this CPU runs code compiled for `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx2 => false,
         }
     }
 }
+
+/// Whether to take the AVX2 copy of a loop.
+#[inline]
+fn use_avx2(isa: Isa) -> bool {
+    isa == Isa::Avx2 && Isa::Avx2.available()
+}
+
+// ------------------------------------------------------------ controller banks
+
+/// L fractional operators in structure-of-arrays form. Every lane computes
+/// exactly what its scalar operator (and the reference `FracOp::step`)
+/// computes: each integer stage evaluates both the backward difference and
+/// the trapezoid and keeps the one the lane's stage uses (or neither), and a
+/// lane without a fractional part keeps its input of the sections.
+#[derive(Debug, Clone, Copy)]
+struct FracL<const L: usize> {
+    /// Per stage and lane: backward difference / trapezoid.
+    diff: [[bool; L]; MAX_INT_STAGES],
+    trap: [[bool; L]; MAX_INT_STAGES],
+    /// Stages some lane uses (a prefix of the stages).
+    stages: usize,
+    ts: f64,
+    has_sec: [bool; L],
+    gain: [f64; L],
+    n: usize,
+    b0: [[f64; L]; MAX_SECTIONS],
+    b1: [[f64; L]; MAX_SECTIONS],
+    a1: [[f64; L]; MAX_SECTIONS],
+}
+
+#[derive(Debug, Clone, Copy)]
+struct FracStL<const L: usize> {
+    started: bool,
+    prev_in: [[f64; L]; MAX_INT_STAGES],
+    prev_out: [[f64; L]; MAX_INT_STAGES],
+    s: [[f64; L]; MAX_SECTIONS],
+}
+
+impl<const L: usize> FracStL<L> {
+    const ZERO: Self = FracStL {
+        started: false,
+        prev_in: [[0.0; L]; MAX_INT_STAGES],
+        prev_out: [[0.0; L]; MAX_INT_STAGES],
+        s: [[0.0; L]; MAX_SECTIONS],
+    };
+}
+
+impl<const L: usize> FracL<L> {
+    fn from(ops: [&Frac; L]) -> FracL<L> {
+        let n = ops.iter().map(|o| o.n).max().unwrap_or(0);
+        let mut f = FracL {
+            diff: [[false; L]; MAX_INT_STAGES],
+            trap: [[false; L]; MAX_INT_STAGES],
+            stages: 0,
+            ts: ops[0].ts,
+            has_sec: [false; L],
+            gain: [1.0; L],
+            n,
+            b0: [[1.0; L]; MAX_SECTIONS],
+            b1: [[0.0; L]; MAX_SECTIONS],
+            a1: [[0.0; L]; MAX_SECTIONS],
+        };
+        for (l, o) in ops.iter().enumerate() {
+            let stages = (o.int_order.unsigned_abs() as usize).min(MAX_INT_STAGES);
+            f.stages = f.stages.max(stages);
+            for st in 0..stages {
+                f.diff[st][l] = o.int_order > 0;
+                f.trap[st][l] = o.int_order < 0;
+            }
+            if o.n > 0 {
+                f.has_sec[l] = true;
+                f.gain[l] = o.gain;
+                // Fewer sections than the widest lane: identity sections
+                // (b0 = 1, b1 = a1 = 0) after this lane's own.
+                for k in 0..o.n {
+                    f.b0[k][l] = o.b0[k];
+                    f.b1[k][l] = o.b1[k];
+                    f.a1[k][l] = o.a1[k];
+                }
+            }
+        }
+        f
+    }
+
+    #[inline(always)]
+    fn step(&self, st: &mut FracStL<L>, x: [f64; L]) -> [f64; L] {
+        let mut v = x;
+        let started = st.started;
+        let half_ts = 0.5 * self.ts;
+        for s in 0..self.stages.min(MAX_INT_STAGES) {
+            let (pin, pout) = (&mut st.prev_in[s], &mut st.prev_out[s]);
+            let (diff, trap) = (&self.diff[s], &self.trap[s]);
+            for l in 0..L {
+                let x = v[l];
+                let prev = if started { pin[l] } else { x };
+                let d = (x - prev) / self.ts;
+                let y = pout[l] + half_ts * (x + pin[l]);
+                pin[l] = x;
+                pout[l] = y;
+                v[l] = if diff[l] {
+                    d
+                } else if trap[l] {
+                    y
+                } else {
+                    x
+                };
+            }
+        }
+        st.started = true;
+        if self.n > 0 {
+            let pre = v;
+            for l in 0..L {
+                v[l] *= self.gain[l];
+            }
+            let n = self.n.min(MAX_SECTIONS);
+            for k in 0..n {
+                let (b0, b1, a1, s) = (&self.b0[k], &self.b1[k], &self.a1[k], &mut st.s[k]);
+                for l in 0..L {
+                    let y = b0[l] * v[l] + s[l];
+                    s[l] = b1[l] * v[l] - a1[l] * y;
+                    v[l] = y;
+                }
+            }
+            for l in 0..L {
+                if !self.has_sec[l] {
+                    v[l] = pre[l];
+                }
+            }
+        }
+        v
+    }
+}
+
+/// L independent axis controllers (the reference `AxisController::step`,
+/// operation for operation, per lane), structure of arrays: the three axes
+/// of one candidate in the scalar loop, one axis of L candidates in the
+/// lane-batched loop.
+#[derive(Debug, Clone, Copy)]
+struct Bank<const L: usize> {
+    ke: [f64; L],
+    kde: [f64; L],
+    alpha: [f64; L],
+    beta: [f64; L],
+    e_scale: [f64; L],
+    de_scale: [f64; L],
+    u_scale: [f64; L],
+    u_max: [f64; L],
+    d: FracL<L>,
+    i: FracL<L>,
+    flc: Fuzzy,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct BankSt<const L: usize> {
+    d: FracStL<L>,
+    i: FracStL<L>,
+}
+
+impl<const L: usize> BankSt<L> {
+    const ZERO: Self = BankSt {
+        d: FracStL::ZERO,
+        i: FracStL::ZERO,
+    };
+}
+
+impl<const L: usize> Bank<L> {
+    /// The fuzzy configuration is the run's, shared by every lane.
+    fn from(axes: [&Axis; L]) -> Bank<L> {
+        Bank {
+            ke: axes.map(|a| a.ke),
+            kde: axes.map(|a| a.kde),
+            alpha: axes.map(|a| a.alpha),
+            beta: axes.map(|a| a.beta),
+            e_scale: axes.map(|a| a.e_scale),
+            de_scale: axes.map(|a| a.de_scale),
+            u_scale: axes.map(|a| a.u_scale),
+            u_max: axes.map(|a| a.u_max),
+            d: FracL::from(axes.map(|a| &a.d)),
+            i: FracL::from(axes.map(|a| &a.i)),
+            flc: axes[0].flc,
+        }
+    }
+
+    #[inline(always)]
+    fn step(&self, st: &mut BankSt<L>, e: [f64; L]) -> [f64; L] {
+        let de = self.d.step(&mut st.d, e);
+        let mut en = [0.0; L];
+        let mut den = [0.0; L];
+        for l in 0..L {
+            en[l] = self.ke[l] * e[l] / self.e_scale[l];
+            den[l] = self.kde[l] * de[l] / self.de_scale[l];
+        }
+        let c = self.flc.eval_lanes(&en, &den);
+        let ic = self.i.step(&mut st.i, c);
+        let mut u = [0.0; L];
+        for l in 0..L {
+            let v = self.u_scale[l] * (self.alpha[l] * c[l] + self.beta[l] * ic[l]);
+            // NaN passes through unclamped so divergence detection sees it.
+            u[l] = if v.is_nan() {
+                v
+            } else {
+                v.clamp(-self.u_max[l], self.u_max[l])
+            };
+        }
+        u
+    }
+}
+
+// ------------------------------------------------------------ scalar loop
 
 /// A candidate prepared for the fast loop; `run` allocates nothing.
 #[derive(Debug, Clone)]
 pub struct FastLoop<const N: usize> {
     plant: [Siso<N>; 5],
     axes: [Axis; 3],
+    /// The three axes as lanes 0..3 of one bank (lane 3 repeats X and is
+    /// ignored).
+    bank: Bank<4>,
     sync: Sync,
     kc: f64,
     ts: f64,
     abort: f64,
+    isa: Isa,
 }
 
 impl<const N: usize> FastLoop<N> {
@@ -243,19 +444,44 @@ impl<const N: usize> FastLoop<N> {
                 Siso::from(&pl.sm),
             ],
             axes: [ax, am, asl],
+            bank: Bank::from([&ax, &am, &asl, &ax]),
             sync: cfg.sync,
             kc: p.kc.unwrap_or(cfg.kc),
             ts: cfg.ts,
             abort: cfg.abort_error,
+            isa: Isa::detect(),
         }))
+    }
+
+    /// The same loop run with instruction set `isa` (where the CPU has it);
+    /// the results are the same bits.
+    pub fn with_isa(mut self, isa: Isa) -> Self {
+        self.isa = isa;
+        self
     }
 
     /// Closed loop on one contour: the reference `Simulator::run` without a
     /// trace (contour errors NaN), bit for bit.
     pub fn run(&self, sc: &Scenario) -> Metrics {
+        #[cfg(target_arch = "x86_64")]
+        if use_avx2(self.isa) {
+            // SAFETY: the CPU reports AVX2.
+            return unsafe { self.run_avx2(sc) };
+        }
+        self.run_impl(sc)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_avx2(&self, sc: &Scenario) -> Metrics {
+        self.run_impl(sc)
+    }
+
+    #[inline(always)]
+    fn run_impl(&self, sc: &Scenario) -> Metrics {
         let [px, pmm, pms, pss, psm] = &self.plant;
         let mut x = [[0.0f64; N]; 5];
-        let mut fs = [FracSt::ZERO; 6];
+        let mut bs = BankSt::<4>::ZERO;
         let r = &sc.reference;
         let n = r.rx.len();
         let (x0, y0) = (r.rx[0], r.ry[0]);
@@ -279,10 +505,7 @@ impl<const N: usize> FastLoop<N> {
                 Sync::MasterSlave => (em, esync),
                 Sync::CrossCoupled => (em - kc * esync, es + kc * esync),
             };
-            let [f0, f1, f2, f3, f4, f5] = &mut fs;
-            let ux = self.axes[0].step(f0, f1, ex);
-            let um = self.axes[1].step(f2, f3, in_m);
-            let us = self.axes[2].step(f4, f5, in_s);
+            let [ux, um, us, _] = self.bank.step(&mut bs, [ex, in_m, in_s, ex]);
             let bad = !(ex.abs() <= abort
                 && em.abs() <= abort
                 && es.abs() <= abort
@@ -308,16 +531,6 @@ impl<const N: usize> FastLoop<N> {
 /// the reference path otherwise. Bit-identical either way.
 pub fn fitness(sim: &Simulator, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
     let p = Params::from_vector(v)?;
-    let max_order = [
-        sim.plant.x.n,
-        sim.plant.mm.n,
-        sim.plant.ms.n,
-        sim.plant.ss.n,
-        sim.plant.sm.n,
-    ]
-    .into_iter()
-    .max()
-    .unwrap_or(0);
     macro_rules! go {
         ($n:literal) => {
             if let Some(fl) = FastLoop::<$n>::new(sim, &p)? {
@@ -329,7 +542,7 @@ pub fn fitness(sim: &Simulator, v: &[f64], scenarios: &[Scenario]) -> Result<f64
             }
         };
     }
-    match max_order {
+    match max_order(sim) {
         0..=2 => go!(2),
         3 => go!(3),
         4 => go!(4),
@@ -342,208 +555,89 @@ pub fn fitness(sim: &Simulator, v: &[f64], scenarios: &[Scenario]) -> Result<f64
 
 /// Candidates evaluated together by [`LaneLoop`].
 pub const LANES: usize = 4;
-
-/// One fractional operator for L candidates, structure of arrays. Lanes
-/// without a fractional part get identity sections (b0 = 1, b1 = a1 = 0,
-/// gain 1), which leave every value unchanged, so each lane computes exactly
-/// what its scalar operator does.
-#[derive(Debug, Clone, Copy)]
-struct FracL<const L: usize> {
-    /// Per stage and lane: 0 none, 1 backward difference, -1 trapezoid.
-    mode: [[i8; L]; MAX_INT_STAGES],
-    ts: f64,
-    gain: [f64; L],
-    n: usize,
-    b0: [[f64; L]; MAX_SECTIONS],
-    b1: [[f64; L]; MAX_SECTIONS],
-    a1: [[f64; L]; MAX_SECTIONS],
-}
-
-#[derive(Debug, Clone, Copy)]
-struct FracStL<const L: usize> {
-    started: bool,
-    prev_in: [[f64; L]; MAX_INT_STAGES],
-    prev_out: [[f64; L]; MAX_INT_STAGES],
-    s: [[f64; L]; MAX_SECTIONS],
-}
-
-impl<const L: usize> FracStL<L> {
-    const ZERO: Self = FracStL {
-        started: false,
-        prev_in: [[0.0; L]; MAX_INT_STAGES],
-        prev_out: [[0.0; L]; MAX_INT_STAGES],
-        s: [[0.0; L]; MAX_SECTIONS],
-    };
-}
-
-impl<const L: usize> FracL<L> {
-    fn from(ops: [&Frac; L]) -> FracL<L> {
-        let n = ops.iter().map(|o| o.n).max().unwrap_or(0);
-        let mut f = FracL {
-            mode: [[0; L]; MAX_INT_STAGES],
-            ts: ops[0].ts,
-            gain: [1.0; L],
-            n,
-            b0: [[1.0; L]; MAX_SECTIONS],
-            b1: [[0.0; L]; MAX_SECTIONS],
-            a1: [[0.0; L]; MAX_SECTIONS],
-        };
-        for (l, o) in ops.iter().enumerate() {
-            let stages = o.int_order.unsigned_abs() as usize;
-            for st in 0..stages.min(MAX_INT_STAGES) {
-                f.mode[st][l] = o.int_order.signum() as i8;
-            }
-            if o.n > 0 {
-                f.gain[l] = o.gain;
-                for k in 0..o.n {
-                    f.b0[k][l] = o.b0[k];
-                    f.b1[k][l] = o.b1[k];
-                    f.a1[k][l] = o.a1[k];
-                }
-            }
-        }
-        f
-    }
-
-    #[inline(always)]
-    fn step(&self, st: &mut FracStL<L>, x: [f64; L]) -> [f64; L] {
-        let mut v = x;
-        for s in 0..MAX_INT_STAGES {
-            for l in 0..L {
-                let m = self.mode[s][l];
-                if m > 0 {
-                    let prev = if st.started { st.prev_in[s][l] } else { v[l] };
-                    st.prev_in[s][l] = v[l];
-                    v[l] = (v[l] - prev) / self.ts;
-                } else if m < 0 {
-                    let y = st.prev_out[s][l] + 0.5 * self.ts * (v[l] + st.prev_in[s][l]);
-                    st.prev_in[s][l] = v[l];
-                    st.prev_out[s][l] = y;
-                    v[l] = y;
-                }
-            }
-        }
-        st.started = true;
-        if self.n > 0 {
-            for l in 0..L {
-                v[l] *= self.gain[l];
-            }
-            let n = self.n.min(MAX_SECTIONS);
-            for k in 0..n {
-                let (b0, b1, a1, s) = (&self.b0[k], &self.b1[k], &self.a1[k], &mut st.s[k]);
-                for l in 0..L {
-                    let y = b0[l] * v[l] + s[l];
-                    s[l] = b1[l] * v[l] - a1[l] * y;
-                    v[l] = y;
-                }
-            }
-        }
-        v
-    }
-}
-
-#[derive(Debug, Clone, Copy)]
-struct AxisL<const L: usize> {
-    ke: [f64; L],
-    kde: [f64; L],
-    alpha: [f64; L],
-    beta: [f64; L],
-    e_scale: f64,
-    de_scale: f64,
-    u_scale: f64,
-    u_max: f64,
-    d: FracL<L>,
-    i: FracL<L>,
-    flc: Fuzzy,
-}
-
-impl<const L: usize> AxisL<L> {
-    fn from(axes: [&Axis; L]) -> AxisL<L> {
-        AxisL {
-            ke: axes.map(|a| a.ke),
-            kde: axes.map(|a| a.kde),
-            alpha: axes.map(|a| a.alpha),
-            beta: axes.map(|a| a.beta),
-            e_scale: axes[0].e_scale,
-            de_scale: axes[0].de_scale,
-            u_scale: axes[0].u_scale,
-            u_max: axes[0].u_max,
-            d: FracL::from(axes.map(|a| &a.d)),
-            i: FracL::from(axes.map(|a| &a.i)),
-            flc: axes[0].flc,
-        }
-    }
-
-    #[inline(always)]
-    fn step(&self, d: &mut FracStL<L>, i: &mut FracStL<L>, e: [f64; L]) -> [f64; L] {
-        let de = self.d.step(d, e);
-        let mut c = [0.0; L];
-        for l in 0..L {
-            let en = self.ke[l] * e[l] / self.e_scale;
-            let den = self.kde[l] * de[l] / self.de_scale;
-            c[l] = self.flc.eval(en, den);
-        }
-        let ic = self.i.step(i, c);
-        let mut u = [0.0; L];
-        for l in 0..L {
-            let v = self.u_scale * (self.alpha[l] * c[l] + self.beta[l] * ic[l]);
-            u[l] = if v.is_nan() {
-                v
-            } else {
-                v.clamp(-self.u_max, self.u_max)
-            };
-        }
-        u
-    }
-}
+const L: usize = LANES;
+/// Controller lanes of a [`LaneLoop`]: three axes per candidate.
+const BANK: usize = 3 * LANES;
 
 /// L candidates in one closed loop (structure of arrays across candidates,
-/// so the compiler vectorises the plant and the filter sections). Each lane
-/// computes exactly what [`FastLoop::run`] computes for its candidate.
+/// so the compiler vectorises the plant, the filters and the fuzzy
+/// controllers). Each lane computes exactly what [`FastLoop::run`] computes
+/// for its candidate.
 #[derive(Debug, Clone)]
-pub struct LaneLoop<const N: usize, const L: usize> {
+pub struct LaneLoop<const N: usize> {
     plant: [Siso<N>; 5],
-    axes: [AxisL<L>; 3],
+    /// The three axes of the `LANES` candidates as one bank: lanes
+    /// `a * LANES + c` hold axis `a` (x, ym, ys) of candidate `c`.
+    bank: Bank<BANK>,
     sync: Sync,
     kc: [f64; L],
     ts: f64,
     abort: f64,
+    isa: Isa,
 }
 
-impl<const N: usize, const L: usize> LaneLoop<N, L> {
-    pub fn new(loops: [&FastLoop<N>; L]) -> LaneLoop<N, L> {
+impl<const N: usize> LaneLoop<N> {
+    pub fn new(loops: [&FastLoop<N>; L]) -> LaneLoop<N> {
         let f = loops[0];
         LaneLoop {
             plant: f.plant,
-            axes: [0, 1, 2].map(|a| AxisL::from(loops.map(|l| &l.axes[a]))),
+            bank: Bank::from(std::array::from_fn(|j| &loops[j % L].axes[j / L])),
             sync: f.sync,
             kc: loops.map(|l| l.kc),
             ts: f.ts,
             abort: f.abort,
+            isa: f.isa,
         }
+    }
+
+    /// The same loop run with instruction set `isa` (where the CPU has it);
+    /// the results are the same bits.
+    pub fn with_isa(mut self, isa: Isa) -> Self {
+        self.isa = isa;
+        self
     }
 
     /// Every metric (but contour errors) of each lane.
     pub fn run(&self, sc: &Scenario) -> [Metrics; L] {
-        self.run_k::<true>(sc)
+        self.run_isa::<true>(sc)
     }
 
     /// Only each lane's contour ITAE (the fitness's term), bit-identical to
     /// `run(sc)[l].itae`; skips the ATE/TESD and maxima accumulators.
     pub fn run_itae(&self, sc: &Scenario) -> [f64; L] {
-        self.run_k::<false>(sc).map(|m| m.itae)
+        self.run_isa::<false>(sc).map(|m| m.itae)
     }
 
+    fn run_isa<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
+        #[cfg(target_arch = "x86_64")]
+        if use_avx2(self.isa) {
+            // SAFETY: the CPU reports AVX2.
+            return unsafe { self.run_avx2::<FULL>(sc) };
+        }
+        self.run_k::<FULL>(sc)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn run_avx2<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
+        self.run_k::<FULL>(sc)
+    }
+
+    #[inline(always)]
     fn run_k<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
         let [px, pmm, pms, pss, psm] = &self.plant;
         let mut x = [[[0.0f64; L]; N]; 5];
-        let mut fs = [FracStL::<L>::ZERO; 6];
+        let mut bs = BankSt::<BANK>::ZERO;
         let r = &sc.reference;
         let n = r.rx.len();
         let (x0, y0) = (r.rx[0], r.ry[0]);
         let ts = self.ts;
         let abort = self.abort;
         let mut acc: [Accumulator; L] = std::array::from_fn(|_| Accumulator::new());
+        // ITAE sums of the fitness-only run, per error and lane.
+        let mut itae = [[0.0f64; L]; 4];
+        let mut samples = [0usize; L];
+        let mut live = [true; L];
         let mut stopped: [Option<usize>; L] = [None; L];
         let mut alive = L;
         let out = |p: &Siso<N>, s: &[[f64; L]; N]| {
@@ -595,32 +689,54 @@ impl<const N: usize, const L: usize> LaneLoop<N, L> {
                     }
                 };
             }
-            let [f0, f1, f2, f3, f4, f5] = &mut fs;
-            let ux = self.axes[0].step(f0, f1, ex);
-            let um = self.axes[1].step(f2, f3, in_m);
-            let us = self.axes[2].step(f4, f5, in_s);
+            let mut e = [0.0; BANK];
+            e[..L].copy_from_slice(&ex);
+            e[L..2 * L].copy_from_slice(&in_m);
+            e[2 * L..].copy_from_slice(&in_s);
+            let u = self.bank.step(&mut bs, e);
+            let ux: [f64; L] = std::array::from_fn(|l| u[l]);
+            let um: [f64; L] = std::array::from_fn(|l| u[L + l]);
+            let us: [f64; L] = std::array::from_fn(|l| u[2 * L + l]);
+            let mut bad = [false; L];
+            let mut any_bad = false;
             for l in 0..L {
-                if stopped[l].is_some() {
-                    continue;
-                }
-                let bad = !(ex[l].abs() <= abort
+                bad[l] = !(ex[l].abs() <= abort
                     && em[l].abs() <= abort
                     && es[l].abs() <= abort
                     && esync[l].abs() <= abort)
                     || !(ux[l].is_finite() && um[l].is_finite() && us[l].is_finite());
-                if bad {
-                    stopped[l] = Some(k);
-                    alive -= 1;
-                } else {
-                    if FULL {
-                        acc[l].add(t, ex[l], em[l], es[l], esync[l]);
-                    } else {
-                        acc[l].add_itae(t, ex[l], em[l], es[l], esync[l]);
+                any_bad |= bad[l] & live[l];
+            }
+            if any_bad {
+                for l in 0..L {
+                    if bad[l] && live[l] {
+                        live[l] = false;
+                        stopped[l] = Some(k);
+                        alive -= 1;
                     }
                 }
+                if alive == 0 {
+                    break;
+                }
             }
-            if alive == 0 {
-                break;
+            if FULL {
+                for l in 0..L {
+                    if live[l] {
+                        acc[l].add(t, ex[l], em[l], es[l], esync[l]);
+                    }
+                }
+            } else {
+                // The accumulator's ITAE sums, lane-wise; a stopped lane adds
+                // nothing (selected, not multiplied, so a NaN stays out).
+                for (sum, e) in itae.iter_mut().zip([&ex, &em, &es, &esync]) {
+                    for l in 0..L {
+                        let w = t * e[l].abs();
+                        sum[l] += if live[l] { w } else { 0.0 };
+                    }
+                }
+                for l in 0..L {
+                    samples[l] += live[l] as usize;
+                }
             }
             let [sx, smm, sms, sss, ssm] = &mut x;
             adv(px, sx, &ux);
@@ -629,7 +745,12 @@ impl<const N: usize, const L: usize> LaneLoop<N, L> {
             adv(pss, sss, &us);
             adv(psm, ssm, &us);
         }
-        std::array::from_fn(|l| acc[l].finish(ts, n, stopped[l]))
+        std::array::from_fn(|l| {
+            if !FULL {
+                acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples[l]);
+            }
+            acc[l].finish(ts, n, stopped[l])
+        })
     }
 }
 
@@ -657,7 +778,7 @@ fn lanes_fitness<const N: usize>(
         }
     }
     let refs: [&FastLoop<N>; LANES] = std::array::from_fn(|l| &loops[l]);
-    let lanes = LaneLoop::<N, LANES>::new(refs);
+    let lanes = LaneLoop::<N>::new(refs);
     let mut sum = [0.0; LANES];
     for sc in scenarios {
         let itae = lanes.run_itae(sc);

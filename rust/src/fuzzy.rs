@@ -145,6 +145,73 @@ fn eval_k<const PRODUCT: bool, const SUM: bool>(e: f64, de: f64) -> f64 {
     num / den
 }
 
+impl Fuzzy {
+    /// [`Fuzzy::eval`] on `L` independent input pairs, branch-free so the
+    /// compiler can vectorise across lanes; bit-identical to `eval` per lane.
+    #[inline(always)]
+    pub fn eval_lanes<const L: usize>(&self, e: &[f64; L], de: &[f64; L]) -> [f64; L] {
+        match (self.cfg.t_norm, self.cfg.aggregation) {
+            (TNorm::Min, Aggregation::Max) => eval_lanes_k::<L, false, false>(e, de),
+            (TNorm::Min, Aggregation::Sum) => eval_lanes_k::<L, false, true>(e, de),
+            (TNorm::Product, Aggregation::Max) => eval_lanes_k::<L, true, false>(e, de),
+            (TNorm::Product, Aggregation::Sum) => eval_lanes_k::<L, true, true>(e, de),
+        }
+    }
+}
+
+/// The two active sets of each lane's input: the lower set's index (as a
+/// float) and the memberships in it and the next one. Branch-free
+/// [`lower_set`]: the truncation `min(trunc((x + 1) 2), 3)` of a value in
+/// [0, 4] is the number of the thresholds 1, 2, 3 it reaches (a NaN reaches
+/// none, as its integer conversion gave 0), and the peak of set `i` is
+/// `-1 + 0.5 i` exactly.
+#[inline(always)]
+fn active_lanes<const L: usize>(x: &[f64; L]) -> ([f64; L], [f64; L], [f64; L]) {
+    let mut idx = [0.0; L];
+    let mut m0 = [0.0; L];
+    let mut m1 = [0.0; L];
+    let mu = |x: f64, i: f64| (1.0 - (x - (-1.0 + 0.5 * i)).abs() / 0.5).max(0.0);
+    for l in 0..L {
+        let x = sat(x[l]);
+        let t = (x + 1.0) * 2.0;
+        let up = |c: f64| if t >= c { 1.0 } else { 0.0 };
+        let i = up(1.0) + up(2.0) + up(3.0);
+        let i = if i > 0.0 && mu(x, i - 1.0) > 0.0 {
+            i - 1.0
+        } else {
+            i
+        };
+        idx[l] = i;
+        m0[l] = mu(x, i);
+        m1[l] = mu(x, i + 1.0);
+    }
+    (idx, m0, m1)
+}
+
+/// [`eval_k`] across lanes, operation for operation (the singleton of label
+/// `k` is `-1 + 0.25 k` exactly).
+#[inline(always)]
+fn eval_lanes_k<const L: usize, const PRODUCT: bool, const SUM: bool>(
+    e: &[f64; L],
+    de: &[f64; L],
+) -> [f64; L] {
+    let and = |a: f64, b: f64| if PRODUCT { a * b } else { a.min(b) };
+    let agg = |acc: f64, w: f64| if SUM { acc + w } else { acc.max(w) };
+    let (i0, a0, a1) = active_lanes(e);
+    let (j0, b0, b1) = active_lanes(de);
+    let mut out = [0.0; L];
+    for l in 0..L {
+        let m0 = agg(0.0, and(a0[l], b0[l]));
+        let m1 = agg(agg(0.0, and(a0[l], b1[l])), and(a1[l], b0[l]));
+        let m2 = agg(0.0, and(a1[l], b1[l]));
+        let s0 = -1.0 + 0.25 * (i0[l] + j0[l]);
+        let num = s0 * m0 + (s0 + 0.25) * m1 + (s0 + 0.5) * m2;
+        let den = m0 + m1 + m2;
+        out[l] = num / den;
+    }
+    out
+}
+
 /// Index of the lower of the two sets whose support contains `x` in [-1, 1].
 #[inline]
 fn lower_set(x: f64) -> usize {
@@ -210,6 +277,38 @@ mod tests {
                             q.to_bits(),
                             "{t:?} {a:?} e={e} de={d}: {p} vs {q}"
                         );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lanes_bit_identical() {
+        let g = grid();
+        for t in [TNorm::Min, TNorm::Product] {
+            for a in [Aggregation::Max, Aggregation::Sum] {
+                let f = Fuzzy::new(FuzzyConfig {
+                    t_norm: t,
+                    aggregation: a,
+                });
+                let mut extra = g.clone();
+                extra.extend([f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 3.0, -7.5]);
+                for &e in &extra {
+                    for d in extra.chunks(4) {
+                        let mut de = [0.0; 4];
+                        de[..d.len()].copy_from_slice(d);
+                        let out = f.eval_lanes(&[e, -e, e, 0.5 * e], &de);
+                        for (l, &x) in [e, -e, e, 0.5 * e].iter().enumerate() {
+                            let p = f.eval_plain(x, de[l]);
+                            assert_eq!(
+                                p.to_bits(),
+                                out[l].to_bits(),
+                                "{t:?} {a:?} lane {l} e={x} de={}: {p} vs {}",
+                                de[l],
+                                out[l]
+                            );
+                        }
                     }
                 }
             }

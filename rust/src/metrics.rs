@@ -70,16 +70,16 @@ impl Accumulator {
         self.max_error = self.max_error.max(e);
     }
 
-    /// Only the ITAE sums (and the sample count): what the fitness needs.
-    /// The ITAE values equal those of [`Accumulator::add`] bit for bit; the
-    /// other metrics are not computed.
-    #[inline]
-    pub fn add_itae(&mut self, t: f64, ex: f64, eym: f64, eys: f64, esync: f64) {
-        self.itae[0] += t * ex.abs();
-        self.itae[1] += t * eym.abs();
-        self.itae[2] += t * eys.abs();
-        self.itae[3] += t * esync.abs();
-        self.n += 1;
+    /// An accumulator holding only ITAE sums (of `t_k |e_k|`, per error in
+    /// the order x, ym, ys, sync) and a sample count: what the fitness needs.
+    /// Summed in the order [`Accumulator::add`] sums them, the ITAE values
+    /// of `finish` are the same bits; the other metrics are not computed.
+    pub fn from_itae(itae: [f64; 4], samples: usize) -> Self {
+        Accumulator {
+            itae,
+            n: samples,
+            ..Self::default()
+        }
     }
 
     pub fn add_contour_error(&mut self, d: f64) {
