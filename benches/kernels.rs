@@ -25,6 +25,9 @@ fn closed_loop(c: &mut Criterion) {
     c.bench_function("closed_loop_lanes4_star_10s_1kHz", |b| {
         b.iter(|| black_box(lanes.run(black_box(&sc[0]))))
     });
+    c.bench_function("closed_loop_lanes4_itae_star_10s_1kHz", |b| {
+        b.iter(|| black_box(lanes.run_itae(black_box(&sc[0]))))
+    });
     let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
     c.bench_function("fitness_four_contours", |b| {
         b.iter(|| black_box(sim.fitness(black_box(&gwo), &all).unwrap()))

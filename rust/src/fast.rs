@@ -77,6 +77,54 @@ impl<const N: usize> Siso<N> {
     }
 }
 
+/// A plant model for L lanes: the same coefficients, each repeated across
+/// the lanes, so every product takes its coefficient as a vector operand
+/// (one load) rather than a broadcast the compiler keeps in a register.
+#[derive(Debug, Clone, Copy)]
+struct SisoL<const N: usize, const L: usize> {
+    ad: [[[f64; L]; N]; N],
+    bd: [[f64; L]; N],
+    c: [[f64; L]; N],
+}
+
+impl<const N: usize, const L: usize> SisoL<N, L> {
+    fn from(p: &Siso<N>) -> Self {
+        SisoL {
+            ad: p.ad.map(|row| row.map(|a| [a; L])),
+            bd: p.bd.map(|b| [b; L]),
+            c: p.c.map(|c| [c; L]),
+        }
+    }
+
+    /// [`Siso::output`] per lane.
+    #[inline(always)]
+    fn output(&self, x: &[[f64; L]; N]) -> [f64; L] {
+        let mut y = [0.0; L];
+        for i in 0..N {
+            for l in 0..L {
+                y[l] += self.c[i][l] * x[i][l];
+            }
+        }
+        y
+    }
+
+    /// [`Siso::advance`] per lane.
+    #[inline(always)]
+    fn advance(&self, x: &mut [[f64; L]; N], u: &[f64; L]) {
+        let mut t = [[0.0; L]; N];
+        for (i, ti) in t.iter_mut().enumerate() {
+            let mut acc: [f64; L] = std::array::from_fn(|l| self.bd[i][l] * u[l]);
+            for (j, xj) in x.iter().enumerate() {
+                for l in 0..L {
+                    acc[l] += self.ad[i][j][l] * xj[l];
+                }
+            }
+            *ti = acc;
+        }
+        *x = t;
+    }
+}
+
 /// One fractional operator's data, as `FracOp` holds it, inline.
 #[derive(Debug, Clone, Copy)]
 struct Frac {
@@ -197,6 +245,35 @@ fn use_avx2(isa: Isa) -> bool {
 
 // ------------------------------------------------------------ controller banks
 
+/// All ones when `b`, else zero: a mask for [`select`].
+#[inline(always)]
+fn mask(b: bool) -> u64 {
+    (b as u64).wrapping_neg()
+}
+
+/// `a` where `m` is all ones, `b` where it is zero: a bitwise select, which
+/// keeps every bit of the chosen value (NaNs and signed zeros included) and
+/// vectorises where a branch per lane would not.
+#[inline(always)]
+fn select(m: u64, a: f64, b: f64) -> f64 {
+    f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+/// [`select`] when `SEL`, a branch otherwise: the same value either way.
+/// Selects suit the lane-batched loop (throughput-bound, they vectorise);
+/// branches suit the scalar loop (latency-bound, and the conditions are
+/// predictable, so a branch adds no latency where a select does).
+#[inline(always)]
+fn choose<const SEL: bool>(m: u64, a: f64, b: f64) -> f64 {
+    if SEL {
+        select(m, a, b)
+    } else if m != 0 {
+        a
+    } else {
+        b
+    }
+}
+
 /// L fractional operators in structure-of-arrays form. Every lane computes
 /// exactly what its scalar operator (and the reference `FracOp::step`)
 /// computes: each integer stage evaluates both the backward difference and
@@ -204,13 +281,15 @@ fn use_avx2(isa: Isa) -> bool {
 /// lane without a fractional part keeps its input of the sections.
 #[derive(Debug, Clone, Copy)]
 struct FracL<const L: usize> {
-    /// Per stage and lane: backward difference / trapezoid.
-    diff: [[bool; L]; MAX_INT_STAGES],
-    trap: [[bool; L]; MAX_INT_STAGES],
+    /// Per stage and lane, as select masks (all ones or zero): backward
+    /// difference / trapezoid (neither: the stage passes its input).
+    diff: [[u64; L]; MAX_INT_STAGES],
+    trap: [[u64; L]; MAX_INT_STAGES],
     /// Stages some lane uses (a prefix of the stages).
     stages: usize,
     ts: f64,
-    has_sec: [bool; L],
+    /// Select mask: the lane has a fractional part.
+    has_sec: [u64; L],
     gain: [f64; L],
     n: usize,
     b0: [[f64; L]; MAX_SECTIONS],
@@ -239,11 +318,11 @@ impl<const L: usize> FracL<L> {
     fn from(ops: [&Frac; L]) -> FracL<L> {
         let n = ops.iter().map(|o| o.n).max().unwrap_or(0);
         let mut f = FracL {
-            diff: [[false; L]; MAX_INT_STAGES],
-            trap: [[false; L]; MAX_INT_STAGES],
+            diff: [[0; L]; MAX_INT_STAGES],
+            trap: [[0; L]; MAX_INT_STAGES],
             stages: 0,
             ts: ops[0].ts,
-            has_sec: [false; L],
+            has_sec: [0; L],
             gain: [1.0; L],
             n,
             b0: [[1.0; L]; MAX_SECTIONS],
@@ -254,11 +333,11 @@ impl<const L: usize> FracL<L> {
             let stages = (o.int_order.unsigned_abs() as usize).min(MAX_INT_STAGES);
             f.stages = f.stages.max(stages);
             for st in 0..stages {
-                f.diff[st][l] = o.int_order > 0;
-                f.trap[st][l] = o.int_order < 0;
+                f.diff[st][l] = mask(o.int_order > 0);
+                f.trap[st][l] = mask(o.int_order < 0);
             }
             if o.n > 0 {
-                f.has_sec[l] = true;
+                f.has_sec[l] = u64::MAX;
                 f.gain[l] = o.gain;
                 // Fewer sections than the widest lane: identity sections
                 // (b0 = 1, b1 = a1 = 0) after this lane's own.
@@ -273,27 +352,21 @@ impl<const L: usize> FracL<L> {
     }
 
     #[inline(always)]
-    fn step(&self, st: &mut FracStL<L>, x: [f64; L]) -> [f64; L] {
+    fn step<const SEL: bool>(&self, st: &mut FracStL<L>, x: [f64; L]) -> [f64; L] {
         let mut v = x;
-        let started = st.started;
+        let started = mask(st.started);
         let half_ts = 0.5 * self.ts;
         for s in 0..self.stages.min(MAX_INT_STAGES) {
             let (pin, pout) = (&mut st.prev_in[s], &mut st.prev_out[s]);
             let (diff, trap) = (&self.diff[s], &self.trap[s]);
             for l in 0..L {
                 let x = v[l];
-                let prev = if started { pin[l] } else { x };
+                let prev = choose::<SEL>(started, pin[l], x);
                 let d = (x - prev) / self.ts;
                 let y = pout[l] + half_ts * (x + pin[l]);
                 pin[l] = x;
                 pout[l] = y;
-                v[l] = if diff[l] {
-                    d
-                } else if trap[l] {
-                    y
-                } else {
-                    x
-                };
+                v[l] = choose::<SEL>(diff[l], d, choose::<SEL>(trap[l], y, x));
             }
         }
         st.started = true;
@@ -312,9 +385,7 @@ impl<const L: usize> FracL<L> {
                 }
             }
             for l in 0..L {
-                if !self.has_sec[l] {
-                    v[l] = pre[l];
-                }
+                v[l] = choose::<SEL>(self.has_sec[l], v[l], pre[l]);
             }
         }
         v
@@ -372,8 +443,8 @@ impl<const L: usize> Bank<L> {
     }
 
     #[inline(always)]
-    fn step(&self, st: &mut BankSt<L>, e: [f64; L]) -> [f64; L] {
-        let de = self.d.step(&mut st.d, e);
+    fn step<const SEL: bool>(&self, st: &mut BankSt<L>, e: [f64; L]) -> [f64; L] {
+        let de = self.d.step::<SEL>(&mut st.d, e);
         let mut en = [0.0; L];
         let mut den = [0.0; L];
         for l in 0..L {
@@ -381,16 +452,15 @@ impl<const L: usize> Bank<L> {
             den[l] = self.kde[l] * de[l] / self.de_scale[l];
         }
         let c = self.flc.eval_lanes(&en, &den);
-        let ic = self.i.step(&mut st.i, c);
+        let ic = self.i.step::<SEL>(&mut st.i, c);
         let mut u = [0.0; L];
         for l in 0..L {
             let v = self.u_scale[l] * (self.alpha[l] * c[l] + self.beta[l] * ic[l]);
-            // NaN passes through unclamped so divergence detection sees it.
-            u[l] = if v.is_nan() {
-                v
-            } else {
-                v.clamp(-self.u_max[l], self.u_max[l])
-            };
+            // The reference's `clamp` as two choices; a NaN fails both
+            // comparisons and passes through, as there.
+            let (lo, hi) = (-self.u_max[l], self.u_max[l]);
+            let w = choose::<SEL>(mask(v < lo), lo, v);
+            u[l] = choose::<SEL>(mask(w > hi), hi, w);
         }
         u
     }
@@ -468,11 +538,19 @@ impl<const N: usize> FastLoop<N> {
             // SAFETY: the CPU reports AVX2.
             return unsafe { self.run_avx2(sc) };
         }
+        self.run_baseline(sc)
+    }
+
+    // Each copy of the loop is its own function: inlined into callers, the
+    // loop body made release builds of the tests and benches take minutes.
+    #[inline(never)]
+    fn run_baseline(&self, sc: &Scenario) -> Metrics {
         self.run_impl(sc)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline(never)]
     fn run_avx2(&self, sc: &Scenario) -> Metrics {
         self.run_impl(sc)
     }
@@ -505,7 +583,7 @@ impl<const N: usize> FastLoop<N> {
                 Sync::MasterSlave => (em, esync),
                 Sync::CrossCoupled => (em - kc * esync, es + kc * esync),
             };
-            let [ux, um, us, _] = self.bank.step(&mut bs, [ex, in_m, in_s, ex]);
+            let [ux, um, us, _] = self.bank.step::<false>(&mut bs, [ex, in_m, in_s, ex]);
             let bad = !(ex.abs() <= abort
                 && em.abs() <= abort
                 && es.abs() <= abort
@@ -565,7 +643,7 @@ const BANK: usize = 3 * LANES;
 /// for its candidate.
 #[derive(Debug, Clone)]
 pub struct LaneLoop<const N: usize> {
-    plant: [Siso<N>; 5],
+    plant: [SisoL<N, L>; 5],
     /// The three axes of the `LANES` candidates as one bank: lanes
     /// `a * LANES + c` hold axis `a` (x, ym, ys) of candidate `c`.
     bank: Bank<BANK>,
@@ -580,7 +658,7 @@ impl<const N: usize> LaneLoop<N> {
     pub fn new(loops: [&FastLoop<N>; L]) -> LaneLoop<N> {
         let f = loops[0];
         LaneLoop {
-            plant: f.plant,
+            plant: f.plant.map(|p| SisoL::from(&p)),
             bank: Bank::from(std::array::from_fn(|j| &loops[j % L].axes[j / L])),
             sync: f.sync,
             kc: loops.map(|l| l.kc),
@@ -614,11 +692,17 @@ impl<const N: usize> LaneLoop<N> {
             // SAFETY: the CPU reports AVX2.
             return unsafe { self.run_avx2::<FULL>(sc) };
         }
+        self.run_baseline::<FULL>(sc)
+    }
+
+    #[inline(never)]
+    fn run_baseline<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
         self.run_k::<FULL>(sc)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline(never)]
     fn run_avx2<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
         self.run_k::<FULL>(sc)
     }
@@ -637,38 +721,15 @@ impl<const N: usize> LaneLoop<N> {
         // ITAE sums of the fitness-only run, per error and lane.
         let mut itae = [[0.0f64; L]; 4];
         let mut samples = [0usize; L];
-        let mut live = [true; L];
+        // Select masks: all ones while the lane runs.
+        let mut live = [u64::MAX; L];
         let mut stopped: [Option<usize>; L] = [None; L];
         let mut alive = L;
-        let out = |p: &Siso<N>, s: &[[f64; L]; N]| {
-            let mut y = [0.0; L];
-            for i in 0..N {
-                for l in 0..L {
-                    y[l] += p.c[i] * s[i][l];
-                }
-            }
-            y
-        };
-        let adv = |p: &Siso<N>, s: &mut [[f64; L]; N], u: &[f64; L]| {
-            let mut t = [[0.0; L]; N];
-            for (i, ti) in t.iter_mut().enumerate() {
-                // One row for all lanes in a register-sized accumulator.
-                let mut acc: [f64; L] = std::array::from_fn(|l| p.bd[i] * u[l]);
-                for (j, sj) in s.iter().enumerate() {
-                    let a = p.ad[i][j];
-                    for l in 0..L {
-                        acc[l] += a * sj[l];
-                    }
-                }
-                *ti = acc;
-            }
-            *s = t;
-        };
         for (k, (&rx, &ry)) in r.rx.iter().zip(&r.ry).enumerate() {
             let t = k as f64 * ts;
-            let dx = out(px, &x[0]);
-            let (dm1, dm2) = (out(pmm, &x[1]), out(psm, &x[4]));
-            let (ds1, ds2) = (out(pms, &x[2]), out(pss, &x[3]));
+            let dx = px.output(&x[0]);
+            let (dm1, dm2) = (pmm.output(&x[1]), psm.output(&x[4]));
+            let (ds1, ds2) = (pms.output(&x[2]), pss.output(&x[3]));
             let mut ex = [0.0; L];
             let mut em = [0.0; L];
             let mut es = [0.0; L];
@@ -693,7 +754,7 @@ impl<const N: usize> LaneLoop<N> {
             e[..L].copy_from_slice(&ex);
             e[L..2 * L].copy_from_slice(&in_m);
             e[2 * L..].copy_from_slice(&in_s);
-            let u = self.bank.step(&mut bs, e);
+            let u = self.bank.step::<true>(&mut bs, e);
             let ux: [f64; L] = std::array::from_fn(|l| u[l]);
             let um: [f64; L] = std::array::from_fn(|l| u[L + l]);
             let us: [f64; L] = std::array::from_fn(|l| u[2 * L + l]);
@@ -705,12 +766,12 @@ impl<const N: usize> LaneLoop<N> {
                     && es[l].abs() <= abort
                     && esync[l].abs() <= abort)
                     || !(ux[l].is_finite() && um[l].is_finite() && us[l].is_finite());
-                any_bad |= bad[l] & live[l];
+                any_bad |= bad[l] & (live[l] != 0);
             }
             if any_bad {
                 for l in 0..L {
-                    if bad[l] && live[l] {
-                        live[l] = false;
+                    if bad[l] && live[l] != 0 {
+                        live[l] = 0;
                         stopped[l] = Some(k);
                         alive -= 1;
                     }
@@ -721,7 +782,7 @@ impl<const N: usize> LaneLoop<N> {
             }
             if FULL {
                 for l in 0..L {
-                    if live[l] {
+                    if live[l] != 0 {
                         acc[l].add(t, ex[l], em[l], es[l], esync[l]);
                     }
                 }
@@ -731,19 +792,19 @@ impl<const N: usize> LaneLoop<N> {
                 for (sum, e) in itae.iter_mut().zip([&ex, &em, &es, &esync]) {
                     for l in 0..L {
                         let w = t * e[l].abs();
-                        sum[l] += if live[l] { w } else { 0.0 };
+                        sum[l] += select(live[l], w, 0.0);
                     }
                 }
                 for l in 0..L {
-                    samples[l] += live[l] as usize;
+                    samples[l] += (live[l] & 1) as usize;
                 }
             }
             let [sx, smm, sms, sss, ssm] = &mut x;
-            adv(px, sx, &ux);
-            adv(pmm, smm, &um);
-            adv(pms, sms, &um);
-            adv(pss, sss, &us);
-            adv(psm, ssm, &us);
+            px.advance(sx, &ux);
+            pmm.advance(smm, &um);
+            pms.advance(sms, &um);
+            pss.advance(sss, &us);
+            psm.advance(ssm, &us);
         }
         std::array::from_fn(|l| {
             if !FULL {
