@@ -823,13 +823,16 @@ fn max_order(sim: &Simulator) -> usize {
         .unwrap_or(0)
 }
 
-/// Fitness of `LANES` rows together; `None` when a row needs another path.
+/// Fitness of up to `LANES` rows together; `None` when a row needs another
+/// path. A short group fills its spare lanes with copies of its last row
+/// (whose results are dropped): a full lane group costs less than running
+/// the rows one by one, and keeps the parallel chunks even.
 fn lanes_fitness<const N: usize>(
     sim: &Simulator,
     rows: &[f64],
     dim: usize,
     scenarios: &[Scenario],
-) -> Result<Option<[f64; LANES]>> {
+) -> Result<Option<Vec<f64>>> {
     let mut loops = Vec::with_capacity(LANES);
     for v in rows.chunks(dim) {
         let p = Params::from_vector(v)?;
@@ -838,7 +841,8 @@ fn lanes_fitness<const N: usize>(
             None => return Ok(None),
         }
     }
-    let refs: [&FastLoop<N>; LANES] = std::array::from_fn(|l| &loops[l]);
+    let used = loops.len();
+    let refs: [&FastLoop<N>; LANES] = std::array::from_fn(|l| &loops[l.min(used - 1)]);
     let lanes = LaneLoop::<N>::new(refs);
     let mut sum = [0.0; LANES];
     for sc in scenarios {
@@ -847,11 +851,16 @@ fn lanes_fitness<const N: usize>(
             sum[l] += itae[l];
         }
     }
-    Ok(Some(sum.map(|s| s / scenarios.len() as f64)))
+    Ok(Some(
+        sum[..used]
+            .iter()
+            .map(|s| s / scenarios.len() as f64)
+            .collect(),
+    ))
 }
 
 /// Eq. 29's fitness of every row of a row-major population: groups of
-/// [`LANES`] rows on the lane-batched loop, the rest one by one; in
+/// [`LANES`] rows (the last one padded) on the lane-batched loop; in
 /// parallel with rayon's order-preserving map. Bit-identical to evaluating
 /// each row with [`Simulator::fitness_reference`].
 pub fn fitness_batch(
@@ -864,15 +873,11 @@ pub fn fitness_batch(
     let order = max_order(sim);
     pop.par_chunks(LANES * dim)
         .flat_map_iter(|chunk| {
-            let lanes = if chunk.len() == LANES * dim {
-                match order {
-                    0..=2 => lanes_fitness::<2>(sim, chunk, dim, scenarios),
-                    3 => lanes_fitness::<3>(sim, chunk, dim, scenarios),
-                    4 => lanes_fitness::<4>(sim, chunk, dim, scenarios),
-                    _ => Ok(None),
-                }
-            } else {
-                Ok(None)
+            let lanes = match order {
+                0..=2 => lanes_fitness::<2>(sim, chunk, dim, scenarios),
+                3 => lanes_fitness::<3>(sim, chunk, dim, scenarios),
+                4 => lanes_fitness::<4>(sim, chunk, dim, scenarios),
+                _ => Ok(None),
             };
             let out: Vec<Result<f64>> = match lanes {
                 Ok(Some(f)) => f.into_iter().map(Ok).collect(),
