@@ -263,7 +263,9 @@ def fig_tracking(path: Path, alg: str, name: str, params: Params, cfg: SimConfig
         f"{alg.upper()} on the {name}: ITAE {m['itae']:.1f}, ATE {m['ate']:.2f} um, "
         f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um"
     )
-    fig.tight_layout()
+    # Fixed margins: tight_layout would draw each of the 16 figures an extra
+    # time to measure it, about a third of the report's run time.
+    fig.subplots_adjust(left=0.08, right=0.97, bottom=0.07, top=0.92, wspace=0.28, hspace=0.3)
     fig.savefig(path, dpi=80)
     plt.close(fig)
 
