@@ -92,5 +92,44 @@ fn population(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, closed_loop, kernels, population);
+/// The paper's X axis model, discretised: one ZOH step (output and state
+/// update) 1 000 times.
+fn plant(c: &mut Criterion) {
+    let cfg = Config::default();
+    let d = gantry_rs::plant::DiscreteSiso::zoh(&cfg.plant.x, cfg.ts);
+    c.bench_function("plant_step_1000", |b| {
+        b.iter(|| {
+            let mut x = vec![0.0; d.n];
+            let mut tmp = vec![0.0; d.n];
+            let mut acc = 0.0;
+            for i in 0..1000 {
+                acc += d.output(&x);
+                d.advance(&mut x, &mut tmp, black_box((i as f64 * 0.01).sin()));
+            }
+            acc
+        })
+    });
+}
+
+/// A whole GWO tune with a small budget (population 8, 4 iterations: 40
+/// evaluations on the star), on the default thread pool.
+fn tune(c: &mut Criterion) {
+    use gantry_rs::optim::{Algorithm, Budget, Settings};
+    let cfg = Config::default();
+    let settings = Settings::from_json(Algorithm::Gwo.name(), r#"{"population": 8}"#).unwrap();
+    let mut group = c.benchmark_group("tune");
+    group.sample_size(10);
+    group.bench_function("gwo_pop8_iter4_star", |b| {
+        b.iter(|| {
+            let budget = Budget {
+                iterations: 4,
+                ..Budget::default()
+            };
+            black_box(gantry_rs::tuning::tune(&cfg, &["star"], &settings, budget, 0).unwrap())
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, closed_loop, kernels, plant, population, tune);
 criterion_main!(benches);
