@@ -394,8 +394,8 @@ impl<const L: usize> FracL<L> {
 
 /// L independent axis controllers (the reference `AxisController::step`,
 /// operation for operation, per lane), structure of arrays: the three axes
-/// of one candidate in the scalar loop, one axis of L candidates in the
-/// lane-batched loop.
+/// of one candidate in the scalar loop (`Bank<4>`, one spare lane), the
+/// three axes of [`LANES`] candidates in the lane-batched loop (`Bank<12>`).
 #[derive(Debug, Clone, Copy)]
 struct Bank<const L: usize> {
     ke: [f64; L],
