@@ -85,6 +85,38 @@ def test_repeatable_and_thread_count_independent():
         assert f1[i] == g.fitness(pop[i], config=SHORT)
 
 
+def test_instruction_sets_agree_bitwise():
+    """GANTRY_RS_ISA=baseline forces the baseline copy of the fast loops; its
+    fitness values equal the default process's to the last bit."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, gantry_rs as g\n"
+        "pop = np.random.default_rng(3).uniform(0.1, 1.9, size=(6, 18))\n"
+        "f = g.evaluate(pop, config=g.SimConfig(duration=1.0))\n"
+        "print(g._core.simd_isa(), *[x.hex() for x in f])\n"
+    )
+
+    def run(env_isa):
+        env = dict(os.environ)
+        env.pop("GANTRY_RS_ISA", None)
+        if env_isa:
+            env["GANTRY_RS_ISA"] = env_isa
+        out = subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+        )
+        return out.stdout.split()
+
+    base = run("baseline")
+    default = run(None)
+    assert base[0] == "baseline"
+    assert default[0] in ("avx2", "baseline")
+    assert base[1:] == default[1:]
+    assert len(base) == 7
+
+
 def test_evaluate_table_and_fitness():
     df = g.evaluate(GWO, config=SHORT)
     assert isinstance(df, pl.DataFrame)

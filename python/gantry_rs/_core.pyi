@@ -42,6 +42,7 @@ __all__ = [
     "optimize_fn",
     "oustaloup_zpk",
     "paper_preset",
+    "simd_isa",
     "reference",
     "rule_table",
     "run_config_from_toml",
@@ -141,5 +142,6 @@ def optimize_fn(
 ) -> Dict[str, Any]: ...
 def run_config_from_toml(text: str) -> Tuple[str, str]: ...
 def paper_preset(name: str) -> List[Tuple[str, float]]: ...
+def simd_isa() -> str: ...
 
 PRESET_NAMES: List[str]

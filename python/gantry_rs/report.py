@@ -284,6 +284,7 @@ class Report:
 def _versions() -> Dict[str, str]:
     v = {
         "gantry_rs": _core.__version__,
+        "simd": _core.simd_isa(),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
     }

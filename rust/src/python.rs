@@ -875,6 +875,17 @@ fn optimize_fn<'py>(
     run_result(py, &run, dim, &settings)
 }
 
+/// The instruction set the fast loops run with on this CPU: "avx2" or
+/// "baseline" (`GANTRY_RS_ISA=baseline` forces the baseline). Both give
+/// the same results to the last bit; only the speed differs.
+#[pyfunction]
+fn simd_isa() -> &'static str {
+    match crate::fast::Isa::detect() {
+        crate::fast::Isa::Avx2 => "avx2",
+        crate::fast::Isa::Baseline => "baseline",
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -917,5 +928,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
     m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;
     m.add_function(wrap_pyfunction!(optimize_fn, m)?)?;
+    m.add_function(wrap_pyfunction!(simd_isa, m)?)?;
     Ok(())
 }
