@@ -195,3 +195,15 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     )
     avg = t5.filter((pl.col("algorithm") == "GWO") & (pl.col("contour") == "average"))["itae"][0]
     assert avg == pytest.approx(best_gwo, rel=1e-12)
+
+
+def test_reproduce_on_the_default_local_cluster(tmp_path):
+    """The default scheduler: one LocalCluster runs the study and draws the
+    tracking figures on its workers."""
+    out = tmp_path / "rep"
+    args = ["reproduce", "--out", str(out), "--algorithms", "gwo,pso"]
+    assert main([*args, "--iterations", "2", "--population", "4", "--workers", "2"]) == 0
+    for a in ("gwo", "pso"):
+        for c in g.CONTOUR_NAMES:
+            assert (out / "figures" / f"tracking_{a}_{c}.png").stat().st_size > 10_000
+    assert "tracking_gwo_star" in (out / "report.html").read_text()

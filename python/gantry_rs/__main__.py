@@ -7,10 +7,11 @@ presets     the paper's Table 4 gains in this simulator beside its Table 5
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import time
 from pathlib import Path
-from typing import List, Optional
+from typing import Any, Iterator, List, Optional, Tuple
 
 import polars as pl
 
@@ -37,6 +38,31 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _local_cluster(args: argparse.Namespace) -> Iterator[Tuple[Optional[str], Any]]:
+    """With the default scheduler, one Dask LocalCluster for the study and the
+    report's tracking figures (drawn on its workers, which already hold the
+    package); otherwise the given scheduler and no parallel map."""
+    if args.scheduler is not None:
+        yield args.scheduler, None
+        return
+    from dask.distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    client = Client(cluster)
+
+    def pmap(fn: Any, *iterables: Any) -> Any:
+        return client.gather(client.map(fn, *iterables, pure=False))
+
+    try:
+        yield cluster.scheduler_address, pmap
+    finally:
+        client.close()
+        cluster.close()
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .report import require_report_extra, write_report
     from .study import StudySpec, run_study
@@ -60,11 +86,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     t0 = time.perf_counter()
-    outcome = run_study(spec, out, scheduler=args.scheduler, n_workers=args.workers)
-    if not outcome.results:
-        print("no run finished; nothing to report", file=sys.stderr)
-        return 1
-    rep = write_report(spec, outcome, out)
+    with _local_cluster(args) as (scheduler, pmap):
+        outcome = run_study(spec, out, scheduler=scheduler, n_workers=args.workers)
+        if not outcome.results:
+            print("no run finished; nothing to report", file=sys.stderr)
+            return 1
+        rep = write_report(spec, outcome, out, pmap=pmap)
     t5 = rep.tables["table5_metrics"].filter(pl.col("contour") == "average")
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
         print(t5.drop("contour"))

@@ -13,7 +13,7 @@ import platform
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 import polars as pl
@@ -296,8 +296,18 @@ def _versions() -> Dict[str, str]:
     return v
 
 
-def write_report(spec: StudySpec, outcome: StudyOutcome, out: Path) -> Report:
-    """Write every table (CSV and Markdown), figure (PNG) and the reports."""
+def write_report(
+    spec: StudySpec,
+    outcome: StudyOutcome,
+    out: Path,
+    pmap: Optional[Callable[..., Iterable[Any]]] = None,
+) -> Report:
+    """Write every table (CSV and Markdown), figure (PNG) and the reports.
+
+    ``pmap(fn, *iterables)``, a parallel ``map`` (a Dask client's, say),
+    renders the 16 tracking figures side by side; without it they are drawn
+    here one after another.
+    """
     require_report_extra()
     out = Path(out)
     figs = out / "figures"
@@ -340,11 +350,17 @@ def write_report(spec: StudySpec, outcome: StudyOutcome, out: Path) -> Report:
     fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
     fig_contours(fig_paths[0], cfg.contour_variant)
     fig_learning(fig_paths[1], results, spec.evaluations)
-    for a, p in best.items():
-        for name in spec.contours:
-            f = figs / f"tracking_{a}_{name}.png"
-            fig_tracking(f, a, name, p, cfg)
-            fig_paths.append(f)
+    jobs = [
+        (figs / f"tracking_{a}_{name}.png", a, name, p, cfg)
+        for a, p in best.items()
+        for name in spec.contours
+    ]
+    if pmap is None:
+        for job in jobs:
+            fig_tracking(*job)
+    else:
+        list(pmap(fig_tracking, *zip(*jobs)))
+    fig_paths += [job[0] for job in jobs]
 
     meta = {
         "algorithms": list(spec.algorithms),
