@@ -39,28 +39,17 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def _local_cluster(args: argparse.Namespace) -> Iterator[Tuple[Optional[str], Any]]:
+def _scheduler(args: argparse.Namespace) -> Iterator[Tuple[Optional[str], Any]]:
     """With the default scheduler, one Dask LocalCluster for the study and the
     report's tracking figures (drawn on its workers, which already hold the
     package); otherwise the given scheduler and no parallel map."""
     if args.scheduler is not None:
         yield args.scheduler, None
         return
-    from dask.distributed import Client, LocalCluster
+    from .study import local_cluster
 
-    cluster = LocalCluster(
-        n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
-    )
-    client = Client(cluster)
-
-    def pmap(fn: Any, *iterables: Any) -> Any:
-        return client.gather(client.map(fn, *iterables, pure=False))
-
-    try:
-        yield cluster.scheduler_address, pmap
-    finally:
-        client.close()
-        cluster.close()
+    with local_cluster(args.workers) as (address, pmap):
+        yield address, pmap
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -86,7 +75,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     t0 = time.perf_counter()
-    with _local_cluster(args) as (scheduler, pmap):
+    with _scheduler(args) as (scheduler, pmap):
         outcome = run_study(spec, out, scheduler=scheduler, n_workers=args.workers)
         if not outcome.results:
             print("no run finished; nothing to report", file=sys.stderr)

@@ -19,6 +19,7 @@ rerun with the same settings skips the runs already there.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -26,7 +27,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 import polars as pl
@@ -339,22 +340,46 @@ def run_study(
     return StudyOutcome(ordered, skipped, failed, time.perf_counter() - t0)
 
 
-def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
+def _dask() -> Any:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        import dask.distributed
     except ImportError:  # pragma: no cover - exercised by users without the extra
         raise ImportError(
             "the study runs on Dask by default; install the extra with "
             "pip install 'gantry_rs[report]' (or pass --scheduler inline)"
         ) from None
-    cluster = None
+    return dask.distributed
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int) -> Iterator[Tuple[str, Callable[..., List[Any]]]]:
+    """A Dask ``LocalCluster`` of ``n_workers`` single-threaded processes (each
+    run's population evaluation is parallel itself): yields its scheduler
+    address and a parallel ``map`` on it; closed on exit."""
+    dd = _dask()
+    cluster = dd.LocalCluster(
+        n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
+    )
+    client = dd.Client(cluster)
+
+    def pmap(fn: Callable[..., Any], *iterables: Any) -> List[Any]:
+        return client.gather(client.map(fn, *iterables, pure=False))
+
+    try:
+        yield cluster.scheduler_address, pmap
+    finally:
+        client.close()
+        cluster.close()
+
+
+def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
     if scheduler is None:
-        cluster = LocalCluster(
-            n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
-        )
-        client = Client(cluster)
-    else:
-        client = Client(scheduler)
+        with local_cluster(n_workers) as (address, _):
+            _run_dask(todo, address, n_workers, report, failed, log)
+        return
+    dd = _dask()
+    Client, as_completed = dd.Client, dd.as_completed
+    client = Client(scheduler)
     tty = sys.stderr.isatty()
     status: Dict[str, str] = {}
 
@@ -385,8 +410,6 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
                 log(f"FAILED {t['algorithm']} seed {t['seed']} (after one retry): {e!r}")
     finally:
         client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 # ------------------------------------------------------------------ statistics

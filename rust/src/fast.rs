@@ -720,7 +720,6 @@ impl<const N: usize> LaneLoop<N> {
         let mut acc: [Accumulator; L] = std::array::from_fn(|_| Accumulator::new());
         // ITAE sums of the fitness-only run, per error and lane.
         let mut itae = [[0.0f64; L]; 4];
-        let mut samples = [0usize; L];
         // Select masks: all ones while the lane runs.
         let mut live = [u64::MAX; L];
         let mut stopped: [Option<usize>; L] = [None; L];
@@ -795,9 +794,6 @@ impl<const N: usize> LaneLoop<N> {
                         sum[l] += select(live[l], w, 0.0);
                     }
                 }
-                for l in 0..L {
-                    samples[l] += (live[l] & 1) as usize;
-                }
             }
             let [sx, smm, sms, sss, ssm] = &mut x;
             px.advance(sx, &ux);
@@ -808,7 +804,10 @@ impl<const N: usize> LaneLoop<N> {
         }
         std::array::from_fn(|l| {
             if !FULL {
-                acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples[l]);
+                // The loop only ends early once every lane has stopped, so a
+                // lane that never stopped recorded all n samples.
+                let samples = stopped[l].unwrap_or(n);
+                acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples);
             }
             acc[l].finish(ts, n, stopped[l])
         })
