@@ -1,6 +1,8 @@
 //! Runs the fast closed loop on the star many times, for profilers:
-//! `cargo build --release --example fast_profile && target/release/examples/fast_profile 200 [lanes]`
-//! (with `lanes`, four candidates per run through the lane-batched loop).
+//! `cargo build --release --example fast_profile && target/release/examples/fast_profile 200 [lanes|population]`
+//! (with `lanes`, four candidates per run through the lane-batched loop;
+//! with `population`, each rep is one 30 x 4-contour population evaluation
+//! on one thread, as `benches/kernels.rs` times it).
 use gantry_rs::fast::FastLoop;
 use gantry_rs::{Config, Simulator};
 
@@ -9,25 +11,45 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
+    let mode = std::env::args().nth(2).unwrap_or_default();
     let sim = Simulator::new(&Config::default()).unwrap();
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
     let fl = FastLoop::<3>::new(&sim, &p).unwrap().unwrap();
-    let lanes_mode = std::env::args().nth(2).as_deref() == Some("lanes");
     let lanes = gantry_rs::fast::LaneLoop::<3>::new([&fl; gantry_rs::fast::LANES]);
+    let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
+    let gwo = p.to_vector();
+    let pop: Vec<f64> = (0..30 * 18)
+        .map(|i| (gwo[i % 18] + 0.01 * ((i * 7919 % 13) as f64 - 6.0)).clamp(0.1, 1.9))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
     let mut acc = 0.0;
     let t0 = std::time::Instant::now();
     for _ in 0..reps {
-        if lanes_mode {
-            acc += lanes.run_itae(&sc[0])[0];
-        } else {
-            acc += fl.run(&sc[0]).itae;
+        match mode.as_str() {
+            "lanes" => acc += lanes.run_itae(&sc[0])[0],
+            "population" => {
+                acc += pool.install(|| sim.fitness_batch(&pop, 18, &all))[0]
+                    .as_ref()
+                    .unwrap()
+            }
+            _ => acc += fl.run(&sc[0]).itae,
         }
     }
     let dt = t0.elapsed().as_secs_f64() / reps as f64;
-    println!(
-        "{reps} runs, {:.3} ms per contour, {:.1} ns per axis-step (checksum {acc:.6e})",
-        dt * 1e3,
-        dt * 1e9 / 30_003.0
-    );
+    if mode == "population" {
+        println!(
+            "{reps} populations, {:.2} ms each (checksum {acc:.6e})",
+            dt * 1e3
+        );
+    } else {
+        println!(
+            "{reps} runs, {:.3} ms per contour, {:.1} ns per axis-step (checksum {acc:.6e})",
+            dt * 1e3,
+            dt * 1e9 / 30_003.0
+        );
+    }
 }

@@ -52,7 +52,14 @@ fn random_config(r: &mut Lcg) -> Config {
         sync: r.pick(&[Sync::Parallel, Sync::MasterSlave, Sync::CrossCoupled]),
         kc: r.pick(&[-5.0, -1.0, 2.0]),
         integral_mode: r.pick(&[IntegralMode::Paper, IntegralMode::ExactIntegrator]),
-        time_law: r.pick(&[TimeLaw::MinJerkArc, TimeLaw::UniformU]),
+        // Constant feed gives each contour its own length (samples).
+        time_law: r.pick(&[
+            TimeLaw::MinJerkArc,
+            TimeLaw::UniformU,
+            TimeLaw::ConstantFeed,
+        ]),
+        feed: r.pick(&[120_000.0, 200_000.0]),
+        ramp: 0.1,
         abort_error: r.pick(&[225_000.0, 2_000.0, 300.0]),
         ..Config::default()
     };
@@ -129,7 +136,10 @@ fn lane_batched_equals_reference_bitwise() {
     for case in 0..25 {
         let cfg = random_config(&mut r);
         let sim = Simulator::new(&cfg).unwrap();
-        let names = [r.pick(&CONTOUR_NAMES), r.pick(&CONTOUR_NAMES)];
+        // One to four contours: the (row, contour) lane groups then straddle
+        // rows and contours in every way.
+        let count = 1 + (r.next() * 4.0) as usize;
+        let names: Vec<&str> = (0..count.min(4)).map(|_| r.pick(&CONTOUR_NAMES)).collect();
         let sc = sim.scenarios(&names).unwrap();
         let dim = if r.next() < 0.3 { 19 } else { 18 };
         let rows = LANES + (r.next() * (2 * LANES - 1) as f64) as usize; // full groups and a remainder
@@ -191,6 +201,38 @@ fn lane_loop_metrics_equal_scalar() {
     for l in 0..LANES {
         assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])), "lane {l}");
     }
+}
+
+#[test]
+fn lanes_on_different_contours_equal_scalar() {
+    let mut r = Lcg(23);
+    let mut uneven = 0;
+    for case in 0..8 {
+        let mut cfg = random_config(&mut r);
+        cfg.abort_error = 3000.0;
+        let sim = Simulator::new(&cfg).unwrap();
+        let names: [&str; LANES] = std::array::from_fn(|_| r.pick(&CONTOUR_NAMES));
+        let sc = sim.scenarios(&names).unwrap();
+        let len: Vec<usize> = sc.iter().map(|s| s.reference.rx.len()).collect();
+        uneven += (len.iter().min() != len.iter().max()) as usize;
+        let (loops, lanes) = random_lanes(&sim, &mut r);
+        let m = lanes.run_each(std::array::from_fn(|l| &sc[l]));
+        let itae = lanes.run_itae_each(std::array::from_fn(|l| &sc[l]));
+        for l in 0..LANES {
+            let scalar = loops[l].run(&sc[l]);
+            assert_eq!(
+                bits(&m[l]),
+                bits(&scalar),
+                "case {case} lane {l}: {names:?} {cfg:?}"
+            );
+            assert_eq!(
+                itae[l].to_bits(),
+                scalar.itae.to_bits(),
+                "case {case} lane {l}"
+            );
+        }
+    }
+    assert!(uneven > 0, "no case had lanes of different lengths");
 }
 
 #[test]

@@ -605,28 +605,16 @@ impl<const N: usize> FastLoop<N> {
     }
 }
 
-/// Eq. 29's fitness of one vector on the fast path when the config allows,
-/// the reference path otherwise. Bit-identical either way.
+/// Eq. 29's fitness of one vector: its contours run side by side as the
+/// lanes of one [`LaneLoop`] where the config allows, on the reference path
+/// otherwise. Bit-identical either way.
 pub fn fitness(sim: &Simulator, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
-    let p = Params::from_vector(v)?;
-    macro_rules! go {
-        ($n:literal) => {
-            if let Some(fl) = FastLoop::<$n>::new(sim, &p)? {
-                let mut sum = 0.0;
-                for sc in scenarios {
-                    sum += fl.run(sc).itae;
-                }
-                return Ok(sum / scenarios.len() as f64);
-            }
-        };
+    if v.is_empty() || scenarios.is_empty() {
+        return sim.fitness_reference(v, scenarios);
     }
-    match max_order(sim) {
-        0..=2 => go!(2),
-        3 => go!(3),
-        4 => go!(4),
-        _ => {}
-    }
-    sim.fitness_reference(v, scenarios)
+    batch(sim, v, v.len(), scenarios, false)
+        .pop()
+        .expect("one row gives one result")
 }
 
 // ------------------------------------------------------------ lane batching
@@ -639,8 +627,9 @@ const BANK: usize = 3 * LANES;
 
 /// L candidates in one closed loop (structure of arrays across candidates,
 /// so the compiler vectorises the plant, the filters and the fuzzy
-/// controllers). Each lane computes exactly what [`FastLoop::run`] computes
-/// for its candidate.
+/// controllers), all on one contour ([`LaneLoop::run`]) or each on its own
+/// ([`LaneLoop::run_each`]). Each lane computes exactly what
+/// [`FastLoop::run`] computes for its candidate and contour.
 #[derive(Debug, Clone)]
 pub struct LaneLoop<const N: usize> {
     plant: [SisoL<N, L>; 5],
@@ -675,56 +664,121 @@ impl<const N: usize> LaneLoop<N> {
         self
     }
 
-    /// Every metric (but contour errors) of each lane.
+    /// Every metric (but contour errors) of each lane, all on contour `sc`.
     pub fn run(&self, sc: &Scenario) -> [Metrics; L] {
-        self.run_isa::<true>(sc)
+        self.run_each([sc; L])
+    }
+
+    /// Every metric (but contour errors) of each lane, lane `l` on contour
+    /// `scs[l]` (the contours may differ in length: a lane that reaches the
+    /// end of its reference stops accumulating, as its scalar run would end).
+    pub fn run_each(&self, scs: [&Scenario; L]) -> [Metrics; L] {
+        self.run_isa::<true>(scs)
     }
 
     /// Only each lane's contour ITAE (the fitness's term), bit-identical to
     /// `run(sc)[l].itae`; skips the ATE/TESD and maxima accumulators.
     pub fn run_itae(&self, sc: &Scenario) -> [f64; L] {
-        self.run_isa::<false>(sc).map(|m| m.itae)
+        self.run_itae_each([sc; L])
     }
 
-    fn run_isa<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
+    /// [`LaneLoop::run_itae`] with lane `l` on contour `scs[l]`.
+    pub fn run_itae_each(&self, scs: [&Scenario; L]) -> [f64; L] {
+        self.run_isa::<false>(scs).map(|m| m.itae)
+    }
+
+    fn run_isa<const FULL: bool>(&self, scs: [&Scenario; L]) -> [Metrics; L] {
+        // Lanes on one contour (most groups of a population) broadcast its
+        // reference; lanes on several gather theirs.
+        if scs.iter().all(|s| std::ptr::eq(*s, scs[0])) {
+            self.run_on::<FULL, true>(scs)
+        } else {
+            self.run_on::<FULL, false>(scs)
+        }
+    }
+
+    fn run_on<const FULL: bool, const SAME: bool>(&self, scs: [&Scenario; L]) -> [Metrics; L] {
         #[cfg(target_arch = "x86_64")]
         if use_avx2(self.isa) {
             // SAFETY: the CPU reports AVX2.
-            return unsafe { self.run_avx2::<FULL>(sc) };
+            return unsafe { self.run_avx2::<FULL, SAME>(scs) };
         }
-        self.run_baseline::<FULL>(sc)
+        self.run_baseline::<FULL, SAME>(scs)
     }
 
     #[inline(never)]
-    fn run_baseline<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
-        self.run_k::<FULL>(sc)
+    fn run_baseline<const FULL: bool, const SAME: bool>(
+        &self,
+        scs: [&Scenario; L],
+    ) -> [Metrics; L] {
+        self.run_k::<FULL, SAME>(scs)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
-    fn run_avx2<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
-        self.run_k::<FULL>(sc)
+    fn run_avx2<const FULL: bool, const SAME: bool>(&self, scs: [&Scenario; L]) -> [Metrics; L] {
+        self.run_k::<FULL, SAME>(scs)
     }
 
+    /// The loop; with `SAME`, every lane is on `scs[0]`.
     #[inline(always)]
-    fn run_k<const FULL: bool>(&self, sc: &Scenario) -> [Metrics; L] {
+    fn run_k<const FULL: bool, const SAME: bool>(&self, scs: [&Scenario; L]) -> [Metrics; L] {
         let [px, pmm, pms, pss, psm] = &self.plant;
         let mut x = [[[0.0f64; L]; N]; 5];
         let mut bs = BankSt::<BANK>::ZERO;
-        let r = &sc.reference;
-        let n = r.rx.len();
-        let (x0, y0) = (r.rx[0], r.ry[0]);
+        let refs = scs.map(|sc| &sc.reference);
+        // Samples per lane (every reference has at least one).
+        let len = refs.map(|r| r.rx.len().min(r.ry.len()));
+        let last = len.map(|n| n - 1);
+        let n_max = if SAME {
+            len[0]
+        } else {
+            len.into_iter().max().unwrap_or(0)
+        };
+        let x0 = refs.map(|r| r.rx[0]);
+        let y0 = refs.map(|r| r.ry[0]);
         let ts = self.ts;
         let abort = self.abort;
         let mut acc: [Accumulator; L] = std::array::from_fn(|_| Accumulator::new());
         // ITAE sums of the fitness-only run, per error and lane.
         let mut itae = [[0.0f64; L]; 4];
-        // Select masks: all ones while the lane runs.
+        // Select masks: all ones while the lane runs (it has neither stopped
+        // nor reached the end of its reference).
         let mut live = [u64::MAX; L];
         let mut stopped: [Option<usize>; L] = [None; L];
         let mut alive = L;
-        for (k, (&rx, &ry)) in r.rx.iter().zip(&r.ry).enumerate() {
+        // The next sample at which some lane's reference has ended.
+        let mut next_end = len.into_iter().min().unwrap_or(0);
+        for k in 0..n_max {
+            if k == next_end {
+                for l in 0..L {
+                    if len[l] == k && live[l] != 0 {
+                        live[l] = 0;
+                        alive -= 1;
+                    }
+                }
+                if alive == 0 {
+                    break;
+                }
+                next_end = len.into_iter().filter(|&n| n > k).min().unwrap_or(n_max);
+            }
+            let (rx, ry) = if SAME {
+                let r = refs[0];
+                ([r.rx[k]; L], [r.ry[k]; L])
+            } else {
+                // A lane past its end repeats its last sample (its results
+                // are no longer recorded).
+                let at: [usize; L] = std::array::from_fn(|l| k.min(last[l]));
+                // SAFETY: at[l] <= last[l] < the length of both of lane l's
+                // reference arrays.
+                unsafe {
+                    (
+                        std::array::from_fn(|l| *refs[l].rx.get_unchecked(at[l])),
+                        std::array::from_fn(|l| *refs[l].ry.get_unchecked(at[l])),
+                    )
+                }
+            };
             let t = k as f64 * ts;
             let dx = px.output(&x[0]);
             let (dm1, dm2) = (pmm.output(&x[1]), psm.output(&x[4]));
@@ -736,10 +790,14 @@ impl<const N: usize> LaneLoop<N> {
             let mut in_m = [0.0; L];
             let mut in_s = [0.0; L];
             for l in 0..L {
-                let (xx, ym, ys) = (x0 + dx[l], y0 + (dm1[l] + dm2[l]), y0 + (ds1[l] + ds2[l]));
-                ex[l] = rx - xx;
-                em[l] = ry - ym;
-                es[l] = ry - ys;
+                let (xx, ym, ys) = (
+                    x0[l] + dx[l],
+                    y0[l] + (dm1[l] + dm2[l]),
+                    y0[l] + (ds1[l] + ds2[l]),
+                );
+                ex[l] = rx[l] - xx;
+                em[l] = ry[l] - ym;
+                es[l] = ry[l] - ys;
                 esync[l] = ym - ys;
                 (in_m[l], in_s[l]) = match self.sync {
                     Sync::Parallel => (em[l], es[l]),
@@ -804,12 +862,12 @@ impl<const N: usize> LaneLoop<N> {
         }
         std::array::from_fn(|l| {
             if !FULL {
-                // The loop only ends early once every lane has stopped, so a
-                // lane that never stopped recorded all n samples.
-                let samples = stopped[l].unwrap_or(n);
+                // The loop only ends early once every lane has stopped or
+                // ended, so a lane that never stopped recorded all its samples.
+                let samples = stopped[l].unwrap_or(len[l]);
                 acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples);
             }
-            acc[l].finish(ts, n, stopped[l])
+            acc[l].finish(ts, len[l], stopped[l])
         })
     }
 }
@@ -822,70 +880,112 @@ fn max_order(sim: &Simulator) -> usize {
         .unwrap_or(0)
 }
 
-/// Fitness of up to `LANES` rows together; `None` when a row needs another
-/// path. A short group fills its spare lanes with copies of its last row
-/// (whose results are dropped): a full lane group costs less than running
-/// the rows one by one, and keeps the parallel chunks even.
-fn lanes_fitness<const N: usize>(
-    sim: &Simulator,
-    rows: &[f64],
-    dim: usize,
-    scenarios: &[Scenario],
-) -> Result<Option<Vec<f64>>> {
-    let mut loops = Vec::with_capacity(LANES);
-    for v in rows.chunks(dim) {
-        let p = Params::from_vector(v)?;
-        match FastLoop::<N>::new(sim, &p)? {
-            Some(f) => loops.push(f),
-            None => return Ok(None),
-        }
+/// `f` on each `size`-chunk of `items`, in order; with rayon's
+/// order-preserving map when `par`.
+fn map_chunks<T: std::marker::Sync, R: Send>(
+    items: &[T],
+    size: usize,
+    par: bool,
+    f: impl Fn(&[T]) -> R + std::marker::Sync + Send,
+) -> Vec<R> {
+    use rayon::prelude::*;
+    if par {
+        items.par_chunks(size).map(f).collect()
+    } else {
+        items.chunks(size).map(f).collect()
     }
-    let used = loops.len();
-    let refs: [&FastLoop<N>; LANES] = std::array::from_fn(|l| &loops[l.min(used - 1)]);
-    let lanes = LaneLoop::<N>::new(refs);
-    let mut sum = [0.0; LANES];
-    for sc in scenarios {
-        let itae = lanes.run_itae(sc);
-        for l in 0..LANES {
-            sum[l] += itae[l];
-        }
-    }
-    Ok(Some(
-        sum[..used]
-            .iter()
-            .map(|s| s / scenarios.len() as f64)
-            .collect(),
-    ))
 }
 
-/// Eq. 29's fitness of every row of a row-major population: groups of
-/// [`LANES`] rows (the last one padded) on the lane-batched loop; in
-/// parallel with rayon's order-preserving map. Bit-identical to evaluating
-/// each row with [`Simulator::fitness_reference`].
+/// Eq. 29's fitness of each row of a row-major `(rows, dim)` population.
+fn batch(
+    sim: &Simulator,
+    pop: &[f64],
+    dim: usize,
+    scenarios: &[Scenario],
+    par: bool,
+) -> Vec<Result<f64>> {
+    match max_order(sim) {
+        0..=2 => batch_n::<2>(sim, pop, dim, scenarios, par),
+        3 => batch_n::<3>(sim, pop, dim, scenarios, par),
+        4 => batch_n::<4>(sim, pop, dim, scenarios, par),
+        _ => map_chunks(pop, dim, par, |v| sim.fitness_reference(v, scenarios)),
+    }
+}
+
+/// [`batch`] for plant order `N`. The work items are the (row, contour)
+/// pairs, contour by contour, run [`LANES`] at a time on the lane loop (so a
+/// group needs no padding unless rows x contours is not a multiple of
+/// `LANES`; the last group repeats its last pair, whose result is dropped).
+/// Each row's contour ITAEs are then summed in contour order and divided by
+/// their number, as [`Simulator::fitness_reference`] does. A row the fast
+/// loop cannot take (too many sections) runs on the reference path; a row
+/// with invalid parameters gives its error.
+fn batch_n<const N: usize>(
+    sim: &Simulator,
+    pop: &[f64],
+    dim: usize,
+    scenarios: &[Scenario],
+    par: bool,
+) -> Vec<Result<f64>> {
+    let loops: Vec<Result<Option<FastLoop<N>>>> = map_chunks(pop, dim, par, |v| {
+        FastLoop::<N>::new(sim, &Params::from_vector(v)?)
+    });
+    // Rows on the fast path, and each row's index among them.
+    let mut fast: Vec<&FastLoop<N>> = Vec::with_capacity(loops.len());
+    let index: Vec<Option<usize>> = loops
+        .iter()
+        .map(|l| match l {
+            Ok(Some(f)) => {
+                fast.push(f);
+                Some(fast.len() - 1)
+            }
+            _ => None,
+        })
+        .collect();
+    let m = fast.len();
+    // Pair p = j * m + i: contour j of fast row i.
+    let pairs: Vec<(usize, usize)> = (0..scenarios.len())
+        .flat_map(|j| (0..m).map(move |i| (i, j)))
+        .collect();
+    let itae: Vec<[f64; LANES]> = map_chunks(&pairs, LANES, par, |g| {
+        let pick = |l: usize| g[l.min(g.len() - 1)];
+        let lanes = LaneLoop::new(std::array::from_fn(|l| fast[pick(l).0]));
+        lanes.run_itae_each(std::array::from_fn(|l| &scenarios[pick(l).1]))
+    });
+    let mut sums = vec![0.0f64; m];
+    for j in 0..scenarios.len() {
+        for (i, sum) in sums.iter_mut().enumerate() {
+            let p = j * m + i;
+            *sum += itae[p / LANES][p % LANES];
+        }
+    }
+    let count = scenarios.len() as f64;
+    let rows: Vec<usize> = (0..loops.len()).collect();
+    map_chunks(&rows, 1, par, |r| {
+        let row = r[0];
+        match (&loops[row], index[row]) {
+            (Err(e), _) => Err(e.clone()),
+            (Ok(_), Some(i)) => Ok(sums[i] / count),
+            (Ok(None), None) => sim.fitness_reference(&pop[row * dim..(row + 1) * dim], scenarios),
+            (Ok(Some(_)), None) => unreachable!("every fast row has an index"),
+        }
+    })
+}
+
+/// Eq. 29's fitness of every row of a row-major population on the
+/// lane-batched loop, in parallel with rayon's order-preserving maps
+/// (deterministic for any thread count). Bit-identical to evaluating each
+/// row with [`Simulator::fitness_reference`].
 pub fn fitness_batch(
     sim: &Simulator,
     pop: &[f64],
     dim: usize,
     scenarios: &[Scenario],
 ) -> Vec<Result<f64>> {
-    use rayon::prelude::*;
-    let order = max_order(sim);
-    pop.par_chunks(LANES * dim)
-        .flat_map_iter(|chunk| {
-            let lanes = match order {
-                0..=2 => lanes_fitness::<2>(sim, chunk, dim, scenarios),
-                3 => lanes_fitness::<3>(sim, chunk, dim, scenarios),
-                4 => lanes_fitness::<4>(sim, chunk, dim, scenarios),
-                _ => Ok(None),
-            };
-            let out: Vec<Result<f64>> = match lanes {
-                Ok(Some(f)) => f.into_iter().map(Ok).collect(),
-                _ => chunk
-                    .chunks(dim)
-                    .map(|v| fitness(sim, v, scenarios))
-                    .collect(),
-            };
-            out
-        })
-        .collect()
+    if dim == 0 || scenarios.is_empty() {
+        return map_chunks(pop, dim.max(1), true, |v| {
+            sim.fitness_reference(v, scenarios)
+        });
+    }
+    batch(sim, pop, dim, scenarios, true)
 }
