@@ -76,16 +76,20 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     )
     t0 = time.perf_counter()
     with _scheduler(args) as (scheduler, pmap):
+        t1 = time.perf_counter()
         outcome = run_study(spec, out, scheduler=scheduler, n_workers=args.workers)
+        t2 = time.perf_counter()
         if not outcome.results:
             print("no run finished; nothing to report", file=sys.stderr)
             return 1
         rep = write_report(spec, outcome, out, pmap=pmap)
+        t3 = time.perf_counter()
     t5 = rep.tables["table5_metrics"].filter(pl.col("contour") == "average")
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
         print(t5.drop("contour"))
     print(
-        f"done in {time.perf_counter() - t0:.1f} s: {rep.html} ({len(rep.figures)} figures)",
+        f"done in {time.perf_counter() - t0:.1f} s (scheduler start {t1 - t0:.1f} s, runs "
+        f"{t2 - t1:.1f} s, report {t3 - t2:.1f} s): {rep.html} ({len(rep.figures)} figures)",
         file=sys.stderr,
     )
     return 1 if outcome.failed else 0
