@@ -7,6 +7,7 @@ Needs the ``report`` extra (matplotlib, scipy, dask[distributed]):
 from __future__ import annotations
 
 import base64
+import concurrent.futures
 import html
 import json
 import platform
@@ -270,6 +271,23 @@ def fig_tracking(path: Path, alg: str, name: str, params: Params, cfg: SimConfig
     plt.close(fig)
 
 
+_FIGURES: Dict[str, Callable[..., None]] = {
+    "contours": fig_contours,
+    "learning": fig_learning,
+    "tracking": fig_tracking,
+}
+
+
+def _draw(kind: str, *args: Any) -> None:
+    _FIGURES[kind](*args)
+
+
+def _draw_job(job: tuple) -> None:
+    """One figure job ``(kind, path, *args)``: a picklable top-level function
+    for a parallel map."""
+    _draw(*job)
+
+
 # ---------------------------------------------------------------- report
 
 
@@ -305,8 +323,8 @@ def write_report(
     """Write every table (CSV and Markdown), figure (PNG) and the reports.
 
     ``pmap(fn, *iterables)``, a parallel ``map`` (a Dask client's, say),
-    renders the 16 tracking figures side by side; without it they are drawn
-    here one after another.
+    renders the figures side by side on its workers while this process
+    computes the tables; without it they are drawn here one after another.
     """
     require_report_extra()
     out = Path(out)
@@ -321,8 +339,29 @@ def write_report(
         if r.algorithm not in best_run or r.fitness < best_run[r.algorithm].fitness:
             best_run[r.algorithm] = r
     best = {a: Params.from_vector(r.best, check_bounds=False) for a, r in best_run.items()}
-    per_contour = {a: evaluate(p, list(spec.contours), cfg) for a, p in best.items()}
 
+    # The figures first: with a parallel map they are drawn on its workers
+    # (from a helper thread here) while this process computes the tables.
+    fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
+    jobs: List[tuple] = [
+        ("contours", fig_paths[0], cfg.contour_variant),
+        ("learning", fig_paths[1], results, spec.evaluations),
+    ]
+    for a, p in best.items():
+        for name in spec.contours:
+            path = figs / f"tracking_{a}_{name}.png"
+            jobs.append(("tracking", path, a, name, p, cfg))
+            fig_paths.append(path)
+    drawing = None
+    if pmap is None:
+        for job in jobs:
+            _draw(*job)
+    else:
+        pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
+        drawing = pool.submit(lambda: list(pmap(_draw_job, jobs)))
+        pool.shutdown(wait=False)
+
+    per_contour = {a: evaluate(p, list(spec.contours), cfg) for a, p in best.items()}
     tables: Dict[str, pl.DataFrame] = {
         "table4_gains": table4(best),
         "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
@@ -346,21 +385,8 @@ def write_report(
     for name, df in tables.items():
         df.write_csv(tabs / f"{name}.csv")
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
-
-    fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
-    fig_contours(fig_paths[0], cfg.contour_variant)
-    fig_learning(fig_paths[1], results, spec.evaluations)
-    jobs = [
-        (figs / f"tracking_{a}_{name}.png", a, name, p, cfg)
-        for a, p in best.items()
-        for name in spec.contours
-    ]
-    if pmap is None:
-        for job in jobs:
-            fig_tracking(*job)
-    else:
-        list(pmap(fig_tracking, *zip(*jobs)))
-    fig_paths += [job[0] for job in jobs]
+    if drawing is not None:
+        drawing.result()
 
     meta = {
         "algorithms": list(spec.algorithms),
