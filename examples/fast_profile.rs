@@ -1,8 +1,8 @@
 //! Runs the fast closed loop on the star many times, for profilers:
-//! `cargo build --release --example fast_profile && target/release/examples/fast_profile 200 [lanes|population]`
+//! `cargo build --release --example fast_profile && target/release/examples/fast_profile 200 [lanes|population [threads]]`
 //! (with `lanes`, four candidates per run through the lane-batched loop;
 //! with `population`, each rep is one 30 x 4-contour population evaluation
-//! on one thread, as `benches/kernels.rs` times it).
+//! on `threads` threads (default 1), as `benches/kernels.rs` times it).
 use gantry_rs::fast::FastLoop;
 use gantry_rs::{Config, Simulator};
 
@@ -22,8 +22,12 @@ fn main() {
     let pop: Vec<f64> = (0..30 * 18)
         .map(|i| (gwo[i % 18] + 0.01 * ((i * 7919 % 13) as f64 - 6.0)).clamp(0.1, 1.9))
         .collect();
+    let threads: usize = std::env::args()
+        .nth(3)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
+        .num_threads(threads)
         .build()
         .unwrap();
     let mut acc = 0.0;

@@ -1,6 +1,10 @@
 """The paper's study: budgets, statistics, the Dask path and the report."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 from html.parser import HTMLParser
 
 import gantry_rs as g
@@ -207,3 +211,36 @@ def test_reproduce_on_the_default_local_cluster(tmp_path):
         for c in g.CONTOUR_NAMES:
             assert (out / "figures" / f"tracking_{a}_{c}.png").stat().st_size > 10_000
     assert "tracking_gwo_star" in (out / "report.html").read_text()
+
+
+def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
+    """SIGINT while the report's figures are being drawn on the default
+    cluster: the process stops within seconds (the figures not yet drawn are
+    dropped) and the runs written before are intact."""
+    out = tmp_path / "rep"
+    args = ["reproduce", "--out", str(out), "--algorithms", "gwo,pso"]
+    small = ["--iterations", "2", "--population", "4", "--workers", "2"]
+    assert main([*args, *small]) == 0
+    before = {p.name: p.read_bytes() for p in (out / "runs").glob("*.json")}
+    assert len(before) == 2
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gantry_rs", *args, *small],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    # The runs are reused (logged once the cluster is up); the report follows.
+    for line in p.stderr:
+        if "skipping them" in line:
+            break
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    elapsed = time.perf_counter() - t0
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
+    assert elapsed < 10.0, elapsed
+    after = {q.name: q.read_bytes() for q in (out / "runs").glob("*.json")}
+    assert after == before
+    for blob in after.values():
+        assert json.loads(blob)["evaluations"] == 12

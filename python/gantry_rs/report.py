@@ -7,7 +7,6 @@ Needs the ``report`` extra (matplotlib, scipy, dask[distributed]):
 from __future__ import annotations
 
 import base64
-import concurrent.futures
 import html
 import json
 import platform
@@ -314,53 +313,11 @@ def _versions() -> Dict[str, str]:
     return v
 
 
-def write_report(
-    spec: StudySpec,
-    outcome: StudyOutcome,
-    out: Path,
-    pmap: Optional[Callable[..., Iterable[Any]]] = None,
-) -> Report:
-    """Write every table (CSV and Markdown), figure (PNG) and the reports.
-
-    ``pmap(fn, *iterables)``, a parallel ``map`` (a Dask client's, say),
-    renders the figures side by side on its workers while this process
-    computes the tables; without it they are drawn here one after another.
-    """
-    require_report_extra()
-    out = Path(out)
-    figs = out / "figures"
-    tabs = out / "tables"
-    figs.mkdir(parents=True, exist_ok=True)
-    tabs.mkdir(parents=True, exist_ok=True)
+def _tables(
+    spec: StudySpec, results: Sequence[RunResult], best: Dict[str, Params]
+) -> Dict[str, pl.DataFrame]:
+    """Every table of the report, written to ``tables/`` by the caller."""
     cfg = spec.config
-    results = outcome.results
-    best_run: Dict[str, RunResult] = {}
-    for r in results:
-        if r.algorithm not in best_run or r.fitness < best_run[r.algorithm].fitness:
-            best_run[r.algorithm] = r
-    best = {a: Params.from_vector(r.best, check_bounds=False) for a, r in best_run.items()}
-
-    # The figures first: with a parallel map they are drawn on its workers
-    # (from a helper thread here) while this process computes the tables.
-    fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
-    jobs: List[tuple] = [
-        ("contours", fig_paths[0], cfg.contour_variant),
-        ("learning", fig_paths[1], results, spec.evaluations),
-    ]
-    for a, p in best.items():
-        for name in spec.contours:
-            path = figs / f"tracking_{a}_{name}.png"
-            jobs.append(("tracking", path, a, name, p, cfg))
-            fig_paths.append(path)
-    drawing = None
-    if pmap is None:
-        for job in jobs:
-            _draw(*job)
-    else:
-        pool = concurrent.futures.ThreadPoolExecutor(max_workers=1)
-        drawing = pool.submit(lambda: list(pmap(_draw_job, jobs)))
-        pool.shutdown(wait=False)
-
     per_contour = {a: evaluate(p, list(spec.contours), cfg) for a, p in best.items()}
     tables: Dict[str, pl.DataFrame] = {
         "table4_gains": table4(best),
@@ -378,15 +335,72 @@ def write_report(
         ),
         "statistics": summary_statistics(results),
     }
-    fr = friedman(results)
-    seeds = sorted({r.seed for r in results})
-    if len(seeds) >= 2:
+    if len({r.seed for r in results}) >= 2:
         tables["ranksum_pvalues"] = pairwise_ranksums(results)
+    return tables
+
+
+def write_report(
+    spec: StudySpec,
+    outcome: StudyOutcome,
+    out: Path,
+    pmap: Optional[Callable[..., Iterable[Any]]] = None,
+) -> Report:
+    """Write every table (CSV and Markdown), figure (PNG) and the reports.
+
+    ``pmap(fn, *iterables)``, a parallel ``map``, renders the figures side by
+    side; one with a ``submit`` method (:class:`gantry_rs.study.ClusterMap`)
+    draws them on its workers while this process computes the tables, and
+    drops the ones not yet drawn if that fails or is interrupted. Without
+    ``pmap`` they are drawn here one after another.
+    """
+    require_report_extra()
+    out = Path(out)
+    figs = out / "figures"
+    tabs = out / "tables"
+    figs.mkdir(parents=True, exist_ok=True)
+    tabs.mkdir(parents=True, exist_ok=True)
+    cfg = spec.config
+    results = outcome.results
+    best_run: Dict[str, RunResult] = {}
+    for r in results:
+        if r.algorithm not in best_run or r.fitness < best_run[r.algorithm].fitness:
+            best_run[r.algorithm] = r
+    best = {a: Params.from_vector(r.best, check_bounds=False) for a, r in best_run.items()}
+
+    # The figures first: with a ClusterMap they are drawn on its workers
+    # while this process computes the tables.
+    fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
+    jobs: List[tuple] = [
+        ("contours", fig_paths[0], cfg.contour_variant),
+        ("learning", fig_paths[1], results, spec.evaluations),
+    ]
+    for a, p in best.items():
+        for name in spec.contours:
+            path = figs / f"tracking_{a}_{name}.png"
+            jobs.append(("tracking", path, a, name, p, cfg))
+            fig_paths.append(path)
+    pending = None
+    if pmap is None:
+        for job in jobs:
+            _draw(*job)
+    elif hasattr(pmap, "submit"):
+        pending = pmap.submit(_draw_job, jobs)
+    else:
+        list(pmap(_draw_job, jobs))
+    try:
+        tables = _tables(spec, results, best)
+        if pending is not None:
+            pending.result()
+    except BaseException:
+        # Ctrl-C or a failure here: drop the figures not yet drawn.
+        if pending is not None:
+            pending.cancel()
+        raise
     for name, df in tables.items():
         df.write_csv(tabs / f"{name}.csv")
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
-    if drawing is not None:
-        drawing.result()
+    fr = friedman(results)
 
     meta = {
         "algorithms": list(spec.algorithms),

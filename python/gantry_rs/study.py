@@ -351,22 +351,49 @@ def _dask() -> Any:
     return dask.distributed
 
 
+class ClusterMap:
+    """A parallel ``map`` on a Dask client: ``cmap(fn, *iterables)`` returns
+    ``[fn(*args), ...]`` in order; ``cmap.submit(fn, *iterables)`` starts the
+    same work and returns at once, with a :class:`Pending` to wait on."""
+
+    def __init__(self, client: Any) -> None:
+        self._client = client
+
+    def __call__(self, fn: Callable[..., Any], *iterables: Any) -> List[Any]:
+        return self.submit(fn, *iterables).result()
+
+    def submit(self, fn: Callable[..., Any], *iterables: Any) -> Pending:
+        return Pending(self._client, self._client.map(fn, *iterables, pure=False))
+
+
+class Pending:
+    """Work started by :meth:`ClusterMap.submit`."""
+
+    def __init__(self, client: Any, futures: List[Any]) -> None:
+        self._client = client
+        self._futures = futures
+
+    def result(self) -> List[Any]:
+        """Wait for every result (in order); re-raises a task's exception."""
+        return self._client.gather(self._futures)
+
+    def cancel(self) -> None:
+        """Drop the tasks that have not finished."""
+        self._client.cancel(self._futures)
+
+
 @contextlib.contextmanager
-def local_cluster(n_workers: int) -> Iterator[Tuple[str, Callable[..., List[Any]]]]:
+def local_cluster(n_workers: int) -> Iterator[Tuple[str, ClusterMap]]:
     """A Dask ``LocalCluster`` of ``n_workers`` single-threaded processes (each
     run's population evaluation is parallel itself): yields its scheduler
-    address and a parallel ``map`` on it; closed on exit."""
+    address and a :class:`ClusterMap` on it; closed on exit."""
     dd = _dask()
     cluster = dd.LocalCluster(
         n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
     )
     client = dd.Client(cluster)
-
-    def pmap(fn: Callable[..., Any], *iterables: Any) -> List[Any]:
-        return client.gather(client.map(fn, *iterables, pure=False))
-
     try:
-        yield cluster.scheduler_address, pmap
+        yield cluster.scheduler_address, ClusterMap(client)
     finally:
         client.close()
         cluster.close()
