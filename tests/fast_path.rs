@@ -292,3 +292,42 @@ fn instruction_sets_give_the_same_bits() {
         assert_eq!(scalar[0], batched[0], "case {case}: lanes against scalar");
     }
 }
+
+/// Rows the fast loop cannot take (more sections than it holds) run on the
+/// reference path, and a row with invalid parameters gives its own error,
+/// without disturbing the other rows of its lane group.
+#[test]
+fn batch_rows_off_the_fast_path() {
+    let mut r = Lcg(31);
+    for n in [3, 12] {
+        let mut cfg = Config {
+            duration: 0.5,
+            ..Config::default()
+        };
+        cfg.oustaloup.n = n; // 12: 25 sections, above the fast path's 21
+        let sim = Simulator::new(&cfg).unwrap();
+        let sc = sim.scenarios(&["star", "heart", "circle"]).unwrap();
+        let rows = 7;
+        let mut pop: Vec<f64> = (0..rows * 18).map(|_| 0.1 + 1.8 * r.next()).collect();
+        pop[2 * 18 + 3] = f64::NAN; // row 2
+        let sections =
+            gantry_rs::fast::FastLoop::<3>::new(&sim, &Params::from_vector(&pop[..18]).unwrap())
+                .unwrap();
+        assert_eq!(sections.is_some(), n == 3, "n {n}: fast path taken or not");
+        let fast = sim.fitness_batch(&pop, 18, &sc);
+        let refr = sim.fitness_batch_reference(&pop, 18, &sc);
+        assert_eq!(fast.len(), rows);
+        for (i, (a, b)) in fast.iter().zip(&refr).enumerate() {
+            match (a, b) {
+                (Ok(a), Ok(b)) => assert_eq!(a.to_bits(), b.to_bits(), "n {n} row {i}"),
+                (Err(a), Err(b)) => {
+                    assert_eq!(i, 2);
+                    assert_eq!(a, b);
+                    assert!(a.message.contains("must be finite"), "{a:?}");
+                }
+                _ => panic!("n {n} row {i}: {a:?} against {b:?}"),
+            }
+        }
+        assert!(fast[2].is_err());
+    }
+}

@@ -960,13 +960,13 @@ fn batch_n<const N: usize>(
         }
     }
     let count = scenarios.len() as f64;
-    let rows: Vec<usize> = (0..loops.len()).collect();
+    let rows: Vec<(usize, &[f64])> = pop.chunks(dim).enumerate().collect();
     map_chunks(&rows, 1, par, |r| {
-        let row = r[0];
+        let (row, v) = r[0];
         match (&loops[row], index[row]) {
             (Err(e), _) => Err(e.clone()),
             (Ok(_), Some(i)) => Ok(sums[i] / count),
-            (Ok(None), None) => sim.fitness_reference(&pop[row * dim..(row + 1) * dim], scenarios),
+            (Ok(None), None) => sim.fitness_reference(v, scenarios),
             (Ok(Some(_)), None) => unreachable!("every fast row has an index"),
         }
     })
