@@ -46,6 +46,9 @@ __all__ = [
     "summary_statistics",
     "pairwise_ranksums",
     "friedman",
+    "local_cluster",
+    "ClusterMap",
+    "Pending",
 ]
 
 ALGORITHMS = ("pso", "iwo", "gwo", "bbo")
