@@ -4,6 +4,7 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
 from html.parser import HTMLParser
 
@@ -244,3 +245,38 @@ def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
     assert after == before
     for blob in after.values():
         assert json.loads(blob)["evaluations"] == 12
+
+
+def test_tracking_figure_reused_draws_what_a_fresh_one_draws(tmp_path):
+    """The tracking figure's artists are reused across runs: its axes must
+    cover each run's data, and drawing the heart after the circle must give
+    the image (and limits) the heart gives on a new figure (the circle
+    reaches beyond the heart's extent, so stale limits would show)."""
+    pytest.importorskip("matplotlib")
+    from gantry_rs import report
+    from matplotlib.image import imread
+
+    p = g.Params.paper("GWO")
+
+    def limits():
+        cv = report._CANVASES[threading.get_ident()]
+        return [(ax.get_xlim(), ax.get_ylim()) for ax in cv.axs.ravel()]
+
+    report._CANVASES.clear()
+    report.fig_tracking(tmp_path / "fresh.png", "gwo", "heart", p, FAST)
+    fresh_limits = limits()
+    trace = g.simulate(p, "heart", FAST).trace
+    for (xl, yl), col in zip(fresh_limits[:3], ["ex", "eym", "esync"]):
+        assert xl[0] <= 0.0 and xl[1] >= trace["t"].max()
+        assert yl[0] <= trace[col].min() and yl[1] >= trace[col].max()
+    (xl, yl) = fresh_limits[3]
+    assert xl[0] <= trace["rx"].min() and xl[1] >= trace["rx"].max()
+    assert yl[0] <= trace["ry"].min() and yl[1] >= trace["ry"].max()
+
+    report.fig_tracking(tmp_path / "circle.png", "gwo", "circle", p, FAST)
+    report.fig_tracking(tmp_path / "reused.png", "gwo", "heart", p, FAST)
+    assert limits() == fresh_limits
+    fresh, reused, other = (imread(tmp_path / f) for f in ("fresh.png", "reused.png", "circle.png"))
+    assert fresh.shape == reused.shape
+    assert np.array_equal(fresh, reused)
+    assert not np.array_equal(fresh, other)

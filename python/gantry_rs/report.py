@@ -229,8 +229,12 @@ class _TrackingCanvas:
     of drawing one (0.36 s fresh against 0.20 s reused, measured)."""
 
     def __init__(self) -> None:
-        plt = _plt()
-        fig, axs = plt.subplots(2, 2, figsize=(11, 8))
+        # Outside pyplot: a figure kept for reuse must not show up among the
+        # caller's open figures.
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(11, 8))
+        axs = fig.subplots(2, 2)
         self.fig, self.axs = fig, axs
         (self.ex,) = axs[0, 0].plot([], [], lw=0.8)
         axs[0, 0].set_title("(a) X tracking error")
