@@ -1,9 +1,12 @@
 """Ctrl-C during a long tune raises KeyboardInterrupt promptly."""
 
+import os
 import signal
 import subprocess
 import sys
 import time
+
+import pytest
 
 SCRIPT = """
 import sys, gantry_rs as g
@@ -31,3 +34,37 @@ def test_sigint_stops_tune_within_a_second():
     # One iteration of the paper's problem takes about 0.06 s on two cores;
     # allow a loaded machine plenty of margin.
     assert elapsed < 5.0, elapsed
+
+
+def _drop_one_sigint():
+    """Send SIGINT to this process and drop the KeyboardInterrupt it raises,
+    as Python does when it lands in a garbage-collector callback."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.1)  # the handler raises here
+    except KeyboardInterrupt:
+        return
+    raise AssertionError("SIGINT did not raise KeyboardInterrupt")
+
+
+def test_a_dropped_ctrl_c_is_sent_again():
+    from gantry_rs.__main__ import _sigint_until_seen
+
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        with _sigint_until_seen(period=0.2):
+            _drop_one_sigint()
+            while time.perf_counter() - t0 < 10:  # the command's work
+                time.sleep(0.01)
+    assert time.perf_counter() - t0 < 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_dropped_ctrl_c_is_raised_when_the_work_ends_first():
+    from gantry_rs.__main__ import _sigint_until_seen
+
+    with pytest.raises(KeyboardInterrupt):
+        with _sigint_until_seen(period=30):
+            _drop_one_sigint()
+    # Nothing is sent after the block: the next SIGINT-free second is quiet.
+    time.sleep(0.3)

@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Iterator, List, Optional, Tuple
@@ -52,6 +55,46 @@ def _scheduler(args: argparse.Namespace) -> Iterator[Tuple[Optional[str], Any]]:
         yield address, pmap
 
 
+@contextlib.contextmanager
+def _sigint_until_seen(period: float = 1.0) -> Iterator[None]:
+    """Ctrl-C raises ``KeyboardInterrupt`` as usual, and is sent again every
+    ``period`` seconds until the code inside has seen it. Python drops a
+    ``KeyboardInterrupt`` that lands in a garbage-collector callback (Dask's
+    client registers one), which would leave the command running; and if the
+    work inside ends first, the interrupt is raised on the way out."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(
+        signal.SIGINT
+    ) in (signal.SIG_IGN, None):
+        yield
+        return
+    requested = threading.Event()
+    seen = threading.Event()
+
+    def resend() -> None:
+        if not seen.is_set():
+            os.kill(os.getpid(), signal.SIGINT)
+
+    def handler(signum: int, frame: Any) -> None:
+        requested.set()
+        if not seen.is_set():
+            timer = threading.Timer(period, resend)
+            timer.daemon = True
+            timer.start()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+        if requested.is_set():
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        seen.set()
+        raise
+    finally:
+        seen.set()
+        signal.signal(signal.SIGINT, previous)
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .report import require_report_extra, write_report
     from .study import StudySpec, run_study
@@ -75,7 +118,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     t0 = time.perf_counter()
-    with _scheduler(args) as (scheduler, pmap):
+    with _scheduler(args) as (scheduler, pmap), _sigint_until_seen():
         t1 = time.perf_counter()
         outcome = run_study(spec, out, scheduler=scheduler, n_workers=args.workers)
         t2 = time.perf_counter()

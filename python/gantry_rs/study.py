@@ -23,7 +23,9 @@ import contextlib
 import hashlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -398,8 +400,28 @@ def local_cluster(n_workers: int) -> Iterator[Tuple[str, ClusterMap]]:
     try:
         yield cluster.scheduler_address, ClusterMap(client)
     finally:
-        client.close()
-        cluster.close()
+        with _sigint_deferred():
+            client.close()
+            cluster.close()
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Ctrl-C inside is held until the block ends, then raised: interrupted,
+    Dask's shutdown waits out its timeouts (10 s seen) instead of stopping."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(
+        signal.SIGINT
+    ) in (signal.SIG_IGN, None):
+        yield
+        return
+    held: List[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if held:
+        raise KeyboardInterrupt
 
 
 def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
