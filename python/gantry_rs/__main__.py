@@ -62,9 +62,9 @@ def _sigint_until_seen(period: float = 1.0) -> Iterator[None]:
     ``KeyboardInterrupt`` that lands in a garbage-collector callback (Dask's
     client registers one), which would leave the command running; and if the
     work inside ends first, the interrupt is raised on the way out."""
-    if threading.current_thread() is not threading.main_thread() or signal.getsignal(
-        signal.SIGINT
-    ) in (signal.SIG_IGN, None):
+    from .study import sigint_is_ours
+
+    if not sigint_is_ours():
         yield
         return
     requested = threading.Event()

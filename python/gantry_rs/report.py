@@ -323,14 +323,10 @@ _FIGURES: Dict[str, Callable[..., None]] = {
 }
 
 
-def _draw(kind: str, *args: Any) -> None:
-    _FIGURES[kind](*args)
-
-
 def _draw_job(job: tuple) -> None:
     """One figure job ``(kind, path, *args)``: a picklable top-level function
     for a parallel map."""
-    _draw(*job)
+    _FIGURES[job[0]](*job[1:])
 
 
 # ---------------------------------------------------------------- report
@@ -360,7 +356,10 @@ def _versions() -> Dict[str, str]:
 
 
 def _tables(
-    spec: StudySpec, results: Sequence[RunResult], best: Dict[str, Params]
+    spec: StudySpec,
+    results: Sequence[RunResult],
+    best: Dict[str, Params],
+    fr: Dict[str, Any],
 ) -> Dict[str, pl.DataFrame]:
     """Every table of the report, written to ``tables/`` by the caller."""
     cfg = spec.config
@@ -379,7 +378,7 @@ def _tables(
                 "elapsed_s": [r.elapsed for r in results],
             }
         ),
-        "statistics": summary_statistics(results),
+        "statistics": summary_statistics(results, fr),
     }
     if len({r.seed for r in results}) >= 2:
         tables["ranksum_pvalues"] = pairwise_ranksums(results)
@@ -429,13 +428,14 @@ def write_report(
     pending = None
     if pmap is None:
         for job in jobs:
-            _draw(*job)
+            _draw_job(job)
     elif hasattr(pmap, "submit"):
         pending = pmap.submit(_draw_job, jobs)
     else:
         list(pmap(_draw_job, jobs))
     try:
-        tables = _tables(spec, results, best)
+        fr = friedman(results)
+        tables = _tables(spec, results, best, fr)
         if pending is not None:
             pending.result()
     except BaseException:
@@ -446,7 +446,6 @@ def write_report(
     for name, df in tables.items():
         df.write_csv(tabs / f"{name}.csv")
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
-    fr = friedman(results)
 
     meta = {
         "algorithms": list(spec.algorithms),

@@ -405,13 +405,19 @@ def local_cluster(n_workers: int) -> Iterator[Tuple[str, ClusterMap]]:
             cluster.close()
 
 
+def sigint_is_ours() -> bool:
+    """Whether this code may install a SIGINT handler: in the main thread, and
+    Ctrl-C not ignored (a background job's SIGINT is, and stays so)."""
+    return threading.current_thread() is threading.main_thread() and signal.getsignal(
+        signal.SIGINT
+    ) not in (signal.SIG_IGN, None)
+
+
 @contextlib.contextmanager
 def _sigint_deferred() -> Iterator[None]:
     """Ctrl-C inside is held until the block ends, then raised: interrupted,
     Dask's shutdown waits out its timeouts (10 s seen) instead of stopping."""
-    if threading.current_thread() is not threading.main_thread() or signal.getsignal(
-        signal.SIGINT
-    ) in (signal.SIG_IGN, None):
+    if not sigint_is_ours():
         yield
         return
     held: List[int] = []
@@ -467,9 +473,12 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
 # ------------------------------------------------------------------ statistics
 
 
-def summary_statistics(results: Sequence[RunResult]) -> pl.DataFrame:
+def summary_statistics(
+    results: Sequence[RunResult], fr: Optional[Dict[str, Any]] = None
+) -> pl.DataFrame:
     """Per algorithm: runs, median, q1, q3, iqr, best, worst final fitness,
-    and the mean Friedman rank over the seeds every algorithm finished."""
+    and the mean Friedman rank over the seeds every algorithm finished
+    (``fr``: :func:`friedman`'s result, when the caller already has it)."""
     df = pl.DataFrame(
         {
             "algorithm": [r.algorithm for r in results],
@@ -477,7 +486,7 @@ def summary_statistics(results: Sequence[RunResult]) -> pl.DataFrame:
             "fitness": [r.fitness for r in results],
         }
     )
-    ranks = friedman(results)["mean_rank"]
+    ranks = (fr if fr is not None else friedman(results))["mean_rank"]
     rows = []
     for a in dict.fromkeys(r.algorithm for r in results):
         f = df.filter(pl.col("algorithm") == a)["fitness"].to_numpy()
