@@ -3,6 +3,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use gantry_rs::fractional::{FracOp, OustaloupConfig};
 use gantry_rs::fuzzy::{Fuzzy, FuzzyConfig};
+use gantry_rs::sim::lanes::{LaneGroup, SingleLoop, LANES};
 use gantry_rs::{Config, Simulator};
 use std::hint::black_box;
 
@@ -15,13 +16,12 @@ fn closed_loop(c: &mut Criterion) {
     c.bench_function("closed_loop_reference_star_10s_1kHz", |b| {
         b.iter(|| black_box(sim.run(black_box(&p), &sc[0], None).unwrap()))
     });
-    let fast = gantry_rs::fast::FastLoop::<3>::new(&sim, &p)
-        .unwrap()
-        .unwrap();
+    let cand = sim.candidate(&p).unwrap();
+    let fast = SingleLoop::<3>::new(&sim.cfg, &sim.plant, [&cand]).unwrap();
     c.bench_function("closed_loop_fast_star_10s_1kHz", |b| {
-        b.iter(|| black_box(fast.run(black_box(&sc[0]))))
+        b.iter(|| black_box(fast.run(black_box(&sc[0]))[0]))
     });
-    let lanes = gantry_rs::fast::LaneLoop::<3>::new([&fast; gantry_rs::fast::LANES]);
+    let lanes = LaneGroup::<3>::new(&sim.cfg, &sim.plant, [&cand; LANES]).unwrap();
     c.bench_function("closed_loop_lanes4_star_10s_1kHz", |b| {
         b.iter(|| black_box(lanes.run(black_box(&sc[0]))))
     });

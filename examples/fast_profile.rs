@@ -3,7 +3,7 @@
 //! (with `lanes`, four candidates per run through the lane-batched loop;
 //! with `population`, each rep is one 30 x 4-contour population evaluation
 //! on `threads` threads (default 1), as `benches/kernels.rs` times it).
-use gantry_rs::fast::FastLoop;
+use gantry_rs::sim::lanes::{LaneGroup, SingleLoop, LANES};
 use gantry_rs::{Config, Simulator};
 
 fn main() {
@@ -15,8 +15,9 @@ fn main() {
     let sim = Simulator::new(&Config::default()).unwrap();
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
-    let fl = FastLoop::<3>::new(&sim, &p).unwrap().unwrap();
-    let lanes = gantry_rs::fast::LaneLoop::<3>::new([&fl; gantry_rs::fast::LANES]);
+    let cand = sim.candidate(&p).unwrap();
+    let fl = SingleLoop::<3>::new(&sim.cfg, &sim.plant, [&cand]).unwrap();
+    let lanes = LaneGroup::<3>::new(&sim.cfg, &sim.plant, [&cand; LANES]).unwrap();
     let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
     let gwo = p.to_vector();
     let pop: Vec<f64> = (0..30 * 18)
@@ -40,7 +41,7 @@ fn main() {
                     .as_ref()
                     .unwrap()
             }
-            _ => acc += fl.run(&sc[0]).itae,
+            _ => acc += fl.run(&sc[0])[0].itae,
         }
     }
     let dt = t0.elapsed().as_secs_f64() / reps as f64;

@@ -3,10 +3,11 @@
 
 use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
-use gantry_rs::fast::{FastLoop, LaneLoop, LANES};
 use gantry_rs::fractional::{IntegralMode, Method};
 use gantry_rs::fuzzy::{Aggregation, TNorm};
 use gantry_rs::plant::TransferFunction;
+use gantry_rs::sim::lanes::{Isa, LaneGroup, SingleLoop, LANES};
+use gantry_rs::sim::Candidate;
 use gantry_rs::trajectory::TimeLaw;
 use gantry_rs::{Config, Metrics, Params, Simulator};
 
@@ -91,10 +92,8 @@ fn fast_equals_reference_bitwise() {
             })
             .collect();
         let p = Params::from_vector(&v).unwrap();
-        let fast = FastLoop::<3>::new(&sim, &p)
-            .unwrap()
-            .expect("paper plant fits the fast path");
-        let a = fast.run(&sc[0]);
+        let fast = single(&sim, &p).expect("paper plant fits the fast path");
+        let [a] = fast.run(&sc[0]);
         let b = sim.run(&p, &sc[0], None).unwrap();
         assert_eq!(bits(&a), bits(&b), "case {case}: {cfg:?} {name} {v:?}");
         assert_eq!(
@@ -173,17 +172,25 @@ fn lane_batched_equals_reference_bitwise() {
 }
 
 /// `LANES` random in-box candidates, alone and lane-batched.
-fn random_lanes(sim: &Simulator, r: &mut Lcg) -> (Vec<FastLoop<3>>, LaneLoop<3>) {
-    let loops: Vec<FastLoop<3>> = (0..LANES)
+fn random_lanes(sim: &Simulator, r: &mut Lcg) -> (Vec<SingleLoop<3>>, LaneGroup<3>) {
+    let cands: Vec<Candidate> = (0..LANES)
         .map(|_| {
             let v: Vec<f64> = (0..18).map(|_| 0.1 + 1.8 * r.next()).collect();
-            FastLoop::<3>::new(sim, &Params::from_vector(&v).unwrap())
-                .unwrap()
-                .unwrap()
+            sim.candidate(&Params::from_vector(&v).unwrap()).unwrap()
         })
         .collect();
-    let lanes = LaneLoop::<3>::new(std::array::from_fn(|l| &loops[l]));
+    let loops = cands
+        .iter()
+        .map(|c| SingleLoop::<3>::new(&sim.cfg, &sim.plant, [c]).unwrap())
+        .collect();
+    let lanes =
+        LaneGroup::<3>::new(&sim.cfg, &sim.plant, std::array::from_fn(|l| &cands[l])).unwrap();
     (loops, lanes)
+}
+
+/// The single-candidate fast loop of `p`, if the config fits it.
+fn single(sim: &Simulator, p: &Params) -> Option<SingleLoop<3>> {
+    SingleLoop::<3>::new(&sim.cfg, &sim.plant, [&sim.candidate(p).unwrap()])
 }
 
 #[test]
@@ -199,7 +206,7 @@ fn lane_loop_metrics_equal_scalar() {
     let (loops, lanes) = random_lanes(&sim, &mut r);
     let m = lanes.run(&sc[0]);
     for l in 0..LANES {
-        assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])), "lane {l}");
+        assert_eq!(bits(&m[l]), bits(&loops[l].run(&sc[0])[0]), "lane {l}");
     }
 }
 
@@ -219,7 +226,7 @@ fn lanes_on_different_contours_equal_scalar() {
         let m = lanes.run_each(std::array::from_fn(|l| &sc[l]));
         let itae = lanes.run_itae_each(std::array::from_fn(|l| &sc[l]));
         for l in 0..LANES {
-            let scalar = loops[l].run(&sc[l]);
+            let [scalar] = loops[l].run(&sc[l]);
             assert_eq!(
                 bits(&m[l]),
                 bits(&scalar),
@@ -253,7 +260,6 @@ fn itae_only_lanes_equal_full_metrics() {
 
 #[test]
 fn instruction_sets_give_the_same_bits() {
-    use gantry_rs::fast::Isa;
     let mut r = Lcg(2024);
     let isas: Vec<Isa> = [Isa::Baseline, Isa::Avx2]
         .into_iter()
@@ -269,7 +275,7 @@ fn instruction_sets_give_the_same_bits() {
             .map(|&i| {
                 loops
                     .iter()
-                    .map(|l| bits(&l.clone().with_isa(i).run(&sc[0])))
+                    .map(|l| bits(&l.clone().with_isa(i).run(&sc[0])[0]))
                     .collect()
             })
             .collect();
@@ -310,9 +316,7 @@ fn batch_rows_off_the_fast_path() {
         let rows = 7;
         let mut pop: Vec<f64> = (0..rows * 18).map(|_| 0.1 + 1.8 * r.next()).collect();
         pop[2 * 18 + 3] = f64::NAN; // row 2
-        let sections =
-            gantry_rs::fast::FastLoop::<3>::new(&sim, &Params::from_vector(&pop[..18]).unwrap())
-                .unwrap();
+        let sections = single(&sim, &Params::from_vector(&pop[..18]).unwrap());
         assert_eq!(sections.is_some(), n == 3, "n {n}: fast path taken or not");
         let fast = sim.fitness_batch(&pop, 18, &sc);
         let refr = sim.fitness_batch_reference(&pop, 18, &sc);

@@ -1,6 +1,6 @@
 //! The fast sample loop allocates nothing: a counting global allocator.
 
-use gantry_rs::fast::FastLoop;
+use gantry_rs::sim::lanes::SingleLoop;
 use gantry_rs::{Config, Simulator};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -30,9 +30,10 @@ fn fast_loop_run_allocates_nothing() {
     let sim = Simulator::new(&Config::default()).unwrap();
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
-    let fl = FastLoop::<3>::new(&sim, &p).unwrap().unwrap();
+    let cand = sim.candidate(&p).unwrap();
+    let fl = SingleLoop::<3>::new(&sim.cfg, &sim.plant, [&cand]).unwrap();
     let before = ALLOCS.load(Ordering::SeqCst);
-    let m = fl.run(&sc[0]);
+    let [m] = fl.run(&sc[0]);
     let after = ALLOCS.load(Ordering::SeqCst);
     assert_eq!(
         after - before,

@@ -10,17 +10,7 @@ use crate::plant::PlantConfig;
 use crate::trajectory::TimeLaw;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum Sync {
-    /// Both Y carriages track r_y with their own FOFPID (the paper's scheme).
-    #[default]
-    Parallel,
-    /// The slave's controller acts on `y_M - y_S`.
-    MasterSlave,
-    /// Master input `e_M - kc e_sync`, slave input `e_S + kc e_sync`.
-    CrossCoupled,
-}
+pub use crate::sync::Sync;
 
 /// Per-axis normalisation of the FOFPID (SPEC section 6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -3,8 +3,9 @@
 
 use crate::config::{AxisScale, Config};
 use crate::error::{Error, Result};
-use crate::fractional::{integral_op, FracOp, FracState};
+use crate::fractional::{integral_op, FracLanes, FracLanesState, FracOp, FracState};
 use crate::fuzzy::Fuzzy;
+use crate::select::{choose, mask};
 
 /// Gain names of one axis, in vector order.
 pub const GAIN_NAMES: [&str; 6] = ["ke", "kde", "alpha", "beta", "mu", "lambda"];
@@ -155,6 +156,133 @@ impl AxisController {
             u
         } else {
             u.clamp(-self.u_max, self.u_max)
+        }
+    }
+}
+
+// ------------------------------------------------------------ lane form
+
+/// `L` independent axis controllers in structure-of-arrays form: per lane,
+/// [`AxisController::step`] operation for operation. The lanes share the
+/// run's fuzzy configuration and sample time.
+#[derive(Debug, Clone, Copy)]
+pub struct ControllerLanes<const L: usize> {
+    ke: [f64; L],
+    kde: [f64; L],
+    alpha: [f64; L],
+    beta: [f64; L],
+    e_scale: [f64; L],
+    de_scale: [f64; L],
+    u_scale: [f64; L],
+    u_max: [f64; L],
+    d: FracLanes<L>,
+    i: FracLanes<L>,
+    flc: Fuzzy,
+}
+
+/// Running state of [`ControllerLanes`].
+#[derive(Debug, Clone, Copy)]
+pub struct ControllerLanesState<const L: usize> {
+    d: FracLanesState<L>,
+    i: FracLanesState<L>,
+}
+
+impl<const L: usize> ControllerLanesState<L> {
+    pub const ZERO: Self = ControllerLanesState {
+        d: FracLanesState::ZERO,
+        i: FracLanesState::ZERO,
+    };
+}
+
+impl<const L: usize> ControllerLanes<L> {
+    /// `None` when an operator does not fit the lane form (too many sections).
+    pub fn new(axes: [&AxisController; L]) -> Option<ControllerLanes<L>> {
+        Some(ControllerLanes {
+            ke: axes.map(|a| a.ke),
+            kde: axes.map(|a| a.kde),
+            alpha: axes.map(|a| a.alpha),
+            beta: axes.map(|a| a.beta),
+            e_scale: axes.map(|a| a.scale.e_scale),
+            de_scale: axes.map(|a| a.scale.de_scale),
+            u_scale: axes.map(|a| a.scale.u_scale),
+            u_max: axes.map(|a| a.u_max),
+            d: FracLanes::new(axes.map(|a| &a.d_mu))?,
+            i: FracLanes::new(axes.map(|a| &a.i_lambda))?,
+            flc: axes.first()?.flc,
+        })
+    }
+
+    /// One sample of every lane; `branch_free` as in [`FracLanes::step`].
+    #[inline(always)]
+    pub fn step(
+        &self,
+        branch_free: bool,
+        st: &mut ControllerLanesState<L>,
+        e: [f64; L],
+    ) -> [f64; L] {
+        let de = self.d.step(branch_free, &mut st.d, e);
+        let mut en = [0.0; L];
+        let mut den = [0.0; L];
+        for l in 0..L {
+            en[l] = self.ke[l] * e[l] / self.e_scale[l];
+            den[l] = self.kde[l] * de[l] / self.de_scale[l];
+        }
+        let c = self.flc.eval_lanes(&en, &den);
+        let ic = self.i.step(branch_free, &mut st.i, c);
+        let mut u = [0.0; L];
+        for l in 0..L {
+            let v = self.u_scale[l] * (self.alpha[l] * c[l] + self.beta[l] * ic[l]);
+            // `clamp` as two choices; a NaN fails both comparisons and passes
+            // through, as in the plain controller.
+            let (lo, hi) = (-self.u_max[l], self.u_max[l]);
+            let w = choose(branch_free, mask(v < lo), lo, v);
+            u[l] = choose(branch_free, mask(w > hi), hi, w);
+        }
+        u
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fractional::IntegralMode;
+
+    #[test]
+    fn lanes_equal_the_plain_controller_bitwise() {
+        let mut cfg = Config {
+            u_max: 2.0,
+            integral_mode: IntegralMode::ExactIntegrator,
+            ..Config::default()
+        };
+        cfg.axes.x.e_scale = 30.0;
+        let gains = [
+            [1.2, 0.8, 1.1, 0.6, 0.55, 0.45],
+            [0.4, 1.7, 1.9, 1.2, 1.6, 1.5],
+            [1.9, 0.1, 0.3, 1.8, 1.0, 1.0],
+        ];
+        let ctl: Vec<AxisController> = gains
+            .iter()
+            .map(|g| AxisController::new(&AxisGains::from_slice(g), cfg.axes.x, &cfg, "x").unwrap())
+            .collect();
+        for branch_free in [false, true] {
+            let lanes = ControllerLanes::new([&ctl[0], &ctl[1], &ctl[2]]).unwrap();
+            let mut st = ControllerLanesState::ZERO;
+            let mut plain: Vec<AxisState> = ctl.iter().map(|c| c.state()).collect();
+            for k in 0..600 {
+                // Errors large enough to saturate the output, a NaN once.
+                let e: [f64; 3] = std::array::from_fn(|l| {
+                    if k == 500 && l == 1 {
+                        f64::NAN
+                    } else {
+                        80.0 * ((k * (l + 1)) as f64 * 0.02).sin()
+                    }
+                });
+                let u = lanes.step(branch_free, &mut st, e);
+                for l in 0..3 {
+                    let want = ctl[l].step(&mut plain[l], e[l]);
+                    assert_eq!(u[l].to_bits(), want.to_bits(), "k={k} lane {l}");
+                }
+            }
         }
     }
 }

@@ -6,6 +6,7 @@
 //! cascade of first-order sections (never as one expanded polynomial).
 
 use crate::error::{Error, Result};
+use crate::select::{choose, mask};
 use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
 
@@ -331,6 +332,135 @@ pub fn integral_op(
     }
 }
 
+// ------------------------------------------------------------ lane form
+
+/// Most sections an operator in the lane form holds (2N+1 for N up to 10).
+pub const MAX_LANE_SECTIONS: usize = 21;
+
+/// `L` fractional operators (one sample time) in structure-of-arrays form.
+/// Every lane computes exactly what its [`FracOp::step`] computes: each
+/// integer stage evaluates both the backward difference and the trapezoid and
+/// keeps the one the lane's stage uses (or neither), and a lane without a
+/// fractional part keeps its input of the sections. Lanes with fewer sections
+/// than the widest run identity sections (b0 = 1, b1 = a1 = 0) after their own.
+#[derive(Debug, Clone, Copy)]
+pub struct FracLanes<const L: usize> {
+    /// Per stage and lane, as select masks: backward difference / trapezoid
+    /// (neither: the stage passes its input).
+    diff: [[u64; L]; MAX_INT_STAGES],
+    trap: [[u64; L]; MAX_INT_STAGES],
+    /// Stages some lane uses (a prefix of the stages).
+    stages: usize,
+    ts: f64,
+    /// Select mask: the lane has a fractional part.
+    has_sec: [u64; L],
+    gain: [f64; L],
+    n: usize,
+    b0: [[f64; L]; MAX_LANE_SECTIONS],
+    b1: [[f64; L]; MAX_LANE_SECTIONS],
+    a1: [[f64; L]; MAX_LANE_SECTIONS],
+}
+
+/// Running state of [`FracLanes`]; starts at zero, as [`FracOp::state`].
+#[derive(Debug, Clone, Copy)]
+pub struct FracLanesState<const L: usize> {
+    started: bool,
+    prev_in: [[f64; L]; MAX_INT_STAGES],
+    prev_out: [[f64; L]; MAX_INT_STAGES],
+    s: [[f64; L]; MAX_LANE_SECTIONS],
+}
+
+impl<const L: usize> FracLanesState<L> {
+    pub const ZERO: Self = FracLanesState {
+        started: false,
+        prev_in: [[0.0; L]; MAX_INT_STAGES],
+        prev_out: [[0.0; L]; MAX_INT_STAGES],
+        s: [[0.0; L]; MAX_LANE_SECTIONS],
+    };
+}
+
+impl<const L: usize> FracLanes<L> {
+    /// `None` when some operator has more than [`MAX_LANE_SECTIONS`]
+    /// sections. The sample time is the first operator's (a run has one).
+    pub fn new(ops: [&FracOp; L]) -> Option<FracLanes<L>> {
+        if ops.iter().any(|o| o.sections.len() > MAX_LANE_SECTIONS) {
+            return None;
+        }
+        let n = ops.iter().map(|o| o.sections.len()).max().unwrap_or(0);
+        let mut f = FracLanes {
+            diff: [[0; L]; MAX_INT_STAGES],
+            trap: [[0; L]; MAX_INT_STAGES],
+            stages: 0,
+            ts: ops.first().map_or(1.0, |o| o.ts),
+            has_sec: [0; L],
+            gain: [1.0; L],
+            n,
+            b0: [[1.0; L]; MAX_LANE_SECTIONS],
+            b1: [[0.0; L]; MAX_LANE_SECTIONS],
+            a1: [[0.0; L]; MAX_LANE_SECTIONS],
+        };
+        for (l, o) in ops.iter().enumerate() {
+            let stages = (o.int_order.unsigned_abs() as usize).min(MAX_INT_STAGES);
+            f.stages = f.stages.max(stages);
+            for st in 0..stages {
+                f.diff[st][l] = mask(o.int_order > 0);
+                f.trap[st][l] = mask(o.int_order < 0);
+            }
+            if !o.sections.is_empty() {
+                f.has_sec[l] = u64::MAX;
+                f.gain[l] = o.gain;
+                for (k, sec) in o.sections.iter().enumerate() {
+                    f.b0[k][l] = sec.b0;
+                    f.b1[k][l] = sec.b1;
+                    f.a1[k][l] = sec.a1;
+                }
+            }
+        }
+        Some(f)
+    }
+
+    /// One sample of every lane; `branch_free` chooses selects over branches
+    /// (see [`crate::select::choose`]), the same values either way.
+    #[inline(always)]
+    pub fn step(&self, branch_free: bool, st: &mut FracLanesState<L>, x: [f64; L]) -> [f64; L] {
+        let mut v = x;
+        let started = mask(st.started);
+        let half_ts = 0.5 * self.ts;
+        for s in 0..self.stages.min(MAX_INT_STAGES) {
+            let (pin, pout) = (&mut st.prev_in[s], &mut st.prev_out[s]);
+            let (diff, trap) = (&self.diff[s], &self.trap[s]);
+            for l in 0..L {
+                let x = v[l];
+                let prev = choose(branch_free, started, pin[l], x);
+                let d = (x - prev) / self.ts;
+                let y = pout[l] + half_ts * (x + pin[l]);
+                pin[l] = x;
+                pout[l] = y;
+                v[l] = choose(branch_free, diff[l], d, choose(branch_free, trap[l], y, x));
+            }
+        }
+        st.started = true;
+        if self.n > 0 {
+            let pre = v;
+            for l in 0..L {
+                v[l] *= self.gain[l];
+            }
+            for k in 0..self.n.min(MAX_LANE_SECTIONS) {
+                let (b0, b1, a1, s) = (&self.b0[k], &self.b1[k], &self.a1[k], &mut st.s[k]);
+                for l in 0..L {
+                    let y = b0[l] * v[l] + s[l];
+                    s[l] = b1[l] * v[l] - a1[l] * y;
+                    v[l] = y;
+                }
+            }
+            for l in 0..L {
+                v[l] = choose(branch_free, self.has_sec[l], v[l], pre[l]);
+            }
+        }
+        v
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -380,5 +510,46 @@ mod tests {
             let y = op.step(&mut st, t);
             assert!((y - t * t / 2.0).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn lanes_equal_the_plain_operators_bitwise() {
+        // Lanes mixing differentiators, integrators, both integral modes,
+        // pure integer orders (no sections) and different section counts.
+        let ts = 1e-3;
+        let cfg = OustaloupConfig::default();
+        let short = OustaloupConfig {
+            n: 1,
+            ..OustaloupConfig::default()
+        };
+        let ops = [
+            FracOp::new(0.55, &cfg, ts, "a").unwrap(),
+            FracOp::new(1.45, &cfg, ts, "b").unwrap(),
+            FracOp::new(-0.3, &short, ts, "c").unwrap(),
+            FracOp::new(-1.0, &cfg, ts, "d").unwrap(),
+            integral_op(1.6, IntegralMode::ExactIntegrator, &cfg, ts, "e").unwrap(),
+            FracOp::new(1.0, &cfg, ts, "f").unwrap(),
+            FracOp::new(-1.7, &short, ts, "g").unwrap(),
+        ];
+        let refs: [&FracOp; 7] = std::array::from_fn(|l| &ops[l]);
+        for branch_free in [false, true] {
+            let lanes = FracLanes::new(refs).unwrap();
+            let mut st = FracLanesState::ZERO;
+            let mut plain: Vec<FracState> = ops.iter().map(|o| o.state()).collect();
+            for k in 0..400 {
+                let x: [f64; 7] = std::array::from_fn(|l| ((k * (l + 2)) as f64 * 0.01).cos());
+                let y = lanes.step(branch_free, &mut st, x);
+                for l in 0..7 {
+                    let want = ops[l].step(&mut plain[l], x[l]);
+                    assert_eq!(y[l].to_bits(), want.to_bits(), "k={k} lane {l}");
+                }
+            }
+        }
+        let long = OustaloupConfig {
+            n: 11,
+            ..OustaloupConfig::default()
+        };
+        let op = FracOp::new(0.5, &long, ts, "h").unwrap();
+        assert!(FracLanes::new([&op]).is_none(), "23 sections do not fit");
     }
 }

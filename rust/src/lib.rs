@@ -10,7 +10,6 @@ pub mod config;
 pub mod contours;
 pub mod controller;
 pub mod error;
-pub mod fast;
 pub mod fractional;
 pub mod fuzzy;
 pub mod metrics;
@@ -19,7 +18,9 @@ pub mod optim;
 pub mod plant;
 pub mod presets;
 pub mod rundir;
+pub mod select;
 pub mod sim;
+pub mod sync;
 pub mod trajectory;
 pub mod tuning;
 

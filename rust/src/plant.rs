@@ -373,6 +373,130 @@ pub fn open_loop(tf: &TransferFunction, ts: f64, u: &[f64]) -> Result<Vec<f64>> 
         .collect())
 }
 
+// ------------------------------------------------------------ lane form
+
+/// Highest model order the lane form holds.
+pub const MAX_LANE_ORDER: usize = 4;
+
+/// One discrete SISO model for `L` independent lanes, zero-padded to order
+/// `N` (the padding leaves the output unchanged). Each coefficient is repeated
+/// across the lanes, so every product takes its coefficient as a vector
+/// operand. Per lane, the same operations in the same order as
+/// [`DiscreteSiso::output`] and [`DiscreteSiso::advance`].
+#[derive(Debug, Clone, Copy)]
+pub struct SisoLanes<const N: usize, const L: usize> {
+    ad: [[[f64; L]; N]; N],
+    bd: [[f64; L]; N],
+    c: [[f64; L]; N],
+}
+
+impl<const N: usize, const L: usize> SisoLanes<N, L> {
+    /// `None` when the model's order exceeds `N`.
+    pub fn new(d: &DiscreteSiso) -> Option<Self> {
+        if d.n > N {
+            return None;
+        }
+        let mut s = SisoLanes {
+            ad: [[[0.0; L]; N]; N],
+            bd: [[0.0; L]; N],
+            c: [[0.0; L]; N],
+        };
+        for i in 0..d.n {
+            for j in 0..d.n {
+                s.ad[i][j] = [d.ad[i * d.n + j]; L];
+            }
+            s.bd[i] = [d.bd[i]; L];
+            s.c[i] = [d.c[i]; L];
+        }
+        Some(s)
+    }
+
+    #[inline(always)]
+    pub fn output(&self, x: &[[f64; L]; N]) -> [f64; L] {
+        let mut y = [0.0; L];
+        for i in 0..N {
+            for l in 0..L {
+                y[l] += self.c[i][l] * x[i][l];
+            }
+        }
+        y
+    }
+
+    #[inline(always)]
+    pub fn advance(&self, x: &mut [[f64; L]; N], u: &[f64; L]) {
+        let mut t = [[0.0; L]; N];
+        for (i, ti) in t.iter_mut().enumerate() {
+            let mut acc: [f64; L] = std::array::from_fn(|l| self.bd[i][l] * u[l]);
+            for (j, xj) in x.iter().enumerate() {
+                for l in 0..L {
+                    acc[l] += self.ad[i][j][l] * xj[l];
+                }
+            }
+            *ti = acc;
+        }
+        *x = t;
+    }
+}
+
+/// The whole gantry for `L` lanes: [`PlantState`]'s superposition per lane.
+#[derive(Debug, Clone, Copy)]
+pub struct PlantLanes<const N: usize, const L: usize> {
+    x: SisoLanes<N, L>,
+    mm: SisoLanes<N, L>,
+    ms: SisoLanes<N, L>,
+    ss: SisoLanes<N, L>,
+    sm: SisoLanes<N, L>,
+}
+
+/// States of [`PlantLanes`], in the order x, mm, ms, ss, sm.
+pub type PlantLanesState<const N: usize, const L: usize> = [[[f64; L]; N]; 5];
+
+impl<const N: usize, const L: usize> PlantLanes<N, L> {
+    /// `None` when some model's order exceeds `N`.
+    pub fn new(p: &DiscretePlant) -> Option<Self> {
+        Some(PlantLanes {
+            x: SisoLanes::new(&p.x)?,
+            mm: SisoLanes::new(&p.mm)?,
+            ms: SisoLanes::new(&p.ms)?,
+            ss: SisoLanes::new(&p.ss)?,
+            sm: SisoLanes::new(&p.sm)?,
+        })
+    }
+
+    /// At rest.
+    pub const ZERO: PlantLanesState<N, L> = [[[0.0; L]; N]; 5];
+
+    /// `(x, y_M, y_S)` deviations per lane, as [`PlantState::outputs`].
+    #[inline(always)]
+    pub fn outputs(&self, st: &PlantLanesState<N, L>) -> [[f64; L]; 3] {
+        let x = self.x.output(&st[0]);
+        let (mm, sm) = (self.mm.output(&st[1]), self.sm.output(&st[4]));
+        let (ms, ss) = (self.ms.output(&st[2]), self.ss.output(&st[3]));
+        [
+            x,
+            std::array::from_fn(|l| mm[l] + sm[l]),
+            std::array::from_fn(|l| ms[l] + ss[l]),
+        ]
+    }
+
+    /// One period with `(u_X, u_M, u_S)` held, per lane.
+    #[inline(always)]
+    pub fn advance(
+        &self,
+        st: &mut PlantLanesState<N, L>,
+        ux: &[f64; L],
+        um: &[f64; L],
+        us: &[f64; L],
+    ) {
+        let [sx, smm, sms, sss, ssm] = st;
+        self.x.advance(sx, ux);
+        self.mm.advance(smm, um);
+        self.ms.advance(sms, um);
+        self.ss.advance(sss, us);
+        self.sm.advance(ssm, us);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -415,5 +539,35 @@ mod tests {
         let diff = diff_m - diff_s;
         assert!((common - 19_400.0).abs() < 200.0, "{common}");
         assert!((diff + 129.0).abs() < 10.0, "{diff}");
+    }
+
+    #[test]
+    fn lanes_equal_the_plain_plant_bitwise() {
+        // Lanes driven by different inputs, against one PlantState each;
+        // order 3 in N = 3 and N = 4 (zero-padded).
+        let p = PlantConfig::default().discretise(1e-3);
+        fn check<const N: usize>(p: &DiscretePlant) {
+            let lanes = PlantLanes::<N, 3>::new(p).unwrap();
+            let mut st = PlantLanes::<N, 3>::ZERO;
+            let mut plain: Vec<PlantState> = (0..3).map(|_| PlantState::new(p)).collect();
+            for k in 0..500 {
+                let u = |l: usize, a: usize| ((k * (l + 1) + 7 * a) as f64 * 0.013).sin() * 3.0;
+                let y = lanes.outputs(&st);
+                for (l, ps) in plain.iter_mut().enumerate() {
+                    let (x, ym, ys) = ps.outputs(p);
+                    assert_eq!(
+                        [x, ym, ys].map(f64::to_bits),
+                        [y[0][l], y[1][l], y[2][l]].map(f64::to_bits),
+                        "k={k} lane {l}"
+                    );
+                    ps.advance(p, u(l, 0), u(l, 1), u(l, 2));
+                }
+                let ua = |a: usize| std::array::from_fn(|l| u(l, a));
+                lanes.advance(&mut st, &ua(0), &ua(1), &ua(2));
+            }
+        }
+        check::<3>(&p);
+        check::<4>(&p);
+        assert!(PlantLanes::<2, 3>::new(&p).is_none());
     }
 }

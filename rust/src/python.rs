@@ -5,12 +5,12 @@ use crate::config::Config;
 use crate::contours::{self, Variant};
 use crate::controller::{self, Params};
 use crate::error::{Error, ErrorKind};
-use crate::fast::LANES;
 use crate::fractional::{integral_op, FracOp};
 use crate::fuzzy::{Aggregation, Fuzzy, FuzzyConfig, TNorm};
 use crate::metrics::Metrics;
 use crate::nurbs::{Nurbs, Projector};
 use crate::plant::{self, TransferFunction};
+use crate::sim::lanes::LANES;
 use crate::sim::{Scenario, Simulator, Trace, TRACE_COLUMNS};
 use crate::trajectory::{build_reference, TimeLawSpec};
 use numpy::{
@@ -880,10 +880,7 @@ fn optimize_fn<'py>(
 /// the same results to the last bit; only the speed differs.
 #[pyfunction]
 fn simd_isa() -> &'static str {
-    match crate::fast::Isa::detect() {
-        crate::fast::Isa::Avx2 => "avx2",
-        crate::fast::Isa::Baseline => "baseline",
-    }
+    crate::sim::lanes::Isa::detect().name()
 }
 
 #[pymodule]

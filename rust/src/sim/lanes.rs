@@ -1,0 +1,322 @@
+//! The fast closed loop: `C` candidates side by side, each on its own
+//! contour, with the plant and the controllers in their lane forms
+//! ([`PlantLanes`], [`ControllerLanes`]). Per lane, the same IEEE operations
+//! in the same order as the reference loop, so the results are the same bits
+//! (tests check it on random parameters, contours and configs).
+//!
+//! - `C = 1` is the single-candidate loop; `C = LANES` the population's.
+//!   With `C = 1` the controllers choose by branches (the loop is
+//!   latency-bound and its conditions predictable), with more by bitwise
+//!   selects (throughput-bound; selects vectorise).
+//! - Everything the sample loop touches lives in fixed-size arrays (the plant
+//!   order is the const generic `N`), so the loop allocates nothing.
+//! - Each loop is compiled for the baseline target and again with AVX2, and
+//!   the best the CPU runs is chosen at run time ([`Isa`]).
+
+use super::scenario::Scenario;
+use super::step::{self, Candidate};
+use crate::config::{Config, Sync};
+use crate::controller::{ControllerLanes, ControllerLanesState};
+use crate::metrics::{Accumulator, Metrics};
+use crate::plant::{DiscretePlant, PlantLanes};
+use crate::select::select;
+
+/// Candidates per lane group in the population's loop.
+pub const LANES: usize = 4;
+
+/// The single-candidate loop (three axes and one spare controller lane, so
+/// the bank fills a 256-bit register).
+pub type SingleLoop<const N: usize> = Lanes<N, 1, 4>;
+/// The population's loop: [`LANES`] candidates, three axes each.
+pub type LaneGroup<const N: usize> = Lanes<N, LANES, { 3 * LANES }>;
+
+/// The instruction set the fast loops run with. Both copies execute the same
+/// IEEE operations (Rust never fuses a multiply and an add on its own), so
+/// their results are the same bits; AVX2 only packs four lanes in a register
+/// where the baseline packs two.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// The target's baseline (SSE2 on x86_64).
+    Baseline,
+    /// x86_64 with AVX2.
+    Avx2,
+}
+
+impl Isa {
+    /// The best instruction set this CPU runs, unless the environment
+    /// variable `GANTRY_RS_ISA=baseline` asks for the baseline. Read once.
+    pub fn detect() -> Isa {
+        static ISA: std::sync::OnceLock<Isa> = std::sync::OnceLock::new();
+        *ISA.get_or_init(|| {
+            let forced = std::env::var("GANTRY_RS_ISA").ok();
+            if forced.as_deref() != Some("baseline") && Isa::Avx2.available() {
+                Isa::Avx2
+            } else {
+                Isa::Baseline
+            }
+        })
+    }
+
+    /// Whether this CPU runs code compiled for `self`.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(not(target_arch = "x86_64"))]
+            Isa::Avx2 => false,
+        }
+    }
+
+    /// The name users see: "avx2" or "baseline".
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Baseline => "baseline",
+            Isa::Avx2 => "avx2",
+        }
+    }
+}
+
+/// `C` candidates in one closed loop; `B` controller lanes (`B >= 3 C`):
+/// lane `a * C + c` holds axis `a` (x, ym, ys) of candidate `c`, and any
+/// lanes past `3 C` repeat candidate 0's X controller and are ignored.
+#[derive(Debug, Clone)]
+pub struct Lanes<const N: usize, const C: usize, const B: usize> {
+    plant: PlantLanes<N, C>,
+    bank: ControllerLanes<B>,
+    sync: Sync,
+    kc: [f64; C],
+    ts: f64,
+    abort: f64,
+    isa: Isa,
+}
+
+impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
+    /// `None` when the plant or an operator does not fit the lane forms (a
+    /// model order above `N`, too many filter sections): the reference loop
+    /// takes such runs.
+    pub fn new(cfg: &Config, plant: &DiscretePlant, cands: [&Candidate; C]) -> Option<Self> {
+        const { assert!(C >= 1 && B >= 3 * C) };
+        let axis = |j: usize| {
+            if j < 3 * C {
+                &cands[j % C].axes[j / C]
+            } else {
+                &cands[0].axes[0]
+            }
+        };
+        Some(Lanes {
+            plant: PlantLanes::new(plant)?,
+            bank: ControllerLanes::new(std::array::from_fn(axis))?,
+            sync: cfg.sync,
+            kc: cands.map(|c| c.kc),
+            ts: cfg.ts,
+            abort: cfg.abort_error,
+            isa: Isa::detect(),
+        })
+    }
+
+    /// The same loop with instruction set `isa` (where the CPU has it); the
+    /// results are the same bits.
+    pub fn with_isa(mut self, isa: Isa) -> Self {
+        self.isa = isa;
+        self
+    }
+
+    /// Every metric (but contour errors) of each candidate, all on `sc`.
+    pub fn run(&self, sc: &Scenario) -> [Metrics; C] {
+        self.run_each([sc; C])
+    }
+
+    /// Every metric (but contour errors) of each candidate, candidate `c` on
+    /// `scs[c]` (the contours may differ in length: a lane that reaches the
+    /// end of its reference stops accumulating, as its own run would end).
+    pub fn run_each(&self, scs: [&Scenario; C]) -> [Metrics; C] {
+        self.dispatch::<true>(scs)
+    }
+
+    /// Only each candidate's contour ITAE (the fitness's term), the same bits
+    /// as `run(sc)[c].itae`; skips the other accumulators.
+    pub fn run_itae(&self, sc: &Scenario) -> [f64; C] {
+        self.run_itae_each([sc; C])
+    }
+
+    /// [`Lanes::run_itae`] with candidate `c` on `scs[c]`.
+    pub fn run_itae_each(&self, scs: [&Scenario; C]) -> [f64; C] {
+        self.dispatch::<false>(scs).map(|m| m.itae)
+    }
+
+    fn dispatch<const ALL_METRICS: bool>(&self, scs: [&Scenario; C]) -> [Metrics; C] {
+        // Lanes on one contour (most groups of a population) broadcast its
+        // reference; lanes on several gather theirs.
+        let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::Avx2 && Isa::Avx2.available() {
+            // SAFETY: the CPU reports AVX2.
+            return unsafe {
+                if one {
+                    self.run_avx2::<ALL_METRICS, true>(scs)
+                } else {
+                    self.run_avx2::<ALL_METRICS, false>(scs)
+                }
+            };
+        }
+        if one {
+            self.run_baseline::<ALL_METRICS, true>(scs)
+        } else {
+            self.run_baseline::<ALL_METRICS, false>(scs)
+        }
+    }
+
+    // Each copy of the loop is its own function: inlined into its callers,
+    // the loop body makes release builds of the tests and benches take minutes.
+    #[inline(never)]
+    fn run_baseline<const ALL_METRICS: bool, const ONE_CONTOUR: bool>(
+        &self,
+        scs: [&Scenario; C],
+    ) -> [Metrics; C] {
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR>(scs)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline(never)]
+    fn run_avx2<const ALL_METRICS: bool, const ONE_CONTOUR: bool>(
+        &self,
+        scs: [&Scenario; C],
+    ) -> [Metrics; C] {
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR>(scs)
+    }
+
+    /// The loop; with `ONE_CONTOUR` every lane is on `scs[0]`.
+    #[inline(always)]
+    fn run_loop<const ALL_METRICS: bool, const ONE_CONTOUR: bool>(
+        &self,
+        scs: [&Scenario; C],
+    ) -> [Metrics; C] {
+        let branch_free = C > 1;
+        let mut x = PlantLanes::<N, C>::ZERO;
+        let mut bs = ControllerLanesState::<B>::ZERO;
+        let refs = scs.map(|sc| &sc.reference);
+        // Samples per lane (every reference has at least one).
+        let len = scs.map(|sc| sc.n());
+        let last = len.map(|n| n - 1);
+        let n_max = if ONE_CONTOUR {
+            len[0]
+        } else {
+            len.into_iter().max().unwrap_or(0)
+        };
+        let start = scs.map(|sc| sc.start());
+        let ts = self.ts;
+        let abort = self.abort;
+        let mut acc: [Accumulator; C] = std::array::from_fn(|_| Accumulator::new());
+        // ITAE sums of the fitness-only run, per error and lane.
+        let mut itae = [[0.0f64; C]; 4];
+        // Select masks: all ones while the lane runs (it has neither stopped
+        // nor reached the end of its reference).
+        let mut live = [u64::MAX; C];
+        let mut stopped: [Option<usize>; C] = [None; C];
+        let mut alive = C;
+        // The next sample at which some lane's reference has ended.
+        let mut next_end = len.into_iter().min().unwrap_or(0);
+        for k in 0..n_max {
+            if k == next_end {
+                for l in 0..C {
+                    if len[l] == k && live[l] != 0 {
+                        live[l] = 0;
+                        alive -= 1;
+                    }
+                }
+                if alive == 0 {
+                    break;
+                }
+                next_end = len.into_iter().filter(|&n| n > k).min().unwrap_or(n_max);
+            }
+            let (rx, ry): ([f64; C], [f64; C]) = if ONE_CONTOUR {
+                let r = refs[0];
+                ([r.rx[k]; C], [r.ry[k]; C])
+            } else {
+                // A lane past its end repeats its last sample (its results
+                // are no longer recorded).
+                let at: [usize; C] = std::array::from_fn(|l| k.min(last[l]));
+                // SAFETY: at[l] <= last[l] < the length of both of lane l's
+                // reference arrays.
+                unsafe {
+                    (
+                        std::array::from_fn(|l| *refs[l].rx.get_unchecked(at[l])),
+                        std::array::from_fn(|l| *refs[l].ry.get_unchecked(at[l])),
+                    )
+                }
+            };
+            let t = k as f64 * ts;
+            let [dx, dm, ds] = self.plant.outputs(&x);
+            let s: [step::Sample; C] = std::array::from_fn(|l| {
+                step::sample(
+                    self.sync,
+                    self.kc[l],
+                    [rx[l], ry[l]],
+                    start[l],
+                    [dx[l], dm[l], ds[l]],
+                )
+            });
+            let mut e = [s[0].ex; B];
+            for l in 0..C {
+                e[l] = s[l].ex;
+                e[C + l] = s[l].in_m;
+                e[2 * C + l] = s[l].in_s;
+            }
+            let u = self.bank.step(branch_free, &mut bs, e);
+            let ux: [f64; C] = std::array::from_fn(|l| u[l]);
+            let um: [f64; C] = std::array::from_fn(|l| u[C + l]);
+            let us: [f64; C] = std::array::from_fn(|l| u[2 * C + l]);
+            let mut bad = [false; C];
+            let mut any_bad = false;
+            for l in 0..C {
+                bad[l] = step::diverged(abort, &s[l], [ux[l], um[l], us[l]]);
+                any_bad |= bad[l] & (live[l] != 0);
+            }
+            if any_bad {
+                for l in 0..C {
+                    if bad[l] && live[l] != 0 {
+                        live[l] = 0;
+                        stopped[l] = Some(k);
+                        alive -= 1;
+                    }
+                }
+                if alive == 0 {
+                    break;
+                }
+            }
+            if ALL_METRICS {
+                for l in 0..C {
+                    if live[l] != 0 {
+                        acc[l].add(t, s[l].ex, s[l].em, s[l].es, s[l].esync);
+                    }
+                }
+            } else {
+                // The accumulator's ITAE sums, lane-wise; a stopped lane adds
+                // nothing (selected, not multiplied, so a NaN stays out).
+                let errs: [[f64; C]; 4] = [
+                    s.map(|s| s.ex),
+                    s.map(|s| s.em),
+                    s.map(|s| s.es),
+                    s.map(|s| s.esync),
+                ];
+                for (sum, e) in itae.iter_mut().zip(errs) {
+                    for l in 0..C {
+                        sum[l] += select(live[l], t * e[l].abs(), 0.0);
+                    }
+                }
+            }
+            self.plant.advance(&mut x, &ux, &um, &us);
+        }
+        std::array::from_fn(|l| {
+            if !ALL_METRICS {
+                // The loop only ends early once every lane has stopped or
+                // ended, so a lane that never stopped recorded all its samples.
+                let samples = stopped[l].unwrap_or(len[l]);
+                acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples);
+            }
+            acc[l].finish(ts, len[l], stopped[l])
+        })
+    }
+}

@@ -1,0 +1,231 @@
+//! The sampled-data closed loop of the three-motor gantry.
+//!
+//! - [`scenario`]: a contour sampled for a config, shared by every run on it;
+//! - [`step`]: the one per-sample step every loop shares;
+//! - [`reference`]: the plain loop, with a full trace;
+//! - [`lanes`]: the fast loop, `C` candidates side by side.
+//!
+//! This module chooses the path: traces run on the reference loop, fitness
+//! on the fast loop wherever the plant and the filters fit its fixed-size
+//! forms (the results are the same bits either way), the reference loop
+//! otherwise. The kernels below know nothing of [`Simulator`].
+
+pub mod lanes;
+pub mod reference;
+pub mod scenario;
+pub mod step;
+
+pub use reference::{Trace, TRACE_COLUMNS};
+pub use scenario::Scenario;
+pub use step::Candidate;
+
+use crate::config::Config;
+use crate::controller::Params;
+use crate::error::Result;
+use crate::metrics::Metrics;
+use crate::plant::{DiscretePlant, MAX_LANE_ORDER};
+use lanes::{LaneGroup, LANES};
+
+/// Config plus the discretised plant; cheap to share across threads.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    pub cfg: Config,
+    pub plant: DiscretePlant,
+}
+
+impl Simulator {
+    pub fn new(cfg: &Config) -> Result<Simulator> {
+        cfg.validate()?;
+        Ok(Simulator {
+            cfg: cfg.clone(),
+            plant: cfg.plant.discretise(cfg.ts),
+        })
+    }
+
+    /// Scenarios for the named paper contours.
+    pub fn scenarios(&self, names: &[&str]) -> Result<Vec<Scenario>> {
+        names
+            .iter()
+            .map(|n| Scenario::named(n, &self.cfg))
+            .collect()
+    }
+
+    /// The controllers of `p` under this config.
+    pub fn candidate(&self, p: &Params) -> Result<Candidate> {
+        Candidate::new(&self.cfg, p)
+    }
+
+    /// Closed-loop run on one contour (the reference loop). With `trace` the
+    /// signals are recorded and the contour error computed; without it only
+    /// the fitness-relevant metrics are (contour errors are NaN).
+    pub fn run(&self, p: &Params, sc: &Scenario, trace: Option<&mut Trace>) -> Result<Metrics> {
+        reference::run(&self.cfg, &self.plant, p, sc, trace)
+    }
+
+    /// Fitness of eq. 29: mean contour ITAE over `scenarios`, the contours
+    /// run side by side on the fast loop where the config allows; the same
+    /// bits as [`Simulator::fitness_reference`].
+    pub fn fitness(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
+        if v.is_empty() || scenarios.is_empty() {
+            return self.fitness_reference(v, scenarios);
+        }
+        self.batch(v, v.len(), scenarios, false)
+            .pop()
+            .unwrap_or_else(|| self.fitness_reference(v, scenarios))
+    }
+
+    /// Fitness of eq. 29 by the reference loop.
+    pub fn fitness_reference(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
+        let p = Params::from_vector(v)?;
+        let mut sum = 0.0;
+        for sc in scenarios {
+            sum += self.run(&p, sc, None)?.itae;
+        }
+        Ok(sum / scenarios.len() as f64)
+    }
+
+    /// Fitness of every row of a row-major `(rows, dim)` population, in
+    /// parallel with rayon's order-preserving maps (deterministic for any
+    /// thread count: each value is computed by the same sequential code), on
+    /// the fast loop where the config allows; the same bits as
+    /// [`Simulator::fitness_batch_reference`].
+    pub fn fitness_batch(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+    ) -> Vec<Result<f64>> {
+        if dim == 0 || scenarios.is_empty() {
+            return map_chunks(pop, dim.max(1), true, |v| {
+                self.fitness_reference(v, scenarios)
+            });
+        }
+        self.batch(pop, dim, scenarios, true)
+    }
+
+    /// [`Simulator::fitness_batch`] by the reference loop, row by row.
+    pub fn fitness_batch_reference(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+    ) -> Vec<Result<f64>> {
+        map_chunks(pop, dim.max(1), true, |v| {
+            self.fitness_reference(v, scenarios)
+        })
+    }
+
+    /// The highest order of the five plant models.
+    fn max_order(&self) -> usize {
+        let p = &self.plant;
+        [p.x.n, p.mm.n, p.ms.n, p.ss.n, p.sm.n]
+            .into_iter()
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Eq. 29's fitness of each row, on the lane loop of the smallest plant
+    /// order that holds the models (fewer operations per sample).
+    fn batch(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+        par: bool,
+    ) -> Vec<Result<f64>> {
+        const _: () = assert!(MAX_LANE_ORDER == 4);
+        match self.max_order() {
+            0..=2 => self.batch_n::<2>(pop, dim, scenarios, par),
+            3 => self.batch_n::<3>(pop, dim, scenarios, par),
+            4 => self.batch_n::<4>(pop, dim, scenarios, par),
+            _ => map_chunks(pop, dim, par, |v| self.fitness_reference(v, scenarios)),
+        }
+    }
+
+    /// [`Simulator::batch`] for plant order `N`. The work items are the
+    /// (row, contour) pairs, contour by contour, run [`LANES`] at a time (a
+    /// group needs no padding unless rows x contours is not a multiple of
+    /// `LANES`; the last group repeats its last pair, whose result is
+    /// dropped). Each row's contour ITAEs are then summed in contour order
+    /// and divided by their number, as [`Simulator::fitness_reference`]
+    /// does. A row whose filters do not fit the lane form runs on the
+    /// reference loop; a row with invalid parameters gives its error.
+    fn batch_n<const N: usize>(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+        par: bool,
+    ) -> Vec<Result<f64>> {
+        let cands: Vec<Result<Candidate>> = map_chunks(pop, dim, par, |v| {
+            Candidate::new(&self.cfg, &Params::from_vector(v)?)
+        });
+        // Whether a candidate fits the lane forms (a one-candidate loop
+        // built for it says so).
+        let fits =
+            |c: &Candidate| LaneGroup::<N>::new(&self.cfg, &self.plant, [c; LANES]).is_some();
+        let mut fast: Vec<&Candidate> = Vec::with_capacity(cands.len());
+        let index: Vec<Option<usize>> = cands
+            .iter()
+            .map(|c| match c {
+                Ok(c) if fits(c) => {
+                    fast.push(c);
+                    Some(fast.len() - 1)
+                }
+                _ => None,
+            })
+            .collect();
+        let m = fast.len();
+        // Pair p = j * m + i: contour j of fast row i.
+        let pairs: Vec<(usize, usize)> = (0..scenarios.len())
+            .flat_map(|j| (0..m).map(move |i| (i, j)))
+            .collect();
+        let itae: Vec<[f64; LANES]> = map_chunks(&pairs, LANES, par, |g| {
+            let pick = |l: usize| g[l.min(g.len() - 1)];
+            let group = LaneGroup::<N>::new(
+                &self.cfg,
+                &self.plant,
+                std::array::from_fn(|l| fast[pick(l).0]),
+            );
+            match group {
+                Some(lanes) => lanes.run_itae_each(std::array::from_fn(|l| &scenarios[pick(l).1])),
+                // Every candidate here fits; a group that did not would be
+                // a bug, and is ranked last rather than aborting.
+                None => [f64::INFINITY; LANES],
+            }
+        });
+        let mut sums = vec![0.0f64; m];
+        for j in 0..scenarios.len() {
+            for (i, sum) in sums.iter_mut().enumerate() {
+                let p = j * m + i;
+                *sum += itae[p / LANES][p % LANES];
+            }
+        }
+        let count = scenarios.len() as f64;
+        let rows: Vec<(usize, &[f64])> = pop.chunks(dim).enumerate().collect();
+        map_chunks(&rows, 1, par, |r| {
+            let (row, v) = r[0];
+            match (&cands[row], index[row]) {
+                (Err(e), _) => Err(e.clone()),
+                (Ok(_), Some(i)) => Ok(sums[i] / count),
+                (Ok(_), None) => self.fitness_reference(v, scenarios),
+            }
+        })
+    }
+}
+
+/// `f` on each `size`-chunk of `items`, in order; with rayon's
+/// order-preserving map when `par`.
+fn map_chunks<T: std::marker::Sync, R: Send>(
+    items: &[T],
+    size: usize,
+    par: bool,
+    f: impl Fn(&[T]) -> R + std::marker::Sync + Send,
+) -> Vec<R> {
+    use rayon::prelude::*;
+    if par {
+        items.par_chunks(size).map(f).collect()
+    } else {
+        items.chunks(size).map(f).collect()
+    }
+}

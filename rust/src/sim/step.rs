@@ -1,0 +1,78 @@
+//! The one per-sample step every closed loop shares (the order of one
+//! sample: measure, errors, controller inputs, controllers, divergence
+//! check, record, advance). The loops differ only in how they hold the plant
+//! and the controllers (plain in the reference loop, lanes in the fast one);
+//! what happens between them is written once, here.
+
+use crate::config::{Config, Sync};
+use crate::controller::{AxisController, Params};
+use crate::error::Result;
+
+/// The three axis controllers of one parameter vector and its coupling gain.
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    /// X, master, slave.
+    pub axes: [AxisController; 3],
+    /// The cross-coupling gain: the vector's 19th entry, else the config's.
+    pub kc: f64,
+}
+
+impl Candidate {
+    pub fn new(cfg: &Config, p: &Params) -> Result<Candidate> {
+        Ok(Candidate {
+            axes: [
+                AxisController::new(&p.axes[0], cfg.axes.x, cfg, "x")?,
+                AxisController::new(&p.axes[1], cfg.axes.ym, cfg, "ym")?,
+                AxisController::new(&p.axes[2], cfg.axes.ys, cfg, "ys")?,
+            ],
+            kc: p.kc.unwrap_or(cfg.kc),
+        })
+    }
+}
+
+/// Positions, errors and controller inputs at one sample.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample {
+    pub x: f64,
+    pub ym: f64,
+    pub ys: f64,
+    pub ex: f64,
+    pub em: f64,
+    pub es: f64,
+    pub esync: f64,
+    /// What the master's and the slave's controllers act on.
+    pub in_m: f64,
+    pub in_s: f64,
+}
+
+/// Measure and form the errors: positions are the start point plus the
+/// plant's deviations `dev = (x, y_M, y_S)`; `e = r - y`, `e_sync = y_M - y_S`;
+/// the sync architecture mixes the Y errors into the controllers' inputs.
+#[inline(always)]
+pub fn sample(sync: Sync, kc: f64, r: [f64; 2], start: [f64; 2], dev: [f64; 3]) -> Sample {
+    let (x, ym, ys) = (start[0] + dev[0], start[1] + dev[1], start[1] + dev[2]);
+    let ex = r[0] - x;
+    let em = r[1] - ym;
+    let es = r[1] - ys;
+    let esync = ym - ys;
+    let (in_m, in_s) = sync.inputs(kc, em, es, esync);
+    Sample {
+        x,
+        ym,
+        ys,
+        ex,
+        em,
+        es,
+        esync,
+        in_m,
+        in_s,
+    }
+}
+
+/// The divergence rule: some error beyond `abort` (or NaN), or a control
+/// that is not finite. The run stops at this sample without recording it.
+#[inline(always)]
+pub fn diverged(abort: f64, s: &Sample, u: [f64; 3]) -> bool {
+    !(s.ex.abs() <= abort && s.em.abs() <= abort && s.es.abs() <= abort && s.esync.abs() <= abort)
+        || !(u[0].is_finite() && u[1].is_finite() && u[2].is_finite())
+}
