@@ -169,7 +169,7 @@ def main() -> None:
     args = ap.parse_args()
     cfg = g.SimConfig()
     curve = g.contours.star()
-    t_, u_, rx, ry, _ = _core.reference(curve._tuple(), cfg.to_json())
+    t_, u_, rx, ry, _ = _core.reference(curve._curve, cfg._sim)
     # A stable parameter set (a short GWO tune's result), so the comparison
     # is not dominated by limit cycles that amplify rounding differences.
     best = g.tune(

@@ -12,8 +12,8 @@ from scipy import signal
 WB, WH, N, TS = 1e-3, 1e2, 3, 1e-3
 
 
-def cfg_json(**kw):
-    return g.SimConfig(**kw).to_json()
+def simulator(**kw):
+    return g.SimConfig(**kw)._sim
 
 
 def db(h):
@@ -25,7 +25,7 @@ def deg(h):
 
 
 def response(q, w, kind, **kw):
-    re, im = _core.frac_response(q, w, kind, cfg_json(**kw))
+    re, im = _core.frac_response(q, w, kind, simulator(**kw))
     return re + 1j * im
 
 
@@ -52,7 +52,7 @@ def test_continuous_oustaloup_whole_band(f, mag, ph):
 
 
 def test_seven_pairs_and_formula():
-    z, p, k = _core.oustaloup_zpk(0.5, cfg_json())
+    z, p, k = _core.oustaloup_zpk(0.5, simulator())
     assert len(z) == len(p) == 2 * N + 1
     # eq. 18 written out independently.
     kk = np.arange(-N, N + 1)
@@ -99,7 +99,7 @@ def scipy_filter(f, x):
 @pytest.mark.parametrize("f", [-0.8, -0.3, 0.3, 0.8])
 def test_time_domain_matches_scipy_bilinear(f):
     x = np.random.default_rng(5).normal(size=5000)
-    ours = _core.frac_filter(f, x, cfg_json())
+    ours = _core.frac_filter(f, x, simulator())
     ref = scipy_filter(f, x)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
@@ -109,27 +109,27 @@ def test_integer_split_time_domain():
     # q = -1.6 -> trapezoid integrator then s^-0.6.
     trap = signal.lfilter([TS / 2, TS / 2], [1.0, -1.0], x)
     ref = scipy_filter(-0.6, trap)
-    ours = _core.frac_filter(-1.6, x, cfg_json())
+    ours = _core.frac_filter(-1.6, x, simulator())
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
     # q = 1.3 -> backward difference (x_{-1} = x_0) then s^0.3.
     xm1 = np.concatenate([[x[0]], x[:-1]])
     ref = scipy_filter(0.3, (x - xm1) / TS)
-    ours = _core.frac_filter(1.3, x, cfg_json())
+    ours = _core.frac_filter(1.3, x, simulator())
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
     # Integer orders are exact and have no filter.
-    np.testing.assert_allclose(_core.frac_filter(1.0, x, cfg_json()), (x - xm1) / TS)
-    np.testing.assert_allclose(_core.frac_filter(-1.0, x, cfg_json()), trap, atol=1e-12)
-    np.testing.assert_array_equal(_core.frac_filter(0.0, x, cfg_json()), x)
+    np.testing.assert_allclose(_core.frac_filter(1.0, x, simulator()), (x - xm1) / TS)
+    np.testing.assert_allclose(_core.frac_filter(-1.0, x, simulator()), trap, atol=1e-12)
+    np.testing.assert_array_equal(_core.frac_filter(0.0, x, simulator()), x)
 
 
 def test_exact_integrator_mode():
-    cfg = cfg_json(integral_mode="exact-integrator")
+    cfg = simulator(integral_mode="exact-integrator")
     x = np.ones(20_000)
     # I^0.5 in exact-integrator mode is s^0.5 / s: grows without bound on a
     # constant input (true integral action); the paper mode saturates at the
     # DC gain wb^-0.5.
     exact = _core.frac_filter(0.5, x, cfg, integral=True)
-    paper = _core.frac_filter(0.5, x, cfg_json(), integral=True)
+    paper = _core.frac_filter(0.5, x, simulator(), integral=True)
     assert exact[-1] > 2 * exact[len(x) // 2] * 0.6
     assert paper[-1] < WB**-0.5
     w = np.logspace(-1, 1, 50)
@@ -142,7 +142,7 @@ def test_long_run_stays_bounded(q):
     n = 1_000_000
     t = np.arange(n) * TS
     x = np.cos(2.0 * t)  # zero-mean, in band, and so is its integral
-    y = _core.frac_filter(q, x, cfg_json())
+    y = _core.frac_filter(q, x, simulator())
     assert np.isfinite(y).all()
     expected_amp = 2.0**q  # |(j 2)^q|
     # The trapezoid's start leaves a DC offset of ts/2, amplified by the
@@ -152,13 +152,13 @@ def test_long_run_stays_bounded(q):
 
 def test_bad_orders_and_bands():
     with pytest.raises(g.ParamsError, match="order"):
-        _core.frac_filter(2.0, np.zeros(3), cfg_json())
+        _core.frac_filter(2.0, np.zeros(3), simulator())
     with pytest.raises(g.ParamsError, match="order"):
-        _core.frac_filter(-2.5, np.zeros(3), cfg_json())
+        _core.frac_filter(-2.5, np.zeros(3), simulator())
     with pytest.raises(g.ConfigError, match="oustaloup.wh"):
         g.SimConfig(oustaloup={"wh": 4000.0})
     with pytest.raises(g.ConfigError, match="oustaloup.wb"):
         g.SimConfig(oustaloup={"wb": 200.0})
     with pytest.raises(g.ConfigError, match="method"):
         g.SimConfig(oustaloup={"method": "euler"})
-    assert json.loads(cfg_json())["oustaloup"]["n"] == N
+    assert json.loads(simulator().config_json())["oustaloup"]["n"] == N

@@ -174,7 +174,7 @@ def test_time_laws(law):
 
     cfg = SimConfig(time_law=law, feed=15_000.0, ramp=0.5)
     c = contours.circle()
-    t, u, rx, ry, length = _core.reference(c._tuple(), cfg.to_json())
+    t, u, rx, ry, length = _core.reference(c._curve, cfg._sim)
     assert length == pytest.approx(2 * math.pi * 25_000, rel=1e-12)
     assert u[0] == 0.0 and u[-1] == 1.0
     # Points lie on the curve.

@@ -1,9 +1,10 @@
 """Typed stubs of the Rust extension ``gantry_rs._core`` (internal API)."""
 
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
 
 _F64 = npt.NDArray[np.float64]
 _Curve = Tuple[int, List[List[float]], List[float], List[float]]
@@ -13,6 +14,7 @@ __all__ = [
     "CONTOUR_NAMES",
     "ConfigError",
     "ContourError",
+    "Curve",
     "GAIN_BOUNDS",
     "GAIN_NAMES",
     "GantryError",
@@ -21,12 +23,12 @@ __all__ = [
     "PRESET_NAMES",
     "ParamsError",
     "PlantError",
+    "Simulator",
     "TRACE_COLUMNS",
     "__version__",
     "algorithm_defaults",
     "algorithm_settings",
     "config_from_toml",
-    "config_normalize_json",
     "config_to_toml",
     "contour_definition",
     "default_config_json",
@@ -35,9 +37,6 @@ __all__ = [
     "frac_filter",
     "frac_response",
     "fuzzy_eval",
-    "nurbs_evaluate",
-    "nurbs_project",
-    "nurbs_validate",
     "open_loop",
     "optimize_fn",
     "oustaloup_zpk",
@@ -65,30 +64,46 @@ class ContourError(GantryError): ...
 class ParamsError(GantryError): ...
 class PlantError(GantryError): ...
 
+@final
+class Simulator:
+    """A validated config with its discretised plant, built once."""
+
+    def __new__(cls, config_json: str) -> Self: ...
+    def config_json(self) -> str: ...
+    def cached_scenarios(self) -> int: ...
+    def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
+
+@final
+class Curve:
+    """A validated, immutable NURBS curve."""
+
+    def __new__(
+        cls, degree: int, points: List[List[float]], knots: List[float], weights: List[float]
+    ) -> Self: ...
+    def evaluate(self, u: _F64, order: int) -> _F64: ...
+    def project(self, q: _F64) -> Tuple[_F64, _F64]: ...
+    def __reduce__(self) -> Tuple[Any, _Curve]: ...
+
 def default_config_json() -> str: ...
-def config_normalize_json(json: str) -> str: ...
 def config_to_toml(json: str) -> str: ...
 def config_from_toml(text: str) -> str: ...
 def contour_definition(name: str, variant: str) -> _Curve: ...
-def nurbs_validate(curve: _Curve) -> None: ...
-def nurbs_evaluate(curve: _Curve, u: _F64, order: int) -> _F64: ...
-def nurbs_project(curve: _Curve, q: _F64) -> Tuple[_F64, _F64]: ...
 def reference(
-    curve: _Curve, config_json: Optional[str] = None
+    curve: Curve, sim: Optional[Simulator] = None
 ) -> Tuple[_F64, _F64, _F64, _F64, float]: ...
 def simulate(
-    params: _F64, curve: _Curve, config_json: Optional[str] = None
+    params: _F64, curve: Curve, sim: Simulator
 ) -> Tuple[Dict[str, _F64], Dict[str, object]]: ...
 def evaluate_contours(
     params: _F64,
-    curves: List[_Curve],
-    config_json: Optional[str] = None,
+    curves: List[Curve],
+    sim: Simulator,
     threads: Optional[int] = None,
 ) -> List[Dict[str, object]]: ...
 def fitness_batch(
     population: _F64,
-    curves: List[_Curve],
-    config_json: Optional[str] = None,
+    curves: List[Curve],
+    sim: Simulator,
     threads: Optional[int] = None,
 ) -> _F64: ...
 def open_loop(num: List[float], den: List[float], ts: float, u: _F64) -> _F64: ...
@@ -97,14 +112,14 @@ def frac_response(
     q: float,
     w: _F64,
     kind: str,
-    config_json: Optional[str] = None,
+    sim: Optional[Simulator] = None,
     integral: bool = False,
 ) -> Tuple[_F64, _F64]: ...
 def frac_filter(
-    q: float, x: _F64, config_json: Optional[str] = None, integral: bool = False
+    q: float, x: _F64, sim: Optional[Simulator] = None, integral: bool = False
 ) -> _F64: ...
 def oustaloup_zpk(
-    f: float, config_json: Optional[str] = None
+    f: float, sim: Optional[Simulator] = None
 ) -> Tuple[List[float], List[float], float]: ...
 def fuzzy_eval(
     e: _F64, de: _F64, t_norm: str = "min", aggregation: str = "max", plain: bool = False
@@ -115,8 +130,8 @@ def algorithm_settings(algorithm: str, settings_json: str) -> str: ...
 def tune_gantry(
     algorithm: str,
     settings_json: str,
-    curves: List[_Curve],
-    config_json: Optional[str],
+    curves: List[Curve],
+    sim: Simulator,
     iterations: int,
     seed: int,
     max_evaluations: Optional[int] = None,

@@ -2,8 +2,9 @@
 
 Every field and default comes from the Rust core (``_core.default_config_json``),
 so Python, the TOML files and the binary cannot drift apart. Instances are
-frozen and validated on construction; use :meth:`SimConfig.replace` to change
-a field.
+frozen and validated on construction, where the Rust core also builds the
+simulator (the discretised plant) that every run under the config uses; use
+:meth:`SimConfig.replace` to change a field.
 """
 
 from __future__ import annotations
@@ -244,8 +245,7 @@ class SimConfig:
             text = json.dumps(d)
         except TypeError as e:
             raise ConfigError(f"config: {e}") from None
-        normal = _core.config_normalize_json(text)
-        object.__setattr__(self, "_json", normal)
+        object.__setattr__(self, "_sim", _core.Simulator(text))
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain nested dict in the TOML schema."""
@@ -263,8 +263,8 @@ class SimConfig:
         return d
 
     def to_json(self) -> str:
-        """The validated config as JSON (the form passed to Rust)."""
-        return self._json  # type: ignore[attr-defined,no-any-return]
+        """The validated config as JSON, every field resolved."""
+        return self._sim.config_json()  # type: ignore[attr-defined,no-any-return]
 
     def to_toml(self) -> str:
         """TOML text in the SPEC section 12 schema (round-trips via from_toml)."""

@@ -7,6 +7,7 @@ data form a valid NURBS). docs/conventions.md lists every fix.
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -26,8 +27,6 @@ __all__ = [
     "star",
 ]
 
-CurveTuple = Tuple[int, list, list, list]
-
 
 class Nurbs:
     """A planar NURBS curve, clamped, on the parameter domain ``[knots[0], knots[-1]]``.
@@ -44,7 +43,8 @@ class Nurbs:
         Positive weights; all ones (a B-spline) when omitted.
     name : str, optional
 
-    Invalid input raises :class:`ContourError` naming the field.
+    Invalid input raises :class:`ContourError` naming the field. The curve
+    is validated and built once, in the Rust core; the arrays are read-only.
     """
 
     def __init__(
@@ -75,10 +75,19 @@ class Nurbs:
         self.name = name
         for a in (self.points, self.knots, self.weights):
             a.setflags(write=False)
-        _core.nurbs_validate(self._tuple())
+        self._curve = _core.Curve(self.degree, pts.tolist(), kn.tolist(), w.tolist())
 
-    def _tuple(self) -> CurveTuple:
-        return (self.degree, self.points.tolist(), self.knots.tolist(), self.weights.tolist())
+    @classmethod
+    def _of(cls, curve: _core.Curve, degree: int, p: Any, k: Any, w: Any, name: str) -> Nurbs:
+        """A Nurbs around an already validated core curve."""
+        self = cls.__new__(cls)
+        self.degree = degree
+        self.points, self.knots, self.weights = (np.array(a, dtype=float) for a in (p, k, w))
+        for a in (self.points, self.knots, self.weights):
+            a.setflags(write=False)
+        self.name = name
+        self._curve = curve
+        return self
 
     @property
     def domain(self) -> Tuple[float, float]:
@@ -99,17 +108,17 @@ class Nurbs:
         ``[:, 2]`` C''(u).
         """
         uu = np.atleast_1d(np.asarray(u, dtype=float)).ravel()
-        flat = _core.nurbs_evaluate(self._tuple(), np.ascontiguousarray(uu), int(order))
+        flat = self._curve.evaluate(np.ascontiguousarray(uu), int(order))
         return flat.reshape(len(uu), order + 1, 2)
 
     def project(self, points: Any) -> Tuple[np.ndarray, np.ndarray]:
         """Nearest curve point of each row of ``points`` (m, 2): (distance, u)."""
         q = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=float)))
-        return _core.nurbs_project(self._tuple(), q)
+        return self._curve.project(q)
 
     def arc_length(self) -> float:
         """Total arc length (um), Gauss-Legendre quadrature per knot span."""
-        return float(_core.reference(self._tuple(), None)[4])
+        return float(_core.reference(self._curve)[4])
 
     def __repr__(self) -> str:
         return f"Nurbs(name={self.name!r}, degree={self.degree}, points={len(self.points)})"
@@ -128,7 +137,14 @@ def contour(name: str, variant: str = "corrected") -> Nurbs:
     if not isinstance(name, str):
         raise ContourError(f"contour: expected a name or Nurbs, got {name!r}")
     d, p, k, w = _core.contour_definition(name, variant)
-    return Nurbs(d, p, k, w, name=name)
+    # One core curve per paper contour: runs on it share their sampled
+    # reference (each simulator keeps it per curve).
+    return Nurbs._of(_paper_curve(name, variant), d, p, k, w, name)
+
+
+@cache
+def _paper_curve(name: str, variant: str) -> _core.Curve:
+    return _core.Curve(*_core.contour_definition(name, variant))
 
 
 def corrected(name: str) -> Nurbs:

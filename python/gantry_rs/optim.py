@@ -246,8 +246,8 @@ def tune(
     d = _core.tune_gantry(
         algorithm.lower(),
         sj,
-        [c._tuple() for c in curves],
-        cfg.to_json(),
+        [c._curve for c in curves],
+        cfg._sim,  # type: ignore[attr-defined]
         int(iterations),
         int(seed),
         max_evaluations,

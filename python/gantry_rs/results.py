@@ -106,7 +106,7 @@ def simulate(
     cfg = resolve_config(config)
     v = _params_vector(params)
     curve = _contour(contour, cfg)
-    cols, metrics = _core.simulate(v, curve._tuple(), cfg.to_json())
+    cols, metrics = _core.simulate(v, curve._curve, cfg._sim)  # type: ignore[attr-defined]
     trace = pl.DataFrame({name: cols[name] for name in TRACE_COLUMNS})
     return SimResult(trace=trace, metrics=dict(metrics), contour=curve, config=cfg, params=v)
 
@@ -130,12 +130,13 @@ def evaluate(
     """
     cfg = resolve_config(config)
     curves = _contours(contours, cfg)
-    tuples = [c._tuple() for c in curves]
+    handles = [c._curve for c in curves]
+    sim = cfg._sim  # type: ignore[attr-defined]
     if isinstance(params, np.ndarray) and params.ndim == 2:
         pop = np.ascontiguousarray(params, dtype=float)
-        return _core.fitness_batch(pop, tuples, cfg.to_json(), threads)
+        return _core.fitness_batch(pop, handles, sim, threads)
     v = _params_vector(params)
-    rows = _core.evaluate_contours(v, tuples, cfg.to_json(), threads)
+    rows = _core.evaluate_contours(v, handles, sim, threads)
     df = pl.DataFrame(
         [{"contour": c.name, **{k: r[k] for k in METRIC_KEYS}} for c, r in zip(curves, rows)],
         schema={"contour": pl.String, **{k: _dtype(k) for k in METRIC_KEYS}},

@@ -20,6 +20,8 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 
 create_exception!(
     _core,
@@ -47,43 +49,6 @@ create_exception!(
 );
 create_exception!(_core, PlantError, GantryError, "Invalid plant model.");
 
-/// Sampled references are a pure function of the curve and the time-law
-/// fields of the config; building one takes about 20 ms, so repeated calls
-/// from Python (evaluate, tune) reuse them. Bounded: cleared past 64 entries.
-static SCENARIOS: std::sync::Mutex<Option<std::collections::HashMap<String, Scenario>>> =
-    std::sync::Mutex::new(None);
-
-fn scenario_cached(name: &str, c: &Nurbs, cfg: &Config) -> crate::Result<Scenario> {
-    let key = format!(
-        "{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}|{:?}",
-        c.degree,
-        c.points,
-        c.knots,
-        c.weights,
-        cfg.ts,
-        cfg.duration,
-        cfg.time_law,
-        cfg.feed,
-        cfg.ramp
-    );
-    if let Ok(guard) = SCENARIOS.lock() {
-        if let Some(sc) = guard.as_ref().and_then(|m| m.get(&key)) {
-            let mut sc = sc.clone();
-            sc.name = name.to_string();
-            return Ok(sc);
-        }
-    }
-    let sc = Scenario::new(name, c, cfg)?;
-    if let Ok(mut guard) = SCENARIOS.lock() {
-        let map = guard.get_or_insert_with(Default::default);
-        if map.len() >= 64 {
-            map.clear();
-        }
-        map.insert(key, sc.clone());
-    }
-    Ok(sc)
-}
-
 fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();
     match e.kind {
@@ -98,18 +63,184 @@ type Res<T> = PyResult<T>;
 type Arr<'py> = Bound<'py, PyArray1<f64>>;
 type EvalFn<'a, 'py> = dyn FnMut(Python<'py>, &[f64]) -> Res<Vec<f64>> + 'a;
 
-fn cfg_from(json: Option<&str>) -> Res<Config> {
-    match json {
-        None => Ok(Config::default()),
-        Some(j) => Config::from_json(j).map_err(to_py),
+/// A curve as `(degree, points, knots, weights)`.
+type CurveArg = (usize, Vec<[f64; 2]>, Vec<f64>, Vec<f64>);
+
+/// Most scenarios one simulator keeps (four paper contours in two variants
+/// and a few of a user's own, with room to spare).
+const SCENARIO_CACHE: usize = 64;
+
+/// A validated config with its discretised plant, built once; Python's
+/// `SimConfig` holds one. It keeps the scenarios (sampled references) of
+/// the curves it has run, keyed by the curve's identity: a scenario is a
+/// function of the config and the curve alone, and both are immutable, so a
+/// kept scenario can never be stale.
+#[pyclass(frozen, name = "Simulator", module = "gantry_rs._core")]
+struct PySimulator {
+    sim: Simulator,
+    json: String,
+    scenarios: Mutex<HashMap<usize, (Arc<Nurbs>, Scenario)>>,
+}
+
+impl PySimulator {
+    fn build(cfg: Config) -> crate::Result<PySimulator> {
+        Ok(PySimulator {
+            json: cfg.to_json(),
+            sim: Simulator::new(&cfg)?,
+            scenarios: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// The scenario of `curve` under this config, built on first use.
+    fn scenario(&self, curve: &PyCurve, name: &str) -> crate::Result<Scenario> {
+        let key = Arc::as_ptr(&curve.curve) as usize;
+        if let Ok(map) = self.scenarios.lock() {
+            if let Some((_, sc)) = map.get(&key) {
+                let mut sc = sc.clone();
+                sc.name = name.to_string();
+                return Ok(sc);
+            }
+        }
+        let sc = Scenario::new(name, &curve.curve, &self.sim.cfg)?;
+        if let Ok(mut map) = self.scenarios.lock() {
+            if map.len() >= SCENARIO_CACHE {
+                map.clear();
+            }
+            // The entry holds the curve, so its address is not reused while
+            // the entry lives.
+            map.insert(key, (curve.curve.clone(), sc.clone()));
+        }
+        Ok(sc)
+    }
+
+    fn scenarios_of(&self, curves: &[&PyCurve]) -> crate::Result<Vec<Scenario>> {
+        curves
+            .iter()
+            .enumerate()
+            .map(|(i, c)| self.scenario(c, &format!("contour{i}")))
+            .collect()
     }
 }
 
-/// A curve as `(degree, points, knots, weights)` from Python.
-type CurveArg = (usize, Vec<[f64; 2]>, Vec<f64>, Vec<f64>);
+#[pymethods]
+impl PySimulator {
+    /// Parse and validate a (partial) JSON config; discretise the plant.
+    #[new]
+    fn new(config_json: &str) -> Res<Self> {
+        let cfg = Config::from_json(config_json).map_err(to_py)?;
+        PySimulator::build(cfg).map_err(to_py)
+    }
 
-fn curve_from(c: CurveArg) -> Res<Nurbs> {
-    Nurbs::new(c.0, c.1, c.2, c.3).map_err(to_py)
+    /// The whole config, every field resolved, as JSON.
+    fn config_json(&self) -> String {
+        self.json.clone()
+    }
+
+    /// Scenarios this simulator keeps (for tests of the cache).
+    fn cached_scenarios(&self) -> usize {
+        self.scenarios.lock().map(|m| m.len()).unwrap_or(0)
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> Res<(Bound<'py, PyAny>, (String,))> {
+        Ok((slf.get_type().into_any(), (slf.get().json.clone(),)))
+    }
+}
+
+/// The default config's simulator, when a function is given none.
+fn sim_or_default(sim: Option<&PySimulator>) -> Res<std::borrow::Cow<'_, Simulator>> {
+    match sim {
+        Some(s) => Ok(std::borrow::Cow::Borrowed(&s.sim)),
+        None => Ok(std::borrow::Cow::Owned(
+            Simulator::new(&Config::default()).map_err(to_py)?,
+        )),
+    }
+}
+
+/// A validated NURBS curve, immutable; Python's `Nurbs` holds one.
+#[pyclass(frozen, name = "Curve", module = "gantry_rs._core")]
+struct PyCurve {
+    curve: Arc<Nurbs>,
+}
+
+#[pymethods]
+impl PyCurve {
+    /// Validate the definition (a `ContourError` names the field).
+    #[new]
+    fn new(degree: usize, points: Vec<[f64; 2]>, knots: Vec<f64>, weights: Vec<f64>) -> Res<Self> {
+        Ok(PyCurve {
+            curve: Arc::new(Nurbs::new(degree, points, knots, weights).map_err(to_py)?),
+        })
+    }
+
+    /// Points and derivatives up to `order` (<= 2) at `u`: flat, (len(u), order+1, 2).
+    fn evaluate<'py>(
+        &self,
+        py: Python<'py>,
+        u: PyReadonlyArray1<'py, f64>,
+        order: usize,
+    ) -> Res<Bound<'py, PyArray1<f64>>> {
+        if order > 2 {
+            return Err(ContourError::new_err(format!(
+                "order: must be 0, 1 or 2, got {order}"
+            )));
+        }
+        let c = &*self.curve;
+        let us = slice1(&u, "u")?.to_vec();
+        let (a, b) = c.domain();
+        if let Some(bad) = us.iter().find(|x| !(x.is_finite() && **x >= a && **x <= b)) {
+            return Err(ContourError::new_err(format!(
+                "u: parameter values must lie in the curve's domain [{a}, {b}], got {bad}"
+            )));
+        }
+        let out = py.detach(|| {
+            let mut out = Vec::with_capacity(us.len() * (order + 1) * 2);
+            for &x in &us {
+                let d = c.derivs(x, order);
+                for row in d.iter().take(order + 1) {
+                    out.extend_from_slice(row);
+                }
+            }
+            out
+        });
+        Ok(vec1(py, out))
+    }
+
+    /// Nearest-point projection: (distance, u) for each row of `q` (m, 2).
+    fn project<'py>(
+        &self,
+        py: Python<'py>,
+        q: PyReadonlyArray2<'py, f64>,
+    ) -> Res<(Arr<'py>, Arr<'py>)> {
+        if q.shape()[1] != 2 {
+            return Err(ContourError::new_err(format!(
+                "points: expected shape (m, 2), got {:?}",
+                q.shape()
+            )));
+        }
+        let qs = q
+            .as_slice()
+            .map_err(|_| ContourError::new_err("points: array must be contiguous"))?
+            .to_vec();
+        let c = &*self.curve;
+        let (d, u): (Vec<f64>, Vec<f64>) = py.detach(|| {
+            let pr = Projector::new(c, 128);
+            qs.chunks(2).map(|p| pr.project([p[0], p[1]])).unzip()
+        });
+        Ok((vec1(py, d), vec1(py, u)))
+    }
+
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> Res<(Bound<'py, PyAny>, CurveArg)> {
+        let c = &*slf.get().curve;
+        Ok((
+            slf.get_type().into_any(),
+            (
+                c.degree,
+                c.points.clone(),
+                c.knots.clone(),
+                c.weights.clone(),
+            ),
+        ))
+    }
 }
 
 fn vec1<'py>(py: Python<'py>, v: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
@@ -157,12 +288,6 @@ fn default_config_json() -> String {
     Config::default().to_json()
 }
 
-/// Parse and validate a JSON config (partial allowed); return the full JSON.
-#[pyfunction]
-fn config_normalize_json(json: &str) -> Res<String> {
-    Ok(Config::from_json(json).map_err(to_py)?.to_json())
-}
-
 #[pyfunction]
 fn config_to_toml(json: &str) -> Res<String> {
     Ok(Config::from_json(json).map_err(to_py)?.to_toml())
@@ -189,78 +314,14 @@ fn contour_definition(name: &str, variant: &str) -> Res<CurveArg> {
     Ok((c.degree, c.points, c.knots, c.weights))
 }
 
-#[pyfunction]
-fn nurbs_validate(curve: CurveArg) -> Res<()> {
-    curve_from(curve).map(|_| ())
-}
-
-/// Points and derivatives up to `order` (<= 2) at `u`: array (len(u), order+1, 2).
-#[pyfunction]
-fn nurbs_evaluate<'py>(
-    py: Python<'py>,
-    curve: CurveArg,
-    u: PyReadonlyArray1<'py, f64>,
-    order: usize,
-) -> Res<Bound<'py, PyArray1<f64>>> {
-    if order > 2 {
-        return Err(ContourError::new_err(format!(
-            "order: must be 0, 1 or 2, got {order}"
-        )));
-    }
-    let c = curve_from(curve)?;
-    let us = slice1(&u, "u")?.to_vec();
-    let (a, b) = c.domain();
-    if let Some(bad) = us.iter().find(|x| !(x.is_finite() && **x >= a && **x <= b)) {
-        return Err(ContourError::new_err(format!(
-            "u: parameter values must lie in the curve's domain [{a}, {b}], got {bad}"
-        )));
-    }
-    let out = py.detach(|| {
-        let mut out = Vec::with_capacity(us.len() * (order + 1) * 2);
-        for &x in &us {
-            let d = c.derivs(x, order);
-            for row in d.iter().take(order + 1) {
-                out.extend_from_slice(row);
-            }
-        }
-        out
-    });
-    Ok(vec1(py, out))
-}
-
-/// Nearest-point projection: (distance, u) for each row of `q` (m, 2).
-#[pyfunction]
-fn nurbs_project<'py>(
-    py: Python<'py>,
-    curve: CurveArg,
-    q: PyReadonlyArray2<'py, f64>,
-) -> Res<(Arr<'py>, Arr<'py>)> {
-    let c = curve_from(curve)?;
-    if q.shape()[1] != 2 {
-        return Err(ContourError::new_err(format!(
-            "points: expected shape (m, 2), got {:?}",
-            q.shape()
-        )));
-    }
-    let qs = q
-        .as_slice()
-        .map_err(|_| ContourError::new_err("points: array must be contiguous"))?
-        .to_vec();
-    let (d, u): (Vec<f64>, Vec<f64>) = py.detach(|| {
-        let pr = Projector::new(&c, 128);
-        qs.chunks(2).map(|p| pr.project([p[0], p[1]])).unzip()
-    });
-    Ok((vec1(py, d), vec1(py, u)))
-}
-
 /// The sampled reference of a curve under a config: (t, u, rx, ry, length).
 #[pyfunction]
-#[pyo3(signature = (curve, config_json=None))]
+#[pyo3(signature = (curve, sim=None))]
 #[allow(clippy::type_complexity)]
 fn reference<'py>(
     py: Python<'py>,
-    curve: CurveArg,
-    config_json: Option<&str>,
+    curve: PyRef<'py, PyCurve>,
+    sim: Option<PyRef<'py, PySimulator>>,
 ) -> Res<(
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<f64>>,
@@ -268,8 +329,10 @@ fn reference<'py>(
     Bound<'py, PyArray1<f64>>,
     f64,
 )> {
-    let cfg = cfg_from(config_json)?;
-    let c = curve_from(curve)?;
+    let cfg = sim
+        .as_deref()
+        .map_or_else(Config::default, |s| s.sim.cfg.clone());
+    let c = &*curve.curve;
     let spec = TimeLawSpec {
         law: cfg.time_law,
         duration: cfg.duration,
@@ -277,7 +340,7 @@ fn reference<'py>(
         ramp: cfg.ramp,
     };
     let r = py
-        .detach(|| build_reference(&c, &spec, cfg.ts))
+        .detach(|| build_reference(c, &spec, cfg.ts))
         .map_err(to_py)?;
     let t: Vec<f64> = (0..r.u.len()).map(|k| k as f64 * cfg.ts).collect();
     Ok((
@@ -291,22 +354,19 @@ fn reference<'py>(
 
 /// One closed-loop run: (trace columns dict, metrics dict).
 #[pyfunction]
-#[pyo3(signature = (params, curve, config_json=None))]
 fn simulate<'py>(
     py: Python<'py>,
     params: PyReadonlyArray1<'py, f64>,
-    curve: CurveArg,
-    config_json: Option<&str>,
+    curve: PyRef<'py, PyCurve>,
+    sim: PyRef<'py, PySimulator>,
 ) -> Res<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let cfg = cfg_from(config_json)?;
     let p = params_from(slice1(&params, "params")?)?;
-    let c = curve_from(curve)?;
+    let (s, c): (&PySimulator, &PyCurve) = (&sim, &curve);
     let (tr, m) = py
         .detach(|| -> crate::Result<(Trace, Metrics)> {
-            let sim = Simulator::new(&cfg)?;
-            let sc = scenario_cached("custom", &c, &cfg)?;
+            let sc = s.scenario(c, "custom")?;
             let mut tr = Trace::default();
-            let m = sim.run(&p, &sc, Some(&mut tr))?;
+            let m = s.sim.run(&p, &sc, Some(&mut tr))?;
             Ok((tr, m))
         })
         .map_err(to_py)?;
@@ -334,28 +394,27 @@ fn in_pool<T: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> T + Se
 
 /// Per-contour metrics (with contour errors) of one parameter vector.
 #[pyfunction]
-#[pyo3(signature = (params, curves, config_json=None, threads=None))]
+#[pyo3(signature = (params, curves, sim, threads=None))]
 fn evaluate_contours<'py>(
     py: Python<'py>,
     params: PyReadonlyArray1<'py, f64>,
-    curves: Vec<CurveArg>,
-    config_json: Option<&str>,
+    curves: Vec<PyRef<'py, PyCurve>>,
+    sim: PyRef<'py, PySimulator>,
     threads: Option<usize>,
 ) -> Res<Vec<Bound<'py, PyDict>>> {
     use rayon::prelude::*;
-    let cfg = cfg_from(config_json)?;
     let p = params_from(slice1(&params, "params")?)?;
-    let cs: Vec<Nurbs> = curves.into_iter().map(curve_from).collect::<Res<_>>()?;
+    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
+    let s: &PySimulator = &sim;
     let pool = build_pool(threads)?;
     let ms = py
         .detach(|| {
             in_pool(&pool, || -> crate::Result<Vec<Metrics>> {
-                let sim = Simulator::new(&cfg)?;
                 cs.par_iter()
                     .map(|c| {
-                        let sc = scenario_cached("custom", c, &cfg)?;
+                        let sc = s.scenario(c, "custom")?;
                         let mut tr = Trace::default();
-                        sim.run(&p, &sc, Some(&mut tr))
+                        s.sim.run(&p, &sc, Some(&mut tr))
                     })
                     .collect()
             })
@@ -367,15 +426,14 @@ fn evaluate_contours<'py>(
 /// Fitness (eq. 29) of each row of `population` (rows, 18|19), in parallel.
 /// Signals (Ctrl-C) are checked between chunks of rows.
 #[pyfunction]
-#[pyo3(signature = (population, curves, config_json=None, threads=None))]
+#[pyo3(signature = (population, curves, sim, threads=None))]
 fn fitness_batch<'py>(
     py: Python<'py>,
     population: PyReadonlyArray2<'py, f64>,
-    curves: Vec<CurveArg>,
-    config_json: Option<&str>,
+    curves: Vec<PyRef<'py, PyCurve>>,
+    sim: PyRef<'py, PySimulator>,
     threads: Option<usize>,
 ) -> Res<Bound<'py, PyArray1<f64>>> {
-    let cfg = cfg_from(config_json)?;
     let shape = population.shape().to_vec();
     let dim = shape[1];
     if dim != 18 && dim != 19 {
@@ -392,22 +450,14 @@ fn fitness_batch<'py>(
             return Err(ParamsError::new_err(format!("row {r}: {e}")));
         }
     }
-    let cs: Vec<Nurbs> = curves.into_iter().map(curve_from).collect::<Res<_>>()?;
+    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
     if cs.is_empty() {
         return Err(ContourError::new_err("contours: need at least one contour"));
     }
     let pool = build_pool(threads)?;
-    let (sim, scs) = py
-        .detach(|| -> crate::Result<(Simulator, Vec<Scenario>)> {
-            let sim = Simulator::new(&cfg)?;
-            let scs = cs
-                .iter()
-                .enumerate()
-                .map(|(i, c)| scenario_cached(&format!("contour{i}"), c, &cfg))
-                .collect::<crate::Result<Vec<_>>>()?;
-            Ok((sim, scs))
-        })
-        .map_err(to_py)?;
+    let s: &PySimulator = &sim;
+    let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
+    let sim = &s.sim;
     let nthreads = pool
         .as_ref()
         .map(|p| p.current_num_threads())
@@ -460,17 +510,18 @@ fn frac_op(q: f64, integral: bool, cfg: &Config) -> Res<FracOp> {
 /// `integral`. `kind` is "continuous" (Oustaloup's fractional part only,
 /// with exact integer part) or "discrete" (the implemented filter).
 #[pyfunction]
-#[pyo3(signature = (q, w, kind, config_json=None, integral=false))]
+#[pyo3(signature = (q, w, kind, sim=None, integral=false))]
 fn frac_response<'py>(
     py: Python<'py>,
     q: f64,
     w: PyReadonlyArray1<'py, f64>,
     kind: &str,
-    config_json: Option<&str>,
+    sim: Option<PyRef<'py, PySimulator>>,
     integral: bool,
 ) -> Res<(Arr<'py>, Arr<'py>)> {
-    let cfg = cfg_from(config_json)?;
-    let op = frac_op(q, integral, &cfg)?;
+    let sim = sim_or_default(sim.as_deref())?;
+    let cfg = &sim.cfg;
+    let op = frac_op(q, integral, cfg)?;
     let ws = slice1(&w, "w")?;
     let mut re = Vec::with_capacity(ws.len());
     let mut im = Vec::with_capacity(ws.len());
@@ -502,16 +553,16 @@ fn frac_response<'py>(
 
 /// Run the discrete operator over a sequence (time domain).
 #[pyfunction]
-#[pyo3(signature = (q, x, config_json=None, integral=false))]
+#[pyo3(signature = (q, x, sim=None, integral=false))]
 fn frac_filter<'py>(
     py: Python<'py>,
     q: f64,
     x: PyReadonlyArray1<'py, f64>,
-    config_json: Option<&str>,
+    sim: Option<PyRef<'py, PySimulator>>,
     integral: bool,
 ) -> Res<Bound<'py, PyArray1<f64>>> {
-    let cfg = cfg_from(config_json)?;
-    let op = frac_op(q, integral, &cfg)?;
+    let sim = sim_or_default(sim.as_deref())?;
+    let op = frac_op(q, integral, &sim.cfg)?;
     let xs = slice1(&x, "x")?.to_vec();
     let y = py.detach(|| {
         let mut st = op.state();
@@ -522,9 +573,10 @@ fn frac_filter<'py>(
 
 /// Continuous Oustaloup zeros, poles and gain for `s^f`, |f| < 1.
 #[pyfunction]
-#[pyo3(signature = (f, config_json=None))]
-fn oustaloup_zpk(f: f64, config_json: Option<&str>) -> Res<(Vec<f64>, Vec<f64>, f64)> {
-    let cfg = cfg_from(config_json)?;
+#[pyo3(signature = (f, sim=None))]
+fn oustaloup_zpk(f: f64, sim: Option<PyRef<'_, PySimulator>>) -> Res<(Vec<f64>, Vec<f64>, f64)> {
+    let sim = sim_or_default(sim.as_deref())?;
+    let cfg = &sim.cfg;
     if !(f.is_finite() && f.abs() < 1.0) {
         return Err(ParamsError::new_err(format!(
             "f: must satisfy |f| < 1, got {f}"
@@ -787,14 +839,14 @@ fn run_result<'py>(
 /// Tune the gantry: the fitness of eq. 29 over `curves`, evaluated in
 /// parallel with the GIL released.
 #[pyfunction]
-#[pyo3(signature = (algorithm, settings_json, curves, config_json, iterations, seed, max_evaluations=None, target=None, time_limit=None, initial=None, callback=None, threads=None))]
+#[pyo3(signature = (algorithm, settings_json, curves, sim, iterations, seed, max_evaluations=None, target=None, time_limit=None, initial=None, callback=None, threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn tune_gantry<'py>(
     py: Python<'py>,
     algorithm: &str,
     settings_json: &str,
-    curves: Vec<CurveArg>,
-    config_json: Option<&str>,
+    curves: Vec<PyRef<'py, PyCurve>>,
+    sim: PyRef<'py, PySimulator>,
     iterations: usize,
     seed: u64,
     max_evaluations: Option<usize>,
@@ -805,21 +857,16 @@ fn tune_gantry<'py>(
     threads: Option<usize>,
 ) -> Res<Bound<'py, PyDict>> {
     let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
-    let cfg = cfg_from(config_json)?;
     let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
-    let cs: Vec<Nurbs> = curves.into_iter().map(curve_from).collect::<Res<_>>()?;
+    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
     if cs.is_empty() {
         return Err(ContourError::new_err("contours: need at least one contour"));
     }
     let pool = build_pool(threads)?;
+    let s: &PySimulator = &sim;
     let problem = py
         .detach(|| -> crate::Result<GantryProblem> {
-            let scs = cs
-                .iter()
-                .enumerate()
-                .map(|(i, c)| scenario_cached(&format!("contour{i}"), c, &cfg))
-                .collect::<crate::Result<Vec<_>>>()?;
-            GantryProblem::new(&cfg, scs)
+            GantryProblem::from_simulator(s.sim.clone(), s.scenarios_of(&cs)?)
         })
         .map_err(to_py)?;
     let dim = problem.dim();
@@ -900,13 +947,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("OUTPUT_LABELS", crate::fuzzy::OUTPUT_LABELS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
-    m.add_function(wrap_pyfunction!(config_normalize_json, m)?)?;
     m.add_function(wrap_pyfunction!(config_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(contour_definition, m)?)?;
-    m.add_function(wrap_pyfunction!(nurbs_validate, m)?)?;
-    m.add_function(wrap_pyfunction!(nurbs_evaluate, m)?)?;
-    m.add_function(wrap_pyfunction!(nurbs_project, m)?)?;
+    m.add_class::<PySimulator>()?;
+    m.add_class::<PyCurve>()?;
     m.add_function(wrap_pyfunction!(reference, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;

@@ -18,7 +18,12 @@ impl GantryProblem {
     /// 18 gains in [0.1, 1.9] (Table 3), plus `kc` in `kc_bounds` when
     /// `tune_kc` is set.
     pub fn new(cfg: &Config, scenarios: Vec<Scenario>) -> Result<GantryProblem> {
-        let sim = Simulator::new(cfg)?;
+        Self::from_simulator(Simulator::new(cfg)?, scenarios)
+    }
+
+    /// [`GantryProblem::new`] on an already built simulator.
+    pub fn from_simulator(sim: Simulator, scenarios: Vec<Scenario>) -> Result<GantryProblem> {
+        let cfg = &sim.cfg;
         let mut lower = vec![GAIN_BOUNDS[0]; 18];
         let mut upper = vec![GAIN_BOUNDS[1]; 18];
         if cfg.tune_kc {

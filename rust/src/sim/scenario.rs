@@ -5,16 +5,18 @@ use crate::config::Config;
 use crate::error::Result;
 use crate::nurbs::{Nurbs, Projector};
 use crate::trajectory::{build_reference, Reference, TimeLawSpec};
+use std::sync::Arc;
 
 /// The reference of one contour under one config and a projector for
-/// contour errors. Built once, shared by every candidate.
+/// contour errors. Built once, shared by every candidate; a clone shares the
+/// sampled reference and the projector.
 #[derive(Debug, Clone)]
 pub struct Scenario {
     pub name: String,
     pub curve: Nurbs,
-    pub reference: Reference,
+    pub reference: Arc<Reference>,
     pub ts: f64,
-    projector: Projector,
+    projector: Arc<Projector>,
 }
 
 impl Scenario {
@@ -29,9 +31,9 @@ impl Scenario {
         Ok(Scenario {
             name: name.to_string(),
             curve: curve.clone(),
-            reference,
+            reference: Arc::new(reference),
             ts: cfg.ts,
-            projector: Projector::new(curve, 128),
+            projector: Arc::new(Projector::new(curve, 128)),
         })
     }
 
