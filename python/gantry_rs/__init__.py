@@ -23,7 +23,16 @@ from ._core import (
 )
 from .config import Axes, AxisScale, Fuzzy, Oustaloup, Plant, SimConfig, TransferFunction
 from .contours import Nurbs
-from .optim import ALGORITHMS, OptimizeResult, Progress, TuneResult, algorithms, optimize, tune
+from .optim import (
+    ALGORITHMS,
+    OptimizeResult,
+    Progress,
+    TuneResult,
+    algorithms,
+    optimize,
+    resume,
+    tune,
+)
 from .params import AxisGains, Params
 from .results import METRIC_KEYS, TRACE_COLUMNS, SimResult, evaluate, fitness, simulate
 from .runs import TuningRun, load_run
@@ -56,6 +65,7 @@ __all__ = [
     "ALGORITHMS",
     "algorithms",
     "tune",
+    "resume",
     "optimize",
     "TuneResult",
     "OptimizeResult",

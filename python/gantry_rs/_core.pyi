@@ -46,6 +46,8 @@ __all__ = [
     "rule_table",
     "run_config_from_toml",
     "simulate",
+    "tune_dir",
+    "resume_dir",
     "tune_gantry",
     "velocity_gain",
 ]
@@ -138,6 +140,18 @@ def tune_gantry(
     target: Optional[float] = None,
     time_limit: Optional[float] = None,
     initial: Optional[_F64] = None,
+    callback: Optional[Callable[[int, int, float, _F64], bool]] = None,
+    threads: Optional[int] = None,
+) -> Dict[str, Any]: ...
+def tune_dir(
+    sim: Simulator,
+    optimizer_json: str,
+    out: str,
+    callback: Optional[Callable[[int, int, float, _F64], bool]] = None,
+    threads: Optional[int] = None,
+) -> Dict[str, Any]: ...
+def resume_dir(
+    dir: str,
     callback: Optional[Callable[[int, int, float, _F64], bool]] = None,
     threads: Optional[int] = None,
 ) -> Dict[str, Any]: ...

@@ -9,6 +9,7 @@ DataFrame. The same seed gives the same run for any thread count.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
 
@@ -27,6 +28,7 @@ __all__ = [
     "TuneResult",
     "OptimizeResult",
     "tune",
+    "resume",
     "optimize",
     "algorithms",
     "ALGORITHMS",
@@ -211,6 +213,8 @@ def tune(
     target: Optional[float] = None,
     time_limit: Optional[float] = None,
     threads: Optional[int] = None,
+    checkpoint: Union[str, os.PathLike, None] = None,
+    checkpoint_every: int = 10,
     **settings: Any,
 ) -> TuneResult:
     """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo'.
@@ -234,15 +238,43 @@ def tune(
     target : stop when the best fitness reaches this value.
     time_limit : stop after this many seconds (checked between iterations).
     threads : rayon threads for the population evaluation (default: all cores).
+    checkpoint : a run directory to write as the ``gantry-tune`` binary does
+        (config.toml, history.csv and checkpoint.json as the run goes; at the
+        end best.json and the best vector's traces), so that an interrupted
+        run can be continued with :func:`resume` (or ``gantry-tune resume``).
+        Needs the paper's contours by name; a directory already holding a
+        run is refused.
+    checkpoint_every : with ``checkpoint``, write it every this many
+        iterations (0: only at the end and on Ctrl-C).
     **settings : the algorithm's own settings (see :func:`algorithms`).
 
-    Ctrl-C raises KeyboardInterrupt between iterations.
+    Ctrl-C raises KeyboardInterrupt between iterations (after writing the
+    checkpoint, when there is one).
     """
     cfg = resolve_config(config)
     _check_budget(iterations, seed, max_evaluations)
     sj = _settings_json(algorithm, population, settings)
     curves = _contours(contours, cfg)
     dim = 19 if cfg.tune_kc else 18
+    if checkpoint is not None:
+        return _tune_into(
+            checkpoint,
+            checkpoint_every,
+            cfg,
+            contours,
+            {
+                "algorithm": algorithm.lower(),
+                "seed": int(seed),
+                "iterations": int(iterations),
+                "max_evaluations": max_evaluations,
+                "target": target,
+                "time_limit": time_limit,
+                "settings": json.loads(sj),
+            },
+            initial,
+            callback,
+            threads,
+        )
     d = _core.tune_gantry(
         algorithm.lower(),
         sj,
@@ -257,10 +289,16 @@ def tune(
         _wrap_callback(callback),
         threads,
     )
+    return _tune_result(d, algorithm.lower(), int(seed), cfg, curves)
+
+
+def _tune_result(
+    d: Dict[str, Any], algorithm: str, seed: int, cfg: SimConfig, curves: List[Nurbs]
+) -> TuneResult:
     best = Params.from_vector(d["best_x"], check_bounds=False)
     names = Params.names(cfg.tune_kc)
     return TuneResult(
-        algorithm=algorithm.lower(),
+        algorithm=algorithm,
         best=best,
         fitness=float(d["best"]),
         evaluations=int(d["evaluations"]),
@@ -268,10 +306,68 @@ def tune(
         history=_history(d, names),
         metrics=evaluate(best, curves, cfg),  # type: ignore[arg-type]
         settings=json.loads(d["settings"]),
-        seed=int(seed),
+        seed=seed,
         stop=str(d["stop"]),
         elapsed=float(d["elapsed"]),
     )
+
+
+def _tune_into(
+    out: Union[str, os.PathLike],
+    every: int,
+    cfg: SimConfig,
+    contours: Any,
+    optimizer: Dict[str, Any],
+    initial: Any,
+    callback: Optional[Callable[[Progress], Any]],
+    threads: Optional[int],
+) -> TuneResult:
+    names = [contours] if isinstance(contours, (str, Nurbs)) else list(contours)
+    if not all(isinstance(c, str) for c in names):
+        raise ConfigError(
+            "checkpoint: a run directory records its contours by name; pass the paper's "
+            f"contours by name ({', '.join(CONTOUR_NAMES)}), got {contours!r}"
+        )
+    if initial is not None:
+        raise ConfigError(
+            "initial: cannot be combined with checkpoint (a run directory's config.toml "
+            "does not record a starting population)"
+        )
+    if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 0:
+        raise ConfigError(f"checkpoint_every: must be an integer >= 0, got {every!r}")
+    optimizer = {k: v for k, v in optimizer.items() if v is not None}
+    optimizer["contours"] = names
+    optimizer["checkpoint_every"] = int(every)
+    d = _core.tune_dir(
+        cfg._sim,  # type: ignore[attr-defined]
+        json.dumps(optimizer),
+        os.fspath(out),
+        _wrap_callback(callback),
+        threads,
+    )
+    return _from_dir(d)
+
+
+def _from_dir(d: Dict[str, Any]) -> TuneResult:
+    cfg = SimConfig.from_dict(json.loads(d["config_json"]))
+    opt = json.loads(d["optimizer_json"])
+    curves = _contours(opt["contours"], cfg)
+    return _tune_result(d, opt["algorithm"], int(opt["seed"]), cfg, curves)
+
+
+def resume(
+    dir: Union[str, os.PathLike],
+    callback: Optional[Callable[[Progress], Any]] = None,
+    threads: Optional[int] = None,
+) -> TuneResult:
+    """Continue the run in ``dir`` (written by ``tune(..., checkpoint=dir)`` or
+    by ``gantry-tune tune``) from its checkpoint, to the end its config.toml
+    sets; the result is the same, bit for bit, as an uninterrupted run.
+    A finished run is returned as it stands. ``callback`` and ``threads`` as
+    in :func:`tune`; Ctrl-C writes the checkpoint again and raises
+    KeyboardInterrupt.
+    """
+    return _from_dir(_core.resume_dir(os.fspath(dir), _wrap_callback(callback), threads))
 
 
 def optimize(

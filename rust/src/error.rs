@@ -11,6 +11,8 @@ pub enum ErrorKind {
     Contour,
     Params,
     Plant,
+    /// A file could not be read or written (`field` is its path).
+    Io,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -40,6 +42,10 @@ impl Error {
     }
     pub fn plant(field: impl Into<String>, message: impl Into<String>) -> Self {
         Self::new(ErrorKind::Plant, field, message)
+    }
+    /// Writing or reading `path` failed.
+    pub fn io(path: &std::path::Path, e: std::io::Error) -> Self {
+        Self::new(ErrorKind::Io, path.display().to_string(), e.to_string())
     }
 }
 

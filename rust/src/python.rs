@@ -56,12 +56,12 @@ fn to_py(e: Error) -> PyErr {
         ErrorKind::Contour => ContourError::new_err(msg),
         ErrorKind::Params => ParamsError::new_err(msg),
         ErrorKind::Plant => PlantError::new_err(msg),
+        ErrorKind::Io => pyo3::exceptions::PyOSError::new_err(msg),
     }
 }
 
 type Res<T> = PyResult<T>;
 type Arr<'py> = Bound<'py, PyArray1<f64>>;
-type EvalFn<'a, 'py> = dyn FnMut(Python<'py>, &[f64]) -> Res<Vec<f64>> + 'a;
 
 /// A curve as `(degree, points, knots, weights)`.
 type CurveArg = (usize, Vec<[f64; 2]>, Vec<f64>, Vec<f64>);
@@ -673,7 +673,9 @@ fn rule_table<'py>(py: Python<'py>) -> Res<Bound<'py, PyArray2<i64>>> {
 // ---------------------------------------------------------------- optimisers
 
 use crate::optim::settings::ALGORITHMS;
-use crate::optim::{Bounds, Budget, Problem, Run, Settings, StopReason};
+use crate::optim::{
+    execute, Bounds, Budget, Evaluate, Flow, Observer, Problem, Record, Run, Settings, StopReason,
+};
 use crate::tuning::GantryProblem;
 
 /// `[(name, default settings JSON)]` of every algorithm.
@@ -768,39 +770,97 @@ fn stop_name(s: Option<StopReason>) -> &'static str {
     }
 }
 
-/// Drive a run to its end: evaluate each asked batch with `eval`, call the
-/// callback once per iteration on this thread, check signals (Ctrl-C)
-/// between iterations.
+impl From<Error> for PyErr {
+    fn from(e: Error) -> PyErr {
+        to_py(e)
+    }
+}
+
+/// The Python callback `(iteration, evaluations, best, best_x) -> bool | None`,
+/// called on this thread once per iteration; a false result stops the run.
+/// An exception it raises (a Ctrl-C that lands in it among them) interrupts
+/// the run between iterations, so a checkpoint observer still writes it,
+/// and is raised once the drive has ended.
+struct Callback<'py> {
+    py: Python<'py>,
+    callback: Option<Bound<'py, PyAny>>,
+    raised: Option<PyErr>,
+}
+
+impl Callback<'_> {
+    fn call(&self, rec: &Record) -> Res<Flow> {
+        let Some(cb) = &self.callback else {
+            return Ok(Flow::Continue);
+        };
+        let r = cb.call1((
+            rec.iteration,
+            rec.evaluations,
+            rec.best,
+            vec1(self.py, rec.best_x.clone()),
+        ))?;
+        Ok(if !r.is_none() && !r.is_truthy()? {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    }
+}
+
+impl Observer<PyErr> for Callback<'_> {
+    fn iteration(&mut self, _run: &Run, rec: &Record) -> Res<Flow> {
+        self.call(rec).or_else(|e| {
+            self.raised = Some(e);
+            Ok(Flow::Interrupt)
+        })
+    }
+}
+
+/// Ctrl-C between iterations: the run is interrupted (a checkpoint observer
+/// writes it) and the KeyboardInterrupt is raised once the drive has ended.
+struct Signals<'py> {
+    py: Python<'py>,
+    raised: Option<PyErr>,
+}
+
+impl Observer<PyErr> for Signals<'_> {
+    fn iteration(&mut self, _run: &Run, _rec: &Record) -> Res<Flow> {
+        match self.py.check_signals() {
+            Ok(()) => Ok(Flow::Continue),
+            Err(e) => {
+                self.raised = Some(e);
+                Ok(Flow::Interrupt)
+            }
+        }
+    }
+}
+
+/// Drive `run` with the callback, signal checks and any `extra` observers
+/// (first); an exception from the callback or a Ctrl-C is raised after they
+/// have all seen the interruption.
 fn drive<'py>(
     py: Python<'py>,
     run: &mut Run,
-    dim: usize,
-    eval: &mut EvalFn<'_, 'py>,
-    callback: Option<&Bound<'py, PyAny>>,
+    evaluate: &mut Evaluate<'_, PyErr>,
+    callback: Option<Bound<'py, PyAny>>,
+    extra: Option<&mut dyn Observer<PyErr>>,
 ) -> Res<()> {
-    while !run.finished() {
-        let (cand, allowed) = run.ask();
-        let rows = cand.len() / dim;
-        let fit = if allowed > 0 {
-            eval(py, &cand[..allowed * dim])?
-        } else {
-            Vec::new()
-        };
-        let rec = run.tell(rows, &fit).clone();
-        if let Some(cb) = callback {
-            let r = cb.call1((
-                rec.iteration,
-                rec.evaluations,
-                rec.best,
-                vec1(py, rec.best_x),
-            ))?;
-            if !r.is_none() && !r.is_truthy()? {
-                run.stop = Some(StopReason::Stopped);
-            }
-        }
-        py.check_signals()?;
+    let mut cb = Callback {
+        py,
+        callback,
+        raised: None,
+    };
+    let mut sig = Signals { py, raised: None };
+    let mut observers: Vec<&mut dyn Observer<PyErr>> = Vec::new();
+    if let Some(o) = extra {
+        observers.push(o);
     }
-    Ok(())
+    observers.push(&mut cb);
+    observers.push(&mut sig);
+    execute(run, evaluate, &mut observers)?;
+    match cb.raised.or(sig.raised) {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
 }
 
 fn run_result<'py>(
@@ -872,11 +932,77 @@ fn tune_gantry<'py>(
     let dim = problem.dim();
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
     let mut run = new_run(&settings, bounds, iterations, seed, budget, &initial)?;
-    let mut eval = |py: Python<'py>, pop: &[f64]| -> Res<Vec<f64>> {
+    let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
         Ok(py.detach(|| in_pool(&pool, || problem.evaluate(pop))))
     };
-    drive(py, &mut run, dim, &mut eval, callback.as_ref())?;
+    drive(py, &mut run, &mut eval, callback, None)?;
     run_result(py, &run, dim, &settings)
+}
+
+/// Tune into a run directory, as `gantry-tune tune` does: `optimizer_json`
+/// is the run file's `[optimizer]` table; the run is checkpointed and can be
+/// continued with [`resume_dir`].
+#[pyfunction]
+#[pyo3(signature = (sim, optimizer_json, out, callback=None, threads=None))]
+fn tune_dir<'py>(
+    py: Python<'py>,
+    sim: PyRef<'py, PySimulator>,
+    optimizer_json: &str,
+    out: std::path::PathBuf,
+    callback: Option<Bound<'py, PyAny>>,
+    threads: Option<usize>,
+) -> Res<Bound<'py, PyDict>> {
+    let section: crate::rundir::OptimizerSection = serde_json::from_str(optimizer_json)
+        .map_err(|e| ConfigError::new_err(format!("optimizer: {e}")))?;
+    let rc = crate::rundir::RunConfig::resolve(sim.sim.cfg.clone(), section).map_err(to_py)?;
+    let pool = build_pool(threads)?;
+    let disk = py
+        .detach(|| crate::rundir::DiskRun::create(rc, &out))
+        .map_err(to_py)?;
+    drive_disk(py, disk, callback, &pool)
+}
+
+/// Continue the run in `dir` from its checkpoint.
+#[pyfunction]
+#[pyo3(signature = (dir, callback=None, threads=None))]
+fn resume_dir<'py>(
+    py: Python<'py>,
+    dir: std::path::PathBuf,
+    callback: Option<Bound<'py, PyAny>>,
+    threads: Option<usize>,
+) -> Res<Bound<'py, PyDict>> {
+    let pool = build_pool(threads)?;
+    let disk = py
+        .detach(|| crate::rundir::DiskRun::resume(&dir))
+        .map_err(to_py)?;
+    drive_disk(py, disk, callback, &pool)
+}
+
+fn drive_disk<'py>(
+    py: Python<'py>,
+    disk: crate::rundir::DiskRun,
+    callback: Option<Bound<'py, PyAny>>,
+    pool: &Option<rayon::ThreadPool>,
+) -> Res<Bound<'py, PyDict>> {
+    let crate::rundir::DiskRun {
+        dir,
+        config,
+        problem,
+        mut run,
+    } = disk;
+    let mut files = crate::rundir::RunFiles::new(&dir, &config, &problem);
+    let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
+        Ok(py.detach(|| in_pool(pool, || problem.evaluate(pop))))
+    };
+    drive(py, &mut run, &mut eval, callback, Some(&mut files))?;
+    let d = run_result(py, &run, run.dim(), &config.settings)?;
+    d.set_item("config_json", config.sim.to_json())?;
+    d.set_item(
+        "optimizer_json",
+        serde_json::to_string(&config.optimizer)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?,
+    )?;
+    Ok(d)
 }
 
 /// Minimise a Python objective `fn(population: (rows, dim) array) -> (rows,)`.
@@ -903,7 +1029,7 @@ fn optimize_fn<'py>(
     let bounds = Bounds::new(lower, upper).map_err(to_py)?;
     let dim = bounds.dim();
     let mut run = new_run(&settings, bounds, iterations, seed, budget, &initial)?;
-    let mut eval = |py: Python<'py>, pop: &[f64]| -> Res<Vec<f64>> {
+    let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
         let rows = pop.len() / dim;
         let arr = PyArray1::from_slice(py, pop).reshape([rows, dim])?;
         let out = func.call1((arr,))?;
@@ -918,7 +1044,7 @@ fn optimize_fn<'py>(
         let v: Vec<f64> = a.call_method0("tolist")?.extract()?;
         Ok(v)
     };
-    drive(py, &mut run, dim, &mut eval, callback.as_ref())?;
+    drive(py, &mut run, &mut eval, callback, None)?;
     run_result(py, &run, dim, &settings)
 }
 
@@ -969,6 +1095,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(algorithm_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
     m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;
+    m.add_function(wrap_pyfunction!(tune_dir, m)?)?;
+    m.add_function(wrap_pyfunction!(resume_dir, m)?)?;
     m.add_function(wrap_pyfunction!(optimize_fn, m)?)?;
     m.add_function(wrap_pyfunction!(simd_isa, m)?)?;
     Ok(())

@@ -11,7 +11,8 @@ use crate::contours::CONTOUR_NAMES;
 use crate::controller::{param_name, Params};
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
-use crate::optim::{build, Bounds, Budget, Problem, Run, Settings};
+use crate::optim::nonfinite::F;
+use crate::optim::{build, Bounds, Budget, Flow, Observer, Problem, Record, Run, Settings};
 use crate::sim::{Trace, TRACE_COLUMNS};
 use crate::tuning::GantryProblem;
 use serde::{Deserialize, Serialize};
@@ -289,6 +290,149 @@ impl RunDir {
     pub fn write_best(&self, best: &serde_json::Value) -> std::io::Result<()> {
         let text = serde_json::to_string_pretty(best).map_err(std::io::Error::other)?;
         write_atomic(&self.file("best.json"), text.as_bytes())
+    }
+}
+
+/// A tuning run on disk, ready to be driven: its directory, resolved run
+/// file, problem and run. Both ways in (a new run, a resume) check what the
+/// binary and the Python bindings both rely on.
+pub struct DiskRun {
+    pub dir: RunDir,
+    pub config: RunConfig,
+    pub problem: GantryProblem,
+    pub run: Run,
+}
+
+impl DiskRun {
+    /// Start a new run in `out` (created if needed): writes config.toml.
+    /// Refuses a directory that already holds a run.
+    pub fn create(config: RunConfig, out: &Path) -> Result<DiskRun> {
+        if out.join(CHECKPOINT).exists() {
+            return Err(Error::config(
+                "out",
+                format!(
+                    "{} already holds a run; continue it with `gantry-tune resume {}` (or \
+                     gantry_rs.resume) or choose another directory",
+                    out.display(),
+                    out.display()
+                ),
+            ));
+        }
+        let dir = RunDir::create(out).map_err(|e| Error::io(out, e))?;
+        dir.write_config(&config)
+            .map_err(|e| Error::io(&dir.file("config.toml"), e))?;
+        let problem = config.problem()?;
+        let run = config.new_run(&problem)?;
+        Ok(DiskRun {
+            dir,
+            config,
+            problem,
+            run,
+        })
+    }
+
+    /// Reopen an interrupted (or finished) run from its directory.
+    pub fn resume(path: &Path) -> Result<DiskRun> {
+        let dir = RunDir::open(path)?;
+        let config = dir.read_config()?;
+        let run = dir.read_checkpoint()?;
+        let problem = config.problem()?;
+        if run.dim() != problem.dim() {
+            return Err(Error::config(
+                "checkpoint",
+                format!(
+                    "dimension {} does not match config.toml's problem ({})",
+                    run.dim(),
+                    problem.dim()
+                ),
+            ));
+        }
+        Ok(DiskRun {
+            dir,
+            config,
+            problem,
+            run,
+        })
+    }
+}
+
+/// Keeps a run directory current: history.csv and checkpoint.json every
+/// `checkpoint_every` iterations and on an interruption; at the end those
+/// two, the best vector's traces on each contour and best.json.
+pub struct RunFiles<'a> {
+    dir: &'a RunDir,
+    config: &'a RunConfig,
+    problem: &'a GantryProblem,
+    every: usize,
+}
+
+impl<'a> RunFiles<'a> {
+    /// The observer that keeps `dir` up to date as the run of `config` on
+    /// `problem` goes.
+    pub fn new(dir: &'a RunDir, config: &'a RunConfig, problem: &'a GantryProblem) -> Self {
+        RunFiles {
+            dir,
+            config,
+            problem,
+            every: config.optimizer.checkpoint_every,
+        }
+    }
+
+    fn save_progress(&self, run: &Run) -> Result<()> {
+        self.dir
+            .write_history(run)
+            .map_err(|e| Error::io(&self.dir.file("history.csv"), e))?;
+        self.dir
+            .write_checkpoint(run)
+            .map_err(|e| Error::io(&self.dir.file(CHECKPOINT), e))
+    }
+
+    /// Traces and metrics of the best parameters; best.json.
+    fn write_result(&self, run: &Run) -> Result<()> {
+        let (bx, bf) = run.best();
+        let best = Params::from_vector(&bx)?;
+        let mut metrics = serde_json::Map::new();
+        for sc in &self.problem.scenarios {
+            let mut tr = Trace::default();
+            let m = self.problem.sim.run(&best, sc, Some(&mut tr))?;
+            let name = sc.name.clone();
+            self.dir
+                .write_trace(&name, &tr)
+                .map_err(|e| Error::io(&self.dir.file(&format!("trace_{name}.csv")), e))?;
+            metrics.insert(name, metrics_json(&m));
+        }
+        let doc = serde_json::json!({
+            "algorithm": self.config.optimizer.algorithm,
+            "seed": self.config.optimizer.seed,
+            "fitness": F(bf),
+            "params": params_json(&best),
+            "metrics": metrics,
+            "evaluations": run.evaluations,
+            "iterations": run.iteration.saturating_sub(1),
+            "stop": run.stop,
+            "wall_time_s": run.elapsed().as_secs_f64(),
+            "version": env!("CARGO_PKG_VERSION"),
+            "git": option_env!("GANTRY_GIT_DESCRIBE"),
+        });
+        self.dir
+            .write_best(&doc)
+            .map_err(|e| Error::io(&self.dir.file("best.json"), e))
+    }
+}
+
+impl<E: From<Error>> Observer<E> for RunFiles<'_> {
+    fn iteration(&mut self, run: &Run, rec: &Record) -> std::result::Result<Flow, E> {
+        if self.every > 0 && rec.iteration % self.every == 0 {
+            self.save_progress(run)?;
+        }
+        Ok(Flow::Continue)
+    }
+    fn finished(&mut self, run: &Run) -> std::result::Result<(), E> {
+        self.save_progress(run)?;
+        Ok(self.write_result(run)?)
+    }
+    fn interrupted(&mut self, run: &Run) -> std::result::Result<(), E> {
+        Ok(self.save_progress(run)?)
     }
 }
 

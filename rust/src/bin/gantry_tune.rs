@@ -4,12 +4,12 @@
 
 use clap::{Args, Parser, Subcommand};
 use gantry_rs::optim::nonfinite::F;
-use gantry_rs::optim::{Record, Run};
+use gantry_rs::optim::{execute, Flow, Observer, Outcome, Problem, Record, Run};
 use gantry_rs::rundir::{
-    metrics_json, params_from_json, params_json, read_text, RunConfig, RunDir, DEFAULT_RUN_FILE,
+    metrics_json, params_from_json, read_text, DiskRun, RunConfig, RunDir, RunFiles,
+    DEFAULT_RUN_FILE,
 };
-use gantry_rs::tuning::GantryProblem;
-use gantry_rs::{Config, Params, Scenario, Simulator, Trace};
+use gantry_rs::{Config, ErrorKind, Params, Scenario, Simulator, Trace};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -106,7 +106,10 @@ enum Fail {
 
 impl From<gantry_rs::Error> for Fail {
     fn from(e: gantry_rs::Error) -> Fail {
-        Fail::Usage(e.to_string())
+        match e.kind {
+            ErrorKind::Io => Fail::Other(format!("cannot write {}: {}", e.field, e.message)),
+            _ => Fail::Usage(e.to_string()),
+        }
     }
 }
 
@@ -228,142 +231,113 @@ fn tune(
             rc.optimizer.algorithm, rc.optimizer.seed
         ))
     });
-    if out.join(gantry_rs::rundir::CHECKPOINT).exists() {
-        return Err(Fail::Usage(format!(
-            "--out: {} already holds a run; continue it with `gantry-tune resume {}` or choose another directory",
-            out.display(),
-            out.display()
-        )));
-    }
-    let dir = RunDir::create(&out).map_err(|e| io(e, &out))?;
-    dir.write_config(&rc)
-        .map_err(|e| io(e, &dir.file("config.toml")))?;
-    let problem = rc.problem()?;
-    let run = rc.new_run(&problem)?;
-    drive(ui, &rc, &problem, run, &dir)
+    drive(ui, DiskRun::create(rc, &out)?)
 }
 
 fn resume(ui: &Ui, path: &Path) -> Result<(), Fail> {
-    let dir = RunDir::open(path)?;
-    let rc = dir.read_config()?;
-    let run = dir.read_checkpoint()?;
-    let problem = rc.problem()?;
-    if run.dim() != gantry_rs::optim::Problem::dim(&problem) {
-        return Err(Fail::Usage(format!(
-            "checkpoint: dimension {} does not match config.toml's problem ({})",
-            run.dim(),
-            gantry_rs::optim::Problem::dim(&problem)
-        )));
-    }
-    drive(ui, &rc, &problem, run, &dir)
+    drive(ui, DiskRun::resume(path)?)
 }
 
-fn progress_bar(ui: &Ui, rc: &RunConfig, run: &Run) -> ProgressBar {
-    let total = rc.optimizer.iterations as u64 + 1;
-    let pb = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
-    if ui.quiet || !std::io::stderr().is_terminal() {
-        pb.set_draw_target(ProgressDrawTarget::hidden());
-    }
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> "),
-    );
-    pb.set_prefix(rc.optimizer.algorithm.clone());
-    pb.set_position(run.iteration as u64);
-    pb
-}
+/// The progress bar on stderr (hidden when quiet or not a terminal).
+struct Bar(ProgressBar);
 
-fn json_line(r: &Record, run: &Run) {
-    let line = serde_json::json!({
-        "iteration": r.iteration,
-        "evaluations": r.evaluations,
-        "best": F(r.best),
-        "mean": F(r.mean),
-        "std": F(r.std),
-        "elapsed_s": run.elapsed().as_secs_f64(),
-    });
-    println!("{line}");
-}
-
-fn save_progress(dir: &RunDir, run: &Run) -> Result<(), Fail> {
-    dir.write_history(run)
-        .map_err(|e| io(e, &dir.file("history.csv")))?;
-    dir.write_checkpoint(run)
-        .map_err(|e| io(e, &dir.file(gantry_rs::rundir::CHECKPOINT)))
-}
-
-fn drive(
-    ui: &Ui,
-    rc: &RunConfig,
-    problem: &GantryProblem,
-    mut run: Run,
-    dir: &RunDir,
-) -> Result<(), Fail> {
-    let pb = progress_bar(ui, rc, &run);
-    let every = rc.optimizer.checkpoint_every;
-    while let Some(rec) = run.step(problem).cloned() {
+impl Bar {
+    fn new(ui: &Ui, rc: &RunConfig, run: &Run) -> Bar {
+        let total = rc.optimizer.iterations as u64 + 1;
+        let pb = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
+        if ui.quiet || !std::io::stderr().is_terminal() {
+            pb.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        pb.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        pb.set_prefix(rc.optimizer.algorithm.clone());
         pb.set_position(run.iteration as u64);
-        pb.set_message(format!("best {:.4} ({} evals)", rec.best, rec.evaluations));
-        if ui.json {
-            json_line(&rec, &run);
-        }
-        if every > 0 && rec.iteration % every == 0 {
-            save_progress(dir, &run)?;
-        }
-        if ui.stop.load(Ordering::SeqCst) && !run.finished() {
-            save_progress(dir, &run)?;
-            pb.abandon();
+        Bar(pb)
+    }
+}
+
+impl Observer<Fail> for Bar {
+    fn iteration(&mut self, run: &Run, rec: &Record) -> Result<Flow, Fail> {
+        self.0.set_position(run.iteration as u64);
+        self.0
+            .set_message(format!("best {:.4} ({} evals)", rec.best, rec.evaluations));
+        Ok(Flow::Continue)
+    }
+    fn finished(&mut self, _run: &Run) -> Result<(), Fail> {
+        self.0.finish_and_clear();
+        Ok(())
+    }
+    fn interrupted(&mut self, _run: &Run) -> Result<(), Fail> {
+        self.0.abandon();
+        Ok(())
+    }
+}
+
+/// One JSON line per iteration on stdout.
+struct JsonLines;
+
+impl Observer<Fail> for JsonLines {
+    fn iteration(&mut self, run: &Run, r: &Record) -> Result<Flow, Fail> {
+        let line = serde_json::json!({
+            "iteration": r.iteration,
+            "evaluations": r.evaluations,
+            "best": F(r.best),
+            "mean": F(r.mean),
+            "std": F(r.std),
+            "elapsed_s": run.elapsed().as_secs_f64(),
+        });
+        println!("{line}");
+        Ok(Flow::Continue)
+    }
+}
+
+/// SIGINT / SIGTERM: interrupt after the current iteration.
+struct Signals(Arc<AtomicBool>);
+
+impl Observer<Fail> for Signals {
+    fn iteration(&mut self, _run: &Run, _rec: &Record) -> Result<Flow, Fail> {
+        Ok(if self.0.load(Ordering::SeqCst) {
+            Flow::Interrupt
+        } else {
+            Flow::Continue
+        })
+    }
+}
+
+fn drive(ui: &Ui, disk: DiskRun) -> Result<(), Fail> {
+    let DiskRun {
+        dir,
+        config,
+        problem,
+        mut run,
+    } = disk;
+    let mut bar = Bar::new(ui, &config, &run);
+    let mut files = RunFiles::new(&dir, &config, &problem);
+    let mut signals = Signals(ui.stop.clone());
+    let mut json = JsonLines;
+    let mut observers: Vec<&mut dyn Observer<Fail>> = vec![&mut bar];
+    if ui.json {
+        observers.push(&mut json);
+    }
+    observers.push(&mut files);
+    observers.push(&mut signals);
+    let mut evaluate = |pop: &[f64]| Ok(problem.evaluate(pop));
+    match execute(&mut run, &mut evaluate, &mut observers)? {
+        Outcome::Finished => Ok(()),
+        Outcome::Interrupted => {
             eprintln!(
                 "interrupted after iteration {}; checkpoint written. Continue with: gantry-tune resume {}",
-                rec.iteration,
+                run.iteration.saturating_sub(1),
                 dir.path.display()
             );
-            return Err(Fail::Interrupted);
+            Err(Fail::Interrupted)
         }
     }
-    pb.finish_and_clear();
-    save_progress(dir, &run)?;
-    finish(rc, problem, &run, dir)
-}
-
-/// Traces and metrics of the best parameters; best.json.
-fn finish(rc: &RunConfig, problem: &GantryProblem, run: &Run, dir: &RunDir) -> Result<(), Fail> {
-    let (bx, bf) = run.best();
-    let best = Params::from_vector(&bx)?;
-    let mut metrics = serde_json::Map::new();
-    for sc in &problem.scenarios {
-        let mut tr = Trace::default();
-        let m = problem.sim.run(&best, sc, Some(&mut tr))?;
-        let name = sc.name.clone();
-        dir.write_trace(&name, &tr)
-            .map_err(|e| io(e, &dir.file(&format!("trace_{name}.csv"))))?;
-        metrics.insert(name, metrics_json(&m));
-    }
-    let doc = serde_json::json!({
-        "algorithm": rc.optimizer.algorithm,
-        "seed": rc.optimizer.seed,
-        "fitness": F(bf),
-        "params": params_json(&best),
-        "metrics": metrics,
-        "evaluations": run.evaluations,
-        "iterations": run.iteration.saturating_sub(1),
-        "stop": run.stop,
-        "wall_time_s": run.elapsed().as_secs_f64(),
-        "version": env!("CARGO_PKG_VERSION"),
-        "git": option_env!("GANTRY_GIT_DESCRIBE"),
-    });
-    dir.write_best(&doc)
-        .map_err(|e| io(e, &dir.file("best.json")))?;
-    eprintln!(
-        "{}: best fitness {bf:.6} after {} evaluations; results in {}",
-        rc.optimizer.algorithm,
-        run.evaluations,
-        dir.path.display()
-    );
-    Ok(())
 }
 
 fn simulate(

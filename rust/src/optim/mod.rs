@@ -7,6 +7,7 @@
 //! seed gives bit-identical runs for any thread count.
 
 pub mod bbo;
+pub mod executor;
 pub mod functions;
 pub mod gwo;
 pub mod iwo;
@@ -20,6 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
+pub use executor::{execute, Evaluate, Flow, Observer, Outcome};
 pub use settings::{Algorithm, Settings};
 
 /// A minimisation problem on a box, evaluated a whole population at a time.
@@ -400,19 +402,29 @@ impl Run {
         self.history.last().expect("just pushed")
     }
 
-    /// One iteration with a Rust problem. Returns `None` once finished.
-    pub fn step(&mut self, problem: &dyn Problem) -> Option<&Record> {
-        if self.finished() {
-            return None;
-        }
+    /// One iteration: ask, evaluate the rows the budget allows, tell.
+    pub fn step_with<E>(
+        &mut self,
+        evaluate: &mut Evaluate<'_, E>,
+    ) -> std::result::Result<Record, E> {
         let (cand, allowed) = self.ask();
         let rows = cand.len() / self.dim;
         let fit = if allowed > 0 {
-            problem.evaluate(&cand[..allowed * self.dim])
+            evaluate(&cand[..allowed * self.dim])?
         } else {
             Vec::new()
         };
-        Some(self.tell(rows, &fit))
+        Ok(self.tell(rows, &fit).clone())
+    }
+
+    /// One iteration on a Rust problem; `None` once finished.
+    pub fn step(&mut self, problem: &dyn Problem) -> Option<Record> {
+        if self.finished() {
+            return None;
+        }
+        let r: std::result::Result<Record, std::convert::Infallible> =
+            self.step_with(&mut |pop| Ok(problem.evaluate(pop)));
+        r.ok()
     }
 
     pub fn best(&self) -> (Vec<f64>, f64) {
@@ -462,7 +474,8 @@ pub fn minimize(
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
     let opt = build(settings, bounds, budget.iterations, seed, initial)?;
     let mut run = Run::new(opt, problem.dim(), budget);
-    while run.step(problem).is_some() {}
+    let mut evaluate = |pop: &[f64]| Ok(problem.evaluate(pop));
+    execute(&mut run, &mut evaluate, &mut [])?;
     Ok(run)
 }
 

@@ -1,0 +1,83 @@
+"""tune(..., checkpoint=dir) and resume(dir): the binary's run directory from
+Python, and an interrupted run resumed equals an uninterrupted one."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+import gantry_rs as g
+import pytest
+from gantry_rs import _core
+
+CFG = g.SimConfig(duration=0.3, sync="cross-coupled", tune_kc=True)
+KW = dict(contours=["star", "circle"], config=CFG, iterations=8, population=8, seed=3)
+
+
+def same_history(a, b):
+    assert a.history.columns == b.history.columns
+    assert a.history.rows() == b.history.rows()
+
+
+def test_an_interrupted_run_resumed_equals_an_uninterrupted_one(tmp_path):
+    whole = g.tune("gwo", checkpoint=tmp_path / "whole", checkpoint_every=1, **KW)
+    plain = g.tune("gwo", **KW)
+    same_history(whole, plain)
+    assert whole.fitness == plain.fitness
+
+    def ctrl_c_at_4(p):
+        if p.iteration == 4:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    part = tmp_path / "part"
+    with pytest.raises(KeyboardInterrupt):
+        g.tune("gwo", checkpoint=part, checkpoint_every=0, callback=ctrl_c_at_4, **KW)
+    saved = json.loads((part / "checkpoint.json").read_text())
+    assert saved["run"]["iteration"] == 5  # iterations 0..4 done
+    assert not (part / "best.json").exists()
+    seen = []
+    resumed = g.resume(part, callback=lambda p: seen.append(p.iteration))
+    assert seen == [5, 6, 7, 8]
+    same_history(resumed, whole)
+    assert resumed.fitness == whole.fitness
+    assert resumed.best == whole.best
+    assert resumed.metrics.equals(whole.metrics)
+    # The directories agree file for file (best.json but for the wall time).
+    for name in ("history.csv", "trace_star.csv", "trace_circle.csv"):
+        assert (part / name).read_text() == (tmp_path / "whole" / name).read_text(), name
+    a, b = (json.loads((d / "best.json").read_text()) for d in (part, tmp_path / "whole"))
+    a.pop("wall_time_s"), b.pop("wall_time_s")
+    assert a == b
+    # A finished run resumes as it stands.
+    again = g.resume(part)
+    same_history(again, whole)
+    # load_run reads what tune wrote.
+    run = g.load_run(part)
+    assert run.fitness == whole.fitness
+    assert run.optimizer["algorithm"] == "gwo"
+
+
+def test_checkpoint_refuses_what_a_run_directory_cannot_record(tmp_path):
+    with pytest.raises(g.ConfigError, match="by name"):
+        g.tune("pso", contours=[g.contours.star()], checkpoint=tmp_path / "a", iterations=1)
+    with pytest.raises(g.ConfigError, match="initial"):
+        g.tune("pso", checkpoint=tmp_path / "b", iterations=1, initial=[[0.5] * 18] * 30)
+    with pytest.raises(g.ConfigError, match="checkpoint_every"):
+        g.tune("pso", checkpoint=tmp_path / "c", iterations=1, checkpoint_every=-1)
+    short = dict(config=g.SimConfig(duration=0.1), contours="star", iterations=1, population=4)
+    g.tune("pso", checkpoint=tmp_path / "d", **short)
+    with pytest.raises(g.ConfigError, match="already holds a run"):
+        g.tune("pso", checkpoint=tmp_path / "d", **short)
+    with pytest.raises(g.ConfigError, match="not a run directory"):
+        g.resume(tmp_path / "nowhere")
+
+
+def test_the_binary_resumes_a_python_run(tmp_path):
+    # The same files: a run started from Python continues in the binary's
+    # reader (the run file parses and the checkpoint loads).
+    out = tmp_path / "r"
+    g.tune("bbo", checkpoint=out, **KW)
+    sim_json, opt_json = _core.run_config_from_toml((out / "config.toml").read_text())
+    assert json.loads(opt_json)["contours"] == ["star", "circle"]
+    assert g.SimConfig.from_dict(json.loads(sim_json)) == CFG
