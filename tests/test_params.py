@@ -64,3 +64,16 @@ def test_bounds_and_finiteness():
         Params.from_vector(np.ones((2, 18)))
     p = Params.from_vector(np.r_[np.ones(18), -5.0])
     assert p.kc == -5.0 and len(p.to_vector()) == 19
+
+
+def test_config_parameter_layout_comes_from_the_core():
+    import gantry_rs as g
+
+    plain, with_kc = g.SimConfig(), g.SimConfig(tune_kc=True, sync="cross-coupled")
+    assert plain.dim == 18 and with_kc.dim == 19
+    assert plain.parameter_names == tuple(g.Params.names(False))
+    assert with_kc.parameter_names == tuple(g.Params.names(True))
+    lo, hi = with_kc._sim.parameter_bounds()
+    assert (lo[18], hi[18]) == tuple(with_kc.kc_bounds)
+    assert g.ALGORITHMS == ("pso", "iwo", "gwo", "bbo")
+    assert g.METRIC_KEYS[0] == "itae" and len(g.METRIC_KEYS) == 13

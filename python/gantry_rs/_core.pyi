@@ -10,6 +10,7 @@ _F64 = npt.NDArray[np.float64]
 _Curve = Tuple[int, List[List[float]], List[float], List[float]]
 
 __all__ = [
+    "ALGORITHMS",
     "AXIS_NAMES",
     "CONTOUR_NAMES",
     "ConfigError",
@@ -19,6 +20,7 @@ __all__ = [
     "GAIN_NAMES",
     "GantryError",
     "INPUT_LABELS",
+    "METRIC_NAMES",
     "OUTPUT_LABELS",
     "PRESET_NAMES",
     "ParamsError",
@@ -52,6 +54,8 @@ __all__ = [
     "velocity_gain",
 ]
 __version__: str
+ALGORITHMS: List[str]
+METRIC_NAMES: List[str]
 TRACE_COLUMNS: List[str]
 GAIN_NAMES: List[str]
 AXIS_NAMES: List[str]
@@ -72,6 +76,8 @@ class Simulator:
 
     def __new__(cls, config_json: str) -> Self: ...
     def config_json(self) -> str: ...
+    def parameter_names(self) -> List[str]: ...
+    def parameter_bounds(self) -> Tuple[List[float], List[float]]: ...
     def cached_scenarios(self) -> int: ...
     def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
 

@@ -266,6 +266,16 @@ class SimConfig:
         """The validated config as JSON, every field resolved."""
         return self._sim.config_json()  # type: ignore[attr-defined,no-any-return]
 
+    @property
+    def parameter_names(self) -> Tuple[str, ...]:
+        """Names of the tuned vector's entries (18, or 19 with ``tune_kc``)."""
+        return tuple(self._sim.parameter_names())  # type: ignore[attr-defined]
+
+    @property
+    def dim(self) -> int:
+        """Length of the tuned vector under this config."""
+        return len(self.parameter_names)
+
     def to_toml(self) -> str:
         """TOML text in the SPEC section 12 schema (round-trips via from_toml)."""
         return _core.config_to_toml(self.to_json())

@@ -34,7 +34,7 @@ __all__ = [
     "ALGORITHMS",
 ]
 
-ALGORITHMS = ("pso", "iwo", "gwo", "bbo")
+ALGORITHMS = tuple(_core.ALGORITHMS)
 
 _DESCRIPTIONS = {
     "pso": "particle swarm optimisation (Kennedy and Eberhart 1995), inertia w, clamp vmax",
@@ -255,7 +255,7 @@ def tune(
     _check_budget(iterations, seed, max_evaluations)
     sj = _settings_json(algorithm, population, settings)
     curves = _contours(contours, cfg)
-    dim = 19 if cfg.tune_kc else 18
+    dim = cfg.dim
     if checkpoint is not None:
         return _tune_into(
             checkpoint,

@@ -16,21 +16,7 @@ from .params import Params
 
 __all__ = ["SimResult", "simulate", "evaluate", "fitness", "METRIC_KEYS", "TRACE_COLUMNS"]
 
-METRIC_KEYS = (
-    "itae",
-    "itae_x",
-    "itae_ym",
-    "itae_ys",
-    "itae_sync",
-    "ate",
-    "tesd",
-    "max_sync",
-    "max_error",
-    "contour_error_mean",
-    "contour_error_max",
-    "diverged",
-    "diverged_at",
-)
+METRIC_KEYS = tuple(_core.METRIC_NAMES)
 TRACE_COLUMNS = tuple(_core.TRACE_COLUMNS)
 
 ParamsLike = Union[Params, Sequence[float], np.ndarray]

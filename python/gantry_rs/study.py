@@ -53,7 +53,7 @@ __all__ = [
     "Pending",
 ]
 
-ALGORITHMS = ("pso", "iwo", "gwo", "bbo")
+ALGORITHMS = tuple(_core.ALGORITHMS)
 
 
 @dataclass(frozen=True)
@@ -197,7 +197,7 @@ def run_task(
         progress = _dask_progress(task)
 
     cfg = SimConfig.from_toml(task["config"])
-    dim = 19 if cfg.tune_kc else 18
+    dim = cfg.dim
     init = initial_population(task["seed"], task["population"], dim)
     if cfg.tune_kc:
         lo, hi = cfg.kc_bounds

@@ -201,13 +201,9 @@ impl Config {
         Ok(())
     }
 
-    /// Number of tuned parameters: 18, or 19 with `tune_kc`.
+    /// Number of tuned parameters (18, or 19 with `tune_kc`).
     pub fn dim(&self) -> usize {
-        if self.tune_kc {
-            19
-        } else {
-            18
-        }
+        crate::controller::Layout::of(self).dim()
     }
 
     pub fn from_toml(text: &str) -> Result<Config> {

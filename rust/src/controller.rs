@@ -1,5 +1,12 @@
-//! The FOFPID per axis (SPEC section 6, paper eq. 13) and the parameter
-//! vector in the paper's section 4.1 order.
+//! The axis controllers and the tuned parameter vector.
+//!
+//! [`Law`] is the registry of controller laws an axis can run, each with the
+//! gains it is tuned by ([`GainSpec`]: name, the optimiser's box, whether it
+//! is a fractional order); [`Layout`] lays a law's gains out as the flat
+//! vector (per axis, axes X, YM, YS; then `kc` when it is tuned). Everything
+//! that names, counts or bounds parameters (the tuning problem, run files,
+//! the bindings and through them Python, the CLI and the report) reads them
+//! from here. FOFPID (the paper's eq. 13) is the first law.
 
 use crate::config::{AxisScale, Config};
 use crate::error::{Error, Result};
@@ -7,12 +14,124 @@ use crate::fractional::{integral_op, FracLanes, FracLanesState, FracOp, FracStat
 use crate::fuzzy::Fuzzy;
 use crate::select::{choose, mask};
 
-/// Gain names of one axis, in vector order.
-pub const GAIN_NAMES: [&str; 6] = ["ke", "kde", "alpha", "beta", "mu", "lambda"];
+/// One gain of an axis law.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GainSpec {
+    pub name: &'static str,
+    /// The optimiser's box.
+    pub lower: f64,
+    pub upper: f64,
+    /// A fractional order: must lie in (-2, 2) whatever the box.
+    pub order: bool,
+}
+
+const fn gain(name: &'static str, order: bool) -> GainSpec {
+    // Paper Table 3: every FOFPID gain in [0.1, 1.9].
+    GainSpec {
+        name,
+        lower: 0.1,
+        upper: 1.9,
+        order,
+    }
+}
+
+/// FOFPID's gains in vector order (paper section 4.1, step 2).
+pub const FOFPID_GAINS: [GainSpec; 6] = [
+    gain("ke", false),
+    gain("kde", false),
+    gain("alpha", false),
+    gain("beta", false),
+    gain("mu", true),
+    gain("lambda", true),
+];
+
+/// The controller laws an axis can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Law {
+    /// Fractional-order fuzzy PID (paper eq. 13).
+    #[default]
+    Fofpid,
+}
+
+impl Law {
+    /// Every law, in registry order.
+    pub const ALL: [Law; 1] = [Law::Fofpid];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Law::Fofpid => "fofpid",
+        }
+    }
+
+    /// The gains of one axis, in vector order.
+    pub fn gains(self) -> &'static [GainSpec] {
+        match self {
+            Law::Fofpid => &FOFPID_GAINS,
+        }
+    }
+}
+
 /// Axis names, in vector order.
 pub const AXIS_NAMES: [&str; 3] = ["x", "ym", "ys"];
-/// The optimiser box of every gain (paper Table 3).
-pub const GAIN_BOUNDS: [f64; 2] = [0.1, 1.9];
+/// FOFPID's gain names of one axis, in vector order.
+pub const GAIN_NAMES: [&str; 6] = ["ke", "kde", "alpha", "beta", "mu", "lambda"];
+/// The optimiser box of every FOFPID gain (paper Table 3).
+pub const GAIN_BOUNDS: [f64; 2] = [FOFPID_GAINS[0].lower, FOFPID_GAINS[0].upper];
+
+/// The flat parameter vector of a law: its gains for X, YM and YS, then the
+/// cross-coupling gain `kc` when it is tuned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    pub law: Law,
+    /// `kc`'s box when `kc` is a parameter.
+    pub kc: Option<[f64; 2]>,
+}
+
+impl Layout {
+    /// The layout a config tunes (`tune_kc` adds `kc` in `kc_bounds`).
+    pub fn of(cfg: &Config) -> Layout {
+        Layout {
+            law: Law::Fofpid,
+            kc: cfg.tune_kc.then_some(cfg.kc_bounds),
+        }
+    }
+
+    /// Gains per axis.
+    pub fn per_axis(&self) -> usize {
+        self.law.gains().len()
+    }
+
+    /// Entries of the vector.
+    pub fn dim(&self) -> usize {
+        3 * self.per_axis() + self.kc.is_some() as usize
+    }
+
+    /// Name of entry `i`, e.g. `ym.kde` or `kc`.
+    pub fn name(&self, i: usize) -> String {
+        let n = self.per_axis();
+        if i >= 3 * n {
+            "kc".to_string()
+        } else {
+            format!("{}.{}", AXIS_NAMES[i / n], self.law.gains()[i % n].name)
+        }
+    }
+
+    pub fn names(&self) -> Vec<String> {
+        (0..self.dim()).map(|i| self.name(i)).collect()
+    }
+
+    /// The optimiser's box, `(lower, upper)`.
+    pub fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let g = self.law.gains();
+        let mut lower: Vec<f64> = (0..3).flat_map(|_| g.iter().map(|s| s.lower)).collect();
+        let mut upper: Vec<f64> = (0..3).flat_map(|_| g.iter().map(|s| s.upper)).collect();
+        if let Some([lo, hi]) = self.kc {
+            lower.push(lo);
+            upper.push(hi);
+        }
+        (lower, upper)
+    }
+}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxisGains {
@@ -49,10 +168,11 @@ impl Params {
     /// [, kc]. Checks length and finiteness and the orders' range (-2, 2);
     /// the optimiser box is not enforced here.
     pub fn from_vector(v: &[f64]) -> Result<Params> {
-        if v.len() != 18 && v.len() != 19 {
+        let n = 3 * FOFPID_GAINS.len();
+        if v.len() != n && v.len() != n + 1 {
             return Err(Error::params(
                 "params",
-                format!("need 18 values (19 with kc), got {}", v.len()),
+                format!("need {n} values ({} with kc), got {}", n + 1, v.len()),
             ));
         }
         for (i, x) in v.iter().enumerate() {
@@ -64,11 +184,11 @@ impl Params {
             }
         }
         for a in 0..3 {
-            for (g, name) in [(4, "mu"), (5, "lambda")] {
-                let q = v[a * 6 + g];
+            for (g, spec) in FOFPID_GAINS.iter().enumerate().filter(|(_, s)| s.order) {
+                let q = v[a * FOFPID_GAINS.len() + g];
                 if q <= -2.0 || q >= 2.0 {
                     return Err(Error::params(
-                        format!("{}.{name}", AXIS_NAMES[a]),
+                        format!("{}.{}", AXIS_NAMES[a], spec.name),
                         format!("fractional order must be inside (-2, 2), got {q}"),
                     ));
                 }
@@ -85,13 +205,13 @@ impl Params {
     }
 }
 
-/// Name of vector entry `i`, e.g. `ym.kde` or `kc`.
+/// Name of vector entry `i` of the FOFPID vector, e.g. `ym.kde` or `kc`.
 pub fn param_name(i: usize) -> String {
-    if i >= 18 {
-        "kc".to_string()
-    } else {
-        format!("{}.{}", AXIS_NAMES[i / 6], GAIN_NAMES[i % 6])
+    Layout {
+        law: Law::Fofpid,
+        kc: Some([0.0, 0.0]),
     }
+    .name(i)
 }
 
 /// One axis' FOFPID, built from its gains and the config.
@@ -246,6 +366,31 @@ impl<const L: usize> ControllerLanes<L> {
 mod tests {
     use super::*;
     use crate::fractional::IntegralMode;
+
+    #[test]
+    fn layout_names_counts_and_bounds() {
+        let mut cfg = Config::default();
+        let l = Layout::of(&cfg);
+        assert_eq!(l.dim(), 18);
+        assert_eq!(l.name(0), "x.ke");
+        assert_eq!(l.name(11), "ym.lambda");
+        assert_eq!(l.name(16), "ys.mu");
+        let (lo, hi) = l.bounds();
+        assert!(lo.iter().all(|&v| v == 0.1) && hi.iter().all(|&v| v == 1.9));
+        cfg.tune_kc = true;
+        cfg.kc_bounds = [-7.0, 3.0];
+        let l = Layout::of(&cfg);
+        assert_eq!((l.dim(), l.name(18), cfg.dim()), (19, "kc".to_string(), 19));
+        let (lo, hi) = l.bounds();
+        assert_eq!((lo[18], hi[18]), (-7.0, 3.0));
+        // The vector's checks follow the same layout.
+        assert!(Params::from_vector(&vec![1.0; 19]).is_ok());
+        assert!(Params::from_vector(&vec![1.0; 17]).is_err());
+        let mut v = vec![1.0; 18];
+        v[11] = 2.0; // ym.lambda, a fractional order
+        let e = Params::from_vector(&v).unwrap_err();
+        assert_eq!(e.field, "ym.lambda");
+    }
 
     #[test]
     fn lanes_equal_the_plain_controller_bitwise() {

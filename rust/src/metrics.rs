@@ -29,6 +29,54 @@ pub struct Metrics {
     pub samples: usize,
 }
 
+/// The metric names users rely on, in the order [`Metrics::named`] gives them.
+pub const METRIC_NAMES: [&str; 13] = [
+    "itae",
+    "itae_x",
+    "itae_ym",
+    "itae_ys",
+    "itae_sync",
+    "ate",
+    "tesd",
+    "max_sync",
+    "max_error",
+    "contour_error_mean",
+    "contour_error_max",
+    "diverged",
+    "diverged_at",
+];
+
+/// One metric's value: a number, a flag, or a time that may be absent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MetricValue {
+    Num(f64),
+    Flag(bool),
+    Time(Option<f64>),
+}
+
+impl Metrics {
+    /// Every metric with its name, in [`METRIC_NAMES`] order.
+    pub fn named(&self) -> [(&'static str, MetricValue); 13] {
+        use MetricValue::{Flag, Num, Time};
+        let v = [
+            Num(self.itae),
+            Num(self.itae_x),
+            Num(self.itae_ym),
+            Num(self.itae_ys),
+            Num(self.itae_sync),
+            Num(self.ate),
+            Num(self.tesd),
+            Num(self.max_sync),
+            Num(self.max_error),
+            Num(self.contour_error_mean),
+            Num(self.contour_error_max),
+            Flag(self.diverged),
+            Time(self.diverged_at),
+        ];
+        std::array::from_fn(|i| (METRIC_NAMES[i], v[i]))
+    }
+}
+
 /// The finite divergence penalty for a run stopped at sample `k` of `n`.
 pub fn divergence_penalty(k: usize, n: usize) -> f64 {
     1e9 * (2.0 - k as f64 / n as f64)

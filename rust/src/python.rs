@@ -136,6 +136,16 @@ impl PySimulator {
         self.json.clone()
     }
 
+    /// Names of the tuned vector's entries under this config, in order.
+    fn parameter_names(&self) -> Vec<String> {
+        crate::controller::Layout::of(&self.sim.cfg).names()
+    }
+
+    /// The optimiser's box of the tuned vector: (lower, upper).
+    fn parameter_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        crate::controller::Layout::of(&self.sim.cfg).bounds()
+    }
+
     /// Scenarios this simulator keeps (for tests of the cache).
     fn cached_scenarios(&self) -> usize {
         self.scenarios.lock().map(|m| m.len()).unwrap_or(0)
@@ -253,20 +263,15 @@ fn slice1<'a>(a: &'a PyReadonlyArray1<'_, f64>, field: &str) -> Res<&'a [f64]> {
 }
 
 fn metrics_dict<'py>(py: Python<'py>, m: &Metrics) -> Res<Bound<'py, PyDict>> {
+    use crate::metrics::MetricValue::{Flag, Num, Time};
     let d = PyDict::new(py);
-    d.set_item("itae", m.itae)?;
-    d.set_item("itae_x", m.itae_x)?;
-    d.set_item("itae_ym", m.itae_ym)?;
-    d.set_item("itae_ys", m.itae_ys)?;
-    d.set_item("itae_sync", m.itae_sync)?;
-    d.set_item("ate", m.ate)?;
-    d.set_item("tesd", m.tesd)?;
-    d.set_item("max_sync", m.max_sync)?;
-    d.set_item("max_error", m.max_error)?;
-    d.set_item("contour_error_mean", m.contour_error_mean)?;
-    d.set_item("contour_error_max", m.contour_error_max)?;
-    d.set_item("diverged", m.diverged)?;
-    d.set_item("diverged_at", m.diverged_at)?;
+    for (name, v) in m.named() {
+        match v {
+            Num(x) => d.set_item(name, x)?,
+            Flag(b) => d.set_item(name, b)?,
+            Time(t) => d.set_item(name, t)?,
+        }
+    }
     Ok(d)
 }
 
@@ -1065,6 +1070,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ParamsError", py.get_type::<ParamsError>())?;
     m.add("PlantError", py.get_type::<PlantError>())?;
     m.add("TRACE_COLUMNS", TRACE_COLUMNS.to_vec())?;
+    m.add("METRIC_NAMES", crate::metrics::METRIC_NAMES.to_vec())?;
+    m.add("ALGORITHMS", ALGORITHMS.to_vec())?;
     m.add("GAIN_NAMES", controller::GAIN_NAMES.to_vec())?;
     m.add("AXIS_NAMES", controller::AXIS_NAMES.to_vec())?;
     m.add("GAIN_BOUNDS", controller::GAIN_BOUNDS.to_vec())?;

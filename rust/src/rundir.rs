@@ -8,7 +8,7 @@
 
 use crate::config::{parse_toml, serde_error, Config};
 use crate::contours::CONTOUR_NAMES;
-use crate::controller::{param_name, Params};
+use crate::controller::{param_name, Law, Layout, Params};
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
 use crate::optim::nonfinite::F;
@@ -477,26 +477,22 @@ pub fn trace_csv(tr: &Trace) -> String {
 
 /// Metrics as a JSON object with the SPEC section 12 keys.
 pub fn metrics_json(m: &Metrics) -> serde_json::Value {
+    use crate::metrics::MetricValue::{Flag, Num, Time};
     let num = |v: f64| {
         serde_json::Number::from_f64(v)
             .map(serde_json::Value::Number)
             .unwrap_or(serde_json::Value::Null)
     };
-    serde_json::json!({
-        "itae": num(m.itae),
-        "itae_x": num(m.itae_x),
-        "itae_ym": num(m.itae_ym),
-        "itae_ys": num(m.itae_ys),
-        "itae_sync": num(m.itae_sync),
-        "ate": num(m.ate),
-        "tesd": num(m.tesd),
-        "max_sync": num(m.max_sync),
-        "max_error": num(m.max_error),
-        "contour_error_mean": num(m.contour_error_mean),
-        "contour_error_max": num(m.contour_error_max),
-        "diverged": m.diverged,
-        "diverged_at": m.diverged_at,
-    })
+    let mut o = serde_json::Map::new();
+    for (name, v) in m.named() {
+        let j = match v {
+            Num(x) => num(x),
+            Flag(b) => serde_json::Value::Bool(b),
+            Time(t) => t.map_or(serde_json::Value::Null, num),
+        };
+        o.insert(name.to_string(), j);
+    }
+    serde_json::Value::Object(o)
 }
 
 /// Params by name, as best.json and `--params` files hold them.
@@ -517,9 +513,12 @@ pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
     let obj = obj
         .as_object()
         .ok_or_else(|| Error::params(field, "expected an object of parameters by name"))?;
-    let mut vec = Vec::with_capacity(19);
-    for i in 0..18 {
-        let n = param_name(i);
+    let layout = Layout {
+        law: Law::Fofpid,
+        kc: None,
+    };
+    let mut vec = Vec::with_capacity(layout.dim() + 1);
+    for n in layout.names() {
         let x = obj.get(&n).and_then(|x| x.as_f64()).ok_or_else(|| {
             Error::params(field, format!("missing or non-numeric parameter {n:?}"))
         })?;
@@ -532,7 +531,7 @@ pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
         );
     }
     for k in obj.keys() {
-        if !(0..19).any(|i| param_name(i) == *k) {
+        if !(0..=layout.dim()).any(|i| param_name(i) == *k) {
             return Err(Error::params(
                 field,
                 format!("unknown parameter name {k:?}"),

@@ -2,7 +2,7 @@
 //! contours, the population evaluated with rayon's order-preserving map.
 
 use crate::config::Config;
-use crate::controller::GAIN_BOUNDS;
+use crate::controller::Layout;
 use crate::error::Result;
 use crate::optim::{minimize, Budget, Problem, Run, Settings};
 use crate::sim::{Scenario, Simulator};
@@ -15,21 +15,15 @@ pub struct GantryProblem {
 }
 
 impl GantryProblem {
-    /// 18 gains in [0.1, 1.9] (Table 3), plus `kc` in `kc_bounds` when
-    /// `tune_kc` is set.
+    /// The config's parameter layout and box: 18 gains in [0.1, 1.9]
+    /// (Table 3), plus `kc` in `kc_bounds` when `tune_kc` is set.
     pub fn new(cfg: &Config, scenarios: Vec<Scenario>) -> Result<GantryProblem> {
         Self::from_simulator(Simulator::new(cfg)?, scenarios)
     }
 
     /// [`GantryProblem::new`] on an already built simulator.
     pub fn from_simulator(sim: Simulator, scenarios: Vec<Scenario>) -> Result<GantryProblem> {
-        let cfg = &sim.cfg;
-        let mut lower = vec![GAIN_BOUNDS[0]; 18];
-        let mut upper = vec![GAIN_BOUNDS[1]; 18];
-        if cfg.tune_kc {
-            lower.push(cfg.kc_bounds[0]);
-            upper.push(cfg.kc_bounds[1]);
-        }
+        let (lower, upper) = Layout::of(&sim.cfg).bounds();
         Ok(GantryProblem {
             sim,
             scenarios,
