@@ -232,3 +232,24 @@ def test_runaway_horizons_are_refused():
         SimConfig(duration=1e5)
     with pytest.raises(g.ConfigError, match="feed"):
         g.simulate(GWO, "star", SimConfig(time_law="constant-feed", feed=1e-3, ramp=0.0))
+
+
+def test_result_reads_like_a_python_control_response():
+    res = g.simulate(Params.paper("GWO"), "heart", SimConfig(duration=0.2))
+    t, y = res
+    np.testing.assert_array_equal(t, res.trace["t"].to_numpy())
+    assert y.shape == (3, res.trace.height)
+    np.testing.assert_array_equal(y[1], res.trace["ym"].to_numpy())
+    np.testing.assert_array_equal(res.inputs[2], res.trace["uys"].to_numpy())
+    np.testing.assert_array_equal(res.references[0], res.trace["rx"].to_numpy())
+    assert res.to_polars().equals(res.trace)
+
+
+def test_transfer_function_to_python_control_and_back():
+    control = pytest.importorskip("control")
+    tf = SimConfig().plant.mm
+    sys = tf.to_control()
+    assert isinstance(sys, control.TransferFunction)
+    back = g.TransferFunction.from_any(sys)
+    np.testing.assert_allclose(back.num, tf.num)
+    np.testing.assert_allclose(back.den, tf.den)

@@ -67,6 +67,17 @@ class TransferFunction:
     def to_dict(self) -> Dict[str, list]:
         return {"num": list(self.num), "den": list(self.den)}
 
+    def to_control(self) -> Any:
+        """This model as a python-control ``TransferFunction`` (needs the
+        ``control`` package: ``pip install 'gantry_rs[control]'``)."""
+        try:
+            import control
+        except ImportError:
+            raise ImportError(
+                "to_control: needs python-control; pip install 'gantry_rs[control]'"
+            ) from None
+        return control.tf(list(self.num), list(self.den))
+
 
 def _coeffs(v: Any, name: str) -> Tuple[float, ...]:
     try:

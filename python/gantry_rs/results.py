@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import polars as pl
@@ -25,7 +25,9 @@ ContourLike = Union[str, Nurbs]
 
 @dataclass(frozen=True)
 class SimResult:
-    """One closed-loop run.
+    """One closed-loop run, in the style of python-control's time responses:
+    ``t, y = result`` unpacks the time and the outputs, ``result.inputs`` are
+    the controls, ``result.to_polars()`` is the whole trace.
 
     Attributes
     ----------
@@ -46,6 +48,38 @@ class SimResult:
     contour: Nurbs
     config: SimConfig
     params: np.ndarray
+
+    #: Rows of :attr:`outputs` and :attr:`inputs`.
+    output_labels: Tuple[str, ...] = ("x", "ym", "ys")
+    input_labels: Tuple[str, ...] = ("ux", "uym", "uys")
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times (s), shape (n,)."""
+        return self.trace["t"].to_numpy()
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """Carriage positions x, y_M, y_S (um), shape (3, n)."""
+        return self.trace.select(self.output_labels).to_numpy().T
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """Motor voltages u_X, u_M, u_S (V), shape (3, n)."""
+        return self.trace.select(self.input_labels).to_numpy().T
+
+    @property
+    def references(self) -> np.ndarray:
+        """The reference r_x, r_y (um), shape (2, n)."""
+        return self.trace.select("rx", "ry").to_numpy().T
+
+    def to_polars(self) -> pl.DataFrame:
+        """The trace: one row per sample, columns as :data:`TRACE_COLUMNS`."""
+        return self.trace
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        """``t, y = result``, as python-control's responses unpack."""
+        return iter((self.time, self.outputs))
 
 
 def _params_vector(params: ParamsLike) -> np.ndarray:
