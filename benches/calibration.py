@@ -1,4 +1,4 @@
-"""Calibration study of the per-axis normalisation (SPEC 6, docs/calibration.md).
+"""Calibration study of the per-axis normalisation (specification §6, docs/calibration.md).
 
 For each axis group (X; the two Y carriages together) and each pair of
 multipliers (m_e, m_de) on that group's (e_scale, de_scale), with the other

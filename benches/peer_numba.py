@@ -41,7 +41,7 @@ def oustaloup_tustin(f, wb, wh, n, ts):
 
 
 def operator(q, cfg):
-    """s^q split as in SPEC 4: (integer order, sections, gain)."""
+    """s^q split as in specification §4: (integer order, sections, gain)."""
     n = int(np.trunc(q))
     f = q - n
     o = cfg.oustaloup
@@ -93,7 +93,7 @@ def flc(e, de):
 
 @njit(cache=True)
 def closed_loop(rx, ry, ad, bd, cd, gains, scales, nint, secs, fgain, ts, umax):
-    """Parallel sync, SPEC 8 order. ad: (5, 3, 3) for x, mm, ms, ss, sm.
+    """Parallel sync, specification §8 order. ad: (5, 3, 3) for x, mm, ms, ss, sm.
     gains: (3, 4) ke, kde, alpha, beta; scales: (3, 3); nint: (3, 2) for D
     and I; secs: (3, 2, m, 3); fgain: (3, 2). Returns the 4 ITAEs, ATE, TESD."""
     n = rx.shape[0]

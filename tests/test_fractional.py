@@ -1,5 +1,5 @@
 """Oustaloup operators against exact (jw)^f, scipy's bilinear transform and
-closed forms (SPEC section 4)."""
+closed forms (specification §4)."""
 
 import json
 
@@ -29,9 +29,9 @@ def response(q, w, kind, **kw):
     return re + 1j * im
 
 
-# SPEC 4: one decade inside each edge, about 0.05 dB / 2.4 deg (|f| = 0.5)
+# specification §4: one decade inside each edge, about 0.05 dB / 2.4 deg (|f| = 0.5)
 # and 0.03 dB / 5 deg (|f| = 0.9). Tolerances: 0.1 dB and a phase bound that
-# grows with |f| as the SPEC's figures do.
+# grows with |f| as the the specification's figures do.
 @pytest.mark.parametrize("f", [-0.9, -0.7, -0.5, -0.3, -0.1, 0.1, 0.3, 0.5, 0.7, 0.9])
 def test_continuous_oustaloup_inside_band(f):
     w = np.logspace(np.log10(WB * 10), np.log10(WH / 10), 400)

@@ -159,7 +159,7 @@ def test_sync_architectures_differ_and_cross_coupling_damps_sync():
     ms = g.simulate(GWO, "circle", SimConfig(duration=4.0, sync="master-slave")).metrics
     cc = g.simulate(GWO, "circle", SimConfig(duration=4.0, sync="cross-coupled")).metrics
     assert ms["itae_sync"] != base["itae_sync"]
-    # SPEC 7: with the paper's inverted differential mode, a negative kc damps
+    # specification §7: with the paper's inverted differential mode, a negative kc damps
     # the sync error.
     assert cc["max_sync"] < base["max_sync"]
     # kc as 19th parameter overrides the config's kc.

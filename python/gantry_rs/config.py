@@ -122,7 +122,7 @@ def _tf_default(key: str) -> TransferFunction:
 
 @dataclass(frozen=True)
 class Plant:
-    """The five transfer functions of the gantry (um per V), SPEC section 2.
+    """The five transfer functions of the gantry (um per V), specification §2.
 
     ``x``: X voltage to X position; ``mm``: master to master; ``ms``: master
     voltage to slave position; ``ss``: slave to slave; ``sm``: slave voltage to
@@ -204,7 +204,7 @@ _NESTED = {"oustaloup": Oustaloup, "fuzzy": Fuzzy, "axes": Axes, "plant": Plant}
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Every simulation setting of SPEC.md, with its default.
+    """Every simulation setting of the specification (docs/specification.md), with its default.
 
     Times in seconds, positions in um, control in V. Nested settings accept
     their dataclass or a (partial) dict, e.g.
@@ -288,7 +288,7 @@ class SimConfig:
         return len(self.parameter_names)
 
     def to_toml(self) -> str:
-        """TOML text in the SPEC section 12 schema (round-trips via from_toml)."""
+        """TOML text in the specification §12 schema (round-trips via from_toml)."""
         return _core.config_to_toml(self.to_json())
 
     @classmethod

@@ -63,7 +63,7 @@ class Progress:
 
 
 def algorithms() -> List[Dict[str, Any]]:
-    """The algorithms with their settings and defaults (the paper's, SPEC 10)."""
+    """The algorithms with their settings and defaults (the paper's, specification §10)."""
     out = []
     for name, js in _core.algorithm_defaults():
         out.append(

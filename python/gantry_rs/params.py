@@ -111,7 +111,7 @@ class Params:
         return cls.from_vector(v, check_bounds=check_bounds)
 
     def to_vector(self) -> np.ndarray:
-        """The flat vector in SPEC section 6 order (19 entries with ``kc``)."""
+        """The flat vector in specification §6 order (19 entries with ``kc``)."""
         v = [x for a in AXIS_NAMES for x in getattr(self, a).values()]
         if self.kc is not None:
             v.append(self.kc)

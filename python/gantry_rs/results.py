@@ -119,7 +119,7 @@ def simulate(
 
     Parameters
     ----------
-    params : Params or array of 18 (19 with kc) values in SPEC section 6 order.
+    params : Params or array of 18 (19 with kc) values in specification §6 order.
     contour : a paper contour name ('circle', 'heart', 'bow', 'star') or a Nurbs.
     config : SimConfig, a dict of fields, or None for the defaults.
     """

@@ -416,7 +416,7 @@ def sigint_is_ours() -> bool:
 @contextlib.contextmanager
 def _sigint_deferred() -> Iterator[None]:
     """Ctrl-C inside is held until the block ends, then raised: interrupted,
-    Dask's shutdown waits out its timeouts (10 s seen) instead of stopping."""
+    Dask's shutdown waits out its timeouts (seconds) instead of stopping."""
     if not sigint_is_ours():
         yield
         return

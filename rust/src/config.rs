@@ -1,4 +1,4 @@
-//! The one configuration schema (SPEC section 12), shared by Rust, TOML files
+//! The one configuration schema (specification §12), shared by Rust, TOML files
 //! and the Python `SimConfig`. A partial document fills the rest with
 //! defaults; an unknown key is an error naming its path.
 
@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 pub use crate::sync::Sync;
 
-/// Per-axis normalisation of the FOFPID (SPEC section 6).
+/// Per-axis normalisation of the FOFPID (specification §6).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct AxisScale {
     /// Error normalisation (um): `E = sat(Ke e / e_scale)`.
@@ -93,7 +93,7 @@ impl From<AxesRaw> for Axes {
     }
 }
 
-/// Every simulation setting, with the SPEC defaults.
+/// Every simulation setting, with the specification's defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {

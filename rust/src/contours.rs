@@ -4,7 +4,7 @@
 //! NURBS; where they do not (the heart's and the star's weight lists are one
 //! short), the weights are all ones, the only reading that fits the printed
 //! list. `corrected` (the default) also fixes the misprinted control points
-//! (SPEC section 3; docs/conventions.md lists each fix).
+//! (specification §3; docs/conventions.md lists each fix).
 
 use crate::error::{Error, Result};
 use crate::nurbs::Nurbs;

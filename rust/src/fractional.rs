@@ -1,4 +1,4 @@
-//! Fractional operators `s^q`, q in (-2, 2) (SPEC section 4, paper eq. 17-18).
+//! Fractional operators `s^q`, q in (-2, 2) (specification §4, paper eq. 17-18).
 //!
 //! `q = n + f` with `n = trunc(q)` and |f| < 1. The integer part is exact in
 //! discrete time (backward difference for `s`, trapezoidal rule for `1/s`);
@@ -186,7 +186,7 @@ pub struct FracOp {
 pub const MAX_INT_STAGES: usize = 2;
 
 impl FracOp {
-    /// `s^q` with the SPEC split `n = trunc(q)`, `f = q - n`.
+    /// `s^q` with the split of specification §4 `n = trunc(q)`, `f = q - n`.
     pub fn new(q: f64, cfg: &OustaloupConfig, ts: f64, field: &str) -> Result<FracOp> {
         check_order(q, field)?;
         let n = q.trunc();
@@ -301,7 +301,7 @@ pub fn check_order(q: f64, field: &str) -> Result<()> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum IntegralMode {
-    /// `s^-lambda` by the SPEC split (finite DC gain for lambda < 1).
+    /// `s^-lambda` by the split of specification §4 (finite DC gain for lambda < 1).
     #[default]
     Paper,
     /// FOMCON's form `s^(ceil(lambda) - lambda) / s^ceil(lambda)`.

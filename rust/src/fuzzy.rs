@@ -216,7 +216,7 @@ fn eval_lanes_k<const L: usize, const PRODUCT: bool, const SUM: bool>(
 #[inline]
 fn lower_set(x: f64) -> usize {
     // (x + 1) * 2 is in [0, 4] for saturated x, so truncation is floor (a
-    // NaN converts to 0, as floor's NaN fell through to 0 before).
+    // NaN converts to 0).
     let i = (((x + 1.0) * 2.0) as usize).min(3);
     // Rounding in `(x + 1) * 2` can land one set too high just below a peak;
     // the membership formula decides, as in the plain path.

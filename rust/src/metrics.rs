@@ -1,4 +1,4 @@
-//! Performance indices (SPEC section 9, paper eq. 19, 20, 29-31).
+//! Performance indices (specification §9, paper eq. 19, 20, 29-31).
 
 /// Metrics of one closed-loop run on one contour.
 #[derive(Debug, Clone, Copy, PartialEq)]

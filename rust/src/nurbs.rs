@@ -1,4 +1,4 @@
-//! NURBS curves in the plane (SPEC section 3): validation, exact evaluation
+//! NURBS curves in the plane (specification §3): validation, exact evaluation
 //! by the NURBS Book algorithms (A2.1 span search, A2.3 basis derivatives,
 //! A4.2 rational derivatives) and nearest-point projection.
 

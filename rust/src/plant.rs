@@ -1,5 +1,5 @@
 //! LTI plant models: transfer functions, their state-space realisation and the
-//! exact zero-order-hold discretisation (SPEC section 2).
+//! exact zero-order-hold discretisation (specification §2).
 //!
 //! A transfer function is realised in controllable canonical form (the form
 //! `scipy.signal.tf2ss` returns) and discretised through the matrix exponential
@@ -236,7 +236,7 @@ fn expm_balanced(m: &DMatrix<f64>) -> DMatrix<f64> {
     out
 }
 
-/// The five transfer functions of the gantry (SPEC section 2).
+/// The five transfer functions of the gantry (specification §2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {

@@ -64,7 +64,7 @@ pub fn paper(name: &str) -> Result<Params> {
 }
 
 impl Params {
-    /// The flat vector in SPEC section 6 order.
+    /// The flat vector in specification §6 order.
     pub fn to_vector(&self) -> Vec<f64> {
         let mut v = Vec::with_capacity(19);
         for a in &self.axes {

@@ -475,7 +475,7 @@ pub fn trace_csv(tr: &Trace) -> String {
     s
 }
 
-/// Metrics as a JSON object with the SPEC section 12 keys.
+/// Metrics as a JSON object with the specification §12 keys.
 pub fn metrics_json(m: &Metrics) -> serde_json::Value {
     use crate::metrics::MetricValue::{Flag, Num, Time};
     let num = |v: f64| {

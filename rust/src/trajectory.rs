@@ -1,4 +1,4 @@
-//! Time laws (SPEC section 3): the reference `r(t_k) = C(u(t_k))`.
+//! Time laws (specification §3): the reference `r(t_k) = C(u(t_k))`.
 //!
 //! Arc length is computed by Gauss-Legendre quadrature of |C'(u)| on
 //! sub-intervals of every knot span (the speed is smooth inside a span), and

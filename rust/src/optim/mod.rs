@@ -1,4 +1,4 @@
-//! Metaheuristics (SPEC section 10): a population-at-once [`Problem`], a
+//! Metaheuristics (specification §10): a population-at-once [`Problem`], a
 //! step-wise ask/tell [`Optimizer`], the run driver with budgets and history,
 //! and seeding.
 //!

@@ -1,5 +1,5 @@
 //! Named, validated settings of each algorithm, with the paper's defaults
-//! (Table 3, read as SPEC section 10 says).
+//! (Table 3, read as specification §10 says).
 
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
