@@ -39,7 +39,8 @@ def _velocity(num, den, u_level, t_end=2.0, ts=1e-3):
 
 
 def test_y_differential_mode_is_inverted():
-    """specification §2: u_M = -u_S moves y_M - y_S at about -129 um/s/V; common mode about +19 400."""
+    """Specification §2: u_M = -u_S moves y_M - y_S at about -129 um/s/V; common
+    mode about +19 400."""
     p = PLANT
     v = {k: _velocity(getattr(p, k).num, getattr(p, k).den, 1.0) for k in ("mm", "ms", "ss", "sm")}
     # Common mode u_M = u_S = 1 V: velocity of each carriage.

@@ -263,7 +263,7 @@ def test_tracking_figure_reused_draws_what_a_fresh_one_draws(tmp_path):
         return [(ax.get_xlim(), ax.get_ylim()) for ax in cv.axs.ravel()]
 
     report._CANVASES.clear()
-    report.fig_tracking(tmp_path / "fresh.png", "gwo", "heart", p, FAST)
+    report.fig_tracking(tmp_path / "fresh.png", "gwo", "heart", g.simulate(p, "heart", FAST))
     fresh_limits = limits()
     trace = g.simulate(p, "heart", FAST).trace
     for (xl, yl), col in zip(fresh_limits[:3], ["ex", "eym", "esync"]):
@@ -273,8 +273,8 @@ def test_tracking_figure_reused_draws_what_a_fresh_one_draws(tmp_path):
     assert xl[0] <= trace["rx"].min() and xl[1] >= trace["rx"].max()
     assert yl[0] <= trace["ry"].min() and yl[1] >= trace["ry"].max()
 
-    report.fig_tracking(tmp_path / "circle.png", "gwo", "circle", p, FAST)
-    report.fig_tracking(tmp_path / "reused.png", "gwo", "heart", p, FAST)
+    report.fig_tracking(tmp_path / "circle.png", "gwo", "circle", g.simulate(p, "circle", FAST))
+    report.fig_tracking(tmp_path / "reused.png", "gwo", "heart", g.simulate(p, "heart", FAST))
     assert limits() == fresh_limits
     fresh, reused, other = (imread(tmp_path / f) for f in ("fresh.png", "reused.png", "circle.png"))
     assert fresh.shape == reused.shape

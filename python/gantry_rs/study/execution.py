@@ -1,140 +1,21 @@
-"""The paper's study: every algorithm, several seeds, equal budgets.
-
-A study is a set of independent (algorithm, seed) runs. Each run tunes the
-gantry on eq. 29's fitness with
-
-- the same evaluation budget for every algorithm, ``population x
-  (iterations + 1)`` evaluations (6 030 with the paper's 200 iterations and
-  30 agents), met exactly; each algorithm's own schedule (GWO's ``a``, IWO's
-  sigma) is laid over the iterations that budget buys it (see
-  :func:`iterations_for_budget`);
-- the same initial population for every algorithm within a seed
-  (:func:`initial_population`; IWO starts from its first 10 rows).
-
-Runs execute in-process (``scheduler="inline"``) or as Dask tasks (a
-``LocalCluster`` by default, or an existing cluster's address). Each finished
-run is written to ``<out>/runs/<algorithm>-seed<seed>.json`` as it arrives; a
-rerun with the same settings skips the runs already there.
-"""
+"""Running a study: each task in-process or on Dask, each finished run
+written to ``<out>/runs/`` as it arrives and reused by a rerun with the same
+settings, progress on a terminal, and the local cluster the study and the
+report share."""
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
-import math
-import signal
 import sys
-import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple
 
-import numpy as np
-import polars as pl
-
-from . import _core
-from .config import SimConfig
-from .contours import CONTOUR_NAMES
-
-__all__ = [
-    "StudySpec",
-    "RunResult",
-    "iterations_for_budget",
-    "initial_population",
-    "run_task",
-    "run_study",
-    "summary_statistics",
-    "pairwise_ranksums",
-    "friedman",
-    "local_cluster",
-    "ClusterMap",
-    "Pending",
-]
-
-ALGORITHMS = tuple(_core.ALGORITHMS)
-
-
-@dataclass(frozen=True)
-class StudySpec:
-    """What to run. ``budget`` defaults to ``population * (iterations + 1)``."""
-
-    algorithms: Tuple[str, ...] = ALGORITHMS
-    seeds: Tuple[int, ...] = (0,)
-    iterations: int = 200
-    population: int = 30
-    contours: Tuple[str, ...] = tuple(CONTOUR_NAMES)
-    config: SimConfig = field(default_factory=SimConfig)
-    budget: Optional[int] = None
-
-    def __post_init__(self) -> None:
-        if self.iterations < 1:
-            raise ValueError(f"iterations: must be >= 1, got {self.iterations}")
-        if self.population < 4:
-            raise ValueError(f"population: must be >= 4 (GWO's minimum), got {self.population}")
-        if not self.seeds:
-            raise ValueError("seeds: need at least one seed")
-        bad = [a for a in self.algorithms if a not in ALGORITHMS]
-        if bad:
-            raise ValueError(f"algorithms: unknown {bad[0]!r}; valid: {', '.join(ALGORITHMS)}")
-
-    @property
-    def evaluations(self) -> int:
-        return self.budget if self.budget is not None else self.population * (self.iterations + 1)
-
-    def tasks(self) -> List[Dict[str, Any]]:
-        """One JSON-serialisable task per (algorithm, seed)."""
-        cfg = self.config.to_toml()
-        out = []
-        for seed in self.seeds:
-            for a in self.algorithms:
-                t = {
-                    "algorithm": a,
-                    "seed": int(seed),
-                    "population": self.population,
-                    "iterations": iterations_for_budget(a, self.evaluations, self.population),
-                    "budget": self.evaluations,
-                    "contours": list(self.contours),
-                    "config": cfg,
-                }
-                t["key"] = task_key(t)
-                out.append(t)
-        return out
-
-
-def task_key(task: Dict[str, Any]) -> str:
-    """A hash of everything that determines a run's result."""
-    payload = {k: task[k] for k in sorted(task) if k != "key"}
-    payload["version"] = _core.__version__
-    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def iterations_for_budget(algorithm: str, budget: int, population: int) -> int:
-    """Update steps an algorithm needs to spend ``budget`` evaluations with its
-    default settings: PSO and GWO ``budget/population - 1``; BBO
-    ``(budget - population)/(population - 2)`` (its two elites are not
-    re-evaluated); IWO by following its population growth from 10 plants
-    (seeds per plant linear in rank from 5 to 0), capped at ``population``."""
-    if algorithm in ("pso", "gwo"):
-        return max(1, math.ceil(budget / population) - 1)
-    if algorithm == "bbo":
-        return max(1, math.ceil((budget - population) / (population - 2)))
-    if algorithm == "iwo":
-        m, spent, t = min(10, population), min(10, population), 0
-        while spent < budget:
-            seeds = sum(int(5 * (m - 1 - r) / (m - 1)) for r in range(m)) if m > 1 else 5
-            spent += seeds
-            m = min(population, m + seeds)
-            t += 1
-        return max(1, t)
-    raise ValueError(f"algorithm: unknown {algorithm!r}")
-
-
-def initial_population(seed: int, population: int, dim: int = 18) -> np.ndarray:
-    """The common starting population of a seed: uniform in [0.1, 1.9]."""
-    rng = np.random.default_rng([int(seed), 0x6A47])
-    return rng.uniform(0.1, 1.9, size=(population, dim))
+from ..config import SimConfig
+from .interrupt import _sigint_deferred
+from .spec import StudySpec, initial_population
 
 
 @dataclass(frozen=True)
@@ -191,7 +72,7 @@ def run_task(
     """Run one (algorithm, seed) task; a pure function of the task (Dask-safe).
     With ``dask_progress`` (on a Dask worker) it reports per-iteration
     progress to the client as worker events."""
-    from .optim import tune
+    from ..optim import tune
 
     if dask_progress:
         progress = _dask_progress(task)
@@ -405,31 +286,6 @@ def local_cluster(n_workers: int) -> Iterator[Tuple[str, ClusterMap]]:
             cluster.close()
 
 
-def sigint_is_ours() -> bool:
-    """Whether this code may install a SIGINT handler: in the main thread, and
-    Ctrl-C not ignored (a background job's SIGINT is, and stays so)."""
-    return threading.current_thread() is threading.main_thread() and signal.getsignal(
-        signal.SIGINT
-    ) not in (signal.SIG_IGN, None)
-
-
-@contextlib.contextmanager
-def _sigint_deferred() -> Iterator[None]:
-    """Ctrl-C inside is held until the block ends, then raised: interrupted,
-    Dask's shutdown waits out its timeouts (seconds) instead of stopping."""
-    if not sigint_is_ours():
-        yield
-        return
-    held: List[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if held:
-        raise KeyboardInterrupt
-
-
 def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
     if scheduler is None:
         with local_cluster(n_workers) as (address, _):
@@ -468,87 +324,3 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
                 log(f"FAILED {t['algorithm']} seed {t['seed']} (after one retry): {e!r}")
     finally:
         client.close()
-
-
-# ------------------------------------------------------------------ statistics
-
-
-def summary_statistics(
-    results: Sequence[RunResult], fr: Optional[Dict[str, Any]] = None
-) -> pl.DataFrame:
-    """Per algorithm: runs, median, q1, q3, iqr, best, worst final fitness,
-    and the mean Friedman rank over the seeds every algorithm finished
-    (``fr``: :func:`friedman`'s result, when the caller already has it)."""
-    df = pl.DataFrame(
-        {
-            "algorithm": [r.algorithm for r in results],
-            "seed": [r.seed for r in results],
-            "fitness": [r.fitness for r in results],
-        }
-    )
-    ranks = (fr if fr is not None else friedman(results))["mean_rank"]
-    rows = []
-    for a in dict.fromkeys(r.algorithm for r in results):
-        f = df.filter(pl.col("algorithm") == a)["fitness"].to_numpy()
-        q1, med, q3 = np.percentile(f, [25, 50, 75])
-        rows.append(
-            {
-                "algorithm": a,
-                "runs": len(f),
-                "median": float(med),
-                "q1": float(q1),
-                "q3": float(q3),
-                "iqr": float(q3 - q1),
-                "best": float(f.min()),
-                "worst": float(f.max()),
-                "mean_rank": ranks.get(a, float("nan")),
-            }
-        )
-    return pl.DataFrame(rows)
-
-
-def _by_algorithm(results: Sequence[RunResult]) -> Dict[str, Dict[int, float]]:
-    out: Dict[str, Dict[int, float]] = {}
-    for r in results:
-        out.setdefault(r.algorithm, {})[r.seed] = r.fitness
-    return out
-
-
-def pairwise_ranksums(results: Sequence[RunResult]) -> pl.DataFrame:
-    """Two-sided Wilcoxon rank-sum p-values between every pair of algorithms
-    (scipy.stats.ranksums); NaN on the diagonal."""
-    from scipy import stats
-
-    by = _by_algorithm(results)
-    algs = list(by)
-    cols: Dict[str, List[float]] = {"algorithm": algs}  # type: ignore[dict-item]
-    for b in algs:
-        col = []
-        for a in algs:
-            if a == b:
-                col.append(float("nan"))
-            else:
-                col.append(float(stats.ranksums(list(by[a].values()), list(by[b].values())).pvalue))
-        cols[b] = col
-    return pl.DataFrame(cols)
-
-
-def friedman(results: Sequence[RunResult]) -> Dict[str, Any]:
-    """Friedman test over the seeds that every algorithm finished: mean rank
-    per algorithm (1 = best), the statistic and p-value (None with fewer than
-    three algorithms or two seeds)."""
-    from scipy import stats
-
-    by = _by_algorithm(results)
-    algs = list(by)
-    common = sorted(set.intersection(*(set(v) for v in by.values()))) if by else []
-    if not common:
-        return {"mean_rank": {}, "statistic": None, "pvalue": None, "seeds": 0}
-    table = np.array([[by[a][s] for a in algs] for s in common])
-    ranks = np.apply_along_axis(stats.rankdata, 1, table)
-    mean_rank = {a: float(ranks[:, i].mean()) for i, a in enumerate(algs)}
-    stat = p = None
-    if len(algs) >= 3 and len(common) >= 2:
-        res = stats.friedmanchisquare(*[table[:, i] for i in range(len(algs))])
-        stat, p = float(res.statistic), float(res.pvalue)
-    return {"mean_rank": mean_rank, "statistic": stat, "pvalue": p, "seeds": len(common)}

@@ -1,0 +1,171 @@
+"""The report's figures, drawn from data handed in (no simulation here):
+the contours (Figure 8 analog), learning curves (Figure 9), and one run's
+tracking errors and path (Figures 10-17)."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import Dict, Sequence
+
+import numpy as np
+
+from ..contours import contour
+from ..results import SimResult
+from ..study import RunResult
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def fig_contours(path: Path, variant: str) -> None:
+    """Figure 8 analog: the four reference contours and their control points."""
+    plt = _plt()
+    fig, axs = plt.subplots(2, 2, figsize=(9, 8))
+    for ax, name in zip(axs.ravel(), ("star", "bow", "circle", "heart")):
+        c = contour(name, variant)
+        p = c.evaluate(np.linspace(0, 1, 2001))
+        ax.plot(p[:, 0], p[:, 1], "b-", lw=1.5, label="NURBS")
+        ax.plot(
+            c.points[:, 0], c.points[:, 1], "o--", color="0.5", ms=4, lw=0.8, label="control points"
+        )
+        ax.set_title(name)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (um)")
+        ax.set_ylabel("y (um)")
+        ax.grid(alpha=0.3)
+    axs[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Reference contours ({variant} Table 2)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def fig_learning(path: Path, results: Sequence[RunResult], budget: int) -> None:
+    """Figure 9 analog: best fitness vs evaluations, log y; median and IQR over seeds."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for alg in dict.fromkeys(r.algorithm for r in results):
+        runs = [r for r in results if r.algorithm == alg]
+        # From the first evaluation count at which every run has a value.
+        grid = np.linspace(max(r.history["evaluations"][0] for r in runs), budget, 300)
+        curves = []
+        for r in runs:
+            ev = np.asarray(r.history["evaluations"], dtype=float)
+            best = np.asarray(r.history["best"], dtype=float)
+            idx = np.searchsorted(ev, grid, side="right") - 1
+            curves.append(np.where(idx >= 0, best[np.clip(idx, 0, None)], np.nan))
+        c = np.array(curves)
+        med = np.nanmedian(c, axis=0)
+        (line,) = ax.plot(grid, med, label=f"{alg.upper()} (n={len(curves)})")
+        if len(curves) > 1:
+            q1, q3 = np.nanpercentile(c, [25, 75], axis=0)
+            ax.fill_between(grid, q1, q3, color=line.get_color(), alpha=0.2)
+    ax.set_yscale("log")
+    ax.set_xlabel("fitness evaluations")
+    ax.set_ylabel("best fitness (mean ITAE, eq. 29)")
+    ax.set_title("Learning curves (median; band: inter-quartile range over seeds)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+class _TrackingCanvas:
+    """The tracking figure's artists, built once per thread and redrawn with
+    each run's data: building the figure, its axes and ticks is about 45 %
+    of drawing one (0.36 s fresh against 0.20 s reused, measured)."""
+
+    def __init__(self) -> None:
+        # Outside pyplot: a figure kept for reuse must not show up among the
+        # caller's open figures.
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(11, 8))
+        axs = fig.subplots(2, 2)
+        self.fig, self.axs = fig, axs
+        (self.ex,) = axs[0, 0].plot([], [], lw=0.8)
+        axs[0, 0].set_title("(a) X tracking error")
+        axs[0, 0].set_ylabel("e_x (um)")
+        (self.eym,) = axs[0, 1].plot([], [], lw=0.8, label="master")
+        (self.eys,) = axs[0, 1].plot([], [], lw=0.8, label="slave")
+        axs[0, 1].set_title("(b) Y tracking errors")
+        axs[0, 1].set_ylabel("e_y (um)")
+        axs[0, 1].legend(fontsize=8)
+        (self.esync,) = axs[1, 0].plot([], [], lw=0.8, color="C3")
+        axs[1, 0].set_title("(c) synchronisation error y_M - y_S")
+        axs[1, 0].set_ylabel("e_sync (um)")
+        for ax in (axs[0, 0], axs[0, 1], axs[1, 0]):
+            ax.set_xlabel("t (s)")
+            ax.grid(alpha=0.3)
+        ax = axs[1, 1]
+        (self.ref,) = ax.plot([], [], color="0.6", lw=2.5, label="reference")
+        self.actual = ax.scatter([0.0], [0.0], c=[0.0], s=3, cmap="viridis", label="actual")
+        self.colorbar = fig.colorbar(self.actual, ax=ax, label="contour error (um)")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title("(d) X-Y: reference and actual")
+        ax.set_xlabel("x (um)")
+        ax.set_ylabel("(y_M + y_S)/2 (um)")
+        # The scatter's legend marker in the colour of zero error (a legend
+        # made from the scatter would keep the colour it had when built).
+        from matplotlib.lines import Line2D
+
+        marker = Line2D(
+            [], [], ls="", marker="o", ms=2, color=self.actual.cmap(0.0), label="actual"
+        )
+        ax.legend(handles=[self.ref, marker], fontsize=8, loc="upper right")
+        self.title = fig.suptitle("")
+        # Fixed margins: tight_layout would draw each figure an extra time
+        # to measure it.
+        fig.subplots_adjust(left=0.08, right=0.97, bottom=0.07, top=0.92, wspace=0.28, hspace=0.3)
+
+
+_CANVASES: Dict[int, _TrackingCanvas] = {}
+
+
+def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
+    """Figures 10-17 analog of one run: X error, Y errors, sync error, and the
+    XY path coloured by its contour error."""
+    t = res.trace
+    tt = t["t"].to_numpy()
+    cv = _CANVASES.get(threading.get_ident())
+    if cv is None:
+        cv = _CANVASES[threading.get_ident()] = _TrackingCanvas()
+    cv.ex.set_data(tt, t["ex"].to_numpy())
+    cv.eym.set_data(tt, t["eym"].to_numpy())
+    cv.eys.set_data(tt, t["eys"].to_numpy())
+    cv.esync.set_data(tt, t["esync"].to_numpy())
+    for ax in (cv.axs[0, 0], cv.axs[0, 1], cv.axs[1, 0]):
+        ax.relim()
+        ax.autoscale_view()
+    c = res.contour
+    xs = t["x"].to_numpy()
+    ys = 0.5 * (t["ym"].to_numpy() + t["ys"].to_numpy())
+    step = max(1, len(xs) // 2000)
+    pts = np.column_stack([xs[::step], ys[::step]])
+    dist, _ = c.project(pts)
+    ref = c.evaluate(np.linspace(0, 1, 2001))
+    cv.ref.set_data(ref[:, 0], ref[:, 1])
+    cv.actual.set_offsets(pts)
+    cv.actual.set_array(dist)
+    cv.actual.set_clim(float(np.min(dist)), float(np.max(dist)))
+    cv.colorbar.update_normal(cv.actual)
+    ax = cv.axs[1, 1]
+    # This run's data only (the artists were drawn with earlier runs').
+    ax.ignore_existing_data_limits = True
+    ax.update_datalim(ref)
+    ax.update_datalim(pts)
+    ax.autoscale_view()
+    m = res.metrics
+    cv.title.set_text(
+        f"{alg.upper()} on the {name}: ITAE {m['itae']:.1f}, ATE {m['ate']:.2f} um, "
+        f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um"
+    )
+    cv.fig.savefig(path, dpi=80)

@@ -1,0 +1,234 @@
+"""Writing the report: the figure jobs (the tracking figures' runs are
+simulated by the job, then drawn), the tables, study.json, and the Markdown
+and HTML documents."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import platform
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, Iterable, List, Optional
+
+import polars as pl
+
+from .. import _core
+from ..config import SimConfig
+from ..params import Params
+from ..results import simulate
+from ..study import RunResult, StudyOutcome, StudySpec, friedman
+from . import figures
+from .tables import study_tables, to_html_table, to_markdown
+
+
+def require_report_extra() -> None:
+    missing = []
+    for mod in ("matplotlib", "scipy"):
+        try:
+            __import__(mod)
+        except ImportError:
+            missing.append(mod)
+    if missing:
+        raise ImportError(
+            f"{', '.join(missing)} not installed: the report needs the extra, "
+            "pip install 'gantry_rs[report]'"
+        )
+
+
+def _tracking(path: Path, alg: str, name: str, params: Params, cfg: SimConfig) -> None:
+    figures.fig_tracking(path, alg, name, simulate(params, name, cfg))
+
+
+_FIGURES: Dict[str, Callable[..., None]] = {
+    "contours": figures.fig_contours,
+    "learning": figures.fig_learning,
+    "tracking": _tracking,
+}
+
+
+def _draw_job(job: tuple) -> None:
+    """One figure job ``(kind, path, *args)``: a picklable top-level function
+    for a parallel map."""
+    _FIGURES[job[0]](*job[1:])
+
+
+@dataclass
+class Report:
+    tables: Dict[str, pl.DataFrame]
+    figures: List[Path]
+    html: Path
+    markdown: Path
+
+
+def _versions() -> Dict[str, str]:
+    v = {
+        "gantry_rs": _core.__version__,
+        "simd": _core.simd_isa(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+    }
+    for mod in ("numpy", "polars", "scipy", "matplotlib", "dask", "distributed"):
+        try:
+            v[mod] = __import__(mod).__version__
+        except ImportError:
+            pass
+    return v
+
+
+def write_report(
+    spec: StudySpec,
+    outcome: StudyOutcome,
+    out: Path,
+    pmap: Optional[Callable[..., Iterable[Any]]] = None,
+) -> Report:
+    """Write every table (CSV and Markdown), figure (PNG) and the reports.
+
+    ``pmap(fn, *iterables)``, a parallel ``map``, renders the figures side by
+    side; one with a ``submit`` method (:class:`gantry_rs.study.ClusterMap`)
+    draws them on its workers while this process computes the tables, and
+    drops the ones not yet drawn if that fails or is interrupted. Without
+    ``pmap`` they are drawn here one after another.
+    """
+    require_report_extra()
+    out = Path(out)
+    figs = out / "figures"
+    tabs = out / "tables"
+    figs.mkdir(parents=True, exist_ok=True)
+    tabs.mkdir(parents=True, exist_ok=True)
+    cfg = spec.config
+    results = outcome.results
+    best_run: Dict[str, RunResult] = {}
+    for r in results:
+        if r.algorithm not in best_run or r.fitness < best_run[r.algorithm].fitness:
+            best_run[r.algorithm] = r
+    best = {a: Params.from_vector(r.best, check_bounds=False) for a, r in best_run.items()}
+
+    # The figures first: with a ClusterMap they are drawn on its workers
+    # while this process computes the tables.
+    fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
+    jobs: List[tuple] = [
+        ("contours", fig_paths[0], cfg.contour_variant),
+        ("learning", fig_paths[1], results, spec.evaluations),
+    ]
+    for a, p in best.items():
+        for name in spec.contours:
+            path = figs / f"tracking_{a}_{name}.png"
+            jobs.append(("tracking", path, a, name, p, cfg))
+            fig_paths.append(path)
+    pending = None
+    if pmap is None:
+        for job in jobs:
+            _draw_job(job)
+    elif hasattr(pmap, "submit"):
+        pending = pmap.submit(_draw_job, jobs)
+    else:
+        list(pmap(_draw_job, jobs))
+    try:
+        fr = friedman(results)
+        tables = study_tables(spec, results, best, fr)
+        if pending is not None:
+            pending.result()
+    except BaseException:
+        # Ctrl-C or a failure here: drop the figures not yet drawn.
+        if pending is not None:
+            pending.cancel()
+        raise
+    for name, df in tables.items():
+        df.write_csv(tabs / f"{name}.csv")
+        (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
+
+    meta = {
+        "algorithms": list(spec.algorithms),
+        "seeds": list(spec.seeds),
+        "iterations (paper)": spec.iterations,
+        "population": spec.population,
+        "evaluation budget per run": spec.evaluations,
+        "contours": list(spec.contours),
+        "runs finished": len(results),
+        "runs reused from an earlier invocation": outcome.skipped,
+        "runs failed": [f"{k}: {e}" for k, e in outcome.failed],
+        "study wall time (s)": round(outcome.wall, 2),
+        "friedman": {k: v for k, v in fr.items()},
+        "versions": _versions(),
+    }
+    (out / "study.json").write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
+    md = _markdown(spec, tables, fig_paths, meta, out)
+    md_path = out / "report.md"
+    md_path.write_text(md, encoding="utf-8")
+    html_path = out / "report.html"
+    html_path.write_text(_html(spec, tables, fig_paths, meta), encoding="utf-8")
+    return Report(tables, fig_paths, html_path, md_path)
+
+
+_TITLES = {
+    "table4_gains": (
+        "Table 4 analog: best gains per algorithm (paper column order), ours beside the paper's"
+    ),
+    "table5_metrics": (
+        "Table 5 analog: the best gains of each algorithm on each contour, "
+        "beside the paper's Table 5"
+    ),
+    "published_gains": "The paper's own Table 4 gains run in this simulator, beside its Table 5",
+    "runs": "Every run",
+    "statistics": "Final fitness over seeds (median, quartiles, best, worst; mean Friedman rank)",
+    "ranksum_pvalues": "Pairwise Wilcoxon rank-sum p-values (two-sided)",
+}
+
+_INTRO = (
+    "Each algorithm had the same evaluation budget and, within a seed, the same initial "
+    "population. The paper gives neither its normalisation, time law nor fuzzy universes, so its "
+    "published gains are not expected to reproduce its numbers here; the tuned gains are this "
+    "simulator's own (see docs/reproduction.md)."
+)
+
+
+def _markdown(spec, tables, figs, meta, out: Path) -> str:
+    lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", "", _INTRO, ""]
+    for name, df in tables.items():
+        lines += [f"## {_TITLES[name]}", "", to_markdown(df), ""]
+    lines += ["## Figures", ""]
+    for f in figs:
+        lines += [f"![{f.stem}]({f.relative_to(out).as_posix()})", ""]
+    lines += ["## Study", "", "```json", json.dumps(meta, indent=2, default=str), "```", ""]
+    lines += ["## Configuration", "", "```toml", spec.config.to_toml(), "```", ""]
+    return "\n".join(lines)
+
+
+def _img(path: Path) -> str:
+    data = base64.b64encode(path.read_bytes()).decode()
+    name = html.escape(path.stem)
+    return (
+        f'<figure><img alt="{name}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{name}</figcaption></figure>"
+    )
+
+
+def _html(spec, tables, figs, meta) -> str:
+    css = (
+        "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
+        "table{border-collapse:collapse;font-size:13px;margin-bottom:1.5em}"
+        "td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}"
+        "th{background:#f0f0f0}img{max-width:100%}pre{background:#f7f7f7;padding:1em;overflow:auto}"
+    )
+    parts = [
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        "<title>gantry_rs reproduction report</title>",
+        f"<style>{css}</style></head><body>",
+        "<h1>gantry_rs: reproduction of Mao, Chen and Kao (2024)</h1>",
+        f"<p>{html.escape(_INTRO)}</p>",
+    ]
+    for name, df in tables.items():
+        parts += [f"<h2>{html.escape(_TITLES[name])}</h2>", to_html_table(df)]
+    parts.append("<h2>Figures</h2>")
+    parts += [_img(f) for f in figs]
+    parts += [
+        "<h2>Study, versions and run times</h2>",
+        f"<pre>{html.escape(json.dumps(meta, indent=2, default=str))}</pre>",
+        "<h2>Configuration</h2>",
+        f"<pre>{html.escape(spec.config.to_toml())}</pre>",
+        "</body></html>",
+    ]
+    return "\n".join(parts)

@@ -1,0 +1,151 @@
+"""The report's tables: Tables 4 and 5 analogs, the paper's own gains run
+here, the runs and their statistics; Markdown and HTML renderings of a
+table."""
+
+from __future__ import annotations
+
+import html
+from typing import Any, Dict, Optional, Sequence
+
+import numpy as np
+import polars as pl
+
+from .. import paper
+from ..config import SimConfig
+from ..params import PRESETS, Params
+from ..results import evaluate
+from ..study import RunResult, StudySpec, pairwise_ranksums, summary_statistics
+
+NAMES_T4 = ("ke", "mu", "kde", "lambda", "beta", "alpha")  # Table 4's column order
+AXES = ("x", "ym", "ys")
+
+
+def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
+    """The paper's Table 4 gains run in this simulator, beside its Table 5."""
+    cfg = config or SimConfig()
+    frames = [
+        evaluate(p, config=cfg).with_columns(pl.lit(name).alias("algorithm"))  # type: ignore[union-attr]
+        for name, p in PRESETS.items()
+    ]
+    ours = pl.concat(frames).select(
+        "algorithm", "contour", "ate", "tesd", "itae", "max_sync", "contour_error_mean", "diverged"
+    )
+    return ours.join(paper.table5(), on=["algorithm", "contour"], how="left")
+
+
+def table4(best: Dict[str, Params]) -> pl.DataFrame:
+    """Best gains per algorithm in Table 4's column order, ours beside the paper's."""
+    rows = []
+    for alg, p in best.items():
+        for source, params in (("gantry_rs", p), ("paper", PRESETS.get(alg.upper()))):
+            if params is None:
+                continue
+            for axis in AXES:
+                row: Dict[str, Any] = {"algorithm": alg.upper(), "source": source, "axis": axis}
+                for n in NAMES_T4:
+                    row[n] = params[f"{axis}.{n}"]
+                rows.append(row)
+    return pl.DataFrame(rows)
+
+
+def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
+    """ATE, TESD, ITAE per contour and average, per algorithm, beside Table 5;
+    sync and contour errors as extra columns."""
+    frames = []
+    for alg, df in per_contour.items():
+        frames.append(
+            df.select(
+                pl.lit(alg.upper()).alias("algorithm"),
+                "contour",
+                "ate",
+                "tesd",
+                "itae",
+                "max_sync",
+                "contour_error_mean",
+                "contour_error_max",
+                "diverged",
+            )
+        )
+    ours = pl.concat(frames)
+    t5 = paper.table5()
+    return ours.join(t5, on=["algorithm", "contour"], how="left").select(
+        "algorithm",
+        "contour",
+        "ate",
+        "paper_ate",
+        "tesd",
+        "paper_tesd",
+        "itae",
+        "paper_itae",
+        "max_sync",
+        "contour_error_mean",
+        "contour_error_max",
+        "diverged",
+    )
+
+
+def to_markdown(df: pl.DataFrame, digits: int = 4) -> str:
+    def cell(v: Any) -> str:
+        if v is None:
+            return ""
+        if isinstance(v, float):
+            if not np.isfinite(v):
+                return str(v)
+            return (
+                f"{v:.{digits}g}"
+                if abs(v) >= 1e5 or (v != 0 and abs(v) < 1e-3)
+                else f"{v:.{digits}f}"
+            )
+        return str(v)
+
+    head = "| " + " | ".join(df.columns) + " |"
+    sep = "|" + "|".join("---" for _ in df.columns) + "|"
+    body = ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.iter_rows()]
+    return "\n".join([head, sep, *body])
+
+
+def to_html_table(df: pl.DataFrame, digits: int = 4) -> str:
+    out = ["<table><thead><tr>"]
+    out += [f"<th>{html.escape(c)}</th>" for c in df.columns]
+    out.append("</tr></thead><tbody>")
+    for row in df.iter_rows():
+        out.append("<tr>")
+        for v in row:
+            if isinstance(v, float):
+                s = f"{v:.{digits}f}" if np.isfinite(v) and abs(v) < 1e5 else f"{v:.{digits}g}"
+            else:
+                s = "" if v is None else str(v)
+            out.append(f"<td>{html.escape(s)}</td>")
+        out.append("</tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def study_tables(
+    spec: StudySpec,
+    results: Sequence[RunResult],
+    best: Dict[str, Params],
+    fr: Dict[str, Any],
+) -> Dict[str, pl.DataFrame]:
+    """Every table of the report, written to ``tables/`` by the caller."""
+    cfg = spec.config
+    per_contour = {a: evaluate(p, list(spec.contours), cfg) for a, p in best.items()}
+    tables: Dict[str, pl.DataFrame] = {
+        "table4_gains": table4(best),
+        "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
+        "published_gains": presets_table(cfg),
+        "runs": pl.DataFrame(
+            {
+                "algorithm": [r.algorithm for r in results],
+                "seed": [r.seed for r in results],
+                "fitness": [r.fitness for r in results],
+                "evaluations": [r.evaluations for r in results],
+                "iterations": [r.iterations for r in results],
+                "elapsed_s": [r.elapsed for r in results],
+            }
+        ),
+        "statistics": summary_statistics(results, fr),
+    }
+    if len({r.seed for r in results}) >= 2:
+        tables["ranksum_pvalues"] = pairwise_ranksums(results)
+    return tables

@@ -1,0 +1,56 @@
+"""The paper's study: every algorithm, several seeds, equal budgets.
+
+Its parts: :mod:`.spec` (what runs, budgets, starts), :mod:`.execution`
+(running and caching), :mod:`.statistics`, :mod:`.interrupt` (Ctrl-C).
+
+A study is a set of independent (algorithm, seed) runs. Each run tunes the
+gantry on eq. 29's fitness with
+
+- the same evaluation budget for every algorithm, ``population x
+  (iterations + 1)`` evaluations (6 030 with the paper's 200 iterations and
+  30 agents), met exactly; each algorithm's own schedule (GWO's ``a``, IWO's
+  sigma) is laid over the iterations that budget buys it (see
+  :func:`iterations_for_budget`);
+- the same initial population for every algorithm within a seed
+  (:func:`initial_population`; IWO starts from its first 10 rows).
+
+Runs execute in-process (``scheduler="inline"``) or as Dask tasks (a
+``LocalCluster`` by default, or an existing cluster's address). Each finished
+run is written to ``<out>/runs/<algorithm>-seed<seed>.json`` as it arrives; a
+rerun with the same settings skips the runs already there.
+"""
+
+from .execution import (
+    PROGRESS_TOPIC,
+    ClusterMap,
+    Pending,
+    RunResult,
+    StudyOutcome,
+    local_cluster,
+    run_study,
+    run_task,
+)
+from .interrupt import _sigint_deferred, sigint_is_ours
+from .spec import ALGORITHMS, StudySpec, initial_population, iterations_for_budget, task_key
+from .statistics import friedman, pairwise_ranksums, summary_statistics
+
+__all__ = [
+    "ALGORITHMS",
+    "PROGRESS_TOPIC",
+    "StudySpec",
+    "StudyOutcome",
+    "RunResult",
+    "iterations_for_budget",
+    "initial_population",
+    "task_key",
+    "run_task",
+    "run_study",
+    "summary_statistics",
+    "pairwise_ranksums",
+    "friedman",
+    "local_cluster",
+    "ClusterMap",
+    "Pending",
+    "sigint_is_ours",
+    "_sigint_deferred",
+]

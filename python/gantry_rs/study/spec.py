@@ -1,0 +1,100 @@
+"""What a study runs: its algorithms, seeds and budget, one task per
+(algorithm, seed), each task's key, and the arithmetic that gives every
+algorithm the same evaluation budget and start."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .. import _core
+from ..config import SimConfig
+from ..contours import CONTOUR_NAMES
+
+ALGORITHMS = tuple(_core.ALGORITHMS)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """What to run. ``budget`` defaults to ``population * (iterations + 1)``."""
+
+    algorithms: Tuple[str, ...] = ALGORITHMS
+    seeds: Tuple[int, ...] = (0,)
+    iterations: int = 200
+    population: int = 30
+    contours: Tuple[str, ...] = tuple(CONTOUR_NAMES)
+    config: SimConfig = field(default_factory=SimConfig)
+    budget: Optional[int] = None
+
+    def __post_init__(self) -> None:
+        if self.iterations < 1:
+            raise ValueError(f"iterations: must be >= 1, got {self.iterations}")
+        if self.population < 4:
+            raise ValueError(f"population: must be >= 4 (GWO's minimum), got {self.population}")
+        if not self.seeds:
+            raise ValueError("seeds: need at least one seed")
+        bad = [a for a in self.algorithms if a not in ALGORITHMS]
+        if bad:
+            raise ValueError(f"algorithms: unknown {bad[0]!r}; valid: {', '.join(ALGORITHMS)}")
+
+    @property
+    def evaluations(self) -> int:
+        return self.budget if self.budget is not None else self.population * (self.iterations + 1)
+
+    def tasks(self) -> List[Dict[str, Any]]:
+        """One JSON-serialisable task per (algorithm, seed)."""
+        cfg = self.config.to_toml()
+        out = []
+        for seed in self.seeds:
+            for a in self.algorithms:
+                t = {
+                    "algorithm": a,
+                    "seed": int(seed),
+                    "population": self.population,
+                    "iterations": iterations_for_budget(a, self.evaluations, self.population),
+                    "budget": self.evaluations,
+                    "contours": list(self.contours),
+                    "config": cfg,
+                }
+                t["key"] = task_key(t)
+                out.append(t)
+        return out
+
+
+def task_key(task: Dict[str, Any]) -> str:
+    """A hash of everything that determines a run's result."""
+    payload = {k: task[k] for k in sorted(task) if k != "key"}
+    payload["version"] = _core.__version__
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def iterations_for_budget(algorithm: str, budget: int, population: int) -> int:
+    """Update steps an algorithm needs to spend ``budget`` evaluations with its
+    default settings: PSO and GWO ``budget/population - 1``; BBO
+    ``(budget - population)/(population - 2)`` (its two elites are not
+    re-evaluated); IWO by following its population growth from 10 plants
+    (seeds per plant linear in rank from 5 to 0), capped at ``population``."""
+    if algorithm in ("pso", "gwo"):
+        return max(1, math.ceil(budget / population) - 1)
+    if algorithm == "bbo":
+        return max(1, math.ceil((budget - population) / (population - 2)))
+    if algorithm == "iwo":
+        m, spent, t = min(10, population), min(10, population), 0
+        while spent < budget:
+            seeds = sum(int(5 * (m - 1 - r) / (m - 1)) for r in range(m)) if m > 1 else 5
+            spent += seeds
+            m = min(population, m + seeds)
+            t += 1
+        return max(1, t)
+    raise ValueError(f"algorithm: unknown {algorithm!r}")
+
+
+def initial_population(seed: int, population: int, dim: int = 18) -> np.ndarray:
+    """The common starting population of a seed: uniform in [0.1, 1.9]."""
+    rng = np.random.default_rng([int(seed), 0x6A47])
+    return rng.uniform(0.1, 1.9, size=(population, dim))
