@@ -36,20 +36,8 @@ __all__ = [
 
 ALGORITHMS = tuple(_core.ALGORITHMS)
 
-_DESCRIPTIONS = {
-    "pso": "particle swarm optimisation (Kennedy and Eberhart 1995), inertia w, clamp vmax",
-    "iwo": "invasive weed optimisation (Mehrabian and Lucas 2006)",
-    "gwo": "grey wolf optimiser (Mirjalili et al. 2014)",
-    "bbo": "biogeography-based optimisation (Simon 2008)",
-}
-
-#: Which setting the generic ``population`` argument sets.
-_POPULATION_FIELD = {
-    "pso": "population",
-    "gwo": "population",
-    "bbo": "population",
-    "iwo": "max_population",
-}
+#: name -> (description, the setting ``population`` sets, default settings JSON)
+_REGISTRY = {name: (desc, pop, js) for name, desc, pop, js in _core.algorithm_defaults()}
 
 
 @dataclass(frozen=True)
@@ -64,17 +52,15 @@ class Progress:
 
 def algorithms() -> List[Dict[str, Any]]:
     """The algorithms with their settings and defaults (the paper's, specification §10)."""
-    out = []
-    for name, js in _core.algorithm_defaults():
-        out.append(
-            {
-                "name": name,
-                "description": _DESCRIPTIONS[name],
-                "population_setting": _POPULATION_FIELD[name],
-                "settings": json.loads(js),
-            }
-        )
-    return out
+    return [
+        {
+            "name": name,
+            "description": desc,
+            "population_setting": pop,
+            "settings": json.loads(js),
+        }
+        for name, (desc, pop, js) in _REGISTRY.items()
+    ]
 
 
 def _settings_json(algorithm: str, population: Optional[int], settings: Mapping[str, Any]) -> str:
@@ -85,7 +71,7 @@ def _settings_json(algorithm: str, population: Optional[int], settings: Mapping[
     a = algorithm.lower()
     s = dict(settings)
     if population is not None:
-        field = _POPULATION_FIELD[a]
+        field = _REGISTRY[a][1]
         if field in s and s[field] != population:
             raise ConfigError(
                 f"{a}.{field}: given both as population={population} and {field}={s[field]}"

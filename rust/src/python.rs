@@ -441,9 +441,11 @@ fn fitness_batch<'py>(
 ) -> Res<Bound<'py, PyArray1<f64>>> {
     let shape = population.shape().to_vec();
     let dim = shape[1];
-    if dim != 18 && dim != 19 {
+    let n = 3 * crate::controller::FOFPID_GAINS.len();
+    if dim != n && dim != n + 1 {
         return Err(ParamsError::new_err(format!(
-            "params: population must have shape (n, 18) or (n, 19), got {shape:?}"
+            "params: population must have shape (rows, {n}) or (rows, {}), got {shape:?}",
+            n + 1
         )));
     }
     let pop = population
@@ -683,14 +685,19 @@ use crate::optim::{
 };
 use crate::tuning::GantryProblem;
 
-/// `[(name, default settings JSON)]` of every algorithm.
+/// `[(name, description, population setting, default settings JSON)]` of
+/// every algorithm.
 #[pyfunction]
-fn algorithm_defaults() -> Vec<(String, String)> {
-    ALGORITHMS
+fn algorithm_defaults() -> Vec<(String, String, String, String)> {
+    crate::optim::Algorithm::ALL
         .iter()
-        .map(|n| {
-            let a = crate::optim::Algorithm::parse(n).expect("known name");
-            (n.to_string(), Settings::default_for(a).to_json())
+        .map(|&a| {
+            (
+                a.name().to_string(),
+                a.description().to_string(),
+                a.population_setting().to_string(),
+                Settings::default_for(a).to_json(),
+            )
         })
         .collect()
 }

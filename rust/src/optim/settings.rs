@@ -16,6 +16,34 @@ pub enum Algorithm {
 pub const ALGORITHMS: [&str; 4] = ["pso", "iwo", "gwo", "bbo"];
 
 impl Algorithm {
+    /// Every algorithm, in [`ALGORITHMS`] order.
+    pub const ALL: [Algorithm; 4] = [
+        Algorithm::Pso,
+        Algorithm::Iwo,
+        Algorithm::Gwo,
+        Algorithm::Bbo,
+    ];
+
+    /// One line for users: the method and its source.
+    pub fn description(self) -> &'static str {
+        match self {
+            Algorithm::Pso => {
+                "particle swarm optimisation (Kennedy and Eberhart 1995), inertia w, clamp vmax"
+            }
+            Algorithm::Iwo => "invasive weed optimisation (Mehrabian and Lucas 2006)",
+            Algorithm::Gwo => "grey wolf optimiser (Mirjalili et al. 2014)",
+            Algorithm::Bbo => "biogeography-based optimisation (Simon 2008)",
+        }
+    }
+
+    /// The setting a generic `population` argument sets (IWO: its maximum).
+    pub fn population_setting(self) -> &'static str {
+        match self {
+            Algorithm::Iwo => "max_population",
+            _ => "population",
+        }
+    }
+
     pub fn parse(name: &str) -> Result<Algorithm> {
         match name.to_ascii_lowercase().as_str() {
             "pso" => Ok(Algorithm::Pso),
