@@ -58,7 +58,7 @@ def test_a_field_that_changes_the_run_changes_the_result(change, name):
 
 
 def test_scenarios_are_kept_per_simulator_and_curve():
-    cfg = g.SimConfig(**BASE)
+    cfg = g.SimConfig(duration=0.29)
     star = g.contours.star()
     a = g.simulate(P, star, cfg).metrics
     assert cfg._sim.cached_scenarios() == 1
@@ -74,8 +74,9 @@ def test_scenarios_are_kept_per_simulator_and_curve():
     c = g.simulate(P, copy, cfg).metrics
     assert cfg._sim.cached_scenarios() == 2
     assert c == a
-    # Another config has its own (empty) store.
+    # Another config has its own (empty) store; an equal config shares it.
     assert g.SimConfig(duration=0.31)._sim.cached_scenarios() == 0
+    assert g.SimConfig(duration=0.29)._sim is cfg._sim
 
 
 def test_config_and_curve_survive_pickling():

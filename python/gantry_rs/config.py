@@ -10,6 +10,7 @@ simulator (the discretised plant) that every run under the config uses; use
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -256,7 +257,7 @@ class SimConfig:
             text = json.dumps(d)
         except TypeError as e:
             raise ConfigError(f"config: {e}") from None
-        object.__setattr__(self, "_sim", _core.Simulator(text))
+        object.__setattr__(self, "_sim", _simulator(text))
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain nested dict in the TOML schema."""
@@ -310,6 +311,15 @@ class SimConfig:
     def replace(self, **changes: Any) -> SimConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+@functools.lru_cache(maxsize=32)
+def _simulator(config_json: str) -> _core.Simulator:
+    """The core simulator of a config, shared by equal configs: keyed by the
+    whole config (every field), so a shared one is never another config's.
+    It keeps the sampled references of the curves run on it, so repeated
+    calls with equal configs (``config=None`` among them) build them once."""
+    return _core.Simulator(config_json)
 
 
 def resolve_config(config: Union[SimConfig, Mapping[str, Any], None]) -> SimConfig:
