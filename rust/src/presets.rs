@@ -60,21 +60,7 @@ pub fn paper(name: &str) -> Result<Params> {
             ))
         }
     };
-    Ok(Params { axes, kc: None })
-}
-
-impl Params {
-    /// The flat vector in specification §6 order.
-    pub fn to_vector(&self) -> Vec<f64> {
-        let mut v = Vec::with_capacity(19);
-        for a in &self.axes {
-            v.extend_from_slice(&[a.ke, a.kde, a.alpha, a.beta, a.mu, a.lambda]);
-        }
-        if let Some(kc) = self.kc {
-            v.push(kc);
-        }
-        v
-    }
+    Ok(Params::fofpid(axes, None))
 }
 
 #[cfg(test)]

@@ -21,9 +21,9 @@ impl Candidate {
     pub fn new(cfg: &Config, p: &Params) -> Result<Candidate> {
         Ok(Candidate {
             axes: [
-                AxisController::new(&p.axes[0], cfg.axes.x, cfg, "x")?,
-                AxisController::new(&p.axes[1], cfg.axes.ym, cfg, "ym")?,
-                AxisController::new(&p.axes[2], cfg.axes.ys, cfg, "ys")?,
+                AxisController::new(p.law, p.axis(0), cfg.axes.x, cfg, "x")?,
+                AxisController::new(p.law, p.axis(1), cfg.axes.ym, cfg, "ym")?,
+                AxisController::new(p.law, p.axis(2), cfg.axes.ys, cfg, "ys")?,
             ],
             kc: p.kc.unwrap_or(cfg.kc),
         })
