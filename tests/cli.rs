@@ -266,6 +266,8 @@ fn bad_configs_exit_2_naming_the_problem() {
     );
     expect_usage_error("[optimizer]\nalgorithm = \"aco\"\n", "optimizer.algorithm");
     expect_usage_error("ts = [\n", "invalid TOML");
+    // A huge finite time limit is refused (not a panic converting it).
+    expect_usage_error("[optimizer]\ntime_limit = 1e300\n", "optimizer.time_limit");
     let o = run(&["tune", "--config", "/nonexistent/c.toml"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read"));

@@ -150,11 +150,30 @@ def test_algorithms_listing():
         ({"algorithm": "pso", "max_evaluations": 0}, ConfigError, "max_evaluations"),
         ({"algorithm": "pso", "seed": -1}, ConfigError, "seed"),
         ({"algorithm": "pso", "initial": np.ones((3, 18))}, ParamsError, "initial"),
+        # A huge finite time limit is refused, not a panic converting it.
+        ({"algorithm": "pso", "time_limit": 1e300}, ConfigError, "time_limit.*at most"),
+        ({"algorithm": "pso", "time_limit": -1.0}, ConfigError, "time_limit"),
+        ({"algorithm": "pso", "time_limit": float("nan")}, ConfigError, "time_limit"),
+        ({"algorithm": "pso", "target": float("nan")}, ConfigError, "target"),
     ],
 )
 def test_bad_tune_inputs(kw, exc, match):
     with pytest.raises(exc, match=match):
         g.tune(contours=["star"], config=FAST, iterations=1, **kw)
+
+
+def test_huge_time_limit_is_refused_in_a_run_file_too(tmp_path):
+    with pytest.raises(ConfigError, match="optimizer.time_limit"):
+        g.tune(
+            "pso",
+            contours="star",
+            config=FAST,
+            iterations=1,
+            time_limit=1e300,
+            checkpoint=tmp_path / "r",
+        )
+    with pytest.raises(ConfigError, match="time_limit"):
+        g.optimize(sphere, BOUNDS, "pso", iterations=1, time_limit=1e300)
 
 
 def test_bad_optimize_inputs():

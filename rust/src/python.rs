@@ -716,24 +716,7 @@ fn budget_from(
     target: Option<f64>,
     time_limit: Option<f64>,
 ) -> Res<Budget> {
-    if max_evaluations == Some(0) {
-        return Err(ConfigError::new_err("max_evaluations: must be >= 1, got 0"));
-    }
-    let time_limit = match time_limit {
-        None => None,
-        Some(t) if t.is_finite() && t > 0.0 => Some(std::time::Duration::from_secs_f64(t)),
-        Some(t) => {
-            return Err(ConfigError::new_err(format!(
-                "time_limit: must be finite and > 0 seconds, got {t}"
-            )))
-        }
-    };
-    Ok(Budget {
-        iterations,
-        max_evaluations,
-        target,
-        time_limit,
-    })
+    Budget::new(iterations, max_evaluations, target, time_limit, "").map_err(to_py)
 }
 
 fn initial_from(initial: &Option<PyReadonlyArray2<'_, f64>>, dim: usize) -> Res<Option<Vec<f64>>> {

@@ -71,6 +71,8 @@ pub struct RunConfig {
     pub sim: Config,
     pub optimizer: OptimizerSection,
     pub settings: Settings,
+    /// The optimizer section's budget, validated.
+    budget: Budget,
 }
 
 impl RunConfig {
@@ -115,22 +117,16 @@ impl RunConfig {
                 ));
             }
         }
-        if optimizer.max_evaluations == Some(0) {
-            return Err(Error::config(
-                "optimizer.max_evaluations",
-                "must be >= 1, got 0",
-            ));
-        }
-        if let Some(t) = optimizer.time_limit {
-            if !(t.is_finite() && t > 0.0) {
-                return Err(Error::config(
-                    "optimizer.time_limit",
-                    format!("must be finite and > 0 seconds, got {t}"),
-                ));
-            }
-        }
+        let budget = Budget::new(
+            optimizer.iterations,
+            optimizer.max_evaluations,
+            optimizer.target,
+            optimizer.time_limit,
+            "optimizer.",
+        )?;
         Ok(RunConfig {
             sim,
+            budget,
             optimizer,
             settings,
         })
@@ -149,15 +145,7 @@ impl RunConfig {
     }
 
     pub fn budget(&self) -> Budget {
-        Budget {
-            iterations: self.optimizer.iterations,
-            max_evaluations: self.optimizer.max_evaluations,
-            target: self.optimizer.target,
-            time_limit: self
-                .optimizer
-                .time_limit
-                .map(std::time::Duration::from_secs_f64),
-        }
+        self.budget.clone()
     }
 
     pub fn problem(&self) -> Result<GantryProblem> {

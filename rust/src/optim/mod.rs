@@ -275,6 +275,55 @@ pub struct Budget {
     pub time_limit: Option<Duration>,
 }
 
+impl Budget {
+    /// A validated budget: `max_evaluations` at least 1; `time_limit` (s)
+    /// finite, positive and representable as a duration; `target` not NaN.
+    /// Errors name the field (`prefix` + field name).
+    pub fn new(
+        iterations: usize,
+        max_evaluations: Option<usize>,
+        target: Option<f64>,
+        time_limit: Option<f64>,
+        prefix: &str,
+    ) -> Result<Budget> {
+        if max_evaluations == Some(0) {
+            return Err(Error::config(
+                format!("{prefix}max_evaluations"),
+                "must be >= 1, got 0",
+            ));
+        }
+        if let Some(t) = target.filter(|t| t.is_nan()) {
+            return Err(Error::config(
+                format!("{prefix}target"),
+                format!("must be a number, got {t}"),
+            ));
+        }
+        let time_limit = match time_limit {
+            None => None,
+            Some(t) => Some(
+                Duration::try_from_secs_f64(t)
+                    .ok()
+                    .filter(|_| t.is_finite() && t > 0.0)
+                    .ok_or_else(|| {
+                        Error::config(
+                            format!("{prefix}time_limit"),
+                            format!(
+                                "must be finite, > 0 and at most {:e} seconds, got {t}",
+                                Duration::MAX.as_secs_f64()
+                            ),
+                        )
+                    })?,
+            ),
+        };
+        Ok(Budget {
+            iterations,
+            max_evaluations,
+            target,
+            time_limit,
+        })
+    }
+}
+
 /// One row of the history.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Record {
