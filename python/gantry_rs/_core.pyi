@@ -39,6 +39,7 @@ __all__ = [
     "frac_filter",
     "frac_response",
     "fuzzy_eval",
+    "iterations_for_budget",
     "open_loop",
     "optimize_fn",
     "oustaloup_zpk",
@@ -135,6 +136,7 @@ def fuzzy_eval(
 def rule_table() -> npt.NDArray[np.int64]: ...
 def algorithm_defaults() -> List[Tuple[str, str, str, str]]: ...
 def algorithm_settings(algorithm: str, settings_json: str) -> str: ...
+def iterations_for_budget(algorithm: str, settings_json: str, budget: int) -> int: ...
 def tune_gantry(
     algorithm: str,
     settings_json: str,

@@ -21,6 +21,9 @@ from ._core import AXIS_NAMES, GAIN_BOUNDS, GAIN_NAMES, ParamsError
 __all__ = ["AxisGains", "Params", "PRESETS"]
 
 BOUNDS: Tuple[float, float] = (GAIN_BOUNDS[0], GAIN_BOUNDS[1])
+#: Gains per axis and entries of the vector without ``kc`` (the core's layout).
+_PER_AXIS = len(GAIN_NAMES)
+_DIM = len(AXIS_NAMES) * _PER_AXIS
 
 
 @dataclass(frozen=True)
@@ -90,12 +93,14 @@ class Params:
     def from_vector(cls, v: Sequence[float], check_bounds: bool = True) -> Params:
         """From the flat vector (18 values, or 19 with ``kc``)."""
         arr = np.asarray(v, dtype=float)
-        if arr.ndim != 1 or arr.shape[0] not in (18, 19):
+        if arr.ndim != 1 or arr.shape[0] not in (_DIM, _DIM + 1):
             raise ParamsError(
-                f"params: need a vector of 18 values (19 with kc), got shape {arr.shape}"
+                f"params: need a vector of {_DIM} values ({_DIM + 1} with kc), "
+                f"got shape {arr.shape}"
             )
-        axes = [AxisGains(*map(float, arr[6 * i : 6 * i + 6])) for i in range(3)]
-        kc = float(arr[18]) if arr.shape[0] == 19 else None
+        n = _PER_AXIS
+        axes = [AxisGains(*map(float, arr[n * i : n * i + n])) for i in range(len(AXIS_NAMES))]
+        kc = float(arr[_DIM]) if arr.shape[0] == _DIM + 1 else None
         return cls(*axes, kc=kc, check_bounds=check_bounds)
 
     @classmethod

@@ -86,9 +86,10 @@ def _params_vector(params: ParamsLike) -> np.ndarray:
     if isinstance(params, Params):
         return params.to_vector()
     arr = np.asarray(params, dtype=float)
-    if arr.ndim != 1 or arr.shape[0] not in (18, 19):
+    dim = len(Params.names())
+    if arr.ndim != 1 or arr.shape[0] not in (dim, dim + 1):
         raise ParamsError(
-            f"params: need Params or a vector of 18 (or 19) values, got shape {arr.shape}"
+            f"params: need Params or a vector of {dim} (or {dim + 1}) values, got shape {arr.shape}"
         )
     return np.ascontiguousarray(arr)
 

@@ -702,6 +702,13 @@ fn algorithm_defaults() -> Vec<(String, String, String, String)> {
         .collect()
 }
 
+/// Update steps `settings` need to spend `budget` evaluations.
+#[pyfunction]
+fn iterations_for_budget(algorithm: &str, settings_json: &str, budget: usize) -> Res<usize> {
+    let s = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
+    Ok(s.iterations_for_budget(budget))
+}
+
 /// Validate settings; return the resolved JSON (defaults filled in).
 #[pyfunction]
 fn algorithm_settings(algorithm: &str, settings_json: &str) -> Res<String> {
@@ -1091,6 +1098,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PRESET_NAMES", crate::presets::PRESET_NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(algorithm_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
+    m.add_function(wrap_pyfunction!(iterations_for_budget, m)?)?;
     m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;
     m.add_function(wrap_pyfunction!(tune_dir, m)?)?;
     m.add_function(wrap_pyfunction!(resume_dir, m)?)?;

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -75,23 +74,15 @@ def task_key(task: Dict[str, Any]) -> str:
 
 def iterations_for_budget(algorithm: str, budget: int, population: int) -> int:
     """Update steps an algorithm needs to spend ``budget`` evaluations with its
-    default settings: PSO and GWO ``budget/population - 1``; BBO
-    ``(budget - population)/(population - 2)`` (its two elites are not
-    re-evaluated); IWO by following its population growth from 10 plants
-    (seeds per plant linear in rank from 5 to 0), capped at ``population``."""
-    if algorithm in ("pso", "gwo"):
-        return max(1, math.ceil(budget / population) - 1)
-    if algorithm == "bbo":
-        return max(1, math.ceil((budget - population) / (population - 2)))
-    if algorithm == "iwo":
-        m, spent, t = min(10, population), min(10, population), 0
-        while spent < budget:
-            seeds = sum(int(5 * (m - 1 - r) / (m - 1)) for r in range(m)) if m > 1 else 5
-            spent += seeds
-            m = min(population, m + seeds)
-            t += 1
-        return max(1, t)
-    raise ValueError(f"algorithm: unknown {algorithm!r}")
+    default settings and ``population``: PSO and GWO ``budget/population - 1``;
+    BBO ``(budget - population)/(population - elites)`` (its elites are not
+    re-evaluated); IWO by following its population growth from its initial
+    plants. The rule is the Rust core's (``Settings::iterations_for_budget``)."""
+    from ..optim import _settings_json
+
+    return int(
+        _core.iterations_for_budget(algorithm, _settings_json(algorithm, population, {}), budget)
+    )
 
 
 def initial_population(seed: int, population: int, dim: int = 18) -> np.ndarray:

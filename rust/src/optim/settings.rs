@@ -234,6 +234,39 @@ impl Settings {
         r.unwrap_or_default()
     }
 
+    /// Update steps these settings need to spend `budget` evaluations: PSO
+    /// and GWO `ceil(budget / population) - 1`; BBO
+    /// `ceil((budget - population) / (population - elites))` (the elites are
+    /// not re-evaluated); IWO by following its population's growth from the
+    /// initial plants (seeds per plant as [`super::iwo::Iwo::seed_count`]
+    /// gives them, the population capped at its maximum). At least 1.
+    pub fn iterations_for_budget(&self, budget: usize) -> usize {
+        let t = match self {
+            Settings::Pso(PsoSettings { population, .. })
+            | Settings::Gwo(GwoSettings { population, .. }) => {
+                budget.div_ceil((*population).max(1)).saturating_sub(1)
+            }
+            Settings::Bbo(s) => budget
+                .saturating_sub(s.population)
+                .div_ceil(s.population.saturating_sub(s.elites).max(1)),
+            Settings::Iwo(s) => {
+                let mut m = s.initial_population.min(s.max_population);
+                let (mut spent, mut t) = (m, 0);
+                while spent < budget {
+                    let seeds: usize = (0..m).map(|r| super::iwo::Iwo::seed_count(r, m, s)).sum();
+                    if seeds == 0 {
+                        break;
+                    }
+                    spent += seeds;
+                    m = (m + seeds).min(s.max_population);
+                    t += 1;
+                }
+                t
+            }
+        };
+        t.max(1)
+    }
+
     /// Rows of the initial population.
     pub fn initial_population(&self) -> usize {
         match self {
