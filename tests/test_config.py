@@ -94,3 +94,12 @@ def test_frozen_and_replace():
     with pytest.raises(ConfigError, match="unknown field"):
         SimConfig.from_dict({"tss": 1.0})
     assert issubclass(ConfigError, g.GantryError) and issubclass(ConfigError, ValueError)
+
+
+def test_controller_law_is_a_config_field():
+    c = SimConfig()
+    assert c.controller == "fofpid"
+    assert 'controller = "fofpid"' in c.to_toml()
+    assert SimConfig.from_toml(c.to_toml()) == c
+    with pytest.raises(ConfigError, match="controller"):
+        SimConfig(controller="pid")

@@ -222,6 +222,7 @@ class SimConfig:
     u_max: float = _DEFAULTS["u_max"]
     abort_error: float = _DEFAULTS["abort_error"]
     sync: str = _DEFAULTS["sync"]
+    controller: str = _DEFAULTS["controller"]
     kc: float = _DEFAULTS["kc"]
     tune_kc: bool = _DEFAULTS["tune_kc"]
     kc_bounds: Tuple[float, float] = tuple(_DEFAULTS["kc_bounds"])  # type: ignore[assignment]

@@ -10,6 +10,7 @@ use crate::plant::PlantConfig;
 use crate::trajectory::TimeLaw;
 use serde::{Deserialize, Serialize};
 
+pub use crate::controller::Law;
 pub use crate::sync::Sync;
 
 /// Per-axis normalisation of the FOFPID (specification §6).
@@ -111,6 +112,8 @@ pub struct Config {
     /// Tracking error beyond which a run counts as diverged (um).
     pub abort_error: f64,
     pub sync: Sync,
+    /// The axis controllers' law (every axis runs the same one).
+    pub controller: Law,
     /// Cross-coupling gain for `cross-coupled`.
     pub kc: f64,
     /// Tune `kc` as a 19th parameter.
@@ -135,6 +138,7 @@ impl Default for Config {
             u_max: 10.0,
             abort_error: 225_000.0,
             sync: Sync::Parallel,
+            controller: Law::Fofpid,
             kc: -5.0,
             tune_kc: false,
             kc_bounds: [-10.0, 10.0],

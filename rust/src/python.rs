@@ -283,8 +283,9 @@ fn trace_dict<'py>(py: Python<'py>, t: Trace) -> Res<Bound<'py, PyDict>> {
     Ok(d)
 }
 
-fn params_from(v: &[f64]) -> Res<Params> {
-    Params::from_vector(v).map_err(to_py)
+/// The parameters of `v` under the simulator's controller law.
+fn params_from(sim: &Simulator, v: &[f64]) -> Res<Params> {
+    sim.params(v).map_err(to_py)
 }
 
 /// Defaults of every config field, as JSON.
@@ -365,7 +366,7 @@ fn simulate<'py>(
     curve: PyRef<'py, PyCurve>,
     sim: PyRef<'py, PySimulator>,
 ) -> Res<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
-    let p = params_from(slice1(&params, "params")?)?;
+    let p = params_from(&sim.sim, slice1(&params, "params")?)?;
     let (s, c): (&PySimulator, &PyCurve) = (&sim, &curve);
     let (tr, m) = py
         .detach(|| -> crate::Result<(Trace, Metrics)> {
@@ -408,7 +409,7 @@ fn evaluate_contours<'py>(
     threads: Option<usize>,
 ) -> Res<Vec<Bound<'py, PyDict>>> {
     use rayon::prelude::*;
-    let p = params_from(slice1(&params, "params")?)?;
+    let p = params_from(&sim.sim, slice1(&params, "params")?)?;
     let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
     let s: &PySimulator = &sim;
     let pool = build_pool(threads)?;
@@ -453,7 +454,7 @@ fn fitness_batch<'py>(
         .map_err(|_| ParamsError::new_err("params: population must be C-contiguous"))?
         .to_vec();
     for (r, row) in pop.chunks(dim).enumerate() {
-        if let Err(e) = Params::from_vector(row) {
+        if let Err(e) = sim.sim.params(row) {
             return Err(ParamsError::new_err(format!("row {r}: {e}")));
         }
     }

@@ -378,7 +378,7 @@ impl<'a> RunFiles<'a> {
     /// Traces and metrics of the best parameters; best.json.
     fn write_result(&self, run: &Run) -> Result<()> {
         let (bx, bf) = run.best();
-        let best = Params::from_vector(&bx)?;
+        let best = self.problem.sim.params(&bx)?;
         let mut metrics = serde_json::Map::new();
         for sc in &self.problem.scenarios {
             let mut tr = Trace::default();

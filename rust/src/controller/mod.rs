@@ -16,6 +16,7 @@ pub use fofpid::{
 
 use crate::config::{AxisScale, Config};
 use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
 
 /// One gain of an axis law.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,8 +29,9 @@ pub struct GainSpec {
     pub order: bool,
 }
 
-/// The controller laws an axis can run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// The controller laws an axis can run (`controller` in the config).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Law {
     /// Fractional-order fuzzy PID (paper eq. 13).
     #[default]
@@ -71,10 +73,11 @@ pub struct Layout {
 }
 
 impl Layout {
-    /// The layout a config tunes (`tune_kc` adds `kc` in `kc_bounds`).
+    /// The layout a config tunes: its `controller`'s gains (`tune_kc` adds
+    /// `kc` in `kc_bounds`).
     pub fn of(cfg: &Config) -> Layout {
         Layout {
-            law: Law::Fofpid,
+            law: cfg.controller,
             kc: cfg.tune_kc.then_some(cfg.kc_bounds),
         }
     }

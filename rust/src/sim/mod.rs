@@ -74,9 +74,14 @@ impl Simulator {
             .unwrap_or_else(|| self.fitness_reference(v, scenarios))
     }
 
+    /// The parameters of vector `v` under this config's controller law.
+    pub fn params(&self, v: &[f64]) -> Result<Params> {
+        Params::from_law_vector(self.cfg.controller, v)
+    }
+
     /// Fitness of eq. 29 by the reference loop.
     pub fn fitness_reference(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
-        let p = Params::from_vector(v)?;
+        let p = self.params(v)?;
         let mut sum = 0.0;
         for sc in scenarios {
             sum += self.run(&p, sc, None)?.itae;
@@ -158,7 +163,7 @@ impl Simulator {
         par: bool,
     ) -> Vec<Result<f64>> {
         let cands: Vec<Result<Candidate>> = map_chunks(pop, dim, par, |v| {
-            Candidate::new(&self.cfg, &Params::from_vector(v)?)
+            Candidate::new(&self.cfg, &self.params(v)?)
         });
         // Whether a candidate fits the lane forms (a one-candidate loop
         // built for it says so).
