@@ -186,7 +186,8 @@ fn sigterm_also_checkpoints() {
     for _ in lines {}
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130));
-    let run = RunDir::open(&out).unwrap().read_checkpoint().unwrap();
+    let dir = RunDir::open(&out).unwrap();
+    let run = dir.read_checkpoint(&dir.read_config().unwrap()).unwrap();
     assert!(!run.finished() && run.iteration > 0);
 }
 
@@ -226,7 +227,8 @@ fn kill_9_never_corrupts_the_checkpoint() {
         std::thread::sleep(Duration::from_millis(delay));
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
-        let run = RunDir::open(&out).unwrap().read_checkpoint();
+        let dir = RunDir::open(&out).unwrap();
+        let run = dir.read_checkpoint(&dir.read_config().unwrap());
         assert!(
             run.is_ok(),
             "checkpoint unreadable after kill -9: {:?}",
@@ -346,4 +348,140 @@ fn simulate_and_evaluate() {
         "star,bow",
     ]);
     assert_eq!(o.stdout, o2.stdout, "params file and preset agree");
+}
+
+/// A run interrupted part-way (SIGINT after its first checkpoint): its
+/// directory, and the run file it started from.
+fn interrupted_run(name: &str) -> (PathBuf, PathBuf) {
+    let d = tmp(name);
+    let text = "duration = 2.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 400\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
+    let cfg = write(&d, "c.toml", text);
+    let out = d.join("run");
+    let child = Command::new(BIN)
+        .args([
+            "tune",
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(&out.join("checkpoint.json"), Duration::from_secs(60));
+    signal(&child, libc::SIGINT);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    (out, PathBuf::from(cfg))
+}
+
+#[test]
+fn resume_refuses_an_edited_config_or_a_damaged_clock() {
+    let (out, _) = interrupted_run("edited");
+    let cfg_path = out.join("config.toml");
+    let original = std::fs::read_to_string(&cfg_path).unwrap();
+    for (from, to, field) in [
+        (
+            "contours = [\"star\"]",
+            "contours = [\"circle\"]",
+            "optimizer.contours",
+        ),
+        ("ts = 0.001", "ts = 0.0005", "ts"),
+        (
+            "iterations = 400",
+            "iterations = 1000",
+            "optimizer.iterations",
+        ),
+    ] {
+        assert!(original.contains(from), "{from}");
+        std::fs::write(&cfg_path, original.replace(from, to)).unwrap();
+        let o = run(&["resume", out.to_str().unwrap(), "--quiet"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{from}: {err}");
+        assert!(
+            err.contains(field) && err.contains("differs"),
+            "{from}: {err}"
+        );
+    }
+    std::fs::write(&cfg_path, &original).unwrap();
+    let cp_path = out.join("checkpoint.json");
+    let cp = std::fs::read_to_string(&cp_path).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&cp).unwrap();
+    for bad in [serde_json::json!(-5.0), serde_json::json!(1e300)] {
+        v["run"]["elapsed_before"] = bad.clone();
+        std::fs::write(&cp_path, v.to_string()).unwrap();
+        let o = run(&["resume", out.to_str().unwrap(), "--quiet"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {err}");
+        assert!(err.contains("elapsed_before"), "{err}");
+    }
+}
+
+#[test]
+fn a_directory_that_is_not_a_run_is_never_written_over() {
+    let d = tmp("notarun");
+    let cfg = write(&d, "c.toml", SMALL);
+    let mine = d.join("mine");
+    std::fs::create_dir_all(&mine).unwrap();
+    std::fs::write(mine.join("config.toml"), "my own notes\n").unwrap();
+    let o = run(&["tune", "--config", &cfg, "--out", mine.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a run directory"));
+    assert_eq!(
+        std::fs::read_to_string(mine.join("config.toml")).unwrap(),
+        "my own notes\n"
+    );
+    // An empty directory is fine.
+    let empty = d.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o = run(&["tune", "--config", &cfg, "--out", empty.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_closed_stdout_does_not_break_the_run() {
+    // `gantry-tune ... --json-progress | head -1`: the reader leaves after a
+    // line; the run finishes and exits 0.
+    let d = tmp("pipe");
+    let cfg = write(&d, "c.toml", SMALL);
+    let out = d.join("run");
+    let mut child = Command::new(BIN)
+        .args([
+            "tune",
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+            "--json-progress",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 16];
+    std::io::Read::read_exact(&mut stdout, &mut first).unwrap();
+    drop(stdout);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.join("best.json").is_file());
+}
+
+#[test]
+fn limits_are_checked_before_work_starts() {
+    // Refused before any thread starts (it used to start them all first).
+    let o = run(&["--threads", "100000", "evaluate", "--preset", "paper:GWO"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--threads: at most"));
+    expect_usage_error(
+        "[optimizer]\ncontours = [\"star\", \"star\"]\n",
+        "listed twice",
+    );
 }

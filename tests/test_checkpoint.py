@@ -71,6 +71,13 @@ def test_checkpoint_refuses_what_a_run_directory_cannot_record(tmp_path):
         g.tune("pso", checkpoint=tmp_path / "d", **short)
     with pytest.raises(g.ConfigError, match="not a run directory"):
         g.resume(tmp_path / "nowhere")
+    # A user's own directory is never written over.
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "history.csv").write_text("my data\n")
+    with pytest.raises(g.ConfigError, match="not a run directory"):
+        g.tune("pso", checkpoint=mine, **short)
+    assert (mine / "history.csv").read_text() == "my data\n"
 
 
 def test_the_binary_resumes_a_python_run(tmp_path):

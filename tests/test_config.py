@@ -103,3 +103,16 @@ def test_controller_law_is_a_config_field():
     assert SimConfig.from_toml(c.to_toml()) == c
     with pytest.raises(ConfigError, match="controller"):
         SimConfig(controller="pid")
+
+
+@pytest.mark.parametrize(
+    "kw,field",
+    [
+        ({"axes": {"x": {"scale": 1.0}}}, "axes.x.scale"),
+        ({"axes": {"z": {"e_scale": 1.0}}}, "axes.z"),
+        ({"oustaloup": {"nn": 3}}, "oustaloup"),
+    ],
+)
+def test_typos_in_nested_settings_name_the_field(kw, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        SimConfig(**kw)

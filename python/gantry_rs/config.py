@@ -196,6 +196,11 @@ class Axes:
             v = getattr(self, name)
             if isinstance(v, Mapping):
                 base = dataclasses.asdict(_axis_default(name))
+                unknown = [k for k in v if k not in base]
+                if unknown:
+                    raise ConfigError(
+                        f"axes.{name}.{unknown[0]}: unknown field; valid: {', '.join(base)}"
+                    )
                 base.update(v)
                 object.__setattr__(self, name, AxisScale(**base))
 
@@ -238,6 +243,9 @@ class SimConfig:
             v = getattr(self, name)
             if isinstance(v, Mapping):
                 if cls is Axes:
+                    unknown = [k for k in v if k not in ("x", "ym", "ys")]
+                    if unknown:
+                        raise ConfigError(f"axes.{unknown[0]}: unknown axis; valid: x, ym, ys")
                     v = Axes(**{k: v[k] for k in v})
                 else:
                     try:

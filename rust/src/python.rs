@@ -11,6 +11,7 @@ use crate::metrics::Metrics;
 use crate::nurbs::{Nurbs, Projector};
 use crate::plant::{self, TransferFunction};
 use crate::sim::lanes::LANES;
+use crate::sim::scenario::ScenarioStore;
 use crate::sim::{Scenario, Simulator, Trace, TRACE_COLUMNS};
 use crate::trajectory::{build_reference, TimeLawSpec};
 use numpy::{
@@ -20,8 +21,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 create_exception!(
     _core,
@@ -79,7 +79,7 @@ const SCENARIO_CACHE: usize = 64;
 struct PySimulator {
     sim: Simulator,
     json: String,
-    scenarios: Mutex<HashMap<usize, (Arc<Nurbs>, Scenario)>>,
+    scenarios: ScenarioStore,
 }
 
 impl PySimulator {
@@ -87,30 +87,13 @@ impl PySimulator {
         Ok(PySimulator {
             json: cfg.to_json(),
             sim: Simulator::new(&cfg)?,
-            scenarios: Mutex::new(HashMap::new()),
+            scenarios: ScenarioStore::new(SCENARIO_CACHE),
         })
     }
 
     /// The scenario of `curve` under this config, built on first use.
     fn scenario(&self, curve: &PyCurve, name: &str) -> crate::Result<Scenario> {
-        let key = Arc::as_ptr(&curve.curve) as usize;
-        if let Ok(map) = self.scenarios.lock() {
-            if let Some((_, sc)) = map.get(&key) {
-                let mut sc = sc.clone();
-                sc.name = name.to_string();
-                return Ok(sc);
-            }
-        }
-        let sc = Scenario::new(name, &curve.curve, &self.sim.cfg)?;
-        if let Ok(mut map) = self.scenarios.lock() {
-            if map.len() >= SCENARIO_CACHE {
-                map.clear();
-            }
-            // The entry holds the curve, so its address is not reused while
-            // the entry lives.
-            map.insert(key, (curve.curve.clone(), sc.clone()));
-        }
-        Ok(sc)
+        self.scenarios.get(&curve.curve, name, &self.sim.cfg)
     }
 
     fn scenarios_of(&self, curves: &[&PyCurve]) -> crate::Result<Vec<Scenario>> {
@@ -148,7 +131,7 @@ impl PySimulator {
 
     /// Scenarios this simulator keeps (for tests of the cache).
     fn cached_scenarios(&self) -> usize {
-        self.scenarios.lock().map(|m| m.len()).unwrap_or(0)
+        self.scenarios.len()
     }
 
     fn __reduce__<'py>(slf: &Bound<'py, Self>) -> Res<(Bound<'py, PyAny>, (String,))> {

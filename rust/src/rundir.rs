@@ -109,7 +109,13 @@ impl RunConfig {
                 "need at least one contour",
             ));
         }
-        for c in &optimizer.contours {
+        for (i, c) in optimizer.contours.iter().enumerate() {
+            if optimizer.contours[..i].contains(c) {
+                return Err(Error::config(
+                    "optimizer.contours",
+                    format!("{c:?} is listed twice; each contour counts once"),
+                ));
+            }
             if !CONTOUR_NAMES.contains(&c.as_str()) {
                 return Err(Error::config(
                     "optimizer.contours",
@@ -201,7 +207,32 @@ pub const CHECKPOINT: &str = "checkpoint.json";
 struct Checkpoint {
     format: u32,
     version: String,
+    /// The resolved run file the run started from: a resume refuses a
+    /// config.toml that has changed since.
+    #[serde(default)]
+    config: Option<String>,
     run: serde_json::Value,
+}
+
+/// The header every config.toml of ours starts with.
+const CONFIG_HEADER: &str = "# Resolved configuration of this run (gantry_rs";
+
+/// The first dotted key whose value differs between two TOML tables.
+fn first_difference(a: &toml::Table, b: &toml::Table, prefix: &str) -> Option<String> {
+    let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+    for k in keys {
+        let name = format!("{prefix}{k}");
+        match (a.get(k), b.get(k)) {
+            (Some(toml::Value::Table(x)), Some(toml::Value::Table(y))) => {
+                if let Some(d) = first_difference(x, y, &format!("{name}.")) {
+                    return Some(d);
+                }
+            }
+            (x, y) if x != y => return Some(name),
+            _ => {}
+        }
+    }
+    None
 }
 
 impl RunDir {
@@ -241,17 +272,21 @@ impl RunDir {
         RunConfig::from_toml(&read_text(&self.file("config.toml"), "config.toml")?)
     }
 
-    pub fn write_checkpoint(&self, run: &Run) -> std::io::Result<()> {
+    pub fn write_checkpoint(&self, run: &Run, config: &RunConfig) -> std::io::Result<()> {
         let cp = Checkpoint {
             format: 1,
             version: env!("CARGO_PKG_VERSION").to_string(),
+            config: Some(config.to_toml()),
             run: serde_json::from_str(&run.to_json()).map_err(std::io::Error::other)?,
         };
         let text = serde_json::to_string(&cp).map_err(std::io::Error::other)?;
         write_atomic(&self.file(CHECKPOINT), text.as_bytes())
     }
 
-    pub fn read_checkpoint(&self) -> Result<Run> {
+    /// The run in checkpoint.json, which must have started from `config`
+    /// (config.toml as it is now): an edited config.toml is refused, naming
+    /// the first field that changed.
+    pub fn read_checkpoint(&self, config: &RunConfig) -> Result<Run> {
         let text = read_text(&self.file(CHECKPOINT), CHECKPOINT)?;
         let cp: Checkpoint = serde_json::from_str(&text)
             .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))?;
@@ -260,6 +295,21 @@ impl RunDir {
                 "checkpoint",
                 format!("unsupported format {}", cp.format),
             ));
+        }
+        if let Some(started) = &cp.config {
+            let then: toml::Table = toml::from_str(started)
+                .map_err(|e| Error::config("checkpoint.config", e.to_string()))?;
+            let now: toml::Table = toml::from_str(&config.to_toml())
+                .map_err(|e| Error::config("config.toml", e.to_string()))?;
+            if let Some(field) = first_difference(&then, &now, "") {
+                return Err(Error::config(
+                    "config.toml",
+                    format!(
+                        "{field} differs from the configuration the run started with; \
+                         restore it, or start a new run in another directory"
+                    ),
+                ));
+            }
         }
         Run::from_json(&cp.run.to_string())
     }
@@ -306,6 +356,21 @@ impl DiskRun {
                 ),
             ));
         }
+        // A directory with files that are not a run of ours is a user's:
+        // never write over it.
+        let ours = fs::read_to_string(out.join("config.toml"))
+            .map(|t| t.starts_with(CONFIG_HEADER))
+            .unwrap_or(false);
+        let empty = fs::read_dir(out).map_or(true, |mut d| d.next().is_none());
+        if out.exists() && !ours && !empty {
+            return Err(Error::config(
+                "out",
+                format!(
+                    "{} is not empty and is not a run directory; choose a new or empty directory",
+                    out.display()
+                ),
+            ));
+        }
         let dir = RunDir::create(out).map_err(|e| Error::io(out, e))?;
         dir.write_config(&config)
             .map_err(|e| Error::io(&dir.file("config.toml"), e))?;
@@ -323,7 +388,7 @@ impl DiskRun {
     pub fn resume(path: &Path) -> Result<DiskRun> {
         let dir = RunDir::open(path)?;
         let config = dir.read_config()?;
-        let run = dir.read_checkpoint()?;
+        let run = dir.read_checkpoint(&config)?;
         let problem = config.problem()?;
         if run.dim() != problem.dim() {
             return Err(Error::config(
@@ -371,7 +436,7 @@ impl<'a> RunFiles<'a> {
             .write_history(run)
             .map_err(|e| Error::io(&self.dir.file("history.csv"), e))?;
         self.dir
-            .write_checkpoint(run)
+            .write_checkpoint(run, self.config)
             .map_err(|e| Error::io(&self.dir.file(CHECKPOINT), e))
     }
 

@@ -11,7 +11,7 @@ use gantry_rs::rundir::{
 };
 use gantry_rs::{Config, ErrorKind, Params, Scenario, Simulator, Trace};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -123,9 +123,26 @@ struct Ui {
     stop: Arc<AtomicBool>,
 }
 
+/// A line on stdout; a closed stdout (the reader has gone, as `| head`
+/// does) is not an error: the output stops, the command goes on.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, $($arg)*).and_then(|_| out.flush());
+    }};
+}
+
+/// Most worker threads `--threads` accepts (starting many thousands takes
+/// minutes and helps nothing).
+const MAX_THREADS: usize = 1024;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
+        if n > MAX_THREADS {
+            eprintln!("error: --threads: at most {MAX_THREADS}, got {n}");
+            return ExitCode::from(2);
+        }
         if n == 0
             || rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
@@ -169,7 +186,7 @@ fn main() -> ExitCode {
         Cmd::Resume { dir } => resume(&ui, &dir),
         Cmd::Config { print_default } => {
             if print_default {
-                print!("{DEFAULT_RUN_FILE}");
+                say!("{}", DEFAULT_RUN_FILE.trim_end());
                 Ok(())
             } else {
                 Err(Fail::Usage(
@@ -278,11 +295,17 @@ impl Observer<Fail> for Bar {
     }
 }
 
-/// One JSON line per iteration on stdout.
-struct JsonLines;
+/// One JSON line per iteration on stdout; once stdout is closed (a reader
+/// such as `head` has gone) the lines stop and the run goes on.
+struct JsonLines {
+    open: bool,
+}
 
 impl Observer<Fail> for JsonLines {
     fn iteration(&mut self, run: &Run, r: &Record) -> Result<Flow, Fail> {
+        if !self.open {
+            return Ok(Flow::Continue);
+        }
         let line = serde_json::json!({
             "iteration": r.iteration,
             "evaluations": r.evaluations,
@@ -291,7 +314,8 @@ impl Observer<Fail> for JsonLines {
             "std": F(r.std),
             "elapsed_s": run.elapsed().as_secs_f64(),
         });
-        println!("{line}");
+        let mut out = std::io::stdout().lock();
+        self.open = writeln!(out, "{line}").and_then(|_| out.flush()).is_ok();
         Ok(Flow::Continue)
     }
 }
@@ -319,7 +343,7 @@ fn drive(ui: &Ui, disk: DiskRun) -> Result<(), Fail> {
     let mut bar = Bar::new(ui, &config, &run);
     let mut files = RunFiles::new(&dir, &config, &problem);
     let mut signals = Signals(ui.stop.clone());
-    let mut json = JsonLines;
+    let mut json = JsonLines { open: true };
     let mut observers: Vec<&mut dyn Observer<Fail>> = vec![&mut bar];
     if ui.json {
         observers.push(&mut json);
@@ -358,7 +382,7 @@ fn simulate(
     let mj = serde_json::to_string_pretty(&metrics_json(&m)).unwrap_or_default();
     let mpath = dir.file(&format!("metrics_{contour}.json"));
     gantry_rs::rundir::write_atomic(&mpath, mj.as_bytes()).map_err(|e| io(e, &mpath))?;
-    println!("{mj}");
+    say!("{mj}");
     Ok(())
 }
 
@@ -371,9 +395,16 @@ fn evaluate(
     let p = load_params(src)?;
     let names = contours.unwrap_or_else(|| rc.optimizer.contours.clone());
     let sim = Simulator::new(&rc.sim)?;
-    println!(
+    say!(
         "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>9}",
-        "contour", "itae", "ate", "tesd", "max_sync", "max_error", "ce_mean", "diverged"
+        "contour",
+        "itae",
+        "ate",
+        "tesd",
+        "max_sync",
+        "max_error",
+        "ce_mean",
+        "diverged"
     );
     let mut sum = [0.0f64; 7];
     let mut any_div = false;
@@ -394,13 +425,20 @@ fn evaluate(
             *s += v;
         }
         any_div |= m.diverged;
-        println!(
+        say!(
             "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
-            n, m.itae, m.ate, m.tesd, m.max_sync, m.max_error, m.contour_error_mean, m.diverged
+            n,
+            m.itae,
+            m.ate,
+            m.tesd,
+            m.max_sync,
+            m.max_error,
+            m.contour_error_mean,
+            m.diverged
         );
     }
     let k = names.len() as f64;
-    println!(
+    say!(
         "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
         "average",
         sum[0] / k,

@@ -490,8 +490,19 @@ impl Run {
     /// Restore a run from [`Run::to_json`]; its clock continues from the
     /// stored elapsed time.
     pub fn from_json(text: &str) -> Result<Run> {
-        serde_json::from_str(text)
-            .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))
+        let run: Run = serde_json::from_str(text)
+            .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))?;
+        // Wall time is user-visible and feeds `Duration`: a sane, finite span.
+        if !(run.elapsed_before.is_finite() && (0.0..1e12).contains(&run.elapsed_before)) {
+            return Err(Error::config(
+                "checkpoint.elapsed_before",
+                format!(
+                    "must be a finite number of seconds in [0, 1e12), got {}",
+                    run.elapsed_before
+                ),
+            ));
+        }
+        Ok(run)
     }
 
     /// Wall time of the run, across resumes.
