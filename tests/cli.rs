@@ -484,4 +484,8 @@ fn limits_are_checked_before_work_starts() {
         "[optimizer]\ncontours = [\"star\", \"star\"]\n",
         "listed twice",
     );
+    expect_usage_error(
+        "[optimizer.settings]\npopulation = 1000000000\n",
+        "gwo.population",
+    );
 }

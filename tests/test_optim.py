@@ -155,6 +155,10 @@ def test_algorithms_listing():
         ({"algorithm": "pso", "time_limit": -1.0}, ConfigError, "time_limit"),
         ({"algorithm": "pso", "time_limit": float("nan")}, ConfigError, "time_limit"),
         ({"algorithm": "pso", "target": float("nan")}, ConfigError, "target"),
+        # Sizes are checked before anything is allocated.
+        ({"algorithm": "pso", "population": 10**9}, ConfigError, "pso.population.*<= 100000"),
+        ({"algorithm": "pso", "population": 2**63}, ConfigError, "pso.population"),
+        ({"algorithm": "iwo", "s_max": 10**10}, ConfigError, "iwo.s_max"),
     ],
 )
 def test_bad_tune_inputs(kw, exc, match):

@@ -173,6 +173,46 @@ pub enum Settings {
     Bbo(BboSettings),
 }
 
+/// Largest population any algorithm accepts (a typo must not allocate
+/// gigabytes).
+pub const MAX_POPULATION: usize = 100_000;
+/// Most candidates IWO may sow in one iteration (`max_population x s_max`).
+pub const MAX_SEEDS_PER_ITERATION: usize = 1_000_000;
+
+impl Settings {
+    /// Sizes that bound what one iteration allocates.
+    fn check_sizes(&self) -> Result<()> {
+        let (field, n) = match self {
+            Settings::Pso(s) => ("pso.population", s.population),
+            Settings::Gwo(s) => ("gwo.population", s.population),
+            Settings::Bbo(s) => ("bbo.population", s.population),
+            Settings::Iwo(s) => {
+                need(
+                    s.initial_population <= MAX_POPULATION,
+                    "iwo.initial_population",
+                    format!("must be <= {MAX_POPULATION}, got {}", s.initial_population),
+                )?;
+                let sown = s.max_population.checked_mul(s.s_max);
+                need(
+                    sown.is_some_and(|v| v <= MAX_SEEDS_PER_ITERATION),
+                    "iwo.s_max",
+                    format!(
+                        "max_population x s_max must be <= {MAX_SEEDS_PER_ITERATION} \
+                         (seeds one iteration may sow), got {} x {}",
+                        s.max_population, s.s_max
+                    ),
+                )?;
+                ("iwo.max_population", s.max_population)
+            }
+        };
+        need(
+            n <= MAX_POPULATION,
+            field,
+            format!("must be <= {MAX_POPULATION}, got {n}"),
+        )
+    }
+}
+
 fn need(ok: bool, field: &str, msg: String) -> Result<()> {
     if ok {
         Ok(())
@@ -278,6 +318,7 @@ impl Settings {
     }
 
     pub fn validate(&self) -> Result<()> {
+        self.check_sizes()?;
         match self {
             Settings::Pso(s) => {
                 need(
