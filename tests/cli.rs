@@ -354,7 +354,7 @@ fn simulate_and_evaluate() {
 /// directory, and the run file it started from.
 fn interrupted_run(name: &str) -> (PathBuf, PathBuf) {
     let d = tmp(name);
-    let text = "duration = 2.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 400\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
+    let text = "duration = 2.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 100000\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
     let cfg = write(&d, "c.toml", text);
     let out = d.join("run");
     let child = Command::new(BIN)
@@ -390,7 +390,7 @@ fn resume_refuses_an_edited_config_or_a_damaged_clock() {
         ),
         ("ts = 0.001", "ts = 0.0005", "ts"),
         (
-            "iterations = 400",
+            "iterations = 100000",
             "iterations = 1000",
             "optimizer.iterations",
         ),
@@ -488,4 +488,40 @@ fn limits_are_checked_before_work_starts() {
         "[optimizer.settings]\npopulation = 1000000000\n",
         "gwo.population",
     );
+}
+
+#[test]
+fn one_process_writes_a_run_directory() {
+    let d = tmp("lock");
+    let text = "duration = 5.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 100000\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
+    let cfg = write(&d, "c.toml", text);
+    let out = d.join("run");
+    let child = Command::new(BIN)
+        .args([
+            "tune",
+            "--config",
+            &cfg,
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(&out.join("checkpoint.json"), Duration::from_secs(60));
+    // While it runs, neither a resume nor a second tune may write there.
+    let dir = RunDir::open(&out).unwrap();
+    assert!(gantry_rs::rundir::RunLock::take(&dir).is_err());
+    let o = run(&["resume", out.to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("another process"));
+    let o = run(&["tune", "--config", &cfg, "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    signal(&child, libc::SIGINT);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    // Once it has ended, however it ended, the lock is free again.
+    let dir = RunDir::open(&out).unwrap();
+    assert!(gantry_rs::rundir::RunLock::take(&dir).is_ok());
 }

@@ -975,6 +975,7 @@ fn drive_disk<'py>(
         config,
         problem,
         mut run,
+        lock: _held,
     } = disk;
     let mut files = crate::rundir::RunFiles::new(&dir, &config, &problem);
     let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {

@@ -339,12 +339,69 @@ pub struct DiskRun {
     pub config: RunConfig,
     pub problem: GantryProblem,
     pub run: Run,
+    /// Held while the run is driven: one process writes a run directory.
+    pub lock: RunLock,
+}
+
+/// An exclusive lock on a run directory (its `run.lock` file), released
+/// when dropped or when the process ends, however it ends.
+#[derive(Debug)]
+pub struct RunLock {
+    _file: fs::File,
+}
+
+/// The lock file of a run directory.
+pub const LOCK: &str = "run.lock";
+
+impl RunLock {
+    /// Take the lock of `dir`, or say that another process holds it.
+    pub fn take(dir: &RunDir) -> Result<RunLock> {
+        let path = dir.file(LOCK);
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .map_err(|e| Error::io(&path, e))?;
+        match file.try_lock() {
+            Ok(()) => Ok(RunLock { _file: file }),
+            Err(fs::TryLockError::WouldBlock) => Err(Error::config(
+                "out",
+                format!(
+                    "{} is being written by another process; wait for it to end or \
+                     choose another directory",
+                    dir.path.display()
+                ),
+            )),
+            Err(fs::TryLockError::Error(e)) => Err(Error::io(&path, e)),
+        }
+    }
 }
 
 impl DiskRun {
     /// Start a new run in `out` (created if needed): writes config.toml.
     /// Refuses a directory that already holds a run.
     pub fn create(config: RunConfig, out: &Path) -> Result<DiskRun> {
+        // A directory with files that are not a run of ours is a user's:
+        // never write over it.
+        let ours = fs::read_to_string(out.join("config.toml"))
+            .map(|t| t.starts_with(CONFIG_HEADER))
+            .unwrap_or(false);
+        let empty = fs::read_dir(out).map_or(true, |d| {
+            d.flatten()
+                .all(|e| e.file_name() == std::ffi::OsStr::new(LOCK))
+        });
+        if out.exists() && !ours && !empty {
+            return Err(Error::config(
+                "out",
+                format!(
+                    "{} is not empty and is not a run directory; choose a new or empty directory",
+                    out.display()
+                ),
+            ));
+        }
+        let dir = RunDir::create(out).map_err(|e| Error::io(out, e))?;
+        let lock = RunLock::take(&dir)?;
         if out.join(CHECKPOINT).exists() {
             return Err(Error::config(
                 "out",
@@ -356,22 +413,6 @@ impl DiskRun {
                 ),
             ));
         }
-        // A directory with files that are not a run of ours is a user's:
-        // never write over it.
-        let ours = fs::read_to_string(out.join("config.toml"))
-            .map(|t| t.starts_with(CONFIG_HEADER))
-            .unwrap_or(false);
-        let empty = fs::read_dir(out).map_or(true, |mut d| d.next().is_none());
-        if out.exists() && !ours && !empty {
-            return Err(Error::config(
-                "out",
-                format!(
-                    "{} is not empty and is not a run directory; choose a new or empty directory",
-                    out.display()
-                ),
-            ));
-        }
-        let dir = RunDir::create(out).map_err(|e| Error::io(out, e))?;
         dir.write_config(&config)
             .map_err(|e| Error::io(&dir.file("config.toml"), e))?;
         let problem = config.problem()?;
@@ -381,12 +422,14 @@ impl DiskRun {
             config,
             problem,
             run,
+            lock,
         })
     }
 
     /// Reopen an interrupted (or finished) run from its directory.
     pub fn resume(path: &Path) -> Result<DiskRun> {
         let dir = RunDir::open(path)?;
+        let lock = RunLock::take(&dir)?;
         let config = dir.read_config()?;
         let run = dir.read_checkpoint(&config)?;
         let problem = config.problem()?;
@@ -405,6 +448,7 @@ impl DiskRun {
             config,
             problem,
             run,
+            lock,
         })
     }
 }
@@ -475,7 +519,7 @@ impl<'a> RunFiles<'a> {
 
 impl<E: From<Error>> Observer<E> for RunFiles<'_> {
     fn iteration(&mut self, run: &Run, rec: &Record) -> std::result::Result<Flow, E> {
-        if self.every > 0 && rec.iteration % self.every == 0 {
+        if self.every > 0 && rec.iteration.is_multiple_of(self.every) {
             self.save_progress(run)?;
         }
         Ok(Flow::Continue)

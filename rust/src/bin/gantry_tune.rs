@@ -339,6 +339,7 @@ fn drive(ui: &Ui, disk: DiskRun) -> Result<(), Fail> {
         config,
         problem,
         mut run,
+        lock: _held,
     } = disk;
     let mut bar = Bar::new(ui, &config, &run);
     let mut files = RunFiles::new(&dir, &config, &problem);
