@@ -525,3 +525,60 @@ fn one_process_writes_a_run_directory() {
     let dir = RunDir::open(&out).unwrap();
     assert!(gantry_rs::rundir::RunLock::take(&dir).is_ok());
 }
+
+#[test]
+fn resume_refuses_an_optimiser_state_no_run_can_be_in() {
+    let (out, _) = interrupted_run("state");
+    let cp_path = out.join("checkpoint.json");
+    let original: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&cp_path).unwrap()).unwrap();
+    type Edit = fn(&mut serde_json::Value);
+    let cases: [(Edit, &str); 6] = [
+        (
+            |v| {
+                v["run"]["opt"]["x"].as_array_mut().unwrap().pop();
+            },
+            "checkpoint.opt.x",
+        ),
+        (
+            |v| v["run"]["opt"]["s"]["population"] = serde_json::json!(50),
+            "checkpoint.opt.x",
+        ),
+        (
+            |v| {
+                for side in ["lower", "upper"] {
+                    v["run"]["opt"]["b"][side]
+                        .as_array_mut()
+                        .unwrap()
+                        .truncate(5);
+                }
+            },
+            "checkpoint.opt.b",
+        ),
+        (
+            |v| v["run"]["opt"]["leaders"][0]["f"] = serde_json::json!("-inf"),
+            "checkpoint.opt.leaders[0].f",
+        ),
+        (
+            |v| v["run"]["iteration"] = serde_json::json!(1_000_000_000_000_000_000u64),
+            "checkpoint.iteration",
+        ),
+        (
+            |v| v["run"]["budget"]["max_evaluations"] = serde_json::json!(7),
+            "checkpoint.budget",
+        ),
+    ];
+    for (edit, field) in cases {
+        let mut v = original.clone();
+        edit(&mut v);
+        std::fs::write(&cp_path, v.to_string()).unwrap();
+        let o = run(&["resume", out.to_str().unwrap(), "--quiet"]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{field}: {err}");
+        assert!(err.contains(field), "{field}: {err}");
+    }
+    // The untouched checkpoint passes every check.
+    std::fs::write(&cp_path, original.to_string()).unwrap();
+    let r = gantry_rs::rundir::DiskRun::resume(&out);
+    assert!(r.is_ok(), "{:?}", r.err());
+}

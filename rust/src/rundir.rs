@@ -433,16 +433,8 @@ impl DiskRun {
         let config = dir.read_config()?;
         let run = dir.read_checkpoint(&config)?;
         let problem = config.problem()?;
-        if run.dim() != problem.dim() {
-            return Err(Error::config(
-                "checkpoint",
-                format!(
-                    "dimension {} does not match config.toml's problem ({})",
-                    run.dim(),
-                    problem.dim()
-                ),
-            ));
-        }
+        let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
+        run.check(&bounds, &config.budget())?;
         Ok(DiskRun {
             dir,
             config,

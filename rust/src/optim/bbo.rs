@@ -48,6 +48,25 @@ impl Bbo {
     }
 
     /// (immigration, emigration) rates of rank `r` (0 = best) among `n`.
+    pub fn bounds(&self) -> &Bounds {
+        &self.b
+    }
+
+    pub fn settings(&self) -> super::Settings {
+        super::Settings::Bbo(self.s.clone())
+    }
+
+    /// A restored state fits a run of dimension `dim` ([`super::state`]).
+    pub fn check(&self, dim: usize) -> crate::error::Result<()> {
+        use super::state::{dim as same_dim, fitness, rows, scored};
+        let n = self.s.population;
+        same_dim("opt.b", self.b.dim(), dim)?;
+        rows("opt.x", &self.x, dim, Some(n))?;
+        fitness("opt.f", &self.f, n)?;
+        rows("opt.cand", &self.cand, dim, None)?;
+        scored("opt.best", &self.best, dim)
+    }
+
     pub fn rates(r: usize, n: usize, s: &BboSettings) -> (f64, f64) {
         let k = (n - r) as f64 / n as f64;
         (s.i_max * (1.0 - k), s.e_max * k)

@@ -52,6 +52,27 @@ impl Gwo {
     }
 
     /// The convergence factor of move `t` (1-based).
+    pub fn bounds(&self) -> &Bounds {
+        &self.b
+    }
+
+    pub fn settings(&self) -> super::Settings {
+        super::Settings::Gwo(self.s.clone())
+    }
+
+    /// A restored state fits a run of dimension `dim` ([`super::state`]).
+    pub fn check(&self, dim: usize) -> crate::error::Result<()> {
+        use super::state::{dim as same_dim, fitness, rows, scored};
+        let n = self.s.population;
+        same_dim("opt.b", self.b.dim(), dim)?;
+        rows("opt.x", &self.x, dim, Some(n))?;
+        fitness("opt.f", &self.f, n)?;
+        for (i, l) in self.leaders.iter().enumerate() {
+            scored(&format!("opt.leaders[{i}]"), l, dim)?;
+        }
+        Ok(())
+    }
+
     pub fn a_of(t: usize, iterations: usize) -> f64 {
         2.0 - 2.0 * (t as f64 - 1.0) / iterations.max(1) as f64
     }

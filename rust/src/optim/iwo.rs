@@ -69,6 +69,31 @@ impl Iwo {
         (s.s_min as f64 + span * (m - 1 - r) as f64 / (m - 1) as f64).floor() as usize
     }
 
+    pub fn bounds(&self) -> &Bounds {
+        &self.b
+    }
+
+    pub fn settings(&self) -> super::Settings {
+        super::Settings::Iwo(self.s.clone())
+    }
+
+    /// A restored state fits a run of dimension `dim` ([`super::state`]).
+    pub fn check(&self, dim: usize) -> crate::error::Result<()> {
+        use super::state::{dim as same_dim, fitness, rows, scored};
+        same_dim("opt.b", self.b.dim(), dim)?;
+        let m = rows("opt.x", &self.x, dim, None)?;
+        if m > self.s.max_population {
+            return Err(crate::error::Error::config(
+                "checkpoint.opt.x",
+                format!("{m} plants, above max_population {}", self.s.max_population),
+            ));
+        }
+        fitness("opt.f", &self.f, m)?;
+        rows("opt.seeds", &self.seeds, dim, None)?;
+        rows("opt.initial", &self.initial, dim, None)?;
+        scored("opt.best", &self.best, dim)
+    }
+
     pub fn population_size(&self) -> usize {
         self.f.len()
     }

@@ -14,6 +14,7 @@ pub mod iwo;
 pub mod nonfinite;
 pub mod pso;
 pub mod settings;
+mod state;
 
 use crate::error::{Error, Result};
 use rand_chacha::rand_core::{RngCore, SeedableRng};
@@ -199,6 +200,24 @@ macro_rules! each {
             AnyOptimizer::Bbo($o) => $e,
         }
     };
+}
+
+impl AnyOptimizer {
+    /// The state fits a run of dimension `dim` (for restored checkpoints).
+    pub fn check(&self, dim: usize) -> Result<()> {
+        let s = self;
+        each!(s, o => o.check(dim))
+    }
+
+    pub fn bounds(&self) -> &Bounds {
+        let s = self;
+        each!(s, o => o.bounds())
+    }
+
+    pub fn settings(&self) -> Settings {
+        let s = self;
+        each!(s, o => o.settings())
+    }
 }
 
 impl Optimizer for AnyOptimizer {
@@ -503,6 +522,69 @@ impl Run {
             ));
         }
         Ok(run)
+    }
+
+    /// A run restored from a checkpoint fits the problem it is to continue
+    /// on (bounds, dimension, budget) and its state is one a run can be in:
+    /// every size consistent, every point finite, no NaN or -inf fitness,
+    /// its counters in step with its history.
+    pub fn check(&self, bounds: &Bounds, budget: &Budget) -> Result<()> {
+        let fail =
+            |field: &str, msg: String| Err(Error::config(format!("checkpoint.{field}"), msg));
+        if self.dim != bounds.dim() {
+            return fail(
+                "dim",
+                format!("{}, the problem's is {}", self.dim, bounds.dim()),
+            );
+        }
+        if &self.budget != budget {
+            return fail(
+                "budget",
+                format!("{:?} differs from config.toml's {:?}", self.budget, budget),
+            );
+        }
+        self.opt.check(self.dim)?;
+        if self.opt.bounds() != bounds {
+            return fail(
+                "opt.b",
+                "the optimiser's box differs from the problem's".into(),
+            );
+        }
+        self.opt
+            .settings()
+            .validate()
+            .map_err(|e| Error::config(format!("checkpoint.opt.s.{}", e.field), e.message))?;
+        if self.iteration != self.history.len() {
+            return fail(
+                "iteration",
+                format!(
+                    "{} with {} history rows",
+                    self.iteration,
+                    self.history.len()
+                ),
+            );
+        }
+        if self.history.last().map_or(0, |r| r.evaluations) != self.evaluations {
+            return fail(
+                "evaluations",
+                format!("{} does not match the history", self.evaluations),
+            );
+        }
+        if self.iteration > budget.iterations + 1 {
+            return fail(
+                "iteration",
+                format!(
+                    "{} is past the budget's {}",
+                    self.iteration, budget.iterations
+                ),
+            );
+        }
+        for r in &self.history {
+            if r.best.is_nan() || r.best == f64::NEG_INFINITY || r.best_x.len() != self.dim {
+                return fail("history", format!("row {} is not a run's", r.iteration));
+            }
+        }
+        Ok(())
     }
 
     /// Wall time of the run, across resumes.

@@ -1,0 +1,58 @@
+//! Checks of an optimiser's state restored from a checkpoint: a state that
+//! does not fit the run (sizes, dimensions, fitness values no run can
+//! produce) is refused with the field that is wrong, never trusted.
+
+use super::Scored;
+use crate::error::{Error, Result};
+
+fn bad(field: &str, msg: String) -> Error {
+    Error::config(format!("checkpoint.{field}"), msg)
+}
+
+/// `v` holds `rows` rows of `dim` finite values (any number of rows when
+/// `rows` is `None`); returns the row count.
+pub(crate) fn rows(field: &str, v: &[f64], dim: usize, rows: Option<usize>) -> Result<usize> {
+    if dim == 0 || !v.len().is_multiple_of(dim) {
+        return Err(bad(
+            field,
+            format!("{} values are not whole rows of {dim}", v.len()),
+        ));
+    }
+    let n = v.len() / dim;
+    if let Some(want) = rows.filter(|&w| w != n) {
+        return Err(bad(field, format!("need {want} rows of {dim}, got {n}")));
+    }
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(bad(field, format!("values must be finite, got {x}")));
+    }
+    Ok(n)
+}
+
+/// `f` has `len` fitness values, each a number or +inf (unevaluated); NaN
+/// and -inf are never recorded.
+pub(crate) fn fitness(field: &str, f: &[f64], len: usize) -> Result<()> {
+    if f.len() != len {
+        return Err(bad(field, format!("need {len} values, got {}", f.len())));
+    }
+    if let Some(x) = f.iter().find(|x| x.is_nan() || **x == f64::NEG_INFINITY) {
+        return Err(bad(
+            field,
+            format!("fitness must be a number or +inf, got {x}"),
+        ));
+    }
+    Ok(())
+}
+
+/// A point of `dim` finite values and its fitness.
+pub(crate) fn scored(field: &str, s: &Scored, dim: usize) -> Result<()> {
+    rows(&format!("{field}.x"), &s.x, dim, Some(1))?;
+    fitness(&format!("{field}.f"), &[s.f], 1)
+}
+
+/// The bounds' dimension is the run's.
+pub(crate) fn dim(field: &str, got: usize, want: usize) -> Result<()> {
+    if got != want {
+        return Err(bad(field, format!("dimension {got}, the run's is {want}")));
+    }
+    Ok(())
+}
