@@ -193,3 +193,46 @@ def test_bad_optimize_inputs():
             raise RuntimeError("boom")
 
         g.optimize(bad, BOUNDS, "pso", iterations=1)
+
+
+def test_bounds_are_pairs_whatever_the_dimension():
+    # At dimension 2 a list of pairs must not be read as (lower, upper) rows.
+    r = g.optimize(
+        lambda p: ((p - [0.5, 2.5]) ** 2).sum(axis=1),
+        [(0, 1), (2, 3)],
+        "pso",
+        iterations=20,
+        population=8,
+        seed=0,
+    )
+    assert 0 <= r.x[0] <= 1 and 2 <= r.x[1] <= 3
+    r = g.optimize(lambda p: (p**2).sum(axis=1), [(-1, 1)] * 2, "gwo", iterations=2, population=8)
+    assert np.all(np.abs(r.x) <= 1)
+    with pytest.raises(ParamsError, match="pair per dimension"):
+        g.optimize(lambda p: p.sum(axis=1), np.array([[-1.0] * 5, [1.0] * 5]), "pso")
+
+
+def test_initial_outside_the_box_is_refused_before_any_evaluation():
+    calls = []
+
+    def f(p):
+        calls.append(1)
+        return (p**2).sum(axis=1)
+
+    with pytest.raises(ParamsError, match="row 0, entry 0 = 50 lies outside"):
+        g.optimize(
+            f, [(0, 1)] * 3, "pso", iterations=0, population=30, initial=np.full((30, 3), 50.0)
+        )
+    assert calls == []
+    with pytest.raises(ParamsError, match="outside the box"):
+        g.tune("pso", contours="star", config=FAST, iterations=1, initial=np.full((30, 18), 1.95))
+
+
+def test_projecting_non_finite_points_is_an_error():
+    with pytest.raises(g.ContourError, match="finite"):
+        g.contours.star().project([[np.nan, 0.0]])
+
+
+def test_plant_order_is_bounded():
+    with pytest.raises(g.PlantError, match="exceeds the limit"):
+        SimConfig(plant={"x": ([1.0], [1.0] + [1.0] * 300)})

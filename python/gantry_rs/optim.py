@@ -375,8 +375,9 @@ def optimize(
     ``fn`` receives the whole population as a (population, dim) array and
     returns a (population,) array: one Python call per iteration, not per
     candidate. NaN values count as +inf (and as evaluations). ``bounds`` is a
-    (dim, 2) array of [lower, upper] rows, or a pair (lower, upper) of
-    vectors. The other arguments are those of :func:`tune`.
+    sequence of (lower, upper) pairs, one per dimension (shape (dim, 2)).
+    ``initial`` rows must lie in the box. The other arguments are those of
+    :func:`tune`.
     """
     if not callable(fn):
         raise TypeError(f"fn: must be callable, got {type(fn).__name__}")
@@ -415,12 +416,14 @@ def _bounds(bounds: Any) -> tuple[np.ndarray, np.ndarray]:
         b = np.asarray(bounds, dtype=float)
     except (TypeError, ValueError):
         raise ParamsError(f"bounds: must be numeric, got {bounds!r}") from None
-    if b.ndim == 2 and b.shape[1] == 2 and b.shape[0] != 2:
-        lower, upper = b[:, 0], b[:, 1]
-    elif b.ndim == 2 and b.shape[0] == 2:
-        lower, upper = b[0], b[1]
-    else:
-        raise ParamsError(f"bounds: expected (dim, 2) or (2, dim), got shape {b.shape}")
+    # One (lower, upper) pair per dimension, always: a (2, dim) array is not
+    # read as (lower, upper) rows, which would be a guess at dimension 2.
+    if b.ndim != 2 or b.shape[1] != 2 or b.shape[0] == 0:
+        raise ParamsError(
+            f"bounds: expected one (lower, upper) pair per dimension, shape (dim, 2), "
+            f"got shape {b.shape}; from separate arrays use np.column_stack([lower, upper])"
+        )
+    lower, upper = b[:, 0], b[:, 1]
     bad = np.flatnonzero(~(np.isfinite(lower) & np.isfinite(upper) & (lower < upper)))
     if bad.size:
         i = int(bad[0])

@@ -61,12 +61,18 @@ impl TransferFunction {
         }
         let num_deg = num.len().saturating_sub(1);
         let den_deg = den.len() - 1;
+        if den_deg > MAX_PLANT_ORDER {
+            return Err(Error::plant(
+                format!("{field}.den"),
+                format!("order {den_deg} exceeds the limit {MAX_PLANT_ORDER}"),
+            ));
+        }
         if !num.is_empty() && num_deg >= den_deg {
             return Err(Error::plant(
                 field,
                 format!(
-                    "must be strictly proper (numerator degree {num_deg} < denominator degree {den_deg}); \
-                     got num={:?}, den={:?}",
+                    "must be strictly proper (the numerator's degree below the denominator's), \
+                     got degrees {num_deg} and {den_deg}: num={:?}, den={:?}",
                     self.num, self.den
                 ),
             ));
@@ -117,6 +123,10 @@ fn trim_leading_zeros(c: &[f64]) -> Vec<f64> {
     let first = c.iter().position(|v| *v != 0.0).unwrap_or(c.len());
     c[first..].to_vec()
 }
+
+/// Highest model order accepted (the paper's are 3): a higher order costs
+/// its square per sample and is no gantry axis.
+pub const MAX_PLANT_ORDER: usize = 20;
 
 /// Exact ZOH discretisation of one SISO model: `x+ = Ad x + Bd u`, `y = C x`.
 #[derive(Debug, Clone, PartialEq)]

@@ -214,6 +214,11 @@ impl PyCurve {
             .as_slice()
             .map_err(|_| ContourError::new_err("points: array must be contiguous"))?
             .to_vec();
+        if let Some(bad) = qs.iter().find(|v| !v.is_finite()) {
+            return Err(ContourError::new_err(format!(
+                "points: coordinates must be finite, got {bad}"
+            )));
+        }
         let c = &*self.curve;
         let (d, u): (Vec<f64>, Vec<f64>) = py.detach(|| {
             let pr = Projector::new(c, 128);

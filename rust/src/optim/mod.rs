@@ -266,6 +266,22 @@ pub fn build(
                     format!("values must be finite, got {v}"),
                 ));
             }
+            let outside = x[..needed * dim].iter().enumerate().find(|&(i, &v)| {
+                let d = i % dim;
+                v < bounds.lower[d] || v > bounds.upper[d]
+            });
+            if let Some((i, v)) = outside {
+                let d = i % dim;
+                return Err(Error::params(
+                    "initial",
+                    format!(
+                        "row {}, entry {d} = {v} lies outside the box [{}, {}]",
+                        i / dim,
+                        bounds.lower[d],
+                        bounds.upper[d]
+                    ),
+                ));
+            }
             Some(x[..needed * dim].to_vec())
         }
         None => None,
