@@ -350,9 +350,9 @@ fn simulate_and_evaluate() {
     assert_eq!(o.stdout, o2.stdout, "params file and preset agree");
 }
 
-/// A run interrupted part-way (SIGINT after its first checkpoint): its
-/// directory, and the run file it started from.
-fn interrupted_run(name: &str) -> (PathBuf, PathBuf) {
+/// A long tune started in the background (quiet): the child, its run
+/// directory and its run file, once its first checkpoint is written.
+fn long_tune(name: &str) -> (Child, PathBuf, String) {
     let d = tmp(name);
     let text = "duration = 2.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 100000\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
     let cfg = write(&d, "c.toml", text);
@@ -371,15 +371,22 @@ fn interrupted_run(name: &str) -> (PathBuf, PathBuf) {
         .spawn()
         .unwrap();
     wait_for(&out.join("checkpoint.json"), Duration::from_secs(60));
+    (child, out, cfg)
+}
+
+/// A run interrupted part-way (SIGINT after its first checkpoint): its
+/// directory.
+fn interrupted_run(name: &str) -> PathBuf {
+    let (child, out, _) = long_tune(name);
     signal(&child, libc::SIGINT);
     let o = child.wait_with_output().unwrap();
     assert_eq!(o.status.code(), Some(130));
-    (out, PathBuf::from(cfg))
+    out
 }
 
 #[test]
 fn resume_refuses_an_edited_config_or_a_damaged_clock() {
-    let (out, _) = interrupted_run("edited");
+    let out = interrupted_run("edited");
     let cfg_path = out.join("config.toml");
     let original = std::fs::read_to_string(&cfg_path).unwrap();
     for (from, to, field) in [
@@ -492,24 +499,7 @@ fn limits_are_checked_before_work_starts() {
 
 #[test]
 fn one_process_writes_a_run_directory() {
-    let d = tmp("lock");
-    let text = "duration = 5.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 100000\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
-    let cfg = write(&d, "c.toml", text);
-    let out = d.join("run");
-    let child = Command::new(BIN)
-        .args([
-            "tune",
-            "--config",
-            &cfg,
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    wait_for(&out.join("checkpoint.json"), Duration::from_secs(60));
+    let (child, out, cfg) = long_tune("lock");
     // While it runs, neither a resume nor a second tune may write there.
     let dir = RunDir::open(&out).unwrap();
     assert!(gantry_rs::rundir::RunLock::take(&dir).is_err());
@@ -528,7 +518,7 @@ fn one_process_writes_a_run_directory() {
 
 #[test]
 fn resume_refuses_an_optimiser_state_no_run_can_be_in() {
-    let (out, _) = interrupted_run("state");
+    let out = interrupted_run("state");
     let cp_path = out.join("checkpoint.json");
     let original: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&cp_path).unwrap()).unwrap();

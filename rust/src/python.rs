@@ -825,33 +825,48 @@ impl Observer<PyErr> for Signals<'_> {
     }
 }
 
-/// Drive `run` with the callback, signal checks and any `extra` observers
-/// (first); an exception from the callback or a Ctrl-C is raised after they
-/// have all seen the interruption.
+/// The bindings' observers of a run: the Python callback, then Ctrl-C. An
+/// exception from the callback or a Ctrl-C is raised by [`PyObservers::end`],
+/// after every observer (a checkpoint's among them) has seen the interruption.
+struct PyObservers<'py> {
+    cb: Callback<'py>,
+    sig: Signals<'py>,
+}
+
+impl<'py> PyObservers<'py> {
+    fn new(py: Python<'py>, callback: Option<Bound<'py, PyAny>>) -> Self {
+        PyObservers {
+            cb: Callback {
+                py,
+                callback,
+                raised: None,
+            },
+            sig: Signals { py, raised: None },
+        }
+    }
+
+    fn list(&mut self) -> [&mut dyn Observer<PyErr>; 2] {
+        [&mut self.cb, &mut self.sig]
+    }
+
+    fn end(self) -> Res<()> {
+        match self.cb.raised.or(self.sig.raised) {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Drive `run` with the bindings' observers.
 fn drive<'py>(
     py: Python<'py>,
     run: &mut Run,
     evaluate: &mut Evaluate<'_, PyErr>,
     callback: Option<Bound<'py, PyAny>>,
-    extra: Option<&mut dyn Observer<PyErr>>,
 ) -> Res<()> {
-    let mut cb = Callback {
-        py,
-        callback,
-        raised: None,
-    };
-    let mut sig = Signals { py, raised: None };
-    let mut observers: Vec<&mut dyn Observer<PyErr>> = Vec::new();
-    if let Some(o) = extra {
-        observers.push(o);
-    }
-    observers.push(&mut cb);
-    observers.push(&mut sig);
-    execute(run, evaluate, &mut observers)?;
-    match cb.raised.or(sig.raised) {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+    let mut o = PyObservers::new(py, callback);
+    execute(run, evaluate, &mut o.list())?;
+    o.end()
 }
 
 fn run_result<'py>(
@@ -926,7 +941,7 @@ fn tune_gantry<'py>(
     let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
         Ok(py.detach(|| in_pool(&pool, || problem.evaluate(pop))))
     };
-    drive(py, &mut run, &mut eval, callback, None)?;
+    drive(py, &mut run, &mut eval, callback)?;
     run_result(py, &run, dim, &settings)
 }
 
@@ -971,23 +986,18 @@ fn resume_dir<'py>(
 
 fn drive_disk<'py>(
     py: Python<'py>,
-    disk: crate::rundir::DiskRun,
+    mut disk: crate::rundir::DiskRun,
     callback: Option<Bound<'py, PyAny>>,
     pool: &Option<rayon::ThreadPool>,
 ) -> Res<Bound<'py, PyDict>> {
-    let crate::rundir::DiskRun {
-        dir,
-        config,
-        problem,
-        mut run,
-        lock: _held,
-    } = disk;
-    let mut files = crate::rundir::RunFiles::new(&dir, &config, &problem);
-    let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
-        Ok(py.detach(|| in_pool(pool, || problem.evaluate(pop))))
+    let mut o = PyObservers::new(py, callback);
+    let mut eval = |p: &GantryProblem, pop: &[f64]| -> Res<Vec<f64>> {
+        Ok(py.detach(|| in_pool(pool, || p.evaluate(pop))))
     };
-    drive(py, &mut run, &mut eval, callback, Some(&mut files))?;
-    let d = run_result(py, &run, run.dim(), &config.settings)?;
+    disk.drive(&mut eval, &mut o.list())?;
+    o.end()?;
+    let (run, config) = (&disk.run, &disk.config);
+    let d = run_result(py, run, run.dim(), &config.settings)?;
     d.set_item("config_json", config.sim.to_json())?;
     d.set_item(
         "optimizer_json",
@@ -1036,7 +1046,7 @@ fn optimize_fn<'py>(
         let v: Vec<f64> = a.call_method0("tolist")?.extract()?;
         Ok(v)
     };
-    drive(py, &mut run, &mut eval, callback, None)?;
+    drive(py, &mut run, &mut eval, callback)?;
     run_result(py, &run, dim, &settings)
 }
 

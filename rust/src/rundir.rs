@@ -12,7 +12,9 @@ use crate::controller::{param_name, Law, Layout, Params};
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
 use crate::optim::nonfinite::F;
-use crate::optim::{build, Bounds, Budget, Flow, Observer, Problem, Record, Run, Settings};
+use crate::optim::{
+    build, execute, Bounds, Budget, Flow, Observer, Outcome, Problem, Record, Run, Settings,
+};
 use crate::sim::{Trace, TRACE_COLUMNS};
 use crate::tuning::GantryProblem;
 use serde::{Deserialize, Serialize};
@@ -331,6 +333,10 @@ impl RunDir {
     }
 }
 
+/// Evaluates a batch (row-major) on the run's problem.
+pub type EvaluateOn<'a, E> =
+    dyn FnMut(&GantryProblem, &[f64]) -> std::result::Result<Vec<f64>, E> + 'a;
+
 /// A tuning run on disk, ready to be driven: its directory, resolved run
 /// file, problem and run. Both ways in (a new run, a resume) check what the
 /// binary and the Python bindings both rely on.
@@ -424,6 +430,27 @@ impl DiskRun {
             run,
             lock,
         })
+    }
+
+    /// Drive the run to its end or an interruption, keeping the directory
+    /// current ([`RunFiles`], first among the observers) and with the
+    /// caller's `observers` after it; `evaluate` runs the problem on a batch
+    /// (the caller chooses threads, and whether to release a lock such as
+    /// Python's).
+    pub fn drive<E: From<Error>>(
+        &mut self,
+        evaluate: &mut EvaluateOn<'_, E>,
+        observers: &mut [&mut dyn Observer<E>],
+    ) -> std::result::Result<Outcome, E> {
+        let mut files = RunFiles::new(&self.dir, &self.config, &self.problem);
+        let mut all: Vec<&mut dyn Observer<E>> = Vec::with_capacity(observers.len() + 1);
+        all.push(&mut files);
+        for o in observers.iter_mut() {
+            all.push(&mut **o);
+        }
+        let problem = &self.problem;
+        let mut batch = |pop: &[f64]| evaluate(problem, pop);
+        execute(&mut self.run, &mut batch, &mut all)
     }
 
     /// Reopen an interrupted (or finished) run from its directory.

@@ -4,11 +4,11 @@
 
 use clap::{Args, Parser, Subcommand};
 use gantry_rs::optim::nonfinite::F;
-use gantry_rs::optim::{execute, Flow, Observer, Outcome, Problem, Record, Run};
+use gantry_rs::optim::{Flow, Observer, Outcome, Problem, Record, Run};
 use gantry_rs::rundir::{
-    metrics_json, params_from_json, read_text, DiskRun, RunConfig, RunDir, RunFiles,
-    DEFAULT_RUN_FILE,
+    metrics_json, params_from_json, read_text, DiskRun, RunConfig, RunDir, DEFAULT_RUN_FILE,
 };
+use gantry_rs::tuning::GantryProblem;
 use gantry_rs::{Config, ErrorKind, Params, Scenario, Simulator, Trace};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::{IsTerminal, Write};
@@ -333,32 +333,23 @@ impl Observer<Fail> for Signals {
     }
 }
 
-fn drive(ui: &Ui, disk: DiskRun) -> Result<(), Fail> {
-    let DiskRun {
-        dir,
-        config,
-        problem,
-        mut run,
-        lock: _held,
-    } = disk;
-    let mut bar = Bar::new(ui, &config, &run);
-    let mut files = RunFiles::new(&dir, &config, &problem);
+fn drive(ui: &Ui, mut disk: DiskRun) -> Result<(), Fail> {
+    let mut bar = Bar::new(ui, &disk.config, &disk.run);
     let mut signals = Signals(ui.stop.clone());
     let mut json = JsonLines { open: true };
     let mut observers: Vec<&mut dyn Observer<Fail>> = vec![&mut bar];
     if ui.json {
         observers.push(&mut json);
     }
-    observers.push(&mut files);
     observers.push(&mut signals);
-    let mut evaluate = |pop: &[f64]| Ok(problem.evaluate(pop));
-    match execute(&mut run, &mut evaluate, &mut observers)? {
+    let mut evaluate = |p: &GantryProblem, pop: &[f64]| Ok(p.evaluate(pop));
+    match disk.drive(&mut evaluate, &mut observers)? {
         Outcome::Finished => Ok(()),
         Outcome::Interrupted => {
             eprintln!(
                 "interrupted after iteration {}; checkpoint written. Continue with: gantry-tune resume {}",
-                run.iteration.saturating_sub(1),
-                dir.path.display()
+                disk.run.iteration.saturating_sub(1),
+                disk.dir.path.display()
             );
             Err(Fail::Interrupted)
         }
