@@ -25,6 +25,18 @@ fn write(dir: &Path, name: &str, text: &str) -> String {
     p.to_string_lossy().into_owned()
 }
 
+/// `gantry-tune tune --config cfg --out out [extra]` started in the background.
+fn start_tune(cfg: &str, out: &Path, extra: &[&str], stdout: Stdio, stderr: Stdio) -> Child {
+    let mut args = vec!["tune", "--config", cfg, "--out", out.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    Command::new(BIN)
+        .args(args)
+        .stdout(stdout)
+        .stderr(stderr)
+        .spawn()
+        .unwrap()
+}
+
 const SMALL: &str = "duration = 1.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 4\ncontours = [\"star\"]\n[optimizer.settings]\npopulation = 5\n";
 
 #[test]
@@ -113,19 +125,7 @@ fn sigint_then_resume_equals_uninterrupted() {
     ]);
     assert!(o.status.success());
 
-    let child = Command::new(BIN)
-        .args([
-            "tune",
-            "--config",
-            &cfg,
-            "--out",
-            b.to_str().unwrap(),
-            "--quiet",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = start_tune(&cfg, &b, &["--quiet"], Stdio::null(), Stdio::piped());
     wait_for(&b.join("checkpoint.json"), Duration::from_secs(60));
     signal(&child, libc::SIGINT);
     let o = child.wait_with_output().unwrap();
@@ -161,20 +161,13 @@ fn sigterm_also_checkpoints() {
     let text = "duration = 2.0\n[optimizer]\nalgorithm = \"pso\"\niterations = 100000\ncontours = [\"bow\"]\ncheckpoint_every = 0\n[optimizer.settings]\npopulation = 10\n";
     let cfg = write(&d, "c.toml", text);
     let out = d.join("r");
-    let child = Command::new(BIN)
-        .args([
-            "tune",
-            "--config",
-            &cfg,
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-            "--json-progress",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = start_tune(
+        &cfg,
+        &out,
+        &["--quiet", "--json-progress"],
+        Stdio::piped(),
+        Stdio::null(),
+    );
     // Signal once the run is a few iterations in (it would run for hours).
     let mut child = child;
     let stdout = child.stdout.take().unwrap();
@@ -357,19 +350,7 @@ fn long_tune(name: &str) -> (Child, PathBuf, String) {
     let text = "duration = 2.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 100000\ncontours = [\"star\"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n";
     let cfg = write(&d, "c.toml", text);
     let out = d.join("run");
-    let child = Command::new(BIN)
-        .args([
-            "tune",
-            "--config",
-            &cfg,
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let child = start_tune(&cfg, &out, &["--quiet"], Stdio::null(), Stdio::null());
     wait_for(&out.join("checkpoint.json"), Duration::from_secs(60));
     (child, out, cfg)
 }
@@ -454,19 +435,13 @@ fn a_closed_stdout_does_not_break_the_run() {
     let d = tmp("pipe");
     let cfg = write(&d, "c.toml", SMALL);
     let out = d.join("run");
-    let mut child = Command::new(BIN)
-        .args([
-            "tune",
-            "--config",
-            &cfg,
-            "--out",
-            out.to_str().unwrap(),
-            "--json-progress",
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = start_tune(
+        &cfg,
+        &out,
+        &["--json-progress"],
+        Stdio::piped(),
+        Stdio::piped(),
+    );
     let mut stdout = child.stdout.take().unwrap();
     let mut first = [0u8; 16];
     std::io::Read::read_exact(&mut stdout, &mut first).unwrap();

@@ -136,15 +136,16 @@ def contour(name: str, variant: str = "corrected") -> Nurbs:
     """A paper contour by name: 'circle', 'heart', 'bow' or 'star'."""
     if not isinstance(name, str):
         raise ContourError(f"contour: expected a name or Nurbs, got {name!r}")
-    d, p, k, w = _core.contour_definition(name, variant)
     # One core curve per paper contour: runs on it share their sampled
     # reference (each simulator keeps it per curve).
-    return Nurbs._of(_paper_curve(name, variant), d, p, k, w, name)
+    curve, (d, p, k, w) = _paper_curve(name, variant)
+    return Nurbs._of(curve, d, p, k, w, name)
 
 
 @cache
-def _paper_curve(name: str, variant: str) -> _core.Curve:
-    return _core.Curve(*_core.contour_definition(name, variant))
+def _paper_curve(name: str, variant: str) -> Tuple[_core.Curve, Tuple[int, list, list, list]]:
+    definition = _core.contour_definition(name, variant)
+    return _core.Curve(*definition), definition
 
 
 def corrected(name: str) -> Nurbs:

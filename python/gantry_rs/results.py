@@ -12,7 +12,7 @@ from . import _core
 from ._core import ContourError, ParamsError
 from .config import SimConfig, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
-from .params import Params
+from .params import _DIM, Params
 
 __all__ = ["SimResult", "simulate", "evaluate", "fitness", "METRIC_KEYS", "TRACE_COLUMNS"]
 
@@ -86,7 +86,7 @@ def _params_vector(params: ParamsLike) -> np.ndarray:
     if isinstance(params, Params):
         return params.to_vector()
     arr = np.asarray(params, dtype=float)
-    dim = len(Params.names())
+    dim = _DIM
     if arr.ndim != 1 or arr.shape[0] not in (dim, dim + 1):
         raise ParamsError(
             f"params: need Params or a vector of {dim} (or {dim + 1}) values, got shape {arr.shape}"

@@ -398,48 +398,41 @@ fn evaluate(
         "ce_mean",
         "diverged"
     );
-    let mut sum = [0.0f64; 7];
+    /// One table row: name, six metrics, the divergence flag.
+    fn row(name: &str, v: [f64; 6], diverged: bool) {
+        say!(
+            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
+            name,
+            v[0],
+            v[1],
+            v[2],
+            v[3],
+            v[4],
+            v[5],
+            diverged
+        );
+    }
+    let mut sum = [0.0f64; 6];
     let mut any_div = false;
     for n in &names {
         let sc = Scenario::named(n, &rc.sim)?;
         let mut tr = Trace::default();
         let m = sim.run(&p, &sc, Some(&mut tr))?;
-        let row = [
+        let v = [
             m.itae,
             m.ate,
             m.tesd,
             m.max_sync,
             m.max_error,
             m.contour_error_mean,
-            0.0,
         ];
-        for (s, v) in sum.iter_mut().zip(row) {
-            *s += v;
+        for (s, x) in sum.iter_mut().zip(v) {
+            *s += x;
         }
         any_div |= m.diverged;
-        say!(
-            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
-            n,
-            m.itae,
-            m.ate,
-            m.tesd,
-            m.max_sync,
-            m.max_error,
-            m.contour_error_mean,
-            m.diverged
-        );
+        row(n, v, m.diverged);
     }
     let k = names.len() as f64;
-    say!(
-        "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
-        "average",
-        sum[0] / k,
-        sum[1] / k,
-        sum[2] / k,
-        sum[3] / k,
-        sum[4] / k,
-        sum[5] / k,
-        any_div
-    );
+    row("average", sum.map(|s| s / k), any_div);
     Ok(())
 }

@@ -156,6 +156,17 @@ impl<const L: usize> ControllerLanesState<L> {
 }
 
 impl<const L: usize> ControllerLanes<L> {
+    /// Whether `c` fits the lane form: a FOFPID whose operators have at most
+    /// [`crate::fractional::MAX_LANE_SECTIONS`] sections each.
+    pub fn accepts(c: &AxisController) -> bool {
+        let limit = crate::fractional::MAX_LANE_SECTIONS;
+        match c {
+            AxisController::Fofpid(f) => {
+                f.d_mu.sections.len() <= limit && f.i_lambda.sections.len() <= limit
+            }
+        }
+    }
+
     /// `None` when an axis runs another law, or an operator does not fit the
     /// lane form (too many sections): the reference loop takes such runs.
     pub fn new(controllers: [&AxisController; L]) -> Option<ControllerLanes<L>> {

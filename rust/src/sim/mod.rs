@@ -20,7 +20,7 @@ pub use scenario::Scenario;
 pub use step::Candidate;
 
 use crate::config::Config;
-use crate::controller::Params;
+use crate::controller::{ControllerLanes, Params};
 use crate::error::Result;
 use crate::metrics::Metrics;
 use crate::plant::{DiscretePlant, MAX_LANE_ORDER};
@@ -165,10 +165,9 @@ impl Simulator {
         let cands: Vec<Result<Candidate>> = map_chunks(pop, dim, par, |v| {
             Candidate::new(&self.cfg, &self.params(v)?)
         });
-        // Whether a candidate fits the lane forms (a one-candidate loop
-        // built for it says so).
-        let fits =
-            |c: &Candidate| LaneGroup::<N>::new(&self.cfg, &self.plant, [c; LANES]).is_some();
+        // Whether a candidate's controllers fit the lane form (the plant
+        // does: N was chosen for it).
+        let fits = |c: &Candidate| c.axes.iter().all(ControllerLanes::<1>::accepts);
         let mut fast: Vec<&Candidate> = Vec::with_capacity(cands.len());
         let index: Vec<Option<usize>> = cands
             .iter()
