@@ -79,3 +79,22 @@ def test_python_control_transfer_function():
     assert cfg.plant.x == PLANT.x
     with pytest.raises(PlantError, match="continuous"):
         g.SimConfig(plant=g.Plant(x=control.tf([1.0], [1.0, 0.5], 0.01)))
+
+
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
+@pytest.mark.parametrize(
+    "num, den",
+    [
+        # Norms of A ts past 1e16: the matrix exponential is scaled by a power
+        # of two and squared back (nalgebra's own scaling count overflowed).
+        ([1e20], [1.0, 3e19, 2e37, 0.0]),
+        ([1.0, 2.0], [1.0, 1e22, 0.0]),
+    ],
+)
+def test_very_fast_poles_match_scipy(num, den):
+    u = np.random.default_rng(5).normal(size=200)
+    ours = _core.open_loop(num, den, 1e-3, u)
+    a, b, c, d = signal.tf2ss(num, den)
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), 1e-3, method="zoh")
+    _, y, _ = signal.dlsim((ad, bd, cd, dd, 1e-3), u)
+    np.testing.assert_allclose(ours, y[:, 0], rtol=1e-9, atol=1e-12 * np.abs(y).max())

@@ -53,14 +53,17 @@ impl OustaloupConfig {
             if !v.is_finite() || v <= 0.0 {
                 return Err(Error::config(
                     name,
-                    format!("must be finite and > 0, got {v}"),
+                    format!("must be finite and > 0, got {v:?}"),
                 ));
             }
         }
         if self.wb >= self.wh {
             return Err(Error::config(
                 "oustaloup.wb",
-                format!("must be below oustaloup.wh ({}), got {}", self.wh, self.wb),
+                format!(
+                    "must be below oustaloup.wh ({:?}), got {:?}",
+                    self.wh, self.wb
+                ),
             ));
         }
         let nyq = std::f64::consts::PI / ts;
@@ -68,7 +71,7 @@ impl OustaloupConfig {
             return Err(Error::config(
                 "oustaloup.wh",
                 format!(
-                    "must be below the Nyquist frequency pi/ts = {nyq} rad/s, got {}",
+                    "must be below the Nyquist frequency pi/ts = {nyq:?} rad/s, got {:?}",
                     self.wh
                 ),
             ));
@@ -78,6 +81,38 @@ impl OustaloupConfig {
                 "oustaloup.n",
                 format!("must be at most 20 (41 sections), got {}", self.n),
             ));
+        }
+        if !(self.wh / self.wb).is_finite() {
+            return Err(Error::config(
+                "oustaloup.wb",
+                format!(
+                    "the band wh / wb = {:?} / {:?} overflows double precision",
+                    self.wh, self.wb
+                ),
+            ));
+        }
+        // The filters of every order share these poles and zeros; check that
+        // the extremes and the middle of the fractional range discretise to
+        // finite coefficients, so no candidate meets a NaN filter.
+        for f in [-0.999, -0.5, 0.5, 0.999] {
+            let op = FracOp::from_parts(f, 0, f, self, ts);
+            let finite = op.gain.is_finite()
+                && op
+                    .sections
+                    .iter()
+                    .all(|s| s.b0.is_finite() && s.b1.is_finite() && s.a1.is_finite());
+            if !finite {
+                return Err(Error::config(
+                    "oustaloup",
+                    format!(
+                        "the Oustaloup filter of s^{f} over [{:?}, {:?}] rad/s with the {:?} method \
+                         discretises to non-finite coefficients",
+                        self.wb,
+                        self.wh,
+                        self.method
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -291,7 +326,7 @@ pub fn check_order(q: f64, field: &str) -> Result<()> {
     if !q.is_finite() || q <= -2.0 || q >= 2.0 {
         return Err(Error::params(
             field,
-            format!("fractional order must be finite and inside (-2, 2), got {q}"),
+            format!("fractional order must be finite and inside (-2, 2), got {q:?}"),
         ));
     }
     Ok(())

@@ -41,7 +41,7 @@ impl TransferFunction {
             if let Some(bad) = coeffs.iter().find(|c| !c.is_finite()) {
                 return Err(Error::plant(
                     format!("{field}.{name}"),
-                    format!("coefficients must be finite, got {bad}"),
+                    format!("coefficients must be finite, got {bad:?}"),
                 ));
             }
         }
@@ -162,6 +162,43 @@ impl DiscreteSiso {
         }
     }
 
+    /// [`Self::zoh`], refusing a model whose discretisation is not finite in
+    /// `f64` (coefficients so large or small that the realisation or its
+    /// matrix exponential overflows), naming it as `field`.
+    pub fn zoh_checked(tf: &TransferFunction, ts: f64, field: &str) -> Result<DiscreteSiso> {
+        let d = Self::zoh(tf, ts);
+        if !d.ad.iter().chain(&d.bd).chain(&d.c).all(|v| v.is_finite()) {
+            return Err(Error::plant(
+                field,
+                format!(
+                    "its exact discretisation at ts = {ts:?} s is not finite: the \
+                     coefficients are too large or too small for double precision"
+                ),
+            ));
+        }
+        // The first n Markov parameters C Ad^k Bd: all zero means the input
+        // never reaches the output (the path underflowed).
+        let mut v = d.bd.clone();
+        let mut reaches = false;
+        for _ in 0..d.n {
+            reaches |= d.c.iter().zip(&v).any(|(c, x)| c * x != 0.0);
+            v = (0..d.n)
+                .map(|i| (0..d.n).map(|j| d.ad[i * d.n + j] * v[j]).sum())
+                .collect();
+        }
+        if !reaches && tf.num.iter().any(|&c| c != 0.0) {
+            return Err(Error::plant(
+                field,
+                format!(
+                    "its exact discretisation at ts = {ts:?} s loses the input: in double \
+                     precision the voltage never reaches the position (coefficients too large \
+                     or too small)"
+                ),
+            ));
+        }
+        Ok(d)
+    }
+
     #[inline]
     pub fn output(&self, x: &[f64]) -> f64 {
         let mut y = 0.0;
@@ -235,7 +272,31 @@ fn expm_balanced(m: &DMatrix<f64>) -> DMatrix<f64> {
             break;
         }
     }
-    let e = a.exp();
+    if a.iter().any(|v| !v.is_finite()) {
+        // nalgebra's scaling step never ends on a non-finite norm; the
+        // caller reports the non-finite result, naming the model.
+        return DMatrix::from_element(n, n, f64::NAN);
+    }
+    // nalgebra picks its squaring count from norms of powers of A up to
+    // A^10, which overflow for norms past about 1e30 (the count then never
+    // ends); scale a matrix whose norm may pass 1e16 by an exact power of two first and square
+    // the result as many times: exp(A) = exp(A / 2^k)^(2^k).
+    // The bound n max|a_ij| on the 1-norm, scaled first so that it cannot
+    // itself overflow; k is then at most about 1 090.
+    let bound = a.iter().fold(0.0, |m: f64, v| m.max(v.abs())) / 1e16 * n as f64;
+    let k = if bound > 1.0 {
+        bound.log2().ceil() as i32
+    } else {
+        0
+    };
+    let mut e = if k > 0 {
+        (&a * 2f64.powi(-k)).exp()
+    } else {
+        a.exp()
+    };
+    for _ in 0..k {
+        e = &e * &e;
+    }
     // expm(D A' D^-1) = D expm(A') D^-1 with A' = D^-1 A D.
     let mut out = e;
     for i in 0..n {
@@ -292,6 +353,18 @@ impl PlantConfig {
             ss: DiscreteSiso::zoh(&self.ss, ts),
             sm: DiscreteSiso::zoh(&self.sm, ts),
         }
+    }
+
+    /// [`Self::discretise`], refusing a model whose discretisation is not
+    /// finite (see [`DiscreteSiso::zoh_checked`]), naming the model.
+    pub fn discretise_checked(&self, ts: f64) -> Result<DiscretePlant> {
+        Ok(DiscretePlant {
+            x: DiscreteSiso::zoh_checked(&self.x, ts, "plant.x")?,
+            mm: DiscreteSiso::zoh_checked(&self.mm, ts, "plant.mm")?,
+            ms: DiscreteSiso::zoh_checked(&self.ms, ts, "plant.ms")?,
+            ss: DiscreteSiso::zoh_checked(&self.ss, ts, "plant.ss")?,
+            sm: DiscreteSiso::zoh_checked(&self.sm, ts, "plant.sm")?,
+        })
     }
 }
 
@@ -372,7 +445,7 @@ impl PlantState {
 pub fn open_loop(tf: &TransferFunction, ts: f64, u: &[f64]) -> Result<Vec<f64>> {
     tf.validate("tf")?;
     crate::error::check_positive(crate::error::ErrorKind::Config, "ts", ts)?;
-    let sys = DiscreteSiso::zoh(tf, ts);
+    let sys = DiscreteSiso::zoh_checked(tf, ts, "tf")?;
     let mut st = SisoState::new(sys.n);
     Ok(u.iter()
         .map(|&uk| {
@@ -510,6 +583,43 @@ impl<const N: usize, const L: usize> PlantLanes<N, L> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn models_beyond_double_precision_are_refused_by_name() {
+        // Overflowing realisations (inf in A) once sent the matrix
+        // exponential's scaling loop on forever; finite extremes that
+        // overflow in the exponential are refused the same way.
+        for (den, num) in [
+            (vec![5e-324, 1e300, 0.0], vec![1.0]),
+            (vec![1e-300, 1.0, 1.0, 0.0], vec![1.0]),
+            (vec![1.0, -1e300, 0.0], vec![1.0]),
+            // A stable pole so fast that the input's path underflows.
+            (vec![1.0, 1e300, 144.73, 0.0], vec![1.41e7]),
+            // Entries whose column sums overflow (the norm is inf).
+            (vec![1.0, 1.7e308, 1.7e308, 0.0], vec![20.0]),
+        ] {
+            let p = PlantConfig {
+                sm: TransferFunction::new(num, den.clone()),
+                ..PlantConfig::default()
+            };
+            p.validate().unwrap();
+            let e = p.discretise_checked(1e-3).unwrap_err();
+            assert_eq!(e.field, "plant.sm", "{den:?}: {e}");
+            assert_eq!(e.kind, crate::error::ErrorKind::Plant);
+        }
+        assert!(PlantConfig::default().discretise_checked(1e-3).is_ok());
+        // A finite model on which nalgebra's own choice of squarings
+        // overflowed and never ended (found by the property test).
+        let p = PlantConfig {
+            x: TransferFunction::new(
+                vec![1.5e10, 1.9],
+                vec![-5.644_746_303_421_462e16, 1e6, 1.0, 0.0],
+            ),
+            ..PlantConfig::default()
+        };
+        let d = p.discretise_checked(1e-3).unwrap();
+        assert!(d.x.ad.iter().all(|v| v.is_finite()));
+    }
 
     #[test]
     fn first_order_closed_form() {

@@ -202,6 +202,20 @@ pub fn law_duration(spec: &TimeLawSpec, length: f64) -> Result<f64> {
 pub fn build_reference(curve: &Nurbs, spec: &TimeLawSpec, ts: f64) -> Result<Reference> {
     let arc = ArcLength::new(curve);
     let length = arc.total();
+    if !length.is_finite() {
+        return Err(Error::contour(
+            "points",
+            format!(
+                "the curve's arc length is {length:?} in double precision: its control points \
+                 are too far out (largest coordinate {:?} um)",
+                curve
+                    .points
+                    .iter()
+                    .flat_map(|p| p.iter().map(|c| c.abs()))
+                    .fold(0.0, f64::max)
+            ),
+        ));
+    }
     let duration = law_duration(spec, length)?;
     if duration / ts > crate::config::MAX_SAMPLES {
         let field = if spec.law == TimeLaw::ConstantFeed {
@@ -254,6 +268,18 @@ pub fn build_reference(curve: &Nurbs, spec: &TimeLawSpec, ts: f64) -> Result<Ref
         let p = curve.point(uk);
         rx.push(p[0]);
         ry.push(p[1]);
+    }
+    if let Some(k) = (0..n).find(|&k| !(rx[k].is_finite() && ry[k].is_finite())) {
+        return Err(Error::contour(
+            "points",
+            format!(
+                "the reference is not finite at sample {k} (t = {:?} s): the curve evaluates \
+                 to ({:?}, {:?}) um",
+                k as f64 * ts,
+                rx[k],
+                ry[k]
+            ),
+        ));
     }
     Ok(Reference {
         duration,

@@ -38,7 +38,7 @@ impl Simulator {
         cfg.validate()?;
         Ok(Simulator {
             cfg: cfg.clone(),
-            plant: cfg.plant.discretise(cfg.ts),
+            plant: cfg.plant.discretise_checked(cfg.ts)?,
         })
     }
 
