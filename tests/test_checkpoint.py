@@ -88,3 +88,59 @@ def test_the_binary_resumes_a_python_run(tmp_path):
     sim_json, opt_json = _core.run_config_from_toml((out / "config.toml").read_text())
     assert json.loads(opt_json)["contours"] == ["star", "circle"]
     assert g.SimConfig.from_dict(json.loads(sim_json)) == CFG
+
+
+SMALL = dict(contours=["circle"], config=g.SimConfig(duration=0.2), iterations=5, population=10)
+
+
+def interrupted_at(tmp_path, name, algorithm, stop_at, **kw):
+    def ctrl_c(p):
+        if p.iteration == stop_at:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    d = tmp_path / name
+    with pytest.raises(KeyboardInterrupt):
+        g.tune(algorithm, checkpoint=d, checkpoint_every=0, callback=ctrl_c, **{**SMALL, **kw})
+    return d
+
+
+@pytest.mark.parametrize("algorithm", g.ALGORITHMS)
+@pytest.mark.parametrize("stop_at", [0, 3])
+def test_every_algorithm_resumes_to_the_uninterrupted_run(tmp_path, algorithm, stop_at):
+    whole = g.tune(algorithm, **SMALL)
+    part = interrupted_at(tmp_path, "part", algorithm, stop_at)
+    resumed = g.resume(part)
+    same_history(resumed, whole)
+    assert resumed.fitness == whole.fitness and resumed.best == whole.best
+
+
+def test_resume_after_a_config_edit_is_identical_or_refused(tmp_path):
+    whole = g.tune("iwo", **SMALL)
+    original = (interrupted_at(tmp_path, "base", "iwo", 2) / "config.toml").read_text()
+    assert "ts = 0.001" in original and "seed = 0" in original
+    # Edits that leave the run as it was: a comment, another spelling of a number.
+    for i, text in enumerate(
+        ["# my note\n" + original, original.replace("ts = 0.001", "ts = 1e-3")]
+    ):
+        d = interrupted_at(tmp_path, f"same{i}", "iwo", 2)
+        (d / "config.toml").write_text(text)
+        r = g.resume(d)
+        same_history(r, whole)
+        assert r.fitness == whole.fitness
+    # Edits that change the run: refused, naming the field, with nothing written.
+    for i, (old, new, field) in enumerate(
+        [
+            ("ts = 0.001", "ts = 0.0005", "ts"),
+            ("seed = 0", "seed = 1", "optimizer.seed"),
+            ("duration = 0.2", "duration = 0.3", "duration"),
+            ('contours = ["circle"]', 'contours = ["star"]', "optimizer.contours"),
+        ]
+    ):
+        d = interrupted_at(tmp_path, f"edit{i}", "iwo", 2)
+        assert old in original, old
+        (d / "config.toml").write_text(original.replace(old, new))
+        before = {f.name: f.read_bytes() for f in d.iterdir() if f.name != "config.toml"}
+        with pytest.raises(g.ConfigError, match=field):
+            g.resume(d)
+        after = {f.name: f.read_bytes() for f in d.iterdir() if f.name != "config.toml"}
+        assert before == after, field

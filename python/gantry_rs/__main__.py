@@ -10,6 +10,7 @@ import argparse
 import contextlib
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -18,13 +19,53 @@ from typing import Any, Iterator, List, Optional, Tuple
 
 import polars as pl
 
+from ._core import GantryError
 from .config import SimConfig
+
+
+class UsageError(Exception):
+    """A command-line input the command cannot run with: one line, exit 2."""
 
 
 def _config(path: Optional[str]) -> SimConfig:
     if not path:
         return SimConfig()
-    return SimConfig.from_toml(Path(path).read_text(encoding="utf-8"))
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        reason = getattr(e, "strerror", None) or e
+        raise UsageError(f"--config: cannot read {path}: {reason}") from None
+    try:
+        return SimConfig.from_toml(text)
+    except GantryError as e:
+        raise UsageError(f"--config {path}: {e}") from None
+
+
+def _output_dir(path: str) -> Path:
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {path} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UsageError(f"--out: cannot create {path}: {e.strerror or e}") from None
+    return out
+
+
+def _check_scheduler(address: str, timeout: float = 5.0) -> None:
+    """Fail fast, naming the address, when a TCP scheduler does not answer
+    (Dask itself would retry for 30 s and then raise a traceback)."""
+    if address == "inline" or not address.startswith("tcp://"):
+        return
+    host, _, port = address[len("tcp://") :].rpartition(":")
+    if not host or not port.isdigit():
+        raise UsageError(f"--scheduler: expected tcp://host:port, got {address!r}")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise UsageError(
+            f"--scheduler: cannot reach the Dask scheduler at {address}: {e.strerror or e}"
+        ) from None
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
@@ -102,15 +143,24 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     require_report_extra()
     iterations = args.iterations if args.iterations is not None else (10 if args.quick else 200)
     population = args.population if args.population is not None else (10 if args.quick else 30)
-    spec = StudySpec(
-        algorithms=tuple(a.strip().lower() for a in args.algorithms.split(",")),
-        seeds=tuple(range(args.seeds)),
-        iterations=iterations,
-        population=population,
-        config=_config(args.config),
-    )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if args.seeds < 1:
+        raise UsageError(f"--seeds: must be >= 1, got {args.seeds}")
+    if args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    config = _config(args.config)
+    try:
+        spec = StudySpec(
+            algorithms=tuple(a.strip().lower() for a in args.algorithms.split(",")),
+            seeds=tuple(range(args.seeds)),
+            iterations=iterations,
+            population=population,
+            config=config,
+        )
+    except (ValueError, GantryError) as e:
+        raise UsageError(f"--{e}") from None  # the field is the option's name
+    if args.scheduler is not None:
+        _check_scheduler(args.scheduler)
+    out = _output_dir(args.out)
     print(
         f"reproduce: {len(spec.algorithms)} algorithms x {len(spec.seeds)} seed(s), "
         f"{spec.evaluations} evaluations each (population {population}, {iterations} iterations), "
@@ -169,14 +219,15 @@ def main(argv: Optional[List[str]] = None) -> int:
     p.add_argument("--config", help="TOML SimConfig file")
     p.add_argument("--out", help="also write the table to this CSV file")
     args = ap.parse_args(argv)
-    if args.command == "reproduce":
-        if args.seeds < 1:
-            ap.error("--seeds: must be >= 1")
-        return cmd_reproduce(args)
-    if args.command == "presets":
-        return cmd_presets(args)
-    ap.print_help()
-    return 2
+    commands = {"reproduce": cmd_reproduce, "presets": cmd_presets}
+    if args.command not in commands:
+        ap.print_help()
+        return 2
+    try:
+        return commands[args.command](args)
+    except UsageError as e:
+        print(f"gantry-rs {args.command}: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -50,10 +50,25 @@ class TransferFunction:
 
     @classmethod
     def from_any(cls, obj: Any, field_name: str = "tf") -> TransferFunction:
+        try:
+            return cls._from_any(obj, field_name)
+        except PlantError as e:
+            if str(e).startswith(field_name):
+                raise
+            raise PlantError(f"{field_name}.{e}") from None
+
+    @classmethod
+    def _from_any(cls, obj: Any, field_name: str) -> TransferFunction:
         if isinstance(obj, TransferFunction):
             return obj
         if isinstance(obj, Mapping):
-            return cls(tuple(obj["num"]), tuple(obj["den"]))
+            for key in obj:
+                if key not in ("num", "den"):
+                    raise PlantError(f"{key}: unknown field; valid: num, den")
+            for key in ("num", "den"):
+                if key not in obj:
+                    raise PlantError(f"{key}: missing (a transfer function needs num and den)")
+            return cls(obj["num"], obj["den"])
         if hasattr(obj, "num") and hasattr(obj, "den") and hasattr(obj, "dt"):
             return _from_control(obj, field_name)
         try:
@@ -63,7 +78,7 @@ class TransferFunction:
                 f"{field_name}: expected (num, den), a TransferFunction or a "
                 f"python-control TransferFunction, got {obj!r}"
             ) from None
-        return cls(tuple(num), tuple(den))
+        return cls(num, den)
 
     def to_dict(self) -> Dict[str, list]:
         return {"num": list(self.num), "den": list(self.den)}
@@ -81,6 +96,8 @@ class TransferFunction:
 
 
 def _coeffs(v: Any, name: str) -> Tuple[float, ...]:
+    if isinstance(v, (str, bytes)):
+        raise PlantError(f"{name}: coefficients must be a sequence of numbers, got {v!r}")
     try:
         out = tuple(float(x) for x in v)
     except (TypeError, ValueError):
@@ -89,6 +106,17 @@ def _coeffs(v: Any, name: str) -> Tuple[float, ...]:
     if bad:
         raise PlantError(f"{name}: coefficients must be finite, got {bad[0]}")
     return out
+
+
+def _check_kinds(obj: Any, prefix: str = "") -> None:
+    """Refuse a non-string for a named choice and a non-bool for a switch,
+    naming the field (the core's parser would only say what it expected)."""
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if f.type == "str" and not isinstance(v, str):
+            raise ConfigError(f"{prefix}{f.name}: expected a name (a string), got {v!r}")
+        if f.type == "bool" and not isinstance(v, bool):
+            raise ConfigError(f"{prefix}{f.name}: expected True or False, got {v!r}")
 
 
 def _check_finite(d: Any, path: str = "") -> None:
@@ -255,6 +283,9 @@ class SimConfig:
                 object.__setattr__(self, name, v)
             elif not isinstance(v, cls):
                 raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {v!r}")
+        _check_kinds(self)
+        for name in ("oustaloup", "fuzzy"):
+            _check_kinds(getattr(self, name), f"{name}.")
         kb = self.kc_bounds
         if not isinstance(kb, (tuple, list)) or len(kb) != 2:
             raise ConfigError(f"kc_bounds: expected (lower, upper), got {kb!r}")
@@ -308,14 +339,13 @@ class SimConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SimConfig:
+        if not isinstance(d, Mapping):
+            raise ConfigError(f"config: expected a mapping of fields, got {type(d).__name__}")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = [k for k in d if k not in known]
         if unknown:
             raise ConfigError(f"{unknown[0]}: unknown field; valid fields are {sorted(known)}")
-        kw = dict(d)
-        if "kc_bounds" in kw:
-            kw["kc_bounds"] = tuple(kw["kc_bounds"])
-        return cls(**kw)
+        return cls(**dict(d))
 
     def replace(self, **changes: Any) -> SimConfig:
         """A copy with some fields changed (validated again)."""

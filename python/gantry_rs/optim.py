@@ -18,7 +18,7 @@ import polars as pl
 
 from . import _core
 from ._core import ConfigError, ParamsError
-from .config import SimConfig, resolve_config
+from .config import SimConfig, _check_finite, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
 from .params import Params
 from .results import _contours, evaluate
@@ -77,7 +77,13 @@ def _settings_json(algorithm: str, population: Optional[int], settings: Mapping[
                 f"{a}.{field}: given both as population={population} and {field}={s[field]}"
             )
         s[field] = population
-    return _core.algorithm_settings(a, json.dumps(s))
+    s = {k: v.item() if isinstance(v, np.generic) else v for k, v in s.items()}
+    _check_finite(s, a)
+    try:
+        text = json.dumps(s)
+    except TypeError as e:
+        raise ConfigError(f"{a}: settings must be numbers, {e}") from None
+    return _core.algorithm_settings(a, text)
 
 
 def _history(d: Dict[str, Any], names: Sequence[str]) -> pl.DataFrame:
@@ -107,21 +113,34 @@ def _wrap_callback(cb: Optional[Callable[[Progress], Any]]) -> Optional[Callable
     return inner
 
 
-def _check_budget(iterations: int, seed: int, max_evaluations: Optional[int]) -> None:
-    if (
-        isinstance(iterations, bool)
-        or not isinstance(iterations, (int, np.integer))
-        or iterations < 0
-    ):
-        raise ConfigError(f"iterations: must be an integer >= 0, got {iterations!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+_U63 = 2**63
+
+
+def _check_budget(
+    iterations: int,
+    seed: int,
+    max_evaluations: Optional[int],
+    target: Optional[float] = None,
+    time_limit: Optional[float] = None,
+) -> None:
+    def integer(v: Any) -> bool:
+        return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+    if not integer(iterations) or not 0 <= iterations < _U63:
+        raise ConfigError(f"iterations: must be an integer in [0, 2**63), got {iterations!r}")
+    if not integer(seed) or not 0 <= seed < 2**64:
         raise ConfigError(f"seed: must be an integer in [0, 2**64), got {seed!r}")
     if max_evaluations is not None and (
-        isinstance(max_evaluations, bool)
-        or not isinstance(max_evaluations, (int, np.integer))
-        or max_evaluations < 1
+        not integer(max_evaluations) or not 1 <= max_evaluations < _U63
     ):
-        raise ConfigError(f"max_evaluations: must be an integer >= 1, got {max_evaluations!r}")
+        raise ConfigError(
+            f"max_evaluations: must be an integer in [1, 2**63), got {max_evaluations!r}"
+        )
+    for name, v in (("target", target), ("time_limit", time_limit)):
+        if v is not None and (
+            isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
+        ):
+            raise ConfigError(f"{name}: must be a number or None, got {v!r}")
 
 
 def _initial(initial: Any, dim: int) -> Optional[np.ndarray]:
@@ -238,7 +257,7 @@ def tune(
     checkpoint, when there is one).
     """
     cfg = resolve_config(config)
-    _check_budget(iterations, seed, max_evaluations)
+    _check_budget(iterations, seed, max_evaluations, target, time_limit)
     sj = _settings_json(algorithm, population, settings)
     curves = _contours(contours, cfg)
     dim = cfg.dim
@@ -382,7 +401,7 @@ def optimize(
     if not callable(fn):
         raise TypeError(f"fn: must be callable, got {type(fn).__name__}")
     lower, upper = _bounds(bounds)
-    _check_budget(iterations, seed, max_evaluations)
+    _check_budget(iterations, seed, max_evaluations, target, time_limit)
     sj = _settings_json(algorithm, population, settings)
     d = _core.optimize_fn(
         fn,

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from typing import Dict, Iterator, Optional, Sequence, Tuple
+from typing import Any, Dict, Iterator, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -43,6 +43,22 @@ class AxisGains:
 
 def _gain_attr(name: str) -> str:
     return "lambda_" if name == "lambda" else name
+
+
+def _first_non_number(v: Any) -> str:
+    """The message for a vector that numpy cannot read as floats."""
+    try:
+        items = list(v)
+    except TypeError:
+        return f"params: need a sequence of numbers, got {type(v).__name__}"
+    names = Params.names(with_kc=True)
+    for i, x in enumerate(items):
+        try:
+            float(x)
+        except (TypeError, ValueError):
+            name = names[i] if i < len(names) else f"params[{i}]"
+            return f"{name}: must be a number, got {x!r}"
+    return f"params: need a flat vector of numbers, got {v!r}"
 
 
 @dataclass(frozen=True)
@@ -92,7 +108,10 @@ class Params:
     @classmethod
     def from_vector(cls, v: Sequence[float], check_bounds: bool = True) -> Params:
         """From the flat vector (18 values, or 19 with ``kc``)."""
-        arr = np.asarray(v, dtype=float)
+        try:
+            arr = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise ParamsError(_first_non_number(v)) from None
         if arr.ndim != 1 or arr.shape[0] not in (_DIM, _DIM + 1):
             raise ParamsError(
                 f"params: need a vector of {_DIM} values ({_DIM + 1} with kc), "

@@ -5,16 +5,18 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Union
+from typing import Any, Callable, Dict, Tuple, TypeVar, Union
 
 import polars as pl
 
 from . import _core
-from ._core import ConfigError
+from ._core import TRACE_COLUMNS, ConfigError, GantryError
 from .config import SimConfig
 from .params import Params
 
 __all__ = ["TuningRun", "load_run"]
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -54,26 +56,27 @@ class TuningRun:
 
 
 def load_run(path: Union[str, Path]) -> TuningRun:
-    """Load a ``gantry-tune`` run directory (finished or interrupted)."""
+    """Load a ``gantry-tune`` run directory (finished or interrupted).
+
+    A missing or damaged file raises :class:`ConfigError` naming the file
+    and what is wrong with it."""
     p = Path(path)
     cfg_file = p / "config.toml"
     if not cfg_file.is_file():
         raise ConfigError(f"dir: {p} is not a run directory (no config.toml)")
-    sim_json, opt_json = _core.run_config_from_toml(cfg_file.read_text(encoding="utf-8"))
+    sim_json, opt_json = _read(
+        cfg_file, lambda f: _core.run_config_from_toml(f.read_text(encoding="utf-8"))
+    )
     config = SimConfig.from_dict(json.loads(sim_json))
     optimizer = json.loads(opt_json)
     hist_file = p / "history.csv"
-    history = pl.read_csv(hist_file) if hist_file.is_file() else pl.DataFrame()
+    history = _read(hist_file, _read_history) if hist_file.is_file() else pl.DataFrame()
     best = fitness = metrics = None
     info: Dict[str, Any] = {}
     best_file = p / "best.json"
     if best_file.is_file():
-        doc = json.loads(best_file.read_text(encoding="utf-8"))
-        best = Params.from_dict(doc.pop("params"), check_bounds=False)
-        fitness = doc.pop("fitness")
-        per = doc.pop("metrics")
-        metrics = pl.DataFrame([{"contour": name, **m} for name, m in per.items()])
-        info = doc
+        best, fitness, metrics, info = _read(best_file, _read_best)
+    traces = {f.stem[len("trace_") :]: _read(f, _read_trace) for f in sorted(p.glob("trace_*.csv"))}
     traces = {f.stem[len("trace_") :]: pl.read_csv(f) for f in sorted(p.glob("trace_*.csv"))}
     return TuningRun(
         path=p,
@@ -86,3 +89,48 @@ def load_run(path: Union[str, Path]) -> TuningRun:
         traces=traces,
         info=info,
     )
+
+
+def _read(file: Path, parse: Callable[[Path], T]) -> T:
+    """``parse(file)``, with any failure reported as a ConfigError naming the file."""
+    try:
+        return parse(file)
+    except GantryError as e:
+        raise ConfigError(f"{file}: {e}") from None
+    except json.JSONDecodeError as e:
+        raise ConfigError(f"{file}: not valid JSON (damaged or cut short?): {e}") from None
+    except (KeyError, TypeError, AttributeError) as e:
+        raise ConfigError(f"{file}: not a run file of this package (missing {e})") from None
+    except (OSError, UnicodeDecodeError, pl.exceptions.PolarsError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ConfigError(f"{file}: cannot be read: {first}") from None
+
+
+_HISTORY_COLUMNS = ("iteration", "evaluations", "best")
+
+
+def _read_history(file: Path) -> pl.DataFrame:
+    h = pl.read_csv(file)
+    missing = [c for c in _HISTORY_COLUMNS if c not in h.columns]
+    if missing:
+        raise ConfigError(f"missing column {missing[0]!r} (has {', '.join(h.columns)})")
+    return h
+
+
+def _read_best(file: Path) -> Tuple[Params, float, pl.DataFrame, Dict[str, Any]]:
+    doc = json.loads(file.read_text(encoding="utf-8"))
+    if not isinstance(doc, dict):
+        raise ConfigError(f"expected a JSON object, got {type(doc).__name__}")
+    best = Params.from_dict(doc.pop("params"), check_bounds=False)
+    fitness = doc.pop("fitness")
+    per = doc.pop("metrics")
+    metrics = pl.DataFrame([{"contour": name, **m} for name, m in per.items()])
+    return best, fitness, metrics, doc
+
+
+def _read_trace(file: Path) -> pl.DataFrame:
+    t = pl.read_csv(file)
+    missing = [c for c in TRACE_COLUMNS if c not in t.columns]
+    if missing:
+        raise ConfigError(f"missing column {missing[0]!r} (has {', '.join(t.columns)})")
+    return t

@@ -164,7 +164,7 @@ impl Config {
         if !self.ramp.is_finite() || self.ramp < 0.0 {
             return Err(Error::config(
                 "ramp",
-                format!("must be finite and >= 0, got {}", self.ramp),
+                format!("must be finite and >= 0, got {:?}", self.ramp),
             ));
         }
         check_positive(c, "u_max", self.u_max)?;
@@ -181,7 +181,7 @@ impl Config {
         if !self.kc.is_finite() {
             return Err(Error::config(
                 "kc",
-                format!("must be finite, got {}", self.kc),
+                format!("must be finite, got {:?}", self.kc),
             ));
         }
         let [lo, hi] = self.kc_bounds;
@@ -239,19 +239,27 @@ impl Config {
     }
 }
 
-/// Parse TOML text into a table; syntax errors name the line.
+/// Parse TOML text into a table; a syntax error names the key of its line
+/// (or the line, where it has no key) and the line number.
 pub fn parse_toml(text: &str) -> Result<toml::Table> {
     text.parse().map_err(|e: toml::de::Error| {
-        let line = e
-            .span()
-            .map(|s| {
-                format!(
-                    " (line {})",
-                    text[..s.start.min(text.len())].lines().count().max(1)
+        let (field, at) = match e.span() {
+            Some(s) => {
+                let start = s.start.min(text.len());
+                let n = text[..start].matches('\n').count() + 1;
+                let line = text.lines().nth(n - 1).unwrap_or("");
+                let key = line
+                    .split_once('=')
+                    .map(|(k, _)| k.trim().trim_matches('"').to_string())
+                    .filter(|k| !k.is_empty() && !k.starts_with('['));
+                (
+                    key.unwrap_or_else(|| format!("line {n}")),
+                    format!(" on line {n}"),
                 )
-            })
-            .unwrap_or_default();
-        Error::config("", format!("invalid TOML{line}: {}", e.message()))
+            }
+            None => ("toml".to_string(), String::new()),
+        };
+        Error::config(field, format!("invalid TOML{at}: {}", e.message().trim()))
     })
 }
 
@@ -259,12 +267,32 @@ pub fn parse_toml(text: &str) -> Result<toml::Table> {
 /// the nearest valid one.
 pub(crate) fn serde_error(path: String, msg: String) -> Error {
     let path = if path == "." { String::new() } else { path };
-    let msg = msg.trim().to_string();
+    let msg = without_position(msg.trim()).to_string();
     let msg = match suggest(&msg) {
         Some(s) => format!("{msg} (did you mean `{s}`?)"),
         None => msg,
     };
     Error::config(path, msg)
+}
+
+/// A parser's message without its position in the text (" at line 1
+/// column 7" from JSON, a trailing "in `key`" from TOML): the texts parsed
+/// here are made by the bindings, and the field is named already.
+fn without_position(msg: &str) -> &str {
+    let msg = match msg.rfind(" at line ") {
+        Some(i)
+            if msg[i + 9..]
+                .split(" column ")
+                .all(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit())) =>
+        {
+            &msg[..i]
+        }
+        _ => msg,
+    };
+    match msg.rfind("\nin `") {
+        Some(i) if msg.ends_with('`') => msg[..i].trim_end(),
+        _ => msg,
+    }
 }
 
 /// For serde's "unknown field `x`, expected one of `a`, `b`" (or "expected
@@ -301,6 +329,29 @@ fn edit_distance(a: &str, b: &str) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn parser_positions_are_not_part_of_messages() {
+        assert_eq!(
+            without_position("expected usize at line 1 column 18"),
+            "expected usize"
+        );
+        assert_eq!(
+            without_position("invalid type: string \"a\", expected f64\nin `ts`"),
+            "invalid type: string \"a\", expected f64"
+        );
+        // Text that only looks like a position is kept.
+        assert_eq!(
+            without_position("stops at line 3 of the table"),
+            "stops at line 3 of the table"
+        );
+        let e = Config::from_json(r#"{"ts": "a"}"#).unwrap_err();
+        assert_eq!(e.field, "ts");
+        assert!(!e.message.contains("line"), "{e}");
+        let e = crate::optim::Settings::from_json("pso", r#"{"population": 2.5}"#).unwrap_err();
+        assert_eq!(e.field, "pso.population");
+        assert!(!e.message.contains("column"), "{e}");
+    }
 
     #[test]
     fn partial_toml_fills_defaults() {

@@ -69,7 +69,7 @@ pub(crate) fn check_positive(kind: ErrorKind, field: &str, value: f64) -> Result
         return Err(Error::new(
             kind,
             field,
-            format!("must be finite and > 0, got {value}"),
+            format!("must be finite and > 0, got {value:?}"),
         ));
     }
     Ok(())

@@ -72,7 +72,7 @@ impl Nurbs {
             if !w.is_finite() || *w <= 0.0 {
                 return Err(Error::contour(
                     "weights",
-                    format!("weight {i} must be finite and > 0, got {w}"),
+                    format!("weight {i} must be finite and > 0, got {w:?}"),
                 ));
             }
         }
@@ -87,7 +87,7 @@ impl Nurbs {
             if !k.is_finite() {
                 return Err(Error::contour(
                     "knots",
-                    format!("knot {i} must be finite, got {k}"),
+                    format!("knot {i} must be finite, got {k:?}"),
                 ));
             }
         }

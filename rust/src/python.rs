@@ -182,7 +182,7 @@ impl PyCurve {
         let (a, b) = c.domain();
         if let Some(bad) = us.iter().find(|x| !(x.is_finite() && **x >= a && **x <= b)) {
             return Err(ContourError::new_err(format!(
-                "u: parameter values must lie in the curve's domain [{a}, {b}], got {bad}"
+                "u: parameter values must lie in the curve's domain [{a:?}, {b:?}], got {bad:?}"
             )));
         }
         let out = py.detach(|| {
@@ -216,7 +216,7 @@ impl PyCurve {
             .to_vec();
         if let Some(bad) = qs.iter().find(|v| !v.is_finite()) {
             return Err(ContourError::new_err(format!(
-                "points: coordinates must be finite, got {bad}"
+                "points: coordinates must be finite, got {bad:?}"
             )));
         }
         let c = &*self.curve;
@@ -575,7 +575,7 @@ fn oustaloup_zpk(f: f64, sim: Option<PyRef<'_, PySimulator>>) -> Res<(Vec<f64>, 
     let cfg = &sim.cfg;
     if !(f.is_finite() && f.abs() < 1.0) {
         return Err(ParamsError::new_err(format!(
-            "f: must satisfy |f| < 1, got {f}"
+            "f: must satisfy |f| < 1, got {f:?}"
         )));
     }
     Ok(cfg.oustaloup.zeros_poles(f))

@@ -12,6 +12,7 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 
 from .. import _core
+from .._core import ConfigError
 from ..config import SimConfig
 from ..contours import CONTOUR_NAMES
 
@@ -32,14 +33,14 @@ class StudySpec:
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
-            raise ValueError(f"iterations: must be >= 1, got {self.iterations}")
+            raise ConfigError(f"iterations: must be >= 1, got {self.iterations}")
         if self.population < 4:
-            raise ValueError(f"population: must be >= 4 (GWO's minimum), got {self.population}")
+            raise ConfigError(f"population: must be >= 4 (GWO's minimum), got {self.population}")
         if not self.seeds:
-            raise ValueError("seeds: need at least one seed")
+            raise ConfigError("seeds: need at least one seed")
         bad = [a for a in self.algorithms if a not in ALGORITHMS]
         if bad:
-            raise ValueError(f"algorithms: unknown {bad[0]!r}; valid: {', '.join(ALGORITHMS)}")
+            raise ConfigError(f"algorithms: unknown {bad[0]!r}; valid: {', '.join(ALGORITHMS)}")
 
     @property
     def evaluations(self) -> int:

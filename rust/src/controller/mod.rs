@@ -159,7 +159,7 @@ impl Params {
             if !x.is_finite() {
                 return Err(Error::params(
                     layout.name(i),
-                    format!("must be finite, got {x}"),
+                    format!("must be finite, got {x:?}"),
                 ));
             }
         }
@@ -170,7 +170,7 @@ impl Params {
                 if spec.order && (q <= -2.0 || q >= 2.0) {
                     return Err(Error::params(
                         layout.name(a * per + g),
-                        format!("fractional order must be inside (-2, 2), got {q}"),
+                        format!("fractional order must be inside (-2, 2), got {q:?}"),
                     ));
                 }
                 axis[g] = q;

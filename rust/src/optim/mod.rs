@@ -263,7 +263,7 @@ pub fn build(
             if let Some(v) = x.iter().find(|v| !v.is_finite()) {
                 return Err(Error::params(
                     "initial",
-                    format!("values must be finite, got {v}"),
+                    format!("values must be finite, got {v:?}"),
                 ));
             }
             let outside = x[..needed * dim].iter().enumerate().find(|&(i, &v)| {
@@ -330,7 +330,7 @@ impl Budget {
         if let Some(t) = target.filter(|t| t.is_nan()) {
             return Err(Error::config(
                 format!("{prefix}target"),
-                format!("must be a number, got {t}"),
+                format!("must be a number, got {t:?}"),
             ));
         }
         let time_limit = match time_limit {
@@ -343,7 +343,7 @@ impl Budget {
                         Error::config(
                             format!("{prefix}time_limit"),
                             format!(
-                                "must be finite, > 0 and at most {:e} seconds, got {t}",
+                                "must be finite, > 0 and at most {:e} seconds, got {t:?}",
                                 Duration::MAX.as_secs_f64()
                             ),
                         )
@@ -532,7 +532,7 @@ impl Run {
             return Err(Error::config(
                 "checkpoint.elapsed_before",
                 format!(
-                    "must be a finite number of seconds in [0, 1e12), got {}",
+                    "must be a finite number of seconds in [0, 1e12), got {:?}",
                     run.elapsed_before
                 ),
             ));

@@ -225,7 +225,7 @@ fn finite_nonneg(field: &str, v: f64) -> Result<()> {
     need(
         v.is_finite() && v >= 0.0,
         field,
-        format!("must be finite and >= 0, got {v}"),
+        format!("must be finite and >= 0, got {v:?}"),
     )
 }
 
@@ -252,12 +252,23 @@ impl Settings {
     /// error listing the valid ones); missing names take the defaults.
     pub fn from_json(algorithm: &str, json: &str) -> Result<Settings> {
         let a = Algorithm::parse(algorithm)?;
-        let err = |e: serde_json::Error| Error::config(a.name(), format!("invalid setting: {e}"));
+        fn parse<T: serde::de::DeserializeOwned>(a: Algorithm, json: &str) -> Result<T> {
+            let mut de = serde_json::Deserializer::from_str(json);
+            serde_path_to_error::deserialize(&mut de).map_err(|e| {
+                let path = e.path().to_string();
+                let field = if path == "." {
+                    a.name().to_string()
+                } else {
+                    format!("{}.{path}", a.name())
+                };
+                crate::config::serde_error(field, e.inner().to_string())
+            })
+        }
         let s = match a {
-            Algorithm::Pso => Settings::Pso(serde_json::from_str(json).map_err(err)?),
-            Algorithm::Iwo => Settings::Iwo(serde_json::from_str(json).map_err(err)?),
-            Algorithm::Gwo => Settings::Gwo(serde_json::from_str(json).map_err(err)?),
-            Algorithm::Bbo => Settings::Bbo(serde_json::from_str(json).map_err(err)?),
+            Algorithm::Pso => Settings::Pso(parse(a, json)?),
+            Algorithm::Iwo => Settings::Iwo(parse(a, json)?),
+            Algorithm::Gwo => Settings::Gwo(parse(a, json)?),
+            Algorithm::Bbo => Settings::Bbo(parse(a, json)?),
         };
         s.validate()?;
         Ok(s)
@@ -332,7 +343,7 @@ impl Settings {
                 need(
                     s.vmax.is_finite() && s.vmax > 0.0,
                     "pso.vmax",
-                    format!("must be finite and > 0, got {}", s.vmax),
+                    format!("must be finite and > 0, got {:?}", s.vmax),
                 )
             }
             Settings::Gwo(s) => need(
@@ -370,12 +381,12 @@ impl Settings {
                 need(
                     s.n.is_finite() && s.n > 0.0,
                     "iwo.n",
-                    format!("must be finite and > 0, got {}", s.n),
+                    format!("must be finite and > 0, got {:?}", s.n),
                 )?;
                 need(
                     s.sigma_initial.is_finite() && s.sigma_initial > 0.0,
                     "iwo.sigma_initial",
-                    format!("must be finite and > 0, got {}", s.sigma_initial),
+                    format!("must be finite and > 0, got {:?}", s.sigma_initial),
                 )?;
                 need(
                     s.sigma_final.is_finite()
@@ -383,7 +394,7 @@ impl Settings {
                         && s.sigma_final <= s.sigma_initial,
                     "iwo.sigma_final",
                     format!(
-                        "must be in [0, sigma_initial = {}], got {}",
+                        "must be in [0, sigma_initial = {:?}], got {:?}",
                         s.sigma_initial, s.sigma_final
                     ),
                 )
@@ -402,7 +413,7 @@ impl Settings {
                     need(
                         v.is_finite() && (0.0..=1.0).contains(&v),
                         f,
-                        format!("must be in [0, 1], got {v}"),
+                        format!("must be in [0, 1], got {v:?}"),
                     )?;
                 }
                 need(

@@ -23,7 +23,7 @@ pub(crate) fn rows(field: &str, v: &[f64], dim: usize, rows: Option<usize>) -> R
         return Err(bad(field, format!("need {want} rows of {dim}, got {n}")));
     }
     if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(bad(field, format!("values must be finite, got {x}")));
+        return Err(bad(field, format!("values must be finite, got {x:?}")));
     }
     Ok(n)
 }
@@ -37,7 +37,7 @@ pub(crate) fn fitness(field: &str, f: &[f64], len: usize) -> Result<()> {
     if let Some(x) = f.iter().find(|x| x.is_nan() || **x == f64::NEG_INFINITY) {
         return Err(bad(
             field,
-            format!("fitness must be a number or +inf, got {x}"),
+            format!("fitness must be a number or +inf, got {x:?}"),
         ));
     }
     Ok(())
