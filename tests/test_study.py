@@ -168,6 +168,12 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "contour_error_mean",
     } <= set(t5.columns)
     assert t5.height == 4 * 5  # four contours and the average, per algorithm
+    # People read labels with units; the CSV keeps the column names.
+    md = (out / "report.md").read_text()
+    html = (out / "report.html").read_text()
+    for text in (md, html):
+        assert "ATE (um)" in text and "paper TESD (um)" in text and "max sync (um)" in text
+    assert "| ate |" not in md and "<th>max_sync</th>" not in html
     assert set(t5["algorithm"]) == {"PSO", "IWO", "GWO", "BBO"}
     t4 = pl.read_csv(out / "tables/table4_gains.csv")
     assert t4.columns == [

@@ -5,7 +5,7 @@ table."""
 from __future__ import annotations
 
 import html
-from typing import Any, Dict, Optional, Sequence
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 import polars as pl
@@ -84,6 +84,32 @@ def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
     )
 
 
+#: Metric columns as people read them: (name, unit).
+_LABELS: Dict[str, Tuple[str, str]] = {
+    "ate": ("ATE", "um"),
+    "tesd": ("TESD", "um"),
+    "itae": ("ITAE", ""),
+    "max_sync": ("max sync", "um"),
+    "max_error": ("max error", "um"),
+    "contour_error_mean": ("mean contour error", "um"),
+    "contour_error_max": ("max contour error", "um"),
+    "fitness": ("fitness", ""),
+}
+
+
+def label(column: str) -> str:
+    """The header people read for a table column: ``ate`` -> ``ATE (um)``,
+    ``paper_ate`` -> ``paper ATE (um)``, ``tesd_median`` -> ``TESD median
+    (um)``; other columns as they are. CSV files keep the column names."""
+    prefix, rest = ("paper ", column[6:]) if column.startswith("paper_") else ("", column)
+    for key in sorted(_LABELS, key=len, reverse=True):
+        if rest == key or rest.startswith(key + "_"):
+            name, unit = _LABELS[key]
+            extra = rest[len(key) :].replace("_", " ").replace(" iqr", " IQR")
+            return f"{prefix}{name}{extra}" + (f" ({unit})" if unit else "")
+    return column
+
+
 def to_markdown(df: pl.DataFrame, digits: int = 4) -> str:
     def cell(v: Any) -> str:
         if v is None:
@@ -98,7 +124,7 @@ def to_markdown(df: pl.DataFrame, digits: int = 4) -> str:
             )
         return str(v)
 
-    head = "| " + " | ".join(df.columns) + " |"
+    head = "| " + " | ".join(label(c) for c in df.columns) + " |"
     sep = "|" + "|".join("---" for _ in df.columns) + "|"
     body = ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.iter_rows()]
     return "\n".join([head, sep, *body])
@@ -106,7 +132,7 @@ def to_markdown(df: pl.DataFrame, digits: int = 4) -> str:
 
 def to_html_table(df: pl.DataFrame, digits: int = 4) -> str:
     out = ["<table><thead><tr>"]
-    out += [f"<th>{html.escape(c)}</th>" for c in df.columns]
+    out += [f"<th>{html.escape(label(c))}</th>" for c in df.columns]
     out.append("</tr></thead><tbody>")
     for row in df.iter_rows():
         out.append("<tr>")
