@@ -21,6 +21,7 @@ from ._core import (
     PlantError,
     __version__,
 )
+from .calibration import CalibrationResult, Hypothesis, calibrate
 from .config import Axes, AxisScale, Fuzzy, Oustaloup, Plant, SimConfig, TransferFunction
 from .contours import Nurbs
 from .optim import (
@@ -72,4 +73,7 @@ __all__ = [
     "Progress",
     "load_run",
     "TuningRun",
+    "calibrate",
+    "Hypothesis",
+    "CalibrationResult",
 ]

@@ -1,7 +1,8 @@
 """Command line: ``python -m gantry_rs`` (also installed as ``gantry-rs``).
 
-reproduce   the paper's study: four algorithms, tables, figures, report
-presets     the paper's Table 4 gains in this simulator beside its Table 5
+reproduce        the paper's study: four algorithms, tables, figures, report
+presets          the paper's Table 4 gains in this simulator beside its Table 5
+calibrate-paper  fit the paper's unstated conventions to its Table 5
 """
 
 from __future__ import annotations
@@ -79,6 +80,63 @@ def cmd_presets(args: argparse.Namespace) -> int:
     print(f"4 presets x 4 contours in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
     if args.out:
         table.write_csv(args.out)
+    return 0
+
+
+def cmd_calibrate_paper(args: argparse.Namespace) -> int:
+    from .calibration import COUPLINGS, ITAE_MODES, READINGS, calibrate, hypotheses
+    from .paper import TABLE5
+    from .params import Params
+
+    if args.iterations < 1:
+        raise UsageError(f"--iterations: must be >= 1, got {args.iterations}")
+    if args.population < 4:
+        raise UsageError(f"--population: must be >= 4, got {args.population}")
+    config = _config(args.config)
+    if args.quick:
+        # Two readings, two wirings, one ITAE mode, shared Y: the command's
+        # shape in well under a minute.
+        cands = hypotheses(
+            ("literal", "mu-lambda"), ("superposition", "omitted"), ("mean",), (True,)
+        )
+        iterations, population, zoom = min(args.iterations, 12), min(args.population, 12), (0.5,)
+    else:
+        cands = hypotheses(READINGS, COUPLINGS, ITAE_MODES, (True, False))
+        iterations, population, zoom = args.iterations, args.population, (0.5, 0.1)
+    gains = {a: Params.paper(a) for a in ("PSO", "IWO", "BBO", "GWO")}
+    out = _output_dir(args.out)
+    print(
+        f"calibrate-paper: {len(cands)} hypotheses, {args.algorithm} with population "
+        f"{population} x {iterations} iterations, zoom {zoom} -> {out}",
+        file=sys.stderr,
+    )
+    t0 = time.perf_counter()
+    res = calibrate(
+        gains,
+        TABLE5,
+        candidates=cands,
+        config=config,
+        algorithm=args.algorithm,
+        iterations=iterations,
+        population=population,
+        restarts=1,
+        zoom=zoom,
+        seed=args.seed,
+        progress=True,
+    )
+    ranking = res.ranking()
+    cells = res.cells()
+    ranking.write_csv(out / "ranking.csv")
+    cells.write_csv(out / "cells.csv")
+    with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=3, tbl_width_chars=200):
+        print(ranking.select("hypothesis", "train_factor", "held_out_factor").head(10))
+        print(f"best: {res.best.hypothesis.name}; simulated / published per cell:")
+        print(cells.pivot(on="metric", index=["algorithm", "contour", "split"], values="ratio"))
+    print(
+        f"done in {time.perf_counter() - t0:.1f} s: {out / 'ranking.csv'}, {out / 'cells.csv'} "
+        f"({', '.join(READINGS)} x {', '.join(COUPLINGS)} x {', '.join(ITAE_MODES)} in full)",
+        file=sys.stderr,
+    )
     return 0
 
 
@@ -218,8 +276,23 @@ def main(argv: Optional[List[str]] = None) -> int:
     p = sub.add_parser("presets", help="the paper's Table 4 gains in this simulator vs its Table 5")
     p.add_argument("--config", help="TOML SimConfig file")
     p.add_argument("--out", help="also write the table to this CSV file")
+    c = sub.add_parser(
+        "calibrate-paper",
+        help="fit the paper's unstated conventions to its Table 5 from its Table 4 gains",
+    )
+    c.add_argument("--out", default="calibration", help="output directory (default: calibration)")
+    c.add_argument("--quick", action="store_true", help="four hypotheses, a small search")
+    c.add_argument("--algorithm", default="bbo", help="search algorithm (default bbo)")
+    c.add_argument("--iterations", type=int, default=30, help="iterations per search (30)")
+    c.add_argument("--population", type=int, default=20, help="population per search (20)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--config", help="TOML SimConfig file (every other setting)")
     args = ap.parse_args(argv)
-    commands = {"reproduce": cmd_reproduce, "presets": cmd_presets}
+    commands = {
+        "reproduce": cmd_reproduce,
+        "presets": cmd_presets,
+        "calibrate-paper": cmd_calibrate_paper,
+    }
     if args.command not in commands:
         ap.print_help()
         return 2

@@ -36,6 +36,7 @@ __all__ = [
     "default_config_json",
     "evaluate_contours",
     "fitness_batch",
+    "metrics_batch",
     "frac_filter",
     "frac_response",
     "fuzzy_eval",
@@ -110,6 +111,12 @@ def evaluate_contours(
     threads: Optional[int] = None,
 ) -> List[Dict[str, object]]: ...
 def fitness_batch(
+    population: _F64,
+    curves: List[Curve],
+    sim: Simulator,
+    threads: Optional[int] = None,
+) -> _F64: ...
+def metrics_batch(
     population: _F64,
     curves: List[Curve],
     sim: Simulator,

@@ -428,24 +428,8 @@ fn fitness_batch<'py>(
     sim: PyRef<'py, PySimulator>,
     threads: Option<usize>,
 ) -> Res<Bound<'py, PyArray1<f64>>> {
-    let shape = population.shape().to_vec();
-    let dim = shape[1];
-    let n = 3 * crate::controller::FOFPID_GAINS.len();
-    if dim != n && dim != n + 1 {
-        return Err(ParamsError::new_err(format!(
-            "params: population must have shape (rows, {n}) or (rows, {}), got {shape:?}",
-            n + 1
-        )));
-    }
-    let pop = population
-        .as_slice()
-        .map_err(|_| ParamsError::new_err("params: population must be C-contiguous"))?
-        .to_vec();
-    for (r, row) in pop.chunks(dim).enumerate() {
-        if let Err(e) = sim.sim.params(row) {
-            return Err(ParamsError::new_err(format!("row {r}: {e}")));
-        }
-    }
+    let (pop, dim) = population_rows(&population, &sim)?;
+    let shape = [pop.len() / dim, dim];
     let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
     if cs.is_empty() {
         return Err(ContourError::new_err("contours: need at least one contour"));
@@ -470,6 +454,93 @@ fn fitness_batch<'py>(
         py.check_signals()?;
     }
     Ok(vec1(py, out))
+}
+
+/// The rows of a population (rows, 18|19), each checked under the
+/// simulator's law, and the row length.
+fn population_rows(
+    population: &PyReadonlyArray2<'_, f64>,
+    sim: &PySimulator,
+) -> Res<(Vec<f64>, usize)> {
+    let shape = population.shape().to_vec();
+    let dim = shape[1];
+    let n = 3 * crate::controller::FOFPID_GAINS.len();
+    if dim != n && dim != n + 1 {
+        return Err(ParamsError::new_err(format!(
+            "params: population must have shape (rows, {n}) or (rows, {}), got {shape:?}",
+            n + 1
+        )));
+    }
+    let pop = population
+        .as_slice()
+        .map_err(|_| ParamsError::new_err("params: population must be C-contiguous"))?
+        .to_vec();
+    for (r, row) in pop.chunks(dim).enumerate() {
+        if let Err(e) = sim.sim.params(row) {
+            return Err(ParamsError::new_err(format!("row {r}: {e}")));
+        }
+    }
+    Ok((pop, dim))
+}
+
+/// Every metric of each row of `population` on each contour, as an array
+/// (rows, contours, 13) in `METRIC_NAMES` order (`diverged` as 0 or 1,
+/// `diverged_at` NaN when the run did not diverge; the contour errors, which
+/// need a trace, NaN). Runs in parallel over rows and contours on the
+/// reference loop; signals (Ctrl-C) are checked between chunks of rows.
+#[pyfunction]
+#[pyo3(signature = (population, curves, sim, threads=None))]
+fn metrics_batch<'py>(
+    py: Python<'py>,
+    population: PyReadonlyArray2<'py, f64>,
+    curves: Vec<PyRef<'py, PyCurve>>,
+    sim: PyRef<'py, PySimulator>,
+    threads: Option<usize>,
+) -> Res<Bound<'py, numpy::PyArray3<f64>>> {
+    use crate::metrics::MetricValue::{Flag, Num, Time};
+    use rayon::prelude::*;
+    let (pop, dim) = population_rows(&population, &sim)?;
+    let rows = pop.len() / dim;
+    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
+    if cs.is_empty() {
+        return Err(ContourError::new_err("contours: need at least one contour"));
+    }
+    let pool = build_pool(threads)?;
+    let s: &PySimulator = &sim;
+    let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
+    let params: Vec<Params> = pop
+        .chunks(dim)
+        .map(|v| s.sim.params(v))
+        .collect::<crate::Result<_>>()
+        .map_err(to_py)?;
+    let nm = crate::metrics::METRIC_NAMES.len();
+    let mut out = Vec::with_capacity(rows * scs.len() * nm);
+    for chunk in params.chunks(64) {
+        let jobs: Vec<(&Params, &Scenario)> = chunk
+            .iter()
+            .flat_map(|p| scs.iter().map(move |sc| (p, sc)))
+            .collect();
+        let part = py
+            .detach(|| {
+                in_pool(&pool, || {
+                    jobs.par_iter()
+                        .map(|(p, sc)| s.sim.run(p, sc, None))
+                        .collect::<crate::Result<Vec<Metrics>>>()
+                })
+            })
+            .map_err(to_py)?;
+        for m in &part {
+            out.extend(m.named().iter().map(|(_, v)| match *v {
+                Num(x) => x,
+                Flag(b) => f64::from(u8::from(b)),
+                Time(t) => t.unwrap_or(f64::NAN),
+            }));
+        }
+        py.check_signals()?;
+    }
+    let arr = numpy::PyArray1::from_vec(py, out);
+    arr.reshape([rows, scs.len(), nm])
+        .map_err(|e| ConfigError::new_err(format!("metrics: {e}")))
 }
 
 /// Open-loop ZOH response of `num/den` to the voltage sequence `u`.
@@ -1086,6 +1157,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;
     m.add_function(wrap_pyfunction!(open_loop, m)?)?;
     m.add_function(wrap_pyfunction!(velocity_gain, m)?)?;
     m.add_function(wrap_pyfunction!(frac_response, m)?)?;

@@ -1,0 +1,471 @@
+"""Inverse calibration: recover a paper's unstated simulation conventions from
+its published gain sets and the metrics they produced.
+
+The paper gives four tuned gain sets (Table 4) and the 48 numbers they gave
+on one simulator (Table 5: ATE, TESD and ITAE on four contours for four
+algorithms). What it leaves out (the normalisation of each axis, how Table
+4's columns are read, how the Y motors are wired, how eq. 20 combines the
+four ITAE terms) is fitted here: for each *hypothesis* (one choice of every
+discrete convention) the nine normalisation scales are searched in log space
+so that the published gains, simulated, give the published numbers; the
+hypotheses are then ranked by how well they fit, on training contours and on
+held-out ones the fit never saw.
+
+The scales enter the controller only as ``Ke / e_scale``, ``Kde / de_scale``
+and ``u_scale * (alpha, beta)``, so a candidate's scales are applied to the
+gains and every candidate runs on one simulator whose scales are 1 (equal to
+running under the scales themselves up to rounding; tested).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+import polars as pl
+
+from . import _core
+from ._core import ConfigError
+from .config import AxisScale, Plant, SimConfig, TransferFunction, resolve_config
+from .contours import CONTOUR_NAMES
+from .optim import optimize
+from .params import Params
+from .results import _contours
+
+__all__ = [
+    "READINGS",
+    "COUPLINGS",
+    "ITAE_MODES",
+    "Hypothesis",
+    "Fit",
+    "CalibrationResult",
+    "read_table4",
+    "coupled_plant",
+    "hypotheses",
+    "calibrate",
+    "simulate_cells",
+]
+
+#: How a published gain table's columns may be read: as labelled, with the
+#: two fractional orders exchanged, with the two output gains exchanged, or
+#: both.
+READINGS: Tuple[str, ...] = ("literal", "mu-lambda", "alpha-beta", "both")
+#: The Y wiring: the specification's superposition (y_M = T_MM u_M + T_SM u_S,
+#: y_S = T_MS u_M + T_SS u_S), the two coupling models exchanged, or omitted.
+COUPLINGS: Tuple[str, ...] = ("superposition", "exchanged", "omitted")
+#: Eq. 20's combination of the four ITAE terms: their mean or their sum.
+ITAE_MODES: Tuple[str, ...] = ("mean", "sum")
+#: The three metrics of a published cell, in order.
+CELL_METRICS: Tuple[str, ...] = ("ate", "tesd", "itae")
+
+_AXES = ("x", "ym", "ys")
+_NAMES = list(_core.METRIC_NAMES)
+_IDX = {k: _NAMES.index(k) for k in ("itae", "ate", "tesd", "diverged")}
+_ITAE_PARTS = [_NAMES.index(k) for k in ("itae_x", "itae_ym", "itae_ys", "itae_sync")]
+
+
+def read_table4(params: Params, reading: str) -> Params:
+    """``params`` with the entries a reading exchanges exchanged on every axis."""
+    if reading not in READINGS:
+        raise ConfigError(f"reading: unknown {reading!r}; valid: {', '.join(READINGS)}")
+    swaps = {
+        "literal": [],
+        "mu-lambda": [("mu", "lambda_")],
+        "alpha-beta": [("alpha", "beta")],
+        "both": [("mu", "lambda_"), ("alpha", "beta")],
+    }[reading]
+    axes = {}
+    for a in _AXES:
+        g = getattr(params, a)
+        changes = {}
+        for p, q in swaps:
+            changes[p], changes[q] = getattr(g, q), getattr(g, p)
+        axes[a] = dataclasses.replace(g, **changes)
+    return dataclasses.replace(params, **axes, check_bounds=False)
+
+
+def coupled_plant(plant: Plant, coupling: str) -> Plant:
+    """The plant under a Y wiring (``superposition`` returns it unchanged)."""
+    if coupling not in COUPLINGS:
+        raise ConfigError(f"coupling: unknown {coupling!r}; valid: {', '.join(COUPLINGS)}")
+    if coupling == "superposition":
+        return plant
+    if coupling == "exchanged":
+        return dataclasses.replace(plant, ms=plant.sm, sm=plant.ms)
+    zero = {k: TransferFunction((0.0,), getattr(plant, k).den) for k in ("ms", "sm")}
+    return dataclasses.replace(plant, **zero)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One choice of every discrete convention.
+
+    ``shared_y``: the two Y axes share one normalisation (6 scales fitted)
+    or have their own (9).
+    """
+
+    reading: str = "literal"
+    coupling: str = "superposition"
+    itae: str = "mean"
+    shared_y: bool = True
+
+    def __post_init__(self) -> None:
+        for name, valid in (
+            ("reading", READINGS),
+            ("coupling", COUPLINGS),
+            ("itae", ITAE_MODES),
+        ):
+            if getattr(self, name) not in valid:
+                raise ConfigError(
+                    f"{name}: unknown {getattr(self, name)!r}; valid: {', '.join(valid)}"
+                )
+        if not isinstance(self.shared_y, bool):
+            raise ConfigError(f"shared_y: expected True or False, got {self.shared_y!r}")
+
+    @property
+    def name(self) -> str:
+        y = "y-shared" if self.shared_y else "y-separate"
+        return f"{self.reading}/{self.coupling}/itae-{self.itae}/{y}"
+
+    @property
+    def scale_names(self) -> Tuple[str, ...]:
+        axes = ("x", "y") if self.shared_y else _AXES
+        return tuple(f"{a}.{s}" for a in axes for s in ("e_scale", "de_scale", "u_scale"))
+
+    def scales(self, z: np.ndarray) -> Dict[str, AxisScale]:
+        """Per-axis scales from the log10 vector ``z`` (in ``scale_names`` order)."""
+        s = 10.0 ** np.asarray(z, dtype=float)
+        if self.shared_y:
+            x, y = AxisScale(*s[0:3]), AxisScale(*s[3:6])
+            return {"x": x, "ym": y, "ys": y}
+        return {a: AxisScale(*s[3 * i : 3 * i + 3]) for i, a in enumerate(_AXES)}
+
+    def config(self, base: SimConfig, z: np.ndarray) -> SimConfig:
+        """``base`` under this hypothesis with the scales of ``z``."""
+        return base.replace(axes=self.scales(z), plant=coupled_plant(base.plant, self.coupling))
+
+
+def hypotheses(
+    readings: Sequence[str] = READINGS,
+    couplings: Sequence[str] = COUPLINGS,
+    itae: Sequence[str] = ITAE_MODES,
+    shared_y: Sequence[bool] = (True, False),
+) -> List[Hypothesis]:
+    """Every combination of the given conventions."""
+    return [Hypothesis(*h) for h in itertools.product(readings, couplings, itae, shared_y)]
+
+
+def _unit(base: SimConfig, h: Hypothesis) -> SimConfig:
+    one = AxisScale(1.0, 1.0, 1.0)
+    return base.replace(
+        axes={"x": one, "ym": one, "ys": one}, plant=coupled_plant(base.plant, h.coupling)
+    )
+
+
+def _scaled_rows(vectors: np.ndarray, h: Hypothesis, z: np.ndarray) -> np.ndarray:
+    """Gain vectors (k, 18) with the scales of ``z`` folded in."""
+    out = vectors.copy()
+    sc = h.scales(z)
+    for i, a in enumerate(_AXES):
+        j = 6 * i
+        out[:, j + 0] /= sc[a].e_scale
+        out[:, j + 1] /= sc[a].de_scale
+        out[:, j + 2] *= sc[a].u_scale
+        out[:, j + 3] *= sc[a].u_scale
+    return out
+
+
+def _cells(m: np.ndarray, itae: str) -> np.ndarray:
+    """(..., 3) ATE, TESD, ITAE from metric arrays (..., 13)."""
+    it = m[..., _IDX["itae"]]
+    if itae == "sum":
+        parts = m[..., _ITAE_PARTS].sum(axis=-1)
+        it = np.where(m[..., _IDX["diverged"]] > 0, it, parts)
+    return np.stack([m[..., _IDX["ate"]], m[..., _IDX["tesd"]], it], axis=-1)
+
+
+def _log_ratio(sim: np.ndarray, target: np.ndarray) -> np.ndarray:
+    s = np.where(np.isfinite(sim) & (sim > 0), sim, 1e12)
+    return np.log(np.maximum(s, 1e-12) / target)
+
+
+def simulate_cells(
+    gains: Mapping[str, Params],
+    h: Hypothesis,
+    z: np.ndarray,
+    contours: Sequence[str],
+    config: Optional[SimConfig] = None,
+) -> np.ndarray:
+    """ATE, TESD and ITAE of each gain set on each contour under ``h`` with
+    the scales ``z`` (log10, ``h.scale_names`` order), simulated under those
+    scales themselves: an array (algorithms, contours, 3)."""
+    cfg = h.config(resolve_config(config), np.asarray(z, dtype=float))
+    vecs = _read_all(gains, h)
+    return _cells(_metrics(vecs, cfg, contours), h.itae)
+
+
+def _folded_cells(
+    gains: Mapping[str, Params],
+    h: Hypothesis,
+    z: np.ndarray,
+    contours: Sequence[str],
+    config: Optional[SimConfig] = None,
+) -> np.ndarray:
+    """:func:`simulate_cells` with the scales folded into the gains, on one
+    simulator whose scales are 1: what the fit evaluates. The same up to
+    rounding, which a loop near chattering can amplify (to 2e-3 relative
+    measured on a 2 s run), so reported cells are simulated exactly."""
+    rows = _scaled_rows(_read_all(gains, h), h, np.asarray(z, dtype=float))
+    return _cells(_metrics(rows, _unit(resolve_config(config), h), contours), h.itae)
+
+
+def _read_all(gains: Mapping[str, Params], h: Hypothesis) -> np.ndarray:
+    return np.stack([read_table4(p, h.reading).to_vector()[:18] for p in gains.values()])
+
+
+def _metrics(rows: np.ndarray, cfg: SimConfig, contours: Sequence[str]) -> np.ndarray:
+    handles = [c._curve for c in _contours(list(contours), cfg)]
+    return _core.metrics_batch(  # type: ignore[no-any-return]
+        np.ascontiguousarray(rows),
+        handles,
+        cfg._sim,  # type: ignore[attr-defined]
+    )
+
+
+@dataclass(frozen=True)
+class Fit:
+    """The best fit of one hypothesis.
+
+    ``train_error`` and ``held_out_error`` are RMS log ratios (natural log)
+    over the cells' three metrics; ``exp`` of one is the typical factor by
+    which a simulated number misses the published one.
+    """
+
+    hypothesis: Hypothesis
+    z: np.ndarray
+    train_error: float
+    held_out_error: float
+    evaluations: int
+    wall_time_s: float
+
+    @property
+    def scales(self) -> Dict[str, AxisScale]:
+        return self.hypothesis.scales(self.z)
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Every hypothesis's fit, best first, and the cells of the best one."""
+
+    fits: List[Fit]
+    gains: Dict[str, Params]
+    targets: Dict[str, Dict[str, Tuple[float, float, float]]]
+    train: Tuple[str, ...]
+    held_out: Tuple[str, ...]
+    config: SimConfig
+
+    @property
+    def best(self) -> Fit:
+        return self.fits[0]
+
+    def ranking(self) -> pl.DataFrame:
+        """One row per hypothesis, best first, with its fitted scales."""
+        rows = []
+        for f in self.fits:
+            h = f.hypothesis
+            row: Dict[str, Any] = {
+                "hypothesis": h.name,
+                "reading": h.reading,
+                "coupling": h.coupling,
+                "itae": h.itae,
+                "shared_y": h.shared_y,
+                "train_error": f.train_error,
+                "held_out_error": f.held_out_error,
+                "train_factor": math.exp(f.train_error),
+                "held_out_factor": math.exp(f.held_out_error),
+            }
+            for a, s in f.scales.items():
+                row[f"{a}.e_scale"] = s.e_scale
+                row[f"{a}.de_scale"] = s.de_scale
+                row[f"{a}.u_scale"] = s.u_scale
+            rows.append(row)
+        return pl.DataFrame(rows)
+
+    def cells(self, fit: Optional[Fit] = None) -> pl.DataFrame:
+        """Published and recovered numbers side by side for every cell."""
+        f = fit or self.best
+        contours = self.train + self.held_out
+        sim = simulate_cells(self.gains, f.hypothesis, f.z, contours, self.config)
+        rows = []
+        for i, alg in enumerate(self.gains):
+            for j, c in enumerate(contours):
+                for k, metric in enumerate(CELL_METRICS):
+                    pub = self.targets[c][alg][k]
+                    rows.append(
+                        {
+                            "algorithm": alg,
+                            "contour": c,
+                            "split": "train" if c in self.train else "held-out",
+                            "metric": metric,
+                            "published": pub,
+                            "recovered": float(sim[i, j, k]),
+                            "ratio": float(sim[i, j, k]) / pub,
+                        }
+                    )
+        return pl.DataFrame(rows)
+
+
+def _targets_array(
+    targets: Mapping[str, Mapping[str, Sequence[float]]],
+    algs: Sequence[str],
+    contours: Sequence[str],
+) -> np.ndarray:
+    out = np.empty((len(algs), len(contours), 3))
+    for j, c in enumerate(contours):
+        if c not in targets:
+            raise ConfigError(f"targets: no published cells for contour {c!r}")
+        for i, a in enumerate(algs):
+            if a not in targets[c]:
+                raise ConfigError(f"targets.{c}: no cell for algorithm {a!r}")
+            v = np.asarray(targets[c][a], dtype=float)
+            if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+                raise ConfigError(
+                    f"targets.{c}.{a}: need three positive numbers (ATE, TESD, ITAE), "
+                    f"got {targets[c][a]!r}"
+                )
+            out[i, j] = v
+    return out
+
+
+def calibrate(
+    gains: Mapping[str, Params],
+    targets: Mapping[str, Mapping[str, Sequence[float]]],
+    candidates: Optional[Sequence[Hypothesis]] = None,
+    train: Sequence[str] = ("circle", "star"),
+    held_out: Sequence[str] = ("heart", "bow"),
+    log10_bounds: Tuple[float, float] = (-1.0, 8.0),
+    config: Optional[SimConfig] = None,
+    algorithm: str = "bbo",
+    iterations: int = 30,
+    population: int = 20,
+    restarts: int = 2,
+    zoom: Sequence[float] = (0.5, 0.1),
+    seed: int = 0,
+    progress: bool = True,
+) -> CalibrationResult:
+    """Fit the normalisation scales under each hypothesis; rank the hypotheses.
+
+    Parameters
+    ----------
+    gains : published gain sets by algorithm name (as the table prints them;
+        each hypothesis's ``reading`` says how its columns are taken).
+    targets : contour -> algorithm -> (ATE um, TESD um, ITAE), e.g.
+        :data:`gantry_rs.paper.TABLE5`.
+    candidates : the hypotheses to fit (default: every combination,
+        :func:`hypotheses`).
+    train, held_out : contours fitted, and contours only reported.
+    log10_bounds : the search box of every scale, in decades.
+    config : every other simulation setting (default ``SimConfig()``).
+    algorithm, iterations, population, restarts, seed : the global search of
+        each hypothesis (this package's optimisers); restart ``r`` uses seed
+        ``seed + r`` and the best restart is kept. Deterministic for a seed.
+    zoom : half-widths (decades) of the boxes searched after the restarts,
+        each centred on the best point so far and started from it.
+
+    The objective is the sum over training cells of squared log ratios
+    (simulated / published) of ATE, TESD and ITAE.
+    """
+    if not gains:
+        raise ConfigError("gains: need at least one gain set")
+    train, held_out = tuple(train), tuple(held_out)
+    for c in train + held_out:
+        if c not in CONTOUR_NAMES:
+            raise ConfigError(f"contours: {c!r} is not one of {', '.join(CONTOUR_NAMES)}")
+    if not train:
+        raise ConfigError("train: need at least one contour to fit")
+    lo, hi = (float(b) for b in log10_bounds)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ConfigError(f"log10_bounds: need finite lower < upper, got {log10_bounds!r}")
+    if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
+        raise ConfigError(f"restarts: must be an integer >= 1, got {restarts!r}")
+    cfg = resolve_config(config)
+    gains = dict(gains)
+    algs = list(gains)
+    t_train = _targets_array(targets, algs, train)
+    t_held = _targets_array(targets, algs, held_out) if held_out else None
+    cands = list(candidates) if candidates is not None else hypotheses()
+    if not cands:
+        raise ConfigError("candidates: need at least one hypothesis")
+    fits = []
+    for n, h in enumerate(cands):
+        t0 = time.perf_counter()
+        base = _unit(cfg, h)
+        vecs = _read_all(gains, h)
+        d = len(h.scale_names)
+
+        def loss(zs: np.ndarray, h=h, base=base, vecs=vecs) -> np.ndarray:
+            rows = np.concatenate([_scaled_rows(vecs, h, z) for z in zs])
+            cells = _cells(_metrics(rows, base, train), h.itae).reshape(len(zs), *t_train.shape)
+            return (_log_ratio(cells, t_train[None]) ** 2).sum(axis=(1, 2, 3))
+
+        best = None
+        evaluations = 0
+        for r in range(restarts):
+            res = optimize(
+                loss,
+                [(lo, hi)] * d,
+                algorithm,
+                iterations=iterations,
+                population=population,
+                seed=seed + r,
+            )
+            evaluations += res.evaluations
+            if best is None or res.fitness < best.fitness:
+                best = res
+        assert best is not None
+        # Zoom: searches in shrinking boxes around the best point, each
+        # started from it (the loss is rugged near a fit, where the loop is
+        # close to chattering).
+        rng = np.random.default_rng(seed)
+        for w in zoom:
+            box_lo = np.maximum(best.x - w, lo)
+            box_hi = np.minimum(best.x + w, hi)
+            init = rng.uniform(box_lo, box_hi, size=(population, d))
+            init[0] = best.x
+            res = optimize(
+                loss,
+                np.stack([box_lo, box_hi], axis=1),
+                algorithm,
+                iterations=iterations,
+                population=population,
+                seed=seed,
+                initial=init,
+            )
+            evaluations += res.evaluations
+            if res.fitness <= best.fitness:
+                best = res
+        sim = simulate_cells(gains, h, best.x, train, cfg)
+        train_err = float(np.sqrt(np.mean(_log_ratio(sim, t_train) ** 2)))
+        if t_held is not None:
+            sim = simulate_cells(gains, h, best.x, held_out, cfg)
+            held_err = float(np.sqrt(np.mean(_log_ratio(sim, t_held) ** 2)))
+        else:
+            held_err = math.nan
+        fit = Fit(h, np.asarray(best.x), train_err, held_err, evaluations, time.perf_counter() - t0)
+        fits.append(fit)
+        if progress:
+            print(
+                f"[{n + 1}/{len(cands)}] {h.name}: train x{math.exp(train_err):.3g}, "
+                f"held-out x{math.exp(held_err):.3g} ({fit.wall_time_s:.1f} s)",
+                file=sys.stderr,
+            )
+    fits.sort(key=lambda f: (f.train_error, f.held_out_error))
+    return CalibrationResult(
+        fits, gains, {c: dict(v) for c, v in targets.items()}, train, held_out, cfg
+    )

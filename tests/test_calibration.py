@@ -1,0 +1,169 @@
+"""Inverse calibration: each discrete convention changes what it should and
+nothing else, and the fit recovers conventions it is given."""
+
+import dataclasses
+import math
+
+import gantry_rs as g
+import numpy as np
+import pytest
+from gantry_rs import AxisScale, Params, SimConfig, TransferFunction
+from gantry_rs.calibration import (
+    Hypothesis,
+    _folded_cells,
+    calibrate,
+    coupled_plant,
+    read_table4,
+    simulate_cells,
+)
+
+SHORT = SimConfig(duration=2.0)
+GAINS = {a: Params.paper(a) for a in ("PSO", "IWO", "BBO", "GWO")}
+
+
+def test_readings_exchange_exactly_the_named_entries():
+    p = GAINS["IWO"]
+    v = p.to_vector().reshape(3, 6)  # per axis: ke, kde, alpha, beta, mu, lambda
+    for reading, swaps in [
+        ("literal", []),
+        ("mu-lambda", [(4, 5)]),
+        ("alpha-beta", [(2, 3)]),
+        ("both", [(4, 5), (2, 3)]),
+    ]:
+        want = v.copy()
+        for i, j in swaps:
+            want[:, [i, j]] = want[:, [j, i]]
+        got = read_table4(p, reading).to_vector().reshape(3, 6)
+        np.testing.assert_array_equal(got, want)
+
+
+def test_couplings_change_only_the_y_axes():
+    base = SimConfig(duration=2.0)
+    p = GAINS["IWO"]
+    runs = {}
+    for c in ("superposition", "exchanged", "omitted"):
+        cfg = base.replace(plant=coupled_plant(base.plant, c))
+        runs[c] = g.simulate(p, "circle", cfg).metrics
+    for c in ("exchanged", "omitted"):
+        assert runs[c]["itae_x"] == runs["superposition"]["itae_x"]
+        assert runs[c]["itae_ym"] != runs["superposition"]["itae_ym"]
+    pl = base.plant
+    assert coupled_plant(pl, "exchanged").ms == pl.sm
+    assert coupled_plant(pl, "exchanged").sm == pl.ms
+    # Omitted: the slave's voltage no longer moves the master at all.
+    om = coupled_plant(pl, "omitted")
+    u = np.ones(100)
+    assert np.all(g._core.open_loop(list(om.sm.num), list(om.sm.den), 1e-3, u) == 0)
+    assert om.x == pl.x and om.mm == pl.mm and om.ss == pl.ss
+    assert isinstance(om.ms, TransferFunction)
+
+
+@pytest.mark.parametrize(
+    "reading, z, rtol",
+    [
+        # The specification's scales: a calm loop, equal to rounding.
+        ("literal", [200, 6000, 10, 1300, 1.3e5, 10, 1300, 1.3e5, 10], 1e-12),
+        # Wide scales near chattering amplify the rounding (measured 1.8e-3).
+        ("mu-lambda", [300, 2e5, 40, 900, 1e6, 70, 1100, 3e5, 90], 1e-2),
+    ],
+)
+def test_scales_folded_into_the_gains_equal_the_scales_themselves(reading, z, rtol):
+    h = Hypothesis(reading=reading, shared_y=False)
+    z = np.log10(z)
+    folded = _folded_cells(GAINS, h, z, ["circle", "star"], SHORT)
+    exact = simulate_cells(GAINS, h, z, ["circle", "star"], SHORT)
+    cfg = h.config(SHORT, z)
+    for i, p in enumerate(GAINS.values()):
+        for j, c in enumerate(["circle", "star"]):
+            m = g.simulate(read_table4(p, reading), c, cfg).metrics
+            want = [m["ate"], m["tesd"], m["itae"]]
+            np.testing.assert_array_equal(exact[i, j], want)
+            np.testing.assert_allclose(folded[i, j], want, rtol=rtol)
+
+
+def test_itae_sum_is_the_sum_of_the_four_terms_and_nothing_else_changes():
+    z = np.log10([200, 6000, 10, 1300, 1.3e5, 10])
+    mean = simulate_cells(GAINS, Hypothesis(itae="mean"), z, ["circle"], SHORT)
+    total = simulate_cells(GAINS, Hypothesis(itae="sum"), z, ["circle"], SHORT)
+    np.testing.assert_array_equal(mean[..., :2], total[..., :2])
+    m = g.simulate(GAINS["PSO"], "circle", SHORT).metrics
+    parts = m["itae_x"] + m["itae_ym"] + m["itae_ys"] + m["itae_sync"]
+    assert math.isclose(total[0, 0, 2], parts, rel_tol=1e-12)
+    assert math.isclose(mean[0, 0, 2], parts / 4, rel_tol=1e-12)
+
+
+def test_calibration_recovers_known_conventions():
+    # Truth: the exchanged orders without Y coupling, at scales near the best
+    # fit of the paper's Table 5 under that hypothesis.
+    true = Hypothesis(reading="mu-lambda", coupling="omitted", itae="mean", shared_y=True)
+    z_true = np.array([2.03, 2.44, 0.72, 1.28, 4.44, 0.49])
+    contours = ["circle", "star", "heart"]
+    sim = simulate_cells(GAINS, true, z_true, contours, SHORT)
+    targets = {
+        c: {a: tuple(sim[i, j]) for i, a in enumerate(GAINS)} for j, c in enumerate(contours)
+    }
+    wrong = dataclasses.replace(true, reading="literal")
+    res = calibrate(
+        GAINS,
+        targets,
+        candidates=[wrong, true],
+        train=("circle", "star"),
+        held_out=("heart",),
+        log10_bounds=(0.0, 6.0),
+        config=SHORT,
+        algorithm="bbo",
+        iterations=40,
+        population=24,
+        restarts=1,
+        progress=False,
+    )
+    assert res.best.hypothesis == true
+    # Stated tolerance: the recovered cells within about 5 % of the targets
+    # (RMS log ratio below 0.05) on the training contours and on the
+    # held-out one. The scales themselves are not identifiable one by one
+    # (other scales give the same cells to a few per cent), so they are not
+    # compared.
+    assert res.best.train_error < 0.05, res.ranking()
+    assert res.best.held_out_error < 0.05, res.ranking()
+    assert res.fits[1].train_error > 4 * res.best.train_error
+    cells = res.cells()
+    assert cells.height == 4 * 3 * 3
+    assert set(cells["split"]) == {"train", "held-out"}
+
+
+def test_bad_calibration_inputs_name_the_field():
+    with pytest.raises(g.ConfigError, match="^reading"):
+        Hypothesis(reading="sideways")
+    with pytest.raises(g.ConfigError, match="^targets"):
+        calibrate(GAINS, {"circle": {}}, candidates=[Hypothesis()], held_out=(), progress=False)
+    with pytest.raises(g.ConfigError, match="^log10_bounds"):
+        calibrate(GAINS, {}, log10_bounds=(3, 1), progress=False)
+
+
+def test_axis_scale_is_what_the_hypothesis_reports():
+    h = Hypothesis(shared_y=True)
+    s = h.scales(np.log10([1, 10, 100, 1000, 1e4, 1e5]))
+    assert s["ym"] == s["ys"] == AxisScale(1000.0, 1e4, 1e5)
+    assert h.scale_names[:3] == ("x.e_scale", "x.de_scale", "x.u_scale")
+
+
+def test_calibrate_paper_quick_writes_its_tables(tmp_path):
+    import subprocess
+    import sys
+
+    import polars as pl
+
+    r = subprocess.run(
+        [sys.executable, "-m", "gantry_rs", "calibrate-paper", "--quick", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    ranking = pl.read_csv(tmp_path / "ranking.csv")
+    assert ranking.height == 4
+    assert ranking["train_error"].is_sorted()
+    cells = pl.read_csv(tmp_path / "cells.csv")
+    assert cells.height == 4 * 4 * 3  # algorithms x contours x metrics
+    assert set(cells["split"]) == {"train", "held-out"}
+    assert (cells["ratio"] > 0).all()
