@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, Tuple, TypeVar, Union
+from typing import Any, Callable, Dict, Sequence, Tuple, TypeVar, Union
 
 import polars as pl
 
@@ -106,15 +106,21 @@ def _read(file: Path, parse: Callable[[Path], T]) -> T:
         raise ConfigError(f"{file}: cannot be read: {first}") from None
 
 
-_HISTORY_COLUMNS = ("iteration", "evaluations", "best")
+def _csv_with(columns: Sequence[str]) -> Callable[[Path], pl.DataFrame]:
+    """A reader of a CSV file that must hold ``columns``."""
+
+    def read(file: Path) -> pl.DataFrame:
+        t = pl.read_csv(file)
+        missing = [c for c in columns if c not in t.columns]
+        if missing:
+            raise ConfigError(f"missing column {missing[0]!r} (has {', '.join(t.columns)})")
+        return t
+
+    return read
 
 
-def _read_history(file: Path) -> pl.DataFrame:
-    h = pl.read_csv(file)
-    missing = [c for c in _HISTORY_COLUMNS if c not in h.columns]
-    if missing:
-        raise ConfigError(f"missing column {missing[0]!r} (has {', '.join(h.columns)})")
-    return h
+_read_history = _csv_with(("iteration", "evaluations", "best"))
+_read_trace = _csv_with(TRACE_COLUMNS)
 
 
 def _read_best(file: Path) -> Tuple[Params, float, pl.DataFrame, Dict[str, Any]]:
@@ -126,11 +132,3 @@ def _read_best(file: Path) -> Tuple[Params, float, pl.DataFrame, Dict[str, Any]]
     per = doc.pop("metrics")
     metrics = pl.DataFrame([{"contour": name, **m} for name, m in per.items()])
     return best, fitness, metrics, doc
-
-
-def _read_trace(file: Path) -> pl.DataFrame:
-    t = pl.read_csv(file)
-    missing = [c for c in TRACE_COLUMNS if c not in t.columns]
-    if missing:
-        raise ConfigError(f"missing column {missing[0]!r} (has {', '.join(t.columns)})")
-    return t
