@@ -167,3 +167,17 @@ def test_calibrate_paper_quick_writes_its_tables(tmp_path):
     assert cells.height == 4 * 4 * 3  # algorithms x contours x metrics
     assert set(cells["split"]) == {"train", "held-out"}
     assert (cells["ratio"] > 0).all()
+
+
+def test_contour_ate_reads_the_contour_error_and_changes_nothing_else():
+    z = np.log10([200, 6000, 10, 1300, 1.3e5, 10])
+    track = simulate_cells(GAINS, Hypothesis(), z, ["star"], SHORT)
+    cont = simulate_cells(GAINS, Hypothesis(ate="contour"), z, ["star"], SHORT)
+    assert np.array_equal(track[..., 2], cont[..., 2])
+    m = g.simulate(GAINS["GWO"], "star", SHORT).metrics
+    # (10 ** log10(s) is s only to rounding.)
+    np.testing.assert_allclose(
+        cont[3, 0, :2], [m["contour_error_mean"], m["contour_error_std"]], rtol=1e-9
+    )
+    assert np.all(cont[..., 0] <= track[..., 0])
+    assert "ate-contour" in Hypothesis(ate="contour").name

@@ -58,6 +58,10 @@ def test_metrics_recomputed_from_trace(name):
     brute = np.sqrt(((q[::50, None, :] - dense[None, :, :]) ** 2).sum(-1)).min(1)
     assert (d <= brute + 1e-6).all() and (d >= brute - 5.0).all()
     assert r.metrics["contour_error_max"] <= r.metrics["max_error"] + 1e-9
+    # Its mean and population SD over every sample, from numpy.
+    d_all, _ = c.project(q)
+    assert r.metrics["contour_error_mean"] == pytest.approx(d_all.mean(), rel=1e-9)
+    assert r.metrics["contour_error_std"] == pytest.approx(d_all.std(ddof=0), rel=1e-8)
     # The reference starts at the curve's start point and ends at its end.
     np.testing.assert_allclose([t["rx"][0], t["ry"][0]], c.evaluate(0.0), atol=1e-9)
 

@@ -42,6 +42,7 @@ __all__ = [
     "READINGS",
     "COUPLINGS",
     "ITAE_MODES",
+    "ATE_MODES",
     "Hypothesis",
     "Fit",
     "CalibrationResult",
@@ -61,12 +62,20 @@ READINGS: Tuple[str, ...] = ("literal", "mu-lambda", "alpha-beta", "both")
 COUPLINGS: Tuple[str, ...] = ("superposition", "exchanged", "omitted")
 #: Eq. 20's combination of the four ITAE terms: their mean or their sum.
 ITAE_MODES: Tuple[str, ...] = ("mean", "sum")
+#: What a published ATE and TESD measure: the tracking error (the distance
+#: from the carriage to its reference point, eq. 30-31 as this package reads
+#: them) or the contour error (the distance to the curve, without the lag
+#: along it; 15 times the cost to simulate).
+ATE_MODES: Tuple[str, ...] = ("tracking", "contour")
 #: The three metrics of a published cell, in order.
 CELL_METRICS: Tuple[str, ...] = ("ate", "tesd", "itae")
 
 _AXES = ("x", "ym", "ys")
 _NAMES = list(_core.METRIC_NAMES)
-_IDX = {k: _NAMES.index(k) for k in ("itae", "ate", "tesd", "diverged")}
+_IDX = {
+    k: _NAMES.index(k)
+    for k in ("itae", "ate", "tesd", "diverged", "contour_error_mean", "contour_error_std")
+}
 _ITAE_PARTS = [_NAMES.index(k) for k in ("itae_x", "itae_ym", "itae_ys", "itae_sync")]
 
 
@@ -107,19 +116,22 @@ class Hypothesis:
     """One choice of every discrete convention.
 
     ``shared_y``: the two Y axes share one normalisation (6 scales fitted)
-    or have their own (9).
+    or have their own (9). ``ate``: what the published ATE and TESD measure
+    (:data:`ATE_MODES`).
     """
 
     reading: str = "literal"
     coupling: str = "superposition"
     itae: str = "mean"
     shared_y: bool = True
+    ate: str = "tracking"
 
     def __post_init__(self) -> None:
         for name, valid in (
             ("reading", READINGS),
             ("coupling", COUPLINGS),
             ("itae", ITAE_MODES),
+            ("ate", ATE_MODES),
         ):
             if getattr(self, name) not in valid:
                 raise ConfigError(
@@ -131,7 +143,8 @@ class Hypothesis:
     @property
     def name(self) -> str:
         y = "y-shared" if self.shared_y else "y-separate"
-        return f"{self.reading}/{self.coupling}/itae-{self.itae}/{y}"
+        ate = "" if self.ate == "tracking" else f"/ate-{self.ate}"
+        return f"{self.reading}/{self.coupling}/itae-{self.itae}/{y}{ate}"
 
     @property
     def scale_names(self) -> Tuple[str, ...]:
@@ -156,9 +169,11 @@ def hypotheses(
     couplings: Sequence[str] = COUPLINGS,
     itae: Sequence[str] = ITAE_MODES,
     shared_y: Sequence[bool] = (True, False),
+    ate: Sequence[str] = ("tracking",),
 ) -> List[Hypothesis]:
     """Every combination of the given conventions."""
-    return [Hypothesis(*h) for h in itertools.product(readings, couplings, itae, shared_y)]
+    combos = itertools.product(readings, couplings, itae, shared_y, ate)
+    return [Hypothesis(*h) for h in combos]
 
 
 def _unit(base: SimConfig, h: Hypothesis) -> SimConfig:
@@ -181,13 +196,14 @@ def _scaled_rows(vectors: np.ndarray, h: Hypothesis, z: np.ndarray) -> np.ndarra
     return out
 
 
-def _cells(m: np.ndarray, itae: str) -> np.ndarray:
-    """(..., 3) ATE, TESD, ITAE from metric arrays (..., 13)."""
+def _cells(m: np.ndarray, h: Hypothesis) -> np.ndarray:
+    """(..., 3) ATE, TESD, ITAE under ``h`` from metric arrays (..., 14)."""
     it = m[..., _IDX["itae"]]
-    if itae == "sum":
+    if h.itae == "sum":
         parts = m[..., _ITAE_PARTS].sum(axis=-1)
         it = np.where(m[..., _IDX["diverged"]] > 0, it, parts)
-    return np.stack([m[..., _IDX["ate"]], m[..., _IDX["tesd"]], it], axis=-1)
+    a, s = ("ate", "tesd") if h.ate == "tracking" else ("contour_error_mean", "contour_error_std")
+    return np.stack([m[..., _IDX[a]], m[..., _IDX[s]], it], axis=-1)
 
 
 def _log_ratio(sim: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -207,7 +223,7 @@ def simulate_cells(
     scales themselves: an array (algorithms, contours, 3)."""
     cfg = h.config(resolve_config(config), np.asarray(z, dtype=float))
     vecs = _read_all(gains, h)
-    return _cells(_metrics(vecs, cfg, contours), h.itae)
+    return _cells(_metrics(vecs, cfg, contours, h), h)
 
 
 def _folded_cells(
@@ -222,19 +238,22 @@ def _folded_cells(
     rounding, which a loop near chattering can amplify (to 2e-3 relative
     measured on a 2 s run), so reported cells are simulated exactly."""
     rows = _scaled_rows(_read_all(gains, h), h, np.asarray(z, dtype=float))
-    return _cells(_metrics(rows, _unit(resolve_config(config), h), contours), h.itae)
+    return _cells(_metrics(rows, _unit(resolve_config(config), h), contours, h), h)
 
 
 def _read_all(gains: Mapping[str, Params], h: Hypothesis) -> np.ndarray:
     return np.stack([read_table4(p, h.reading).to_vector()[:18] for p in gains.values()])
 
 
-def _metrics(rows: np.ndarray, cfg: SimConfig, contours: Sequence[str]) -> np.ndarray:
+def _metrics(
+    rows: np.ndarray, cfg: SimConfig, contours: Sequence[str], h: Hypothesis
+) -> np.ndarray:
     handles = [c._curve for c in _contours(list(contours), cfg)]
     return _core.metrics_batch(  # type: ignore[no-any-return]
         np.ascontiguousarray(rows),
         handles,
         cfg._sim,  # type: ignore[attr-defined]
+        contour=h.ate == "contour",
     )
 
 
@@ -285,6 +304,7 @@ class CalibrationResult:
                 "coupling": h.coupling,
                 "itae": h.itae,
                 "shared_y": h.shared_y,
+                "ate": h.ate,
                 "train_error": f.train_error,
                 "held_out_error": f.held_out_error,
                 "train_factor": math.exp(f.train_error),
@@ -411,7 +431,7 @@ def calibrate(
 
         def loss(zs: np.ndarray, h=h, base=base, vecs=vecs) -> np.ndarray:
             rows = np.concatenate([_scaled_rows(vecs, h, z) for z in zs])
-            cells = _cells(_metrics(rows, base, train), h.itae).reshape(len(zs), *t_train.shape)
+            cells = _cells(_metrics(rows, base, train, h), h).reshape(len(zs), *t_train.shape)
             return (_log_ratio(cells, t_train[None]) ** 2).sum(axis=(1, 2, 3))
 
         best = None

@@ -37,7 +37,9 @@ class SimResult:
     metrics : dict
         itae (eq. 20, or the divergence penalty), itae_x, itae_ym, itae_ys,
         itae_sync, ate, tesd, max_sync, max_error, contour_error_mean,
-        contour_error_max (um), diverged (bool), diverged_at (s or None).
+        contour_error_max, contour_error_std (um; the contour error is the
+        distance from the carriage to the curve), diverged (bool),
+        diverged_at (s or None).
     contour : Nurbs
     config : SimConfig
     params : numpy.ndarray

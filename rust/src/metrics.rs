@@ -22,6 +22,9 @@ pub struct Metrics {
     /// NaN when not computed.
     pub contour_error_mean: f64,
     pub contour_error_max: f64,
+    /// Population standard deviation of the contour error (um); NaN when
+    /// not computed.
+    pub contour_error_std: f64,
     pub diverged: bool,
     /// Time of the sample at which the run was stopped.
     pub diverged_at: Option<f64>,
@@ -30,7 +33,7 @@ pub struct Metrics {
 }
 
 /// The metric names users rely on, in the order [`Metrics::named`] gives them.
-pub const METRIC_NAMES: [&str; 13] = [
+pub const METRIC_NAMES: [&str; 14] = [
     "itae",
     "itae_x",
     "itae_ym",
@@ -42,6 +45,7 @@ pub const METRIC_NAMES: [&str; 13] = [
     "max_error",
     "contour_error_mean",
     "contour_error_max",
+    "contour_error_std",
     "diverged",
     "diverged_at",
 ];
@@ -56,7 +60,7 @@ pub enum MetricValue {
 
 impl Metrics {
     /// Every metric with its name, in [`METRIC_NAMES`] order.
-    pub fn named(&self) -> [(&'static str, MetricValue); 13] {
+    pub fn named(&self) -> [(&'static str, MetricValue); 14] {
         use MetricValue::{Flag, Num, Time};
         let v = [
             Num(self.itae),
@@ -70,6 +74,7 @@ impl Metrics {
             Num(self.max_error),
             Num(self.contour_error_mean),
             Num(self.contour_error_max),
+            Num(self.contour_error_std),
             Flag(self.diverged),
             Time(self.diverged_at),
         ];
@@ -94,6 +99,10 @@ pub struct Accumulator {
     ce_sum: f64,
     ce_max: f64,
     ce_n: usize,
+    /// Welford's running mean and sum of squares of the contour error (for
+    /// its standard deviation; the mean reported is `ce_sum / ce_n`).
+    ce_wmean: f64,
+    ce_m2: f64,
 }
 
 impl Accumulator {
@@ -134,6 +143,9 @@ impl Accumulator {
         self.ce_sum += d;
         self.ce_max = self.ce_max.max(d);
         self.ce_n += 1;
+        let delta = d - self.ce_wmean;
+        self.ce_wmean += delta / self.ce_n as f64;
+        self.ce_m2 += delta * (d - self.ce_wmean);
     }
 
     /// Final metrics; `stopped_at` is `Some(k)` when the run diverged at k.
@@ -149,10 +161,14 @@ impl Accumulator {
         } else {
             (f64::NAN, f64::NAN)
         };
-        let (cem, cex) = if self.ce_n > 0 {
-            (self.ce_sum / self.ce_n as f64, self.ce_max)
+        let (cem, cex, ces) = if self.ce_n > 0 {
+            (
+                self.ce_sum / self.ce_n as f64,
+                self.ce_max,
+                (self.ce_m2 / self.ce_n as f64).sqrt(),
+            )
         } else {
-            (f64::NAN, f64::NAN)
+            (f64::NAN, f64::NAN, f64::NAN)
         };
         Metrics {
             itae,
@@ -166,6 +182,7 @@ impl Accumulator {
             max_error: self.max_error,
             contour_error_mean: cem,
             contour_error_max: cex,
+            contour_error_std: ces,
             diverged,
             diverged_at: at,
             samples: self.n,

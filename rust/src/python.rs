@@ -484,18 +484,21 @@ fn population_rows(
 }
 
 /// Every metric of each row of `population` on each contour, as an array
-/// (rows, contours, 13) in `METRIC_NAMES` order (`diverged` as 0 or 1,
-/// `diverged_at` NaN when the run did not diverge; the contour errors, which
-/// need a trace, NaN). Runs in parallel over rows and contours on the
-/// reference loop; signals (Ctrl-C) are checked between chunks of rows.
+/// (rows, contours, 14) in `METRIC_NAMES` order (`diverged` as 0 or 1,
+/// `diverged_at` NaN when the run did not diverge). The contour errors need
+/// a trace and a projection per sample (about 15 times the run's cost):
+/// computed with `contour=True`, NaN otherwise. Runs in parallel over rows
+/// and contours on the reference loop; signals (Ctrl-C) are checked between
+/// chunks of rows.
 #[pyfunction]
-#[pyo3(signature = (population, curves, sim, threads=None))]
+#[pyo3(signature = (population, curves, sim, threads=None, contour=false))]
 fn metrics_batch<'py>(
     py: Python<'py>,
     population: PyReadonlyArray2<'py, f64>,
     curves: Vec<PyRef<'py, PyCurve>>,
     sim: PyRef<'py, PySimulator>,
     threads: Option<usize>,
+    contour: bool,
 ) -> Res<Bound<'py, numpy::PyArray3<f64>>> {
     use crate::metrics::MetricValue::{Flag, Num, Time};
     use rayon::prelude::*;
@@ -524,7 +527,10 @@ fn metrics_batch<'py>(
             .detach(|| {
                 in_pool(&pool, || {
                     jobs.par_iter()
-                        .map(|(p, sc)| s.sim.run(p, sc, None))
+                        .map(|(p, sc)| {
+                            let mut tr = Trace::default();
+                            s.sim.run(p, sc, contour.then_some(&mut tr))
+                        })
                         .collect::<crate::Result<Vec<Metrics>>>()
                 })
             })

@@ -93,6 +93,7 @@ _LABELS: Dict[str, Tuple[str, str]] = {
     "max_error": ("max error", "um"),
     "contour_error_mean": ("mean contour error", "um"),
     "contour_error_max": ("max contour error", "um"),
+    "contour_error_std": ("contour error SD", "um"),
     "fitness": ("fitness", ""),
 }
 
