@@ -181,3 +181,41 @@ def test_contour_ate_reads_the_contour_error_and_changes_nothing_else():
     )
     assert np.all(cont[..., 0] <= track[..., 0])
     assert "ate-contour" in Hypothesis(ate="contour").name
+
+
+def test_paper_preset_and_paper_case_are_the_recorded_fit():
+    from gantry_rs.calibration import PAPER_HYPOTHESIS, PAPER_SCALES_LOG10
+
+    cfg = SimConfig.preset("paper")
+    assert cfg == PAPER_HYPOTHESIS.config(SimConfig(), np.asarray(PAPER_SCALES_LOG10))
+    assert SimConfig.preset("spec") == SimConfig()
+    # The coupling is omitted: zero slave-to-master and master-to-slave models.
+    assert cfg.plant.ms.num == (0.0,) and cfg.plant.sm.num == (0.0,)
+    assert cfg.plant.mm == SimConfig().plant.mm
+    p, c = g.paper_case("IWO")
+    assert c == cfg
+    assert p == read_table4(Params.paper("IWO"), "mu-lambda")
+    # paper_case reproduces the calibration's own cell for that algorithm.
+    cells = simulate_cells(
+        {"IWO": Params.paper("IWO")}, PAPER_HYPOTHESIS, PAPER_SCALES_LOG10, ["circle"]
+    )
+    m = g.simulate(p, "circle", c).metrics
+    assert cells[0, 0, 0] == m["contour_error_mean"]
+    assert cells[0, 0, 2] == m["itae"]
+    with pytest.raises(g.ConfigError, match="^preset"):
+        SimConfig.preset("matlab")
+
+
+def test_the_paper_presets_stated_fit_quality_holds():
+    # The docstrings state the recorded fit's typical factors (2.45 on the
+    # training contours, 3.06 held out); recompute them from the cells.
+    from gantry_rs.calibration import PAPER_HYPOTHESIS, PAPER_SCALES_LOG10, _log_ratio
+    from gantry_rs.paper import TABLE5
+
+    algs = ("PSO", "IWO", "BBO", "GWO")
+    gains = {a: Params.paper(a) for a in algs}
+    for contours, factor in ((["circle", "star"], 2.45), (["heart", "bow"], 3.06)):
+        sim = simulate_cells(gains, PAPER_HYPOTHESIS, PAPER_SCALES_LOG10, contours)
+        pub = np.array([[TABLE5[c][a] for c in contours] for a in algs])
+        rms = float(np.sqrt(np.mean(_log_ratio(sim, pub) ** 2)))
+        assert round(math.exp(rms), 2) == factor

@@ -21,7 +21,7 @@ from ._core import (
     PlantError,
     __version__,
 )
-from .calibration import CalibrationResult, Hypothesis, calibrate
+from .calibration import CalibrationResult, Hypothesis, calibrate, paper_case
 from .config import Axes, AxisScale, Fuzzy, Oustaloup, Plant, SimConfig, TransferFunction
 from .contours import Nurbs
 from .optim import (
@@ -76,4 +76,5 @@ __all__ = [
     "calibrate",
     "Hypothesis",
     "CalibrationResult",
+    "paper_case",
 ]

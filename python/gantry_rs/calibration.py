@@ -51,6 +51,9 @@ __all__ = [
     "hypotheses",
     "calibrate",
     "simulate_cells",
+    "PAPER_HYPOTHESIS",
+    "PAPER_SCALES_LOG10",
+    "paper_case",
 ]
 
 #: How a published gain table's columns may be read: as labelled, with the
@@ -489,3 +492,38 @@ def calibrate(
     return CalibrationResult(
         fits, gains, {c: dict(v) for c, v in targets.items()}, train, held_out, cfg
     )
+
+
+#: The best hypothesis for the paper's Table 5 found so far, and its scales
+#: (log10, ``PAPER_HYPOTHESIS.scale_names`` order): Table 4's mu and lambda
+#: exchanged, the Y coupling models omitted, ITAE the mean of its terms, one
+#: normalisation for both Y axes, ATE and TESD measured on the contour
+#: error. Fitted by ``calibrate(gains, TABLE5, [PAPER_HYPOTHESIS],
+#: restarts=1)`` (seed 0, the default search, 175 s on two cores): the
+#: published cells are missed by a typical factor of 2.45 on the circle and
+#: star it was fitted on and 3.06 on the held-out heart and bow. Not a
+#: reproduction; see docs/reproduction.md.
+PAPER_HYPOTHESIS = Hypothesis("mu-lambda", "omitted", "mean", True, "contour")
+PAPER_SCALES_LOG10: Tuple[float, ...] = (
+    2.6136816724302574,
+    4.438769863847084,
+    0.8622830361868192,
+    1.7231325019281944,
+    1.8186199497741338,
+    0.4848205852362792,
+)
+
+
+def paper_conventions(base: Optional[SimConfig] = None) -> SimConfig:
+    """``base`` (default ``SimConfig()``) under :data:`PAPER_HYPOTHESIS`
+    with :data:`PAPER_SCALES_LOG10`: what ``SimConfig.preset("paper")`` is."""
+    return PAPER_HYPOTHESIS.config(resolve_config(base), np.asarray(PAPER_SCALES_LOG10))
+
+
+def paper_case(algorithm: str) -> Tuple[Params, SimConfig]:
+    """The paper's gains for ``algorithm`` (Table 4, read as
+    :data:`PAPER_HYPOTHESIS` reads them) and the config of the recovered
+    conventions: ``p, c = paper_case("IWO"); simulate(p, "circle", c)``
+    gives that algorithm's recovered circle cell (its ATE and TESD are the
+    metrics ``contour_error_mean`` and ``contour_error_std``)."""
+    return read_table4(Params.paper(algorithm), PAPER_HYPOTHESIS.reading), paper_conventions()

@@ -351,6 +351,29 @@ class SimConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    @classmethod
+    def preset(cls, name: str) -> SimConfig:
+        """Named conventions.
+
+        ``"spec"``: the specification's defaults, ``SimConfig()``.
+
+        ``"paper"``: the conventions recovered so far from the paper's Tables
+        4 and 5 by inverse calibration (``python -m gantry_rs
+        calibrate-paper``): the normalisation scales fitted under the best
+        hypothesis (``gantry_rs.calibration.PAPER_HYPOTHESIS``) and the Y
+        coupling models omitted. The fit misses the published cells by a
+        typical factor of 2.45 on its training contours and 3.06 on the
+        held-out ones, so it is not a reproduction; see docs/reproduction.md.
+        Use it with the gains read the same way: ``gantry_rs.paper_case``.
+        """
+        if name == "spec":
+            return cls()
+        if name == "paper":
+            from .calibration import paper_conventions
+
+            return paper_conventions()
+        raise ConfigError(f"preset: unknown {name!r}; valid: spec, paper")
+
 
 @functools.lru_cache(maxsize=32)
 def _simulator(config_json: str) -> _core.Simulator:
