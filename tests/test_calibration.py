@@ -167,6 +167,7 @@ def test_calibrate_paper_quick_writes_its_tables(tmp_path):
     assert cells.height == 4 * 4 * 3  # algorithms x contours x metrics
     assert set(cells["split"]) == {"train", "held-out"}
     assert (cells["ratio"] > 0).all()
+    assert (tmp_path / "ratios.png").stat().st_size > 10_000
 
 
 def test_contour_ate_reads_the_contour_error_and_changes_nothing_else():

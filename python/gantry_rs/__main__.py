@@ -84,7 +84,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate_paper(args: argparse.Namespace) -> int:
-    from .calibration import COUPLINGS, ITAE_MODES, READINGS, calibrate, hypotheses
+    from .calibration import COUPLINGS, ITAE_MODES, READINGS, calibrate, fig_ratios, hypotheses
     from .paper import TABLE5
     from .params import Params
 
@@ -128,12 +128,18 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
     cells = res.cells()
     ranking.write_csv(out / "ranking.csv")
     cells.write_csv(out / "cells.csv")
+    figure = out / "ratios.png"
+    try:
+        fig_ratios(cells, figure, f"best: {res.best.hypothesis.name}")
+    except ImportError:
+        figure = None
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=3, tbl_width_chars=200):
         print(ranking.select("hypothesis", "train_factor", "held_out_factor").head(10))
         print(f"best: {res.best.hypothesis.name}; simulated / published per cell:")
         print(cells.pivot(on="metric", index=["algorithm", "contour", "split"], values="ratio"))
     print(
-        f"done in {time.perf_counter() - t0:.1f} s: {out / 'ranking.csv'}, {out / 'cells.csv'} "
+        f"done in {time.perf_counter() - t0:.1f} s: {out / 'ranking.csv'}, {out / 'cells.csv'}"
+        f"{', ' + str(figure) if figure else ' (no figure: matplotlib missing)'} "
         f"({', '.join(READINGS)} x {', '.join(COUPLINGS)} x {', '.join(ITAE_MODES)} in full)",
         file=sys.stderr,
     )

@@ -54,6 +54,7 @@ __all__ = [
     "PAPER_HYPOTHESIS",
     "PAPER_SCALES_LOG10",
     "paper_case",
+    "fig_ratios",
 ]
 
 #: How a published gain table's columns may be read: as labelled, with the
@@ -342,6 +343,40 @@ class CalibrationResult:
                         }
                     )
         return pl.DataFrame(rows)
+
+
+def fig_ratios(cells: pl.DataFrame, path: Any, title: str = "") -> None:
+    """Heat map of log10(recovered / published) per cell: algorithms down,
+    contours across, one panel per metric; white is a match, red too large,
+    blue too small. Needs matplotlib (``pip install 'gantry_rs[report]'``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    algs = list(dict.fromkeys(cells["algorithm"].to_list()))
+    contours = list(dict.fromkeys(cells["contour"].to_list()))
+    split = dict(zip(cells["contour"].to_list(), cells["split"].to_list()))
+    fig, axs = plt.subplots(1, 3, figsize=(13.5, 3.8), constrained_layout=True)
+    im = None
+    for ax, metric in zip(axs, CELL_METRICS):
+        sub = cells.filter(pl.col("metric") == metric)
+        r = np.full((len(algs), len(contours)), np.nan)
+        for row in sub.iter_rows(named=True):
+            r[algs.index(row["algorithm"]), contours.index(row["contour"])] = row["ratio"]
+        lr = np.log10(r)
+        im = ax.imshow(lr, cmap="RdBu_r", vmin=-1.5, vmax=1.5)
+        for i in range(len(algs)):
+            for j in range(len(contours)):
+                ax.text(j, i, f"{r[i, j]:.2g}", ha="center", va="center", fontsize=8)
+        ax.set_xticks(range(len(contours)), [f"{c}\n({split[c]})" for c in contours])
+        ax.set_yticks(range(len(algs)), algs)
+        ax.set_title(f"{metric.upper()}: recovered / published")
+    fig.colorbar(im, ax=axs, shrink=0.8, label="log10 ratio")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
 
 
 def _targets_array(
