@@ -220,3 +220,22 @@ def test_the_paper_presets_stated_fit_quality_holds():
         pub = np.array([[TABLE5[c][a] for c in contours] for a in algs])
         rms = float(np.sqrt(np.mean(_log_ratio(sim, pub) ** 2)))
         assert round(math.exp(rms), 2) == factor
+
+
+def test_presets_under_the_paper_conventions_read_table4_its_way(tmp_path):
+    from gantry_rs.__main__ import main
+    from gantry_rs.report import presets_table
+
+    t = presets_table(SimConfig.preset("paper"))
+    assert set(t["reading"]) == {"mu-lambda"}
+    p, c = g.paper_case("GWO")
+    m = g.simulate(p, "star", c).metrics
+    row = t.filter((t["algorithm"] == "GWO") & (t["contour"] == "star")).row(0, named=True)
+    assert row["itae"] == m["itae"] and row["contour_error_std"] == m["contour_error_std"]
+    assert set(presets_table(SimConfig())["reading"]) == {"literal"}
+    out = tmp_path / "t.csv"
+    assert main(["presets", "--conventions", "paper", "--out", str(out)]) == 0
+    assert out.is_file()
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("ts = 0.001\n")
+    assert main(["presets", "--conventions", "paper", "--config", str(cfg)]) == 2

@@ -28,9 +28,14 @@ class UsageError(Exception):
     """A command-line input the command cannot run with: one line, exit 2."""
 
 
-def _config(path: Optional[str]) -> SimConfig:
+def _config(path: Optional[str], conventions: str = "spec") -> SimConfig:
     if not path:
-        return SimConfig()
+        return SimConfig.preset(conventions)
+    if conventions != "spec":
+        raise UsageError(
+            f"--conventions {conventions}: give either a preset or --config, not both "
+            "(a config file holds every setting)"
+        )
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
@@ -73,7 +78,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
     from .report import presets_table
 
     t0 = time.perf_counter()
-    table = presets_table(_config(args.config))
+    table = presets_table(_config(args.config, args.conventions))
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
         print("Paper Table 4 gains simulated here (ate, tesd, itae) beside Table 5 (paper_*)")
         print(table)
@@ -211,7 +216,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise UsageError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    config = _config(args.config)
+    config = _config(args.config, args.conventions)
     try:
         spec = StudySpec(
             algorithms=tuple(a.strip().lower() for a in args.algorithms.split(",")),
@@ -278,9 +283,18 @@ def main(argv: Optional[List[str]] = None) -> int:
     r.add_argument(
         "--workers", type=int, default=2, help="LocalCluster worker processes (default 2)"
     )
+    conventions = dict(
+        choices=("spec", "paper"),
+        default="spec",
+        help="simulation conventions: the specification's (default) or those recovered "
+        "from the paper's Tables 4 and 5 by calibrate-paper (SimConfig.preset('paper'); "
+        "not yet a reproduction, see docs/reproduction.md)",
+    )
     r.add_argument("--config", help="TOML SimConfig file")
+    r.add_argument("--conventions", **conventions)  # type: ignore[arg-type]
     p = sub.add_parser("presets", help="the paper's Table 4 gains in this simulator vs its Table 5")
     p.add_argument("--config", help="TOML SimConfig file")
+    p.add_argument("--conventions", **conventions)  # type: ignore[arg-type]
     p.add_argument("--out", help="also write the table to this CSV file")
     c = sub.add_parser(
         "calibrate-paper",

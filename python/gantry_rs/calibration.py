@@ -55,6 +55,7 @@ __all__ = [
     "PAPER_SCALES_LOG10",
     "paper_case",
     "fig_ratios",
+    "table4_reading",
 ]
 
 #: How a published gain table's columns may be read: as labelled, with the
@@ -562,3 +563,10 @@ def paper_case(algorithm: str) -> Tuple[Params, SimConfig]:
     gives that algorithm's recovered circle cell (its ATE and TESD are the
     metrics ``contour_error_mean`` and ``contour_error_std``)."""
     return read_table4(Params.paper(algorithm), PAPER_HYPOTHESIS.reading), paper_conventions()
+
+
+def table4_reading(config: SimConfig) -> str:
+    """How the paper's Table 4 is read under ``config``: as
+    :data:`PAPER_HYPOTHESIS` reads it under ``SimConfig.preset("paper")``,
+    literally otherwise."""
+    return PAPER_HYPOTHESIS.reading if config == paper_conventions() else "literal"

@@ -21,14 +21,32 @@ AXES = ("x", "ym", "ys")
 
 
 def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
-    """The paper's Table 4 gains run in this simulator, beside its Table 5."""
+    """The paper's Table 4 gains run in this simulator, beside its Table 5.
+
+    Under ``SimConfig.preset("paper")`` the gains are read as that preset's
+    calibration read them (``gantry_rs.paper_case``); under any other config
+    as Table 4 labels them."""
+    from ..calibration import read_table4, table4_reading
+
     cfg = config or SimConfig()
+    reading = table4_reading(cfg)
     frames = [
-        evaluate(p, config=cfg).with_columns(pl.lit(name).alias("algorithm"))  # type: ignore[union-attr]
+        evaluate(read_table4(p, reading), config=cfg).with_columns(  # type: ignore[union-attr]
+            pl.lit(name).alias("algorithm"), pl.lit(reading).alias("reading")
+        )
         for name, p in PRESETS.items()
     ]
     ours = pl.concat(frames).select(
-        "algorithm", "contour", "ate", "tesd", "itae", "max_sync", "contour_error_mean", "diverged"
+        "algorithm",
+        "reading",
+        "contour",
+        "ate",
+        "tesd",
+        "itae",
+        "max_sync",
+        "contour_error_mean",
+        "contour_error_std",
+        "diverged",
     )
     return ours.join(paper.table5(), on=["algorithm", "contour"], how="left")
 
