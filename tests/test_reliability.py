@@ -361,7 +361,8 @@ def test_arbitrary_optimize_calls_give_a_named_error_or_a_valid_result(algorithm
     if isinstance(kw.get("population"), int) and kw["population"] > 50:
         kw["max_evaluations"] = 100
     try:
-        r = g.optimize(lambda xs: np.sum(np.square(xs), axis=1), bounds, algorithm, **kw)
+        with np.errstate(over="ignore"):  # huge boxes overflow the objective to inf
+            r = g.optimize(lambda xs: np.sum(np.square(xs), axis=1), bounds, algorithm, **kw)
     except GantryError as e:
         assert_named_error(e)
         return
