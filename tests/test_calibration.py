@@ -10,7 +10,6 @@ import pytest
 from gantry_rs import AxisScale, Params, SimConfig, TransferFunction
 from gantry_rs.calibration import (
     Hypothesis,
-    _folded_cells,
     calibrate,
     coupled_plant,
     read_table4,
@@ -70,7 +69,7 @@ def test_couplings_change_only_the_y_axes():
 def test_scales_folded_into_the_gains_equal_the_scales_themselves(reading, z, rtol):
     h = Hypothesis(reading=reading, shared_y=False)
     z = np.log10(z)
-    folded = _folded_cells(GAINS, h, z, ["circle", "star"], SHORT)
+    folded = simulate_cells(GAINS, h, z, ["circle", "star"], SHORT, folded=True)
     exact = simulate_cells(GAINS, h, z, ["circle", "star"], SHORT)
     cfg = h.config(SHORT, z)
     for i, p in enumerate(GAINS.values()):

@@ -222,38 +222,34 @@ def simulate_cells(
     z: np.ndarray,
     contours: Sequence[str],
     config: Optional[SimConfig] = None,
+    folded: bool = False,
 ) -> np.ndarray:
     """ATE, TESD and ITAE of each gain set on each contour under ``h`` with
     the scales ``z`` (log10, ``h.scale_names`` order), simulated under those
-    scales themselves: an array (algorithms, contours, 3)."""
-    cfg = h.config(resolve_config(config), np.asarray(z, dtype=float))
-    vecs = _read_all(gains, h)
-    return _cells(_metrics(vecs, cfg, contours, h), h)
+    scales themselves: an array (algorithms, contours, 3).
 
-
-def _folded_cells(
-    gains: Mapping[str, Params],
-    h: Hypothesis,
-    z: np.ndarray,
-    contours: Sequence[str],
-    config: Optional[SimConfig] = None,
-) -> np.ndarray:
-    """:func:`simulate_cells` with the scales folded into the gains, on one
+    ``folded=True`` folds the scales into the gains instead and runs on one
     simulator whose scales are 1: what the fit evaluates. The same up to
     rounding, which a loop near chattering can amplify (to 2e-3 relative
-    measured on a 2 s run), so reported cells are simulated exactly."""
-    rows = _scaled_rows(_read_all(gains, h), h, np.asarray(z, dtype=float))
-    return _cells(_metrics(rows, _unit(resolve_config(config), h), contours, h), h)
+    measured on a 2 s run), so reported cells are simulated unfolded."""
+    z = np.asarray(z, dtype=float)
+    rows = _read_all(gains, h)
+    if folded:
+        rows, cfg = _scaled_rows(rows, h, z), _unit(resolve_config(config), h)
+    else:
+        cfg = h.config(resolve_config(config), z)
+    return _cells(_metrics(rows, cfg, _handles(contours, cfg), h), h)
 
 
 def _read_all(gains: Mapping[str, Params], h: Hypothesis) -> np.ndarray:
     return np.stack([read_table4(p, h.reading).to_vector()[:18] for p in gains.values()])
 
 
-def _metrics(
-    rows: np.ndarray, cfg: SimConfig, contours: Sequence[str], h: Hypothesis
-) -> np.ndarray:
-    handles = [c._curve for c in _contours(list(contours), cfg)]
+def _handles(contours: Sequence[str], cfg: SimConfig) -> List[Any]:
+    return [c._curve for c in _contours(list(contours), cfg)]
+
+
+def _metrics(rows: np.ndarray, cfg: SimConfig, handles: List[Any], h: Hypothesis) -> np.ndarray:
     return _core.metrics_batch(  # type: ignore[no-any-return]
         np.ascontiguousarray(rows),
         handles,
@@ -466,11 +462,12 @@ def calibrate(
         t0 = time.perf_counter()
         base = _unit(cfg, h)
         vecs = _read_all(gains, h)
+        handles = _handles(train, base)
         d = len(h.scale_names)
 
-        def loss(zs: np.ndarray, h=h, base=base, vecs=vecs) -> np.ndarray:
+        def loss(zs: np.ndarray, h=h, base=base, vecs=vecs, handles=handles) -> np.ndarray:
             rows = np.concatenate([_scaled_rows(vecs, h, z) for z in zs])
-            cells = _cells(_metrics(rows, base, train, h), h).reshape(len(zs), *t_train.shape)
+            cells = _cells(_metrics(rows, base, handles, h), h).reshape(len(zs), *t_train.shape)
             return (_log_ratio(cells, t_train[None]) ** 2).sum(axis=(1, 2, 3))
 
         best = None

@@ -50,25 +50,18 @@ class TransferFunction:
 
     @classmethod
     def from_any(cls, obj: Any, field_name: str = "tf") -> TransferFunction:
-        try:
-            return cls._from_any(obj, field_name)
-        except PlantError as e:
-            if str(e).startswith(field_name):
-                raise
-            raise PlantError(f"{field_name}.{e}") from None
-
-    @classmethod
-    def _from_any(cls, obj: Any, field_name: str) -> TransferFunction:
         if isinstance(obj, TransferFunction):
             return obj
         if isinstance(obj, Mapping):
             for key in obj:
                 if key not in ("num", "den"):
-                    raise PlantError(f"{key}: unknown field; valid: num, den")
+                    raise PlantError(f"{field_name}.{key}: unknown field; valid: num, den")
             for key in ("num", "den"):
                 if key not in obj:
-                    raise PlantError(f"{key}: missing (a transfer function needs num and den)")
-            return cls(obj["num"], obj["den"])
+                    raise PlantError(
+                        f"{field_name}.{key}: missing (a transfer function needs num and den)"
+                    )
+            return cls._named(obj["num"], obj["den"], field_name)
         if hasattr(obj, "num") and hasattr(obj, "den") and hasattr(obj, "dt"):
             return _from_control(obj, field_name)
         try:
@@ -78,7 +71,12 @@ class TransferFunction:
                 f"{field_name}: expected (num, den), a TransferFunction or a "
                 f"python-control TransferFunction, got {obj!r}"
             ) from None
-        return cls(num, den)
+        return cls._named(num, den, field_name)
+
+    @classmethod
+    def _named(cls, num: Any, den: Any, field_name: str) -> TransferFunction:
+        """``cls(num, den)`` with coefficient errors named under ``field_name``."""
+        return cls(_coeffs(num, f"{field_name}.num"), _coeffs(den, f"{field_name}.den"))
 
     def to_dict(self) -> Dict[str, list]:
         return {"num": list(self.num), "den": list(self.den)}
@@ -139,7 +137,7 @@ def _from_control(sys: Any, field_name: str) -> TransferFunction:
     try:
         if len(num) != 1 or len(num[0]) != 1:
             raise PlantError(f"{field_name}: need a SISO model, got {len(num)} outputs")
-        return TransferFunction(tuple(num[0][0]), tuple(den[0][0]))
+        return TransferFunction._named(num[0][0], den[0][0], field_name)
     except TypeError:
         raise PlantError(f"{field_name}: cannot read coefficients of {sys!r}") from None
 
