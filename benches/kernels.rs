@@ -122,7 +122,7 @@ fn tune(c: &mut Criterion) {
     group.bench_function("gwo_pop8_iter4_star", |b| {
         b.iter(|| {
             let budget = Budget {
-                iterations: 4,
+                iterations: Some(4),
                 ..Budget::default()
             };
             black_box(gantry_rs::tuning::tune(&cfg, &["star"], &settings, budget, 0).unwrap())

@@ -1,7 +1,7 @@
 //! Prints the accuracy each optimiser reaches on shifted benchmark functions
-//! (18-D, box [-5, 5]) with 199 update steps after the initial population (6 000 evaluations for
-//! PSO and GWO, 5 600 for BBO, more for IWO) over 10 seeds; the
-//! thresholds in tests/optim.rs come from this output.
+//! (18-D, box [-5, 5]) at an equal budget of 6 000 evaluations (every
+//! schedule ending at the budget) over 10 seeds; the thresholds in
+//! tests/optim.rs come from this output.
 //! `cargo run --release --example optim_calibration`
 
 use gantry_rs::optim::functions::{Function, Shifted};
@@ -10,23 +10,14 @@ use gantry_rs::optim::{minimize, Algorithm, Budget, Settings};
 fn main() {
     for f in [Function::Sphere, Function::Rastrigin] {
         let p = Shifted::new(f, 18, -5.0, 5.0);
-        for a in [
-            Algorithm::Pso,
-            Algorithm::Iwo,
-            Algorithm::Gwo,
-            Algorithm::Bbo,
-        ] {
+        for a in Algorithm::ALL {
             let s = Settings::default_for(a);
             let mut finals = Vec::new();
             let mut firsts = Vec::new();
             let mut evals = 0;
             let mut worst_ratio: f64 = 0.0;
             for seed in 0..10 {
-                let b = Budget {
-                    iterations: 199,
-                    max_evaluations: None,
-                    ..Budget::default()
-                };
+                let b = Budget::evaluations(6000);
                 let run = minimize(&p, &s, b, seed, None).unwrap();
                 finals.push(run.best().1);
                 evals = run.evaluations;

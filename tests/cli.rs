@@ -78,7 +78,7 @@ fn short_tune_writes_the_run_directory() {
     assert!(best["metrics"]["star"]["itae"].as_f64().unwrap() > 0.0);
     // The run is reproducible from its directory alone.
     let rc = RunDir::open(&out).unwrap().read_config().unwrap();
-    assert_eq!(rc.optimizer.iterations, 4);
+    assert_eq!(rc.optimizer.iterations, Some(4));
     let hist = std::fs::read_to_string(out.join("history.csv")).unwrap();
     assert_eq!(hist.lines().count(), 6);
     assert!(hist.starts_with("iteration,evaluations,best,mean,std,best.x.ke"));
@@ -546,4 +546,38 @@ fn resume_refuses_an_optimiser_state_no_run_can_be_in() {
     std::fs::write(&cp_path, original.to_string()).unwrap();
     let r = gantry_rs::rundir::DiskRun::resume(&out);
     assert!(r.is_ok(), "{:?}", r.err());
+}
+
+#[test]
+fn a_budget_alone_and_an_algorithm_override() {
+    // A run file for CMA-ES with only an evaluation budget, run as DE from
+    // the command line: the population carries over, CMA-ES's own settings
+    // do not, and the run spends exactly its budget.
+    let d = tmp("override");
+    let cfg = write(
+        &d,
+        "c.toml",
+        "duration = 0.3\n[optimizer]\nalgorithm = \"cmaes\"\nmax_evaluations = 50\n\
+         contours = [\"circle\"]\n[optimizer.settings]\npopulation = 8\nsigma0 = 0.2\n",
+    );
+    let out = d.join("run");
+    let o = run(&[
+        "--quiet",
+        "tune",
+        "--config",
+        &cfg,
+        "--algorithm",
+        "de",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rc = RunDir::open(&out).unwrap().read_config().unwrap();
+    assert_eq!(rc.optimizer.algorithm, "de");
+    assert_eq!(rc.optimizer.iterations, None);
+    assert_eq!(rc.optimizer.settings["population"].as_integer(), Some(8));
+    assert!(!rc.optimizer.settings.contains_key("sigma0"));
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap();
+    assert_eq!(best["evaluations"], 50);
 }

@@ -16,7 +16,6 @@
 use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
 use gantry_rs::fractional::IntegralMode;
-use gantry_rs::optim::settings::ALGORITHMS;
 use gantry_rs::optim::{minimize, Budget, Settings};
 use gantry_rs::trajectory::TimeLaw;
 use gantry_rs::tuning::GantryProblem;
@@ -174,17 +173,22 @@ fn compute() -> Value {
         ..Config::default()
     };
     let problem = GantryProblem::named(&cfg, &["star", "circle"]).unwrap();
-    for alg in ALGORITHMS {
-        let small = if alg == "iwo" {
-            r#"{"initial_population": 4, "max_population": 8}"#
-        } else {
-            r#"{"population": 8}"#
-        };
+    // The paper's four as recorded before DE and CMA-ES were added (IWO
+    // with the rank rule it had then); the new algorithms and rules have
+    // their own keys.
+    let cases = [
+        ("pso", "pso", r#"{"population": 8}"#),
+        (
+            "iwo",
+            "iwo",
+            r#"{"initial_population": 4, "max_population": 8, "seed_rule": "rank"}"#,
+        ),
+        ("gwo", "gwo", r#"{"population": 8}"#),
+        ("bbo", "bbo", r#"{"population": 8}"#),
+    ];
+    for (key, alg, small) in cases {
         let settings = Settings::from_json(alg, small).unwrap();
-        let budget = Budget {
-            iterations: 6,
-            ..Budget::default()
-        };
+        let budget = Budget::iterations(6);
         let run = minimize(&problem, &settings, budget, 11, None).unwrap();
         let (bx, bf) = run.best();
         let hist: Vec<f64> = run
@@ -203,7 +207,7 @@ fn compute() -> Value {
             })
             .collect();
         tunes.insert(
-            alg.to_string(),
+            key.to_string(),
             json!({"best": b(bf), "best_x": hash(bx), "history": hash(hist),
                    "evaluations": run.evaluations}),
         );

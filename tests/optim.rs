@@ -6,39 +6,42 @@ use gantry_rs::optim::bbo::Bbo;
 use gantry_rs::optim::functions::{Function, Shifted};
 use gantry_rs::optim::gwo::Gwo;
 use gantry_rs::optim::iwo::Iwo;
-use gantry_rs::optim::settings::{BboSettings, IwoSettings, PsoSettings};
+use gantry_rs::optim::settings::{BboSettings, IwoSettings, PsoSettings, SeedRule};
 use gantry_rs::optim::{
-    build, minimize, Algorithm, Bounds, Budget, Optimizer, Problem, Rng, Run, Settings,
+    build, minimize, Algorithm, Bounds, Budget, Horizon, Optimizer, Problem, Rng, Run, Settings,
 };
 
-const ALL: [Algorithm; 4] = [
-    Algorithm::Pso,
-    Algorithm::Iwo,
-    Algorithm::Gwo,
-    Algorithm::Bbo,
-];
+const ALL: [Algorithm; 6] = Algorithm::ALL;
 
 fn budget(iterations: usize) -> Budget {
-    Budget {
-        iterations,
-        ..Budget::default()
-    }
+    Budget::iterations(iterations)
 }
 
 #[test]
 fn shifted_sphere_accuracy() {
     let p = Shifted::new(Function::Sphere, 18, -5.0, 5.0);
-    // Worst of 10 seeds in the calibration: PSO 9.9e-7, IWO 1.3e-4, GWO 3.0,
-    // BBO 9.1; initial best about 110.
+    // Worst of 10 seeds at 6 000 evaluations in the calibration: PSO 9.9e-7,
+    // IWO 4.4e-4, GWO 3.0, BBO 9.1, DE 3.5e-3, CMA-ES 1.2e-19; initial best
+    // about 110.
     let limits = [
         (Algorithm::Pso, 1e-5),
-        (Algorithm::Iwo, 1e-3),
+        (Algorithm::Iwo, 2e-3),
         (Algorithm::Gwo, 10.0),
         (Algorithm::Bbo, 25.0),
+        (Algorithm::De, 1e-2),
+        (Algorithm::Cmaes, 1e-15),
     ];
     for (a, lim) in limits {
         for seed in [1, 2, 3] {
-            let run = minimize(&p, &Settings::default_for(a), budget(199), seed, None).unwrap();
+            let run = minimize(
+                &p,
+                &Settings::default_for(a),
+                Budget::evaluations(6000),
+                seed,
+                None,
+            )
+            .unwrap();
+            assert_eq!(run.evaluations, 6000);
             let best = run.best().1;
             assert!(best < lim, "{a:?} seed {seed}: {best}");
             // The reported best is the value at the reported point.
@@ -50,10 +53,18 @@ fn shifted_sphere_accuracy() {
 #[test]
 fn shifted_rastrigin_progress() {
     let p = Shifted::new(Function::Rastrigin, 18, -5.0, 5.0);
-    // Calibration: final/initial best at most 0.43 over 10 seeds.
+    // Calibration at 6 000 evaluations: final/initial best at most 0.45
+    // over 10 seeds.
     for a in ALL {
         for seed in [4, 5] {
-            let run = minimize(&p, &Settings::default_for(a), budget(199), seed, None).unwrap();
+            let run = minimize(
+                &p,
+                &Settings::default_for(a),
+                Budget::evaluations(6000),
+                seed,
+                None,
+            )
+            .unwrap();
             let ratio = run.best().1 / run.history[0].best;
             assert!(ratio < 0.6, "{a:?} seed {seed}: ratio {ratio}");
         }
@@ -130,7 +141,7 @@ fn max_evaluations_met_exactly_and_counted() {
                 count: 0.into(),
             };
             let b = Budget {
-                iterations: 10_000,
+                iterations: Some(10_000),
                 max_evaluations: Some(cap),
                 ..Budget::default()
             };
@@ -145,7 +156,10 @@ fn max_evaluations_met_exactly_and_counted() {
 
 #[test]
 fn iwo_population_and_seed_counts() {
-    let s = IwoSettings::default();
+    let s = IwoSettings {
+        seed_rule: SeedRule::Rank,
+        ..IwoSettings::default()
+    };
     // Best plant s_max seeds, worst s_min, linear in rank.
     assert_eq!(Iwo::seed_count(0, 30, &s), 5);
     assert_eq!(Iwo::seed_count(29, 30, &s), 0);
@@ -162,7 +176,7 @@ fn iwo_population_and_seed_counts() {
     // Evaluations per iteration follow the population size exactly.
     let f = Shifted::new(Function::Sphere, 5, -5.0, 5.0);
     let b = Bounds::new(f.lower.clone(), f.upper.clone()).unwrap();
-    let mut opt = Iwo::new(s.clone(), b, 50, Rng::new(1), None);
+    let mut opt = Iwo::new(s.clone(), b, Horizon::Iterations(50), Rng::new(1), None);
     let mut m = 0usize;
     for it in 0..20 {
         let cand = opt.ask();
@@ -241,7 +255,14 @@ fn common_initial_population() {
     let init: Vec<f64> = (0..30 * 4).map(|i| -4.0 + (i % 9) as f64).collect();
     for a in ALL {
         let b = Bounds::new(f.lower.clone(), f.upper.clone()).unwrap();
-        let mut opt = build(&Settings::default_for(a), b, 10, 1, Some(&init)).unwrap();
+        let mut opt = build(
+            &Settings::default_for(a),
+            b,
+            Horizon::Iterations(10),
+            1,
+            Some(&init),
+        )
+        .unwrap();
         let first = opt.ask();
         let n = first.len();
         assert_eq!(&first[..], &init[..n], "{a:?}");
@@ -250,7 +271,7 @@ fn common_initial_population() {
     assert!(build(
         &Settings::default_for(Algorithm::Pso),
         b,
-        10,
+        Horizon::Iterations(10),
         1,
         Some(&init[..8])
     )
@@ -286,7 +307,14 @@ fn checkpoint_round_trip_resumes_bit_identically() {
     let p = Shifted::new(Function::Rastrigin, 7, -5.0, 5.0);
     for a in ALL {
         let b = Bounds::new(p.lower.clone(), p.upper.clone()).unwrap();
-        let opt = build(&Settings::default_for(a), b, 25, 9, None).unwrap();
+        let opt = build(
+            &Settings::default_for(a),
+            b,
+            Horizon::Iterations(25),
+            9,
+            None,
+        )
+        .unwrap();
         let mut whole = Run::new(opt, 7, budget(25));
         let mut split = whole.clone();
         while whole.step(&p).is_some() {}
@@ -300,4 +328,244 @@ fn checkpoint_round_trip_resumes_bit_identically() {
         assert_eq!(whole.evaluations, resumed.evaluations);
     }
     assert!(Run::from_json("{\"not\": 1}").is_err());
+}
+
+#[test]
+fn schedules_end_where_the_budget_ends() {
+    // With only max_evaluations, GWO's a reaches 2/T (one step from 0) on
+    // the last move and IWO's sigma reaches sigma_final, whatever the
+    // budget and population.
+    let f = Shifted::new(Function::Sphere, 6, -5.0, 5.0);
+    for budget_evals in [200, 1001, 3000, 6030] {
+        for pop in [5, 8, 30] {
+            let gwo = Settings::from_json("gwo", &format!(r#"{{"population": {pop}}}"#)).unwrap();
+            let run = minimize(&f, &gwo, Budget::evaluations(budget_evals), 1, None).unwrap();
+            assert_eq!(run.evaluations, budget_evals);
+            let moves = budget_evals.div_ceil(pop) - 1;
+            assert_eq!(run.iteration - 1, moves, "gwo {budget_evals}/{pop}");
+            let a = run.optimizer().schedule().unwrap();
+            let step = 2.0 / moves as f64;
+            assert!(
+                (a - step).abs() < 1e-12,
+                "gwo {budget_evals}/{pop}: a = {a}"
+            );
+            let iwo = Settings::from_json(
+                "iwo",
+                &format!(
+                    r#"{{"initial_population": {}, "max_population": {pop}}}"#,
+                    pop.min(10)
+                ),
+            )
+            .unwrap();
+            let run = minimize(&f, &iwo, Budget::evaluations(budget_evals), 1, None).unwrap();
+            assert_eq!(run.evaluations, budget_evals);
+            let sigma = run.optimizer().schedule().unwrap();
+            assert_eq!(sigma, 0.001, "iwo {budget_evals}/{pop}");
+            // The run did not end at an iteration cap.
+            assert_eq!(run.stop, Some(gantry_rs::optim::StopReason::MaxEvaluations));
+        }
+    }
+    // Both given: the schedule runs over the iterations, and the run stops
+    // at whichever comes first, saying which.
+    let gwo = Settings::default_for(Algorithm::Gwo);
+    let both = |it: usize, ev: usize| Budget {
+        iterations: Some(it),
+        max_evaluations: Some(ev),
+        ..Budget::default()
+    };
+    let run = minimize(&f, &gwo, both(10, 100_000), 1, None).unwrap();
+    assert_eq!(run.stop, Some(gantry_rs::optim::StopReason::Iterations));
+    assert_eq!(run.evaluations, 330);
+    let run = minimize(&f, &gwo, both(100, 300), 1, None).unwrap();
+    assert_eq!(run.stop, Some(gantry_rs::optim::StopReason::MaxEvaluations));
+    assert_eq!(run.optimizer().schedule(), Some(Gwo::a_of(9, 100)));
+    // Neither: the paper's 200 iterations.
+    let b = Budget::new(None, None, None, None, "").unwrap();
+    assert_eq!(b.iterations, Some(200));
+}
+
+#[test]
+fn iwo_seeds_linear_in_fitness_or_rank() {
+    let s = IwoSettings::default(); // s_min 0, s_max 5, fitness rule
+                                    // Hand-computed: worst 10, best 2; k = floor(5 (10 - f) / 8).
+    let f = [2.0, 3.0, 6.0, 9.9, 10.0];
+    assert_eq!(Iwo::seed_counts(&f, &s), vec![5, 4, 2, 0, 0]);
+    // Any order: counts follow the plant.
+    assert_eq!(
+        Iwo::seed_counts(&[6.0, 10.0, 2.0, 3.0], &s),
+        vec![2, 0, 5, 4]
+    );
+    // All equal: s_max each; an infinite plant gets s_min, the rest are
+    // measured between the finite worst and best.
+    assert_eq!(Iwo::seed_counts(&[4.0, 4.0, 4.0], &s), vec![5, 5, 5]);
+    assert_eq!(
+        Iwo::seed_counts(&[1.0, f64::INFINITY, 5.0, 3.0], &s),
+        vec![5, 0, 0, 2]
+    );
+    assert_eq!(
+        Iwo::seed_counts(&[f64::INFINITY, f64::INFINITY], &s),
+        vec![5, 5]
+    );
+    // s_min = 1, s_max = 3: k = floor(1 + 2 (10 - f) / 8).
+    let s13 = IwoSettings {
+        s_min: 1,
+        s_max: 3,
+        ..IwoSettings::default()
+    };
+    assert_eq!(Iwo::seed_counts(&f, &s13), vec![3, 2, 2, 1, 1]);
+    // The rank rule: floor(5 (m - 1 - r) / (m - 1)) with m = 5.
+    let rank = IwoSettings {
+        seed_rule: SeedRule::Rank,
+        ..IwoSettings::default()
+    };
+    assert_eq!(Iwo::seed_counts(&f, &rank), vec![5, 3, 2, 1, 0]);
+    assert_eq!(
+        Iwo::seed_counts(&[6.0, 10.0, 2.0, 3.0], &rank),
+        vec![1, 0, 5, 3]
+    );
+    // The sigma of a budget: the fraction sown after the initial plants.
+    assert_eq!(Iwo::sigma_at(0, 110, 10, &s), 0.5);
+    assert_eq!(Iwo::sigma_at(100, 110, 10, &s), 0.001);
+    assert_eq!(Iwo::sigma_at(150, 110, 10, &s), 0.001);
+    let half = Iwo::sigma_at(50, 110, 10, &s);
+    assert!((half - (0.25 * (0.5 - 0.001) + 0.001)).abs() < 1e-15);
+}
+
+/// A problem whose fitness is the first coordinate (hand-checkable).
+struct First(Vec<f64>, Vec<f64>);
+
+impl Problem for First {
+    fn dim(&self) -> usize {
+        self.0.len()
+    }
+    fn lower(&self) -> &[f64] {
+        &self.0
+    }
+    fn upper(&self) -> &[f64] {
+        &self.1
+    }
+    fn evaluate(&self, pop: &[f64]) -> Vec<f64> {
+        pop.chunks(self.dim()).map(|r| r[0]).collect()
+    }
+}
+
+#[test]
+fn bbo_elitism_modes() {
+    use gantry_rs::optim::settings::Elitism;
+    // Four habitats of fitness 0, 1, 2, 3 (the first coordinate), no
+    // mutation and no migration (I = 0): every changed habitat stays as it
+    // was, so the outcome of each mode can be checked by hand.
+    let p = First(vec![0.0, 0.0], vec![10.0, 10.0]);
+    let init = vec![3.0, 0.0, 1.0, 0.0, 0.0, 0.0, 2.0, 0.0];
+    let b = || Bounds::new(p.0.clone(), p.1.clone()).unwrap();
+    for (elitism, asked) in [(Elitism::PaperText, 2), (Elitism::SimonCode, 4)] {
+        let s = BboSettings {
+            population: 4,
+            elites: 2,
+            i_max: 0.0,
+            m_max: 0.0,
+            elitism,
+            ..BboSettings::default()
+        };
+        let mut o = Bbo::new(s, b(), Rng::new(0), Some(init.clone()));
+        let first = o.ask();
+        assert_eq!(first, init);
+        o.tell(&p.evaluate(&first));
+        assert_eq!(o.population_fitness(), vec![0.0, 1.0, 2.0, 3.0]);
+        let cand = o.ask();
+        assert_eq!(cand.len() / 2, asked, "{elitism:?}");
+        // Paper text: the non-elites (2 and 3) come back unchanged.
+        // Simon's code: all four come back; sorted, the elites 0 and 1
+        // replace the worst two (2 and 3), so the population holds the
+        // elites twice.
+        o.tell(&p.evaluate(&cand));
+        let want = match elitism {
+            Elitism::PaperText => vec![0.0, 1.0, 2.0, 3.0],
+            Elitism::SimonCode => vec![0.0, 0.0, 1.0, 1.0],
+        };
+        assert_eq!(o.population_fitness(), want, "{elitism:?}");
+    }
+    // Simon's code with migration: a worse new generation cannot lose the
+    // previous elites.
+    let s = BboSettings {
+        elitism: Elitism::SimonCode,
+        ..BboSettings::default()
+    };
+    let f = Shifted::new(Function::Rastrigin, 6, -5.0, 5.0);
+    let mut o = Bbo::new(
+        s,
+        Bounds::new(f.lower.clone(), f.upper.clone()).unwrap(),
+        Rng::new(5),
+        None,
+    );
+    let c = o.ask();
+    o.tell(&f.evaluate(&c));
+    let mut prev = o.population_fitness();
+    for _ in 0..20 {
+        let c = o.ask();
+        assert_eq!(c.len() / 6, 30, "every habitat is evaluated");
+        o.tell(&f.evaluate(&c));
+        let now = o.population_fitness();
+        assert!(now[0] <= prev[0] && now[1] <= prev[1]);
+        prev = now;
+    }
+}
+
+#[test]
+fn de_selection_is_greedy_and_trials_stay_in_the_box() {
+    use gantry_rs::optim::de::De;
+    use gantry_rs::optim::settings::{DeSettings, DeStrategy};
+    let f = Shifted::new(Function::Rastrigin, 5, -5.0, 5.0);
+    for (strategy, jde) in [
+        (DeStrategy::Rand1Bin, false),
+        (DeStrategy::CurrentToBest1Bin, false),
+        (DeStrategy::Rand1Bin, true),
+    ] {
+        let s = DeSettings {
+            strategy,
+            jde,
+            f: 1.5,
+            ..DeSettings::default()
+        };
+        let mut o = De::new(
+            s,
+            Bounds::new(f.lower.clone(), f.upper.clone()).unwrap(),
+            Rng::new(1),
+            None,
+        );
+        let c = o.ask();
+        o.tell(&f.evaluate(&c));
+        for _ in 0..30 {
+            let prev = o.population_fitness();
+            let trials = o.ask();
+            assert!(trials.iter().all(|v| (-5.0..=5.0).contains(v)));
+            let tf = f.evaluate(&trials);
+            o.tell(&tf);
+            let now = o.population_fitness();
+            for i in 0..prev.len() {
+                // Each target is replaced exactly when its trial is no worse.
+                assert_eq!(now[i], if tf[i] <= prev[i] { tf[i] } else { prev[i] });
+            }
+        }
+    }
+}
+
+#[test]
+fn cmaes_linquad_map_matches_pycma() {
+    use gantry_rs::optim::cmaes::linquad;
+    // pycma's BoxConstraintsLinQuadTransformation on [0, 1] (margins 0.05):
+    // the identity on [0.05, 0.95], quadratic to the faces, mirrored and
+    // periodic beyond (values from its closed form).
+    for y in [0.05, 0.3, 0.5, 0.95] {
+        assert_eq!(linquad(y), y);
+    }
+    assert!((linquad(0.0) - 0.0125).abs() < 1e-15); // 0 + 0.05^2 / 0.2
+    assert_eq!(linquad(-0.05), 0.0);
+    assert_eq!(linquad(1.05), 1.0);
+    assert!((linquad(-0.1) - linquad(0.0)).abs() < 1e-15); // mirrored at -0.05
+    let period = 2.0 * (1.0 + 0.1);
+    for y in [-3.7, -0.4, 0.2, 0.77, 1.3, 5.1] {
+        assert!((linquad(y + period) - linquad(y)).abs() < 1e-12);
+        assert!((0.0..=1.0).contains(&linquad(y)));
+    }
 }

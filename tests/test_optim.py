@@ -127,7 +127,7 @@ def test_common_initial_population():
 
 def test_algorithms_listing():
     algs = {a["name"]: a for a in g.algorithms()}
-    assert set(algs) == {"pso", "iwo", "gwo", "bbo"}
+    assert set(algs) == {"pso", "iwo", "gwo", "bbo", "de", "cmaes"}
     assert algs["pso"]["settings"] == {
         "population": 30,
         "w": 0.72,
@@ -137,12 +137,24 @@ def test_algorithms_listing():
     }
     assert algs["iwo"]["settings"]["sigma_initial"] == 0.5
     assert algs["bbo"]["settings"]["elites"] == 2
+    assert algs["bbo"]["settings"]["elitism"] == "paper-text"
+    assert algs["iwo"]["settings"]["seed_rule"] == "fitness"
+    assert algs["de"]["settings"] == {
+        "population": 30,
+        "strategy": "rand/1/bin",
+        "f": 0.5,
+        "cr": 0.9,
+        "jde": False,
+    }
+    # CMA-ES's lambda defaults to 4 + floor(3 ln dim): not a fixed number.
+    assert "population" not in algs["cmaes"]["settings"]
+    assert algs["cmaes"]["settings"]["bound_handling"] == "transform"
 
 
 @pytest.mark.parametrize(
     "kw,exc,match",
     [
-        ({"algorithm": "aco"}, ConfigError, "valid: pso, iwo, gwo, bbo"),
+        ({"algorithm": "aco"}, ConfigError, "valid: pso, iwo, gwo, bbo, de, cmaes"),
         ({"algorithm": "pso", "inertia": 0.5}, ConfigError, "inertia.*vmax"),
         ({"algorithm": "gwo", "population": 3}, ConfigError, "gwo.population"),
         ({"algorithm": "iwo", "sigma_initial": -0.1}, ConfigError, "iwo.sigma_initial"),

@@ -75,6 +75,6 @@ def test_config_parameter_layout_comes_from_the_core():
     assert with_kc.parameter_names == tuple(g.Params.names(True))
     lo, hi = with_kc._sim.parameter_bounds()
     assert (lo[18], hi[18]) == tuple(with_kc.kc_bounds)
-    assert g.ALGORITHMS == ("pso", "iwo", "gwo", "bbo")
+    assert g.ALGORITHMS == ("pso", "iwo", "gwo", "bbo", "de", "cmaes")
     assert g.METRIC_KEYS[0] == "itae" and len(g.METRIC_KEYS) == 14
     assert "contour_error_std" in g.METRIC_KEYS

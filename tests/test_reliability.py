@@ -123,7 +123,7 @@ def run_cli(*args, timeout=60):
 @pytest.mark.parametrize(
     "args, option",
     [
-        (["reproduce", "--algorithms", "de"], "--algorithms"),
+        (["reproduce", "--algorithms", "aco"], "--algorithms"),
         (["reproduce", "--iterations", "-1"], "--iterations"),
         (["reproduce", "--population", "0"], "--population"),
         (["reproduce", "--seeds", "0"], "--seeds"),

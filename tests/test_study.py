@@ -19,32 +19,26 @@ from gantry_rs.study import RunResult, StudySpec
 FAST = g.SimConfig(duration=1.0)
 
 
-@pytest.mark.parametrize("alg", ["pso", "iwo", "gwo", "bbo"])
-@pytest.mark.parametrize("population,iterations", [(10, 10), (30, 200)])
-def test_iterations_for_budget_spends_the_budget_exactly(alg, population, iterations):
+@pytest.mark.parametrize("alg", g.ALGORITHMS)
+@pytest.mark.parametrize("population,iterations", [(10, 10), (12, 25)])
+def test_a_budget_alone_is_spent_exactly_and_ends_the_schedules(alg, population, iterations):
     budget = population * (iterations + 1)
-    it = study.iterations_for_budget(alg, budget, population)
-    if alg in ("pso", "gwo"):
-        assert it == iterations
-    if population == 30 and iterations == 200:
-        # Measured: the budget each algorithm's schedule is laid over.
-        expected = {"pso": 200, "gwo": 200, "bbo": 215}
-        if alg in expected:
-            assert it == expected[alg]
-    if population == 10:
-        r = g.tune(
-            alg,
-            ["star"],
-            FAST,
-            iterations=it,
-            population=population,
-            seed=1,
-            max_evaluations=budget,
-        )
-        assert r.evaluations == budget
-        # The budget runs out in the last scheduled iteration, not before.
-        assert r.iterations in (it, it + 1) or r.stop == "max_evaluations"
-        assert r.iterations >= it - 1
+    spec = StudySpec(algorithms=(alg,), iterations=iterations, population=population)
+    (task,) = spec.tasks()
+    # The study hands each run the budget alone; the core lays the schedules.
+    assert task["budget"] == budget and "iterations" not in task
+    r = g.tune(alg, ["star"], FAST, population=population, seed=1, max_evaluations=budget)
+    assert r.evaluations == r.nfev == budget
+    assert r.stop == "max_evaluations" and r.success
+    assert "evaluation budget" in r.message
+    if alg == "gwo":
+        # a = 2 - 2 (t - 1) / T over the T = iterations moves the budget buys.
+        assert r.iterations == iterations
+        assert r.schedule == pytest.approx(2.0 / iterations, abs=1e-12)
+    if alg == "iwo":
+        assert r.schedule == 0.001
+    if alg in ("pso", "de"):
+        assert r.iterations == iterations and r.schedule is None
 
 
 def test_common_initial_population_per_seed():

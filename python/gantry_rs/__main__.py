@@ -1,6 +1,7 @@
 """Command line: ``python -m gantry_rs`` (also installed as ``gantry-rs``).
 
-reproduce        the paper's study: four algorithms, tables, figures, report
+reproduce        the paper's study: four algorithms (and the DE and CMA-ES
+                 yardsticks on request), tables, figures, report
 presets          the paper's Table 4 gains in this simulator beside its Table 5
 calibrate-paper  fit the paper's unstated conventions to its Table 5
 """
@@ -232,7 +233,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     out = _output_dir(args.out)
     print(
         f"reproduce: {len(spec.algorithms)} algorithms x {len(spec.seeds)} seed(s), "
-        f"{spec.evaluations} evaluations each (population {population}, {iterations} iterations), "
+        f"{spec.evaluations} evaluations each (population {population} x {iterations} "
+        "iterations + 1), "
         f"scheduler {args.scheduler or 'LocalCluster'} -> {out}",
         file=sys.stderr,
     )
@@ -274,7 +276,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     r.add_argument(
         "--quick", action="store_true", help="a reduced budget that finishes in under a minute"
     )
-    r.add_argument("--algorithms", default="pso,iwo,gwo,bbo")
+    r.add_argument(
+        "--algorithms",
+        default="pso,iwo,gwo,bbo",
+        help="comma-separated, from pso,iwo,gwo,bbo (the paper's, the default) and de,cmaes "
+        "(yardsticks)",
+    )
     r.add_argument(
         "--scheduler",
         help="Dask scheduler address (tcp://host:8786); 'inline' runs in this process; "

@@ -11,6 +11,7 @@ _Curve = Tuple[int, List[List[float]], List[float], List[float]]
 
 __all__ = [
     "ALGORITHMS",
+    "PAPER_ALGORITHMS",
     "AXIS_NAMES",
     "CONTOUR_NAMES",
     "ConfigError",
@@ -40,7 +41,6 @@ __all__ = [
     "frac_filter",
     "frac_response",
     "fuzzy_eval",
-    "iterations_for_budget",
     "open_loop",
     "optimize_fn",
     "oustaloup_zpk",
@@ -57,6 +57,7 @@ __all__ = [
 ]
 __version__: str
 ALGORITHMS: List[str]
+PAPER_ALGORITHMS: List[str]
 METRIC_NAMES: List[str]
 TRACE_COLUMNS: List[str]
 GAIN_NAMES: List[str]
@@ -144,13 +145,12 @@ def fuzzy_eval(
 def rule_table() -> npt.NDArray[np.int64]: ...
 def algorithm_defaults() -> List[Tuple[str, str, str, str]]: ...
 def algorithm_settings(algorithm: str, settings_json: str) -> str: ...
-def iterations_for_budget(algorithm: str, settings_json: str, budget: int) -> int: ...
 def tune_gantry(
     algorithm: str,
     settings_json: str,
     curves: List[Curve],
     sim: Simulator,
-    iterations: int,
+    iterations: Optional[int],
     seed: int,
     max_evaluations: Optional[int] = None,
     target: Optional[float] = None,
@@ -177,7 +177,7 @@ def optimize_fn(
     upper: List[float],
     algorithm: str,
     settings_json: str,
-    iterations: int,
+    iterations: Optional[int],
     seed: int,
     max_evaluations: Optional[int] = None,
     target: Optional[float] = None,

@@ -1,4 +1,5 @@
-"""Metaheuristic tuning: PSO, IWO, GWO and BBO from the Rust core.
+"""Metaheuristic tuning: the paper's PSO, IWO, GWO and BBO, and the DE and
+CMA-ES yardsticks, from the Rust core.
 
 ``tune`` tunes the gantry's 18 (or 19) parameters on the fitness of eq. 29;
 ``optimize`` minimises any objective a user brings. Both take the same
@@ -117,7 +118,7 @@ _U63 = 2**63
 
 
 def _check_budget(
-    iterations: int,
+    iterations: Optional[int],
     seed: int,
     max_evaluations: Optional[int],
     target: Optional[float] = None,
@@ -126,8 +127,10 @@ def _check_budget(
     def integer(v: Any) -> bool:
         return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
-    if not integer(iterations) or not 0 <= iterations < _U63:
-        raise ConfigError(f"iterations: must be an integer in [0, 2**63), got {iterations!r}")
+    if iterations is not None and (not integer(iterations) or not 0 <= iterations < _U63):
+        raise ConfigError(
+            f"iterations: must be an integer in [0, 2**63) or None, got {iterations!r}"
+        )
     if not integer(seed) or not 0 <= seed < 2**64:
         raise ConfigError(f"seed: must be an integer in [0, 2**64), got {seed!r}")
     if max_evaluations is not None and (
@@ -172,8 +175,14 @@ class TuneResult:
         ``evaluate(best, contours, config)``: one row per contour and the average.
     settings : dict
         The resolved algorithm settings.
+    schedule : float or None
+        The last value of the algorithm's schedule: GWO's a, IWO's sigma,
+        CMA-ES's step size (fraction of each range); None for the others.
     algorithm, seed, stop ('iterations' | 'max_evaluations' | 'target' |
     'time_limit' | 'callback'), elapsed (s).
+
+    Also under ``scipy.optimize.OptimizeResult``'s names: ``x`` (the best
+    vector), ``fun``, ``nfev``, ``nit``, ``success``, ``message``.
     """
 
     algorithm: str
@@ -187,13 +196,47 @@ class TuneResult:
     seed: int
     stop: str
     elapsed: float
+    schedule: Optional[float] = None
+
+    # scipy.optimize.OptimizeResult's names.
+    @property
+    def x(self) -> np.ndarray:
+        """``best`` as a vector (``Params.to_vector``)."""
+        return np.asarray(self.best.to_vector())
+
+    @property
+    def fun(self) -> float:
+        """``fitness``."""
+        return self.fitness
+
+    @property
+    def nfev(self) -> int:
+        """``evaluations``."""
+        return self.evaluations
+
+    @property
+    def nit(self) -> int:
+        """``iterations``."""
+        return self.iterations
+
+    @property
+    def success(self) -> bool:
+        """The run ended by its budget or stop rules (not by a callback)."""
+        return _success(self.stop)
+
+    @property
+    def message(self) -> str:
+        """Why the run stopped, in words."""
+        return _message(self.stop, self.iterations, self.evaluations)
 
 
 @dataclass(frozen=True)
 class OptimizeResult:
     """Result of ``optimize``: ``x``, ``fitness``, ``evaluations``, ``iterations``,
     ``history`` (same columns as ``TuneResult.history``, with ``best.x<i>``),
-    ``settings``, ``stop``, ``elapsed``."""
+    ``settings``, ``stop``, ``elapsed``, and ``schedule`` (the last value of
+    GWO's a, IWO's sigma or CMA-ES's step size; None for the others). Also
+    under scipy's names: ``fun``, ``nfev``, ``nit``, ``success``, ``message``."""
 
     x: np.ndarray
     fitness: float
@@ -203,14 +246,56 @@ class OptimizeResult:
     settings: Dict[str, Any]
     stop: str
     elapsed: float
+    schedule: Optional[float] = None
+
+    # scipy.optimize.OptimizeResult's names.
+    @property
+    def fun(self) -> float:
+        """``fitness``."""
+        return self.fitness
+
+    @property
+    def nfev(self) -> int:
+        """``evaluations``."""
+        return self.evaluations
+
+    @property
+    def nit(self) -> int:
+        """``iterations``."""
+        return self.iterations
+
+    @property
+    def success(self) -> bool:
+        """The run ended by its budget or stop rules (not by a callback)."""
+        return _success(self.stop)
+
+    @property
+    def message(self) -> str:
+        """Why the run stopped, in words."""
+        return _message(self.stop, self.iterations, self.evaluations)
+
+
+def _success(stop: str) -> bool:
+    return stop in ("iterations", "max_evaluations", "target", "time_limit")
+
+
+def _message(stop: str, iterations: int, evaluations: int) -> str:
+    why = {
+        "iterations": "the iteration budget was spent",
+        "max_evaluations": "the evaluation budget was spent",
+        "target": "the target fitness was reached",
+        "time_limit": "the time limit was reached",
+        "callback": "the callback stopped the run",
+    }.get(stop, f"stopped ({stop})")
+    return f"{why} after {iterations} iterations and {evaluations} evaluations"
 
 
 def tune(
     algorithm: str,
     contours: Union[str, Nurbs, Sequence[Union[str, Nurbs]]] = CONTOUR_NAMES,
     config: Union[SimConfig, Mapping[str, Any], None] = None,
-    iterations: int = 200,
-    population: Optional[int] = 30,
+    iterations: Optional[int] = None,
+    population: Optional[int] = None,
     seed: int = 0,
     max_evaluations: Optional[int] = None,
     callback: Optional[Callable[[Progress], Any]] = None,
@@ -222,7 +307,8 @@ def tune(
     checkpoint_every: int = 10,
     **settings: Any,
 ) -> TuneResult:
-    """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo'.
+    """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo' (the
+    paper's) or 'de', 'cmaes' (the yardsticks).
 
     Parameters
     ----------
@@ -231,11 +317,19 @@ def tune(
         over them (eq. 29).
     config : SimConfig or dict; with ``tune_kc=True`` the cross-coupling gain
         is a 19th parameter in ``kc_bounds``.
-    iterations : update steps after the initial population (the paper: 200).
+    iterations : update steps after the initial population. None (the
+        default): the paper's 200, unless ``max_evaluations`` is given.
     population : the population size (for IWO the maximum population; its
-        initial population is the ``initial_population`` setting, 10).
+        initial population is the ``initial_population`` setting, 10; for
+        CMA-ES lambda). None: each algorithm's default (30 for the paper's
+        four and DE, as in the paper; ``4 + floor(3 ln dim)`` for CMA-ES).
     seed : the run's seed; the same seed gives the same run for any thread count.
-    max_evaluations : stop exactly at this many evaluations.
+    max_evaluations : stop exactly at this many evaluations. Given alone, it
+        is the whole budget: every schedule (GWO's a, IWO's sigma) ends where
+        the budget ends, so runs of different algorithms at one
+        ``max_evaluations`` compare fairly. Given with ``iterations``, the
+        schedules run over ``iterations`` and the run stops at whichever
+        comes first (``stop`` says which).
     callback : called once per iteration with a :class:`Progress`; return
         ``False`` to stop (the result so far is returned).
     initial : (rows, dim) starting population (its first rows are used), for
@@ -270,7 +364,7 @@ def tune(
             {
                 "algorithm": algorithm.lower(),
                 "seed": int(seed),
-                "iterations": int(iterations),
+                "iterations": None if iterations is None else int(iterations),
                 "max_evaluations": max_evaluations,
                 "target": target,
                 "time_limit": time_limit,
@@ -285,7 +379,7 @@ def tune(
         sj,
         [c._curve for c in curves],
         cfg._sim,  # type: ignore[attr-defined]
-        int(iterations),
+        None if iterations is None else int(iterations),
         int(seed),
         max_evaluations,
         target,
@@ -314,6 +408,7 @@ def _tune_result(
         seed=seed,
         stop=str(d["stop"]),
         elapsed=float(d["elapsed"]),
+        schedule=d.get("schedule"),
     )
 
 
@@ -379,8 +474,8 @@ def optimize(
     fn: Callable[[np.ndarray], Any],
     bounds: Any,
     algorithm: str,
-    iterations: int = 200,
-    population: Optional[int] = 30,
+    iterations: Optional[int] = None,
+    population: Optional[int] = None,
     seed: int = 0,
     max_evaluations: Optional[int] = None,
     callback: Optional[Callable[[Progress], Any]] = None,
@@ -389,7 +484,7 @@ def optimize(
     time_limit: Optional[float] = None,
     **settings: Any,
 ) -> OptimizeResult:
-    """Minimise ``fn`` over a box with one of the four algorithms.
+    """Minimise ``fn`` over a box with one of the six algorithms.
 
     ``fn`` receives the whole population as a (population, dim) array and
     returns a (population,) array: one Python call per iteration, not per
@@ -409,7 +504,7 @@ def optimize(
         upper.tolist(),
         algorithm.lower(),
         sj,
-        int(iterations),
+        None if iterations is None else int(iterations),
         int(seed),
         max_evaluations,
         target,
@@ -427,6 +522,7 @@ def optimize(
         settings=json.loads(d["settings"]),
         stop=str(d["stop"]),
         elapsed=float(d["elapsed"]),
+        schedule=d.get("schedule"),
     )
 
 

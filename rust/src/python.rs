@@ -745,7 +745,7 @@ fn rule_table<'py>(py: Python<'py>) -> Res<Bound<'py, PyArray2<i64>>> {
 
 // ---------------------------------------------------------------- optimisers
 
-use crate::optim::settings::ALGORITHMS;
+use crate::optim::settings::{ALGORITHMS, PAPER_ALGORITHMS};
 use crate::optim::{
     execute, Bounds, Budget, Evaluate, Flow, Observer, Problem, Record, Run, Settings, StopReason,
 };
@@ -768,13 +768,6 @@ fn algorithm_defaults() -> Vec<(String, String, String, String)> {
         .collect()
 }
 
-/// Update steps `settings` need to spend `budget` evaluations.
-#[pyfunction]
-fn iterations_for_budget(algorithm: &str, settings_json: &str, budget: usize) -> Res<usize> {
-    let s = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
-    Ok(s.iterations_for_budget(budget))
-}
-
 /// Validate settings; return the resolved JSON (defaults filled in).
 #[pyfunction]
 fn algorithm_settings(algorithm: &str, settings_json: &str) -> Res<String> {
@@ -784,7 +777,7 @@ fn algorithm_settings(algorithm: &str, settings_json: &str) -> Res<String> {
 }
 
 fn budget_from(
-    iterations: usize,
+    iterations: Option<usize>,
     max_evaluations: Option<usize>,
     target: Option<f64>,
     time_limit: Option<f64>,
@@ -815,15 +808,14 @@ fn initial_from(initial: &Option<PyReadonlyArray2<'_, f64>>, dim: usize) -> Res<
 fn new_run(
     settings: &Settings,
     bounds: Bounds,
-    iterations: usize,
     seed: u64,
     budget: Budget,
     initial: &Option<PyReadonlyArray2<'_, f64>>,
 ) -> Res<Run> {
     let dim = bounds.dim();
     let init = initial_from(initial, dim)?;
-    let opt =
-        crate::optim::build(settings, bounds, iterations, seed, init.as_deref()).map_err(to_py)?;
+    let opt = crate::optim::build(settings, bounds, budget.horizon(), seed, init.as_deref())
+        .map_err(to_py)?;
     Ok(Run::new(opt, dim, budget))
 }
 
@@ -959,6 +951,7 @@ fn run_result<'py>(
     d.set_item("evaluations", run.evaluations)?;
     d.set_item("iterations", run.iteration.saturating_sub(1))?;
     d.set_item("stop", stop_name(run.stop))?;
+    d.set_item("schedule", run.optimizer().schedule())?;
     d.set_item("settings", settings.to_json())?;
     d.set_item("elapsed", run.elapsed().as_secs_f64())?;
     let h = &run.history;
@@ -990,7 +983,7 @@ fn tune_gantry<'py>(
     settings_json: &str,
     curves: Vec<PyRef<'py, PyCurve>>,
     sim: PyRef<'py, PySimulator>,
-    iterations: usize,
+    iterations: Option<usize>,
     seed: u64,
     max_evaluations: Option<usize>,
     target: Option<f64>,
@@ -1014,7 +1007,7 @@ fn tune_gantry<'py>(
         .map_err(to_py)?;
     let dim = problem.dim();
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
-    let mut run = new_run(&settings, bounds, iterations, seed, budget, &initial)?;
+    let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
     let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
         Ok(py.detach(|| in_pool(&pool, || problem.evaluate(pop))))
     };
@@ -1095,7 +1088,7 @@ fn optimize_fn<'py>(
     upper: Vec<f64>,
     algorithm: &str,
     settings_json: &str,
-    iterations: usize,
+    iterations: Option<usize>,
     seed: u64,
     max_evaluations: Option<usize>,
     target: Option<f64>,
@@ -1107,7 +1100,7 @@ fn optimize_fn<'py>(
     let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
     let bounds = Bounds::new(lower, upper).map_err(to_py)?;
     let dim = bounds.dim();
-    let mut run = new_run(&settings, bounds, iterations, seed, budget, &initial)?;
+    let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
     let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
         let rows = pop.len() / dim;
         let arr = PyArray1::from_slice(py, pop).reshape([rows, dim])?;
@@ -1146,6 +1139,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TRACE_COLUMNS", TRACE_COLUMNS.to_vec())?;
     m.add("METRIC_NAMES", crate::metrics::METRIC_NAMES.to_vec())?;
     m.add("ALGORITHMS", ALGORITHMS.to_vec())?;
+    m.add("PAPER_ALGORITHMS", PAPER_ALGORITHMS.to_vec())?;
     m.add("GAIN_NAMES", controller::GAIN_NAMES.to_vec())?;
     m.add("AXIS_NAMES", controller::AXIS_NAMES.to_vec())?;
     m.add("GAIN_BOUNDS", controller::GAIN_BOUNDS.to_vec())?;
@@ -1176,7 +1170,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PRESET_NAMES", crate::presets::PRESET_NAMES.to_vec())?;
     m.add_function(wrap_pyfunction!(algorithm_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
-    m.add_function(wrap_pyfunction!(iterations_for_budget, m)?)?;
     m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;
     m.add_function(wrap_pyfunction!(tune_dir, m)?)?;
     m.add_function(wrap_pyfunction!(resume_dir, m)?)?;

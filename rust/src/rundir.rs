@@ -31,11 +31,14 @@ pub const DEFAULT_RUN_FILE: &str = include_str!("default_run.toml");
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OptimizerSection {
-    /// pso | iwo | gwo | bbo
+    /// pso | iwo | gwo | bbo | de | cmaes
     pub algorithm: String,
     pub seed: u64,
-    /// Update steps after the initial population.
-    pub iterations: usize,
+    /// Update steps after the initial population (neither this nor
+    /// `max_evaluations` given: the paper's 200; only `max_evaluations`
+    /// given: the run and its schedules end at the budget).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iterations: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_evaluations: Option<usize>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -56,7 +59,7 @@ impl Default for OptimizerSection {
         OptimizerSection {
             algorithm: "gwo".into(),
             seed: 0,
-            iterations: 200,
+            iterations: None,
             max_evaluations: None,
             target: None,
             time_limit: None,
@@ -132,6 +135,7 @@ impl RunConfig {
             optimizer.time_limit,
             "optimizer.",
         )?;
+        optimizer.iterations = budget.iterations;
         Ok(RunConfig {
             sim,
             budget,
@@ -167,7 +171,7 @@ impl RunConfig {
         let opt = build(
             &self.settings,
             b,
-            self.optimizer.iterations,
+            self.budget.horizon(),
             self.optimizer.seed,
             None,
         )?;

@@ -13,6 +13,7 @@ import numpy as np
 from ..contours import contour
 from ..results import SimResult
 from ..study import RunResult
+from .tables import display_name
 
 
 def _plt():
@@ -63,7 +64,7 @@ def fig_learning(path: Path, results: Sequence[RunResult], budget: int) -> None:
             curves.append(np.where(idx >= 0, best[np.clip(idx, 0, None)], np.nan))
         c = np.array(curves)
         med = np.nanmedian(c, axis=0)
-        (line,) = ax.plot(grid, med, label=f"{alg.upper()} (n={len(curves)})")
+        (line,) = ax.plot(grid, med, label=f"{display_name(alg)} (n={len(curves)})")
         if len(curves) > 1:
             q1, q3 = np.nanpercentile(c, [25, 75], axis=0)
             ax.fill_between(grid, q1, q3, color=line.get_color(), alpha=0.2)
@@ -165,7 +166,7 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     ax.autoscale_view()
     m = res.metrics
     cv.title.set_text(
-        f"{alg.upper()} on the {name}: ITAE {m['itae']:.1f}, ATE {m['ate']:.2f} um, "
+        f"{display_name(alg)} on the {name}: ITAE {m['itae']:.1f}, ATE {m['ate']:.2f} um, "
         f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um"
     )
     cv.fig.savefig(path, dpi=80)

@@ -17,6 +17,14 @@ from ..results import evaluate
 from ..study import RunResult, StudySpec, pairwise_ranksums, summary_statistics
 
 NAMES_T4 = ("ke", "mu", "kde", "lambda", "beta", "alpha")  # Table 4's column order
+
+
+def display_name(algorithm: str) -> str:
+    """An algorithm's name as tables and figures print it (the paper's own
+    four in capitals, as its tables; CMA-ES hyphenated)."""
+    return {"cmaes": "CMA-ES"}.get(algorithm.lower(), algorithm.upper())
+
+
 AXES = ("x", "ym", "ys")
 
 
@@ -59,7 +67,11 @@ def table4(best: Dict[str, Params]) -> pl.DataFrame:
             if params is None:
                 continue
             for axis in AXES:
-                row: Dict[str, Any] = {"algorithm": alg.upper(), "source": source, "axis": axis}
+                row: Dict[str, Any] = {
+                    "algorithm": display_name(alg),
+                    "source": source,
+                    "axis": axis,
+                }
                 for n in NAMES_T4:
                     row[n] = params[f"{axis}.{n}"]
                 rows.append(row)
@@ -73,7 +85,7 @@ def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
     for alg, df in per_contour.items():
         frames.append(
             df.select(
-                pl.lit(alg.upper()).alias("algorithm"),
+                pl.lit(display_name(alg)).alias("algorithm"),
                 "contour",
                 "ate",
                 "tesd",

@@ -1,4 +1,5 @@
-"""The paper's study: every algorithm, several seeds, equal budgets.
+"""The paper's study: its four algorithms (and, on request, the DE and
+CMA-ES yardsticks), several seeds, equal budgets.
 
 Its parts: :mod:`.spec` (what runs, budgets, starts), :mod:`.execution`
 (running and caching), :mod:`.statistics`, :mod:`.interrupt` (Ctrl-C).
@@ -8,11 +9,12 @@ gantry on eq. 29's fitness with
 
 - the same evaluation budget for every algorithm, ``population x
   (iterations + 1)`` evaluations (6 030 with the paper's 200 iterations and
-  30 agents), met exactly; each algorithm's own schedule (GWO's ``a``, IWO's
-  sigma) is laid over the iterations that budget buys it (see
-  :func:`iterations_for_budget`);
+  30 agents), met exactly; the run is given only the budget, so each
+  algorithm's own schedule (GWO's ``a``, IWO's sigma) ends where the budget
+  ends, by the Rust core's one rule;
 - the same initial population for every algorithm within a seed
-  (:func:`initial_population`; IWO starts from its first 10 rows).
+  (:func:`initial_population`; IWO starts from its first 10 rows, CMA-ES
+  from its first lambda, whose best mu set its initial mean).
 
 Runs execute in-process (``scheduler="inline"``) or as Dask tasks (a
 ``LocalCluster`` by default, or an existing cluster's address). Each finished
@@ -31,16 +33,16 @@ from .execution import (
     run_task,
 )
 from .interrupt import _sigint_deferred, sigint_is_ours
-from .spec import ALGORITHMS, StudySpec, initial_population, iterations_for_budget, task_key
+from .spec import ALGORITHMS, PAPER_ALGORITHMS, StudySpec, initial_population, task_key
 from .statistics import friedman, pairwise_ranksums, summary_statistics
 
 __all__ = [
     "ALGORITHMS",
+    "PAPER_ALGORITHMS",
     "PROGRESS_TOPIC",
     "StudySpec",
     "StudyOutcome",
     "RunResult",
-    "iterations_for_budget",
     "initial_population",
     "task_key",
     "run_task",

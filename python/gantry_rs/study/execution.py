@@ -48,14 +48,14 @@ def _dask_progress(task: Dict[str, Any]) -> Callable[[Any], bool]:
 
     def cb(p: Any) -> bool:
         now = time.monotonic()
-        if now - last[0] > 0.25 or p.iteration >= task["iterations"]:
+        if now - last[0] > 0.25 or p.evaluations >= task["budget"]:
             last[0] = now
             worker.log_event(
                 PROGRESS_TOPIC,
                 {
                     "run": f"{task['algorithm']} s{task['seed']}",
-                    "iteration": p.iteration,
-                    "iterations": task["iterations"],
+                    "evaluations": p.evaluations,
+                    "budget": task["budget"],
                     "best": p.best,
                 },
             )
@@ -87,7 +87,6 @@ def run_task(
         task["algorithm"],
         contours=task["contours"],
         config=cfg,
-        iterations=task["iterations"],
         population=task["population"],
         seed=task["seed"],
         max_evaluations=task["budget"],
@@ -149,16 +148,17 @@ class StudyOutcome:
 
 
 class _Bar:
-    """A one-line per-iteration bar on a terminal; silent otherwise."""
+    """A one-line bar of evaluations against the budget on a terminal;
+    silent otherwise."""
 
     def __init__(self, label: str, total: int, enabled: bool) -> None:
-        self.label, self.total, self.enabled = label, total, enabled
+        self.label, self.total, self.enabled = label, max(int(total), 1), enabled
 
     def __call__(self, p: Any) -> bool:
         if self.enabled:
-            n = min(p.iteration + 1, self.total + 1)
+            n = min(p.evaluations, self.total)
             width = 30
-            fill = int(width * n / (self.total + 1))
+            fill = int(width * n / self.total)
             sys.stderr.write(
                 f"\r  {self.label} [{'=' * fill}{' ' * (width - fill)}] "
                 f"{p.evaluations} evals, best {p.best:.4g}"
@@ -214,7 +214,7 @@ def run_study(
     if todo and scheduler == "inline":
         tty = sys.stderr.isatty()
         for t in todo:
-            bar = _Bar(f"{t['algorithm']} seed {t['seed']}", t["iterations"], tty)
+            bar = _Bar(f"{t['algorithm']} seed {t['seed']}", t["budget"], tty)
             try:
                 r = run_task(t, bar)
             finally:
@@ -299,7 +299,7 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
 
     def show(event: Any) -> None:
         _, msg = event
-        status[msg["run"]] = f"{msg['run']} {msg['iteration']}/{msg['iterations']}"
+        status[msg["run"]] = f"{msg['run']} {msg['evaluations']}/{msg['budget']}"
         sys.stderr.write("\r  " + " | ".join(status.values())[:150].ljust(150))
         sys.stderr.flush()
 

@@ -17,13 +17,17 @@ from ..config import SimConfig
 from ..contours import CONTOUR_NAMES
 
 ALGORITHMS = tuple(_core.ALGORITHMS)
+#: The paper's four (the study's default); DE and CMA-ES are yardsticks.
+PAPER_ALGORITHMS = tuple(_core.PAPER_ALGORITHMS)
 
 
 @dataclass(frozen=True)
 class StudySpec:
-    """What to run. ``budget`` defaults to ``population * (iterations + 1)``."""
+    """What to run. ``budget`` defaults to ``population * (iterations + 1)``;
+    every algorithm gets exactly that many evaluations, and its schedules
+    (GWO's a, IWO's sigma) end where the budget ends."""
 
-    algorithms: Tuple[str, ...] = ALGORITHMS
+    algorithms: Tuple[str, ...] = PAPER_ALGORITHMS
     seeds: Tuple[int, ...] = (0,)
     iterations: int = 200
     population: int = 30
@@ -56,7 +60,6 @@ class StudySpec:
                     "algorithm": a,
                     "seed": int(seed),
                     "population": self.population,
-                    "iterations": iterations_for_budget(a, self.evaluations, self.population),
                     "budget": self.evaluations,
                     "contours": list(self.contours),
                     "config": cfg,
@@ -71,19 +74,6 @@ def task_key(task: Dict[str, Any]) -> str:
     payload = {k: task[k] for k in sorted(task) if k != "key"}
     payload["version"] = _core.__version__
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
-
-
-def iterations_for_budget(algorithm: str, budget: int, population: int) -> int:
-    """Update steps an algorithm needs to spend ``budget`` evaluations with its
-    default settings and ``population``: PSO and GWO ``budget/population - 1``;
-    BBO ``(budget - population)/(population - elites)`` (its elites are not
-    re-evaluated); IWO by following its population growth from its initial
-    plants. The rule is the Rust core's (``Settings::iterations_for_budget``)."""
-    from ..optim import _settings_json
-
-    return int(
-        _core.iterations_for_budget(algorithm, _settings_json(algorithm, population, {}), budget)
-    )
 
 
 def initial_population(seed: int, population: int, dim: int = 18) -> np.ndarray:

@@ -4,7 +4,9 @@
 
 use clap::{Args, Parser, Subcommand};
 use gantry_rs::optim::nonfinite::F;
-use gantry_rs::optim::{Flow, Observer, Outcome, Problem, Record, Run};
+use gantry_rs::optim::{
+    Algorithm, Flow, Horizon, Observer, Outcome, Problem, Record, Run, Settings,
+};
 use gantry_rs::rundir::{
     metrics_json, params_from_json, read_text, DiskRun, RunConfig, RunDir, DEFAULT_RUN_FILE,
 };
@@ -235,6 +237,12 @@ fn tune(
     let mut opt = rc.optimizer.clone();
     if let Some(a) = algorithm {
         if !a.eq_ignore_ascii_case(&opt.algorithm) {
+            // The file's settings were for another algorithm: keep those the
+            // new one also has (its population, say), drop the rest.
+            let known: serde_json::Value =
+                serde_json::from_str(&Settings::default_for(Algorithm::parse(&a)?).to_json())
+                    .unwrap_or_default();
+            opt.settings.retain(|k, _| known.get(k).is_some());
             opt.algorithm = a;
         }
     }
@@ -255,12 +263,19 @@ fn resume(ui: &Ui, path: &Path) -> Result<(), Fail> {
     drive(ui, DiskRun::resume(path)?)
 }
 
-/// The progress bar on stderr (hidden when quiet or not a terminal).
-struct Bar(ProgressBar);
+/// The progress bar on stderr (hidden when quiet or not a terminal): it
+/// counts iterations when the budget names them, else evaluations.
+struct Bar {
+    pb: ProgressBar,
+    by_evaluations: bool,
+}
 
 impl Bar {
     fn new(ui: &Ui, rc: &RunConfig, run: &Run) -> Bar {
-        let total = rc.optimizer.iterations as u64 + 1;
+        let (total, by_evaluations) = match rc.budget().horizon() {
+            Horizon::Iterations(t) => (t as u64 + 1, false),
+            Horizon::Evaluations(b) => (b as u64, true),
+        };
         let pb = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
         if ui.quiet || !std::io::stderr().is_terminal() {
             pb.set_draw_target(ProgressDrawTarget::hidden());
@@ -273,24 +288,33 @@ impl Bar {
             .progress_chars("=> "),
         );
         pb.set_prefix(rc.optimizer.algorithm.clone());
-        pb.set_position(run.iteration as u64);
-        Bar(pb)
+        let bar = Bar { pb, by_evaluations };
+        bar.pb.set_position(bar.position(run));
+        bar
+    }
+
+    fn position(&self, run: &Run) -> u64 {
+        if self.by_evaluations {
+            run.evaluations as u64
+        } else {
+            run.iteration as u64
+        }
     }
 }
 
 impl Observer<Fail> for Bar {
     fn iteration(&mut self, run: &Run, rec: &Record) -> Result<Flow, Fail> {
-        self.0.set_position(run.iteration as u64);
-        self.0
+        self.pb.set_position(self.position(run));
+        self.pb
             .set_message(format!("best {:.4} ({} evals)", rec.best, rec.evaluations));
         Ok(Flow::Continue)
     }
     fn finished(&mut self, _run: &Run) -> Result<(), Fail> {
-        self.0.finish_and_clear();
+        self.pb.finish_and_clear();
         Ok(())
     }
     fn interrupted(&mut self, _run: &Run) -> Result<(), Fail> {
-        self.0.abandon();
+        self.pb.abandon();
         Ok(())
     }
 }

@@ -2,14 +2,21 @@
 //!
 //! Habitats are ranked best first; the habitat of rank r gets species count
 //! `k = n - r`, immigration `lambda = I (1 - k/n)` and emigration
-//! `mu = E k/n` (the best has the highest mu). Each generation the `elites`
-//! best habitats are kept unchanged (and not re-evaluated); every other
-//! habitat, for each dimension, immigrates with probability lambda: the
-//! emigrating habitat is chosen by roulette on mu over the previous
-//! generation and its value copied; then each dimension mutates with
-//! probability `m_max` to a uniform value in the box.
+//! `mu = E k/n` (the best has the highest mu). A habitat changes thus: for
+//! each dimension it immigrates with probability lambda (the emigrating
+//! habitat is chosen by roulette on mu over the previous generation and
+//! its value copied); then each dimension mutates with probability `m_max`
+//! to a uniform value in the box.
+//!
+//! Elitism, by the setting `elitism`:
+//! - `paper-text` (default): the `elites` best habitats are kept unchanged
+//!   and not re-evaluated; only the others change (n - elites evaluations a
+//!   generation).
+//! - `simon-code`: as Simon's published BBO.m, every habitat changes and is
+//!   evaluated (n evaluations a generation), then the previous generation's
+//!   `elites` best replace the worst new ones.
 
-use super::settings::BboSettings;
+use super::settings::{BboSettings, Elitism};
 use super::{argsort, Bounds, Optimizer, Rng, Scored};
 use serde::{Deserialize, Serialize};
 
@@ -84,8 +91,12 @@ impl Optimizer for Bbo {
         let dim = self.b.dim();
         let mu: Vec<f64> = (0..n).map(|r| Self::rates(r, n, &self.s).1).collect();
         let mu_sum: f64 = mu.iter().sum();
-        let mut cand = Vec::with_capacity((n - self.s.elites) * dim);
-        for i in self.s.elites..n {
+        let first = match self.s.elitism {
+            Elitism::PaperText => self.s.elites,
+            Elitism::SimonCode => 0,
+        };
+        let mut cand = Vec::with_capacity((n - first) * dim);
+        for i in first..n {
             let (lambda, _) = Self::rates(i, n, &self.s);
             for d in 0..dim {
                 let mut v = self.x[i * dim + d];
@@ -117,10 +128,22 @@ impl Optimizer for Bbo {
         let n = self.s.population;
         let first = !self.told;
         self.told = true;
+        let e = self.s.elites;
         let (all_x, all_f) = if first {
             (self.cand.clone(), fitness.to_vec())
+        } else if self.s.elitism == Elitism::SimonCode {
+            // The new generation, sorted; the previous elites over its worst.
+            let order = argsort(fitness);
+            let mut xs = Vec::with_capacity(n * dim);
+            let mut fs = Vec::with_capacity(n);
+            for &i in &order[..n - e] {
+                xs.extend_from_slice(&self.cand[i * dim..(i + 1) * dim]);
+                fs.push(fitness[i]);
+            }
+            xs.extend_from_slice(&self.x[..e * dim]);
+            fs.extend_from_slice(&self.f[..e]);
+            (xs, fs)
         } else {
-            let e = self.s.elites;
             let mut xs = self.x[..e * dim].to_vec();
             xs.extend_from_slice(&self.cand);
             let mut fs = self.f[..e].to_vec();

@@ -3,10 +3,13 @@
 //!
 //! Leaders alpha, beta, delta are the three best positions found so far.
 //! For move t = 1..T, `a = 2 - 2 (t - 1) / T` (2 at the first move, as in
-//! Mirjalili's reference code where the loop counter starts at 0).
+//! Mirjalili's reference code where the loop counter starts at 0). Over an
+//! evaluation budget B, T is the number of moves B buys,
+//! `ceil(B / population) - 1`, so the last move has `a = 2 / T`, one step
+//! from 0.
 
 use super::settings::GwoSettings;
-use super::{Bounds, Optimizer, Rng, Scored};
+use super::{Bounds, Horizon, Optimizer, Rng, Scored};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -28,11 +31,12 @@ impl Gwo {
     pub fn new(
         s: GwoSettings,
         b: Bounds,
-        iterations: usize,
+        horizon: Horizon,
         mut rng: Rng,
         init: Option<Vec<f64>>,
     ) -> Gwo {
         let n = s.population;
+        let iterations = Self::moves_of(horizon, n);
         let dim = b.dim();
         let x = b.initial_population(init, n, &mut rng);
         // Until candidates are evaluated the leaders are the first three
@@ -51,7 +55,21 @@ impl Gwo {
         }
     }
 
-    /// The convergence factor of move `t` (1-based).
+    /// Moves T the schedule of `a` runs over: the horizon's iterations, or
+    /// the moves an evaluation budget buys after the initial pack.
+    pub fn moves_of(horizon: Horizon, population: usize) -> usize {
+        match horizon {
+            Horizon::Iterations(t) => t,
+            Horizon::Evaluations(b) => b.div_ceil(population.max(1)).saturating_sub(1),
+        }
+        .max(1)
+    }
+
+    /// The convergence factor of the last move (2 before the first).
+    pub fn a(&self) -> f64 {
+        Self::a_of(self.moves.max(1), self.iterations)
+    }
+
     pub fn bounds(&self) -> &Bounds {
         &self.b
     }
@@ -73,6 +91,7 @@ impl Gwo {
         Ok(())
     }
 
+    /// The convergence factor of move `t` (1-based) of `iterations`.
     pub fn a_of(t: usize, iterations: usize) -> f64 {
         2.0 - 2.0 * (t as f64 - 1.0) / iterations.max(1) as f64
     }

@@ -1,22 +1,31 @@
 //! Invasive weed optimisation (Mehrabian and Lucas 2006).
 //!
-//! Each plant of the population (ranked best first) produces
-//! `floor(s_min + (s_max - s_min) (m - 1 - r) / (m - 1))` seeds (r = rank,
-//! m = population size; the best gets s_max, the worst s_min), each the parent
-//! plus `sigma N(0, 1)` per dimension, clamped to the box, with
-//! `sigma_t = ((T - t) / T)^n (sigma_initial - sigma_final) + sigma_final`.
-//! Competitive exclusion keeps the best `max_population` of parents and
-//! seeds together. The population grows from `initial_population`.
+//! Each plant of the population produces seeds linear in its fitness,
+//! `floor(s_min + (s_max - s_min) (f_worst - f) / (f_worst - f_best))` (the
+//! best gets s_max, the worst s_min; all plants equal: s_max each; a plant
+//! with infinite fitness s_min, the others measured between the finite
+//! worst and best), as in the original; the setting `seed_rule = "rank"`
+//! makes them linear in rank instead,
+//! `floor(s_min + (s_max - s_min) (m - 1 - r) / (m - 1))` (r = rank, m =
+//! population size). Each seed is its parent plus `sigma N(0, 1)` per
+//! dimension, clamped to the box. Over T iterations,
+//! `sigma_t = ((T - t) / T)^n (sigma_initial - sigma_final) + sigma_final`;
+//! over an evaluation budget B, `t / T` is replaced by the fraction of
+//! `B - initial_population` sown once this iteration's seeds are counted
+//! (capped at 1), so the iteration that reaches the budget sows at
+//! sigma_final. Competitive exclusion keeps the best `max_population` of
+//! parents and seeds together. The population grows from
+//! `initial_population`.
 
-use super::settings::IwoSettings;
-use super::{argsort, Bounds, Optimizer, Rng, Scored};
+use super::settings::{IwoSettings, SeedRule};
+use super::{argsort, Bounds, Horizon, Optimizer, Rng, Scored};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Iwo {
     s: IwoSettings,
     b: Bounds,
-    iterations: usize,
+    horizon: Horizon,
     rng: Rng,
     /// Current plants (row-major) and their fitness.
     x: Vec<f64>,
@@ -25,6 +34,10 @@ pub struct Iwo {
     /// Seeds of the last ask.
     seeds: Vec<f64>,
     t: usize,
+    /// Seeds asked for after the initial plants.
+    sown: usize,
+    /// Sigma of the last ask (sigma_initial before the first).
+    sigma: f64,
     started: bool,
     initial: Vec<f64>,
     best: Scored,
@@ -34,7 +47,7 @@ impl Iwo {
     pub fn new(
         s: IwoSettings,
         b: Bounds,
-        iterations: usize,
+        horizon: Horizon,
         mut rng: Rng,
         init: Option<Vec<f64>>,
     ) -> Iwo {
@@ -42,31 +55,91 @@ impl Iwo {
         let initial = b.initial_population(init, s.initial_population, &mut rng);
         Iwo {
             best: Scored::unknown(&initial[..dim]),
+            sigma: s.sigma_initial,
             s,
             b,
-            iterations: iterations.max(1),
+            horizon,
             rng,
             x: Vec::new(),
             f: Vec::new(),
             seeds: Vec::new(),
             t: 0,
+            sown: 0,
             started: false,
             initial,
         }
     }
 
+    /// Sigma of iteration `t` (1-based) of `iterations`.
     pub fn sigma(t: usize, iterations: usize, s: &IwoSettings) -> f64 {
-        let frac = (iterations.saturating_sub(t)) as f64 / iterations.max(1) as f64;
+        let iterations = iterations.max(1);
+        let frac = (iterations.saturating_sub(t)) as f64 / iterations as f64;
         frac.powf(s.n) * (s.sigma_initial - s.sigma_final) + s.sigma_final
     }
 
-    /// Seeds of the plant of rank `r` (0 = best) in a population of `m`.
+    /// Sigma once `sown` seeds of a budget of `budget` evaluations after
+    /// `initial` initial plants are counted.
+    pub fn sigma_at(sown: usize, budget: usize, initial: usize, s: &IwoSettings) -> f64 {
+        let room = budget.saturating_sub(initial);
+        let spent = if room == 0 {
+            1.0
+        } else {
+            (sown as f64 / room as f64).min(1.0)
+        };
+        (1.0 - spent).powf(s.n) * (s.sigma_initial - s.sigma_final) + s.sigma_final
+    }
+
+    /// The sigma of the last iteration's seeds.
+    pub fn last_sigma(&self) -> f64 {
+        self.sigma
+    }
+
+    /// Seeds of the plant of rank `r` (0 = best) in a population of `m`
+    /// (the rank rule).
     pub fn seed_count(r: usize, m: usize, s: &IwoSettings) -> usize {
         if m <= 1 {
             return s.s_max;
         }
         let span = (s.s_max - s.s_min) as f64;
         (s.s_min as f64 + span * (m - 1 - r) as f64 / (m - 1) as f64).floor() as usize
+    }
+
+    /// Seeds of each plant of fitness `f` (any order) under the settings'
+    /// seed rule.
+    pub fn seed_counts(f: &[f64], s: &IwoSettings) -> Vec<usize> {
+        match s.seed_rule {
+            SeedRule::Rank => {
+                let order = argsort(f);
+                let mut out = vec![0; f.len()];
+                for (r, &i) in order.iter().enumerate() {
+                    out[i] = Self::seed_count(r, f.len(), s);
+                }
+                out
+            }
+            SeedRule::Fitness => {
+                let finite = f.iter().copied().filter(|v| v.is_finite());
+                let best = finite.clone().fold(f64::INFINITY, f64::min);
+                let worst = finite.fold(f64::NEG_INFINITY, f64::max);
+                let span = (s.s_max - s.s_min) as f64;
+                f.iter()
+                    .map(|&v| {
+                        if !best.is_finite() || worst == best {
+                            // All plants equal (all infinite among them).
+                            if v.is_finite() || !best.is_finite() {
+                                s.s_max
+                            } else {
+                                s.s_min
+                            }
+                        } else if !v.is_finite() {
+                            s.s_min
+                        } else {
+                            let k = s.s_min as f64 + span * (worst - v) / (worst - best);
+                            (k.floor() as usize).clamp(s.s_min, s.s_max)
+                        }
+                    })
+                    .collect()
+            }
+        }
     }
 
     pub fn bounds(&self) -> &Bounds {
@@ -107,13 +180,20 @@ impl Optimizer for Iwo {
             return self.seeds.clone();
         }
         self.t += 1;
-        let sigma = Self::sigma(self.t, self.iterations, &self.s);
         let dim = self.b.dim();
-        let m = self.f.len();
         // Plants are kept sorted best first after every tell.
+        let counts = Self::seed_counts(&self.f, &self.s);
+        self.sown += counts.iter().sum::<usize>();
+        let sigma = match self.horizon {
+            Horizon::Iterations(t) => Self::sigma(self.t, t, &self.s),
+            Horizon::Evaluations(b) => {
+                Self::sigma_at(self.sown, b, self.initial.len() / dim, &self.s)
+            }
+        };
+        self.sigma = sigma;
         let mut seeds = Vec::new();
-        for r in 0..m {
-            for _ in 0..Self::seed_count(r, m, &self.s) {
+        for (r, &count) in counts.iter().enumerate() {
+            for _ in 0..count {
                 for d in 0..dim {
                     let v = self.x[r * dim + d] + sigma * self.rng.normal();
                     seeds.push(self.b.clamp(d, v));

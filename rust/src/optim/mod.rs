@@ -7,6 +7,8 @@
 //! seed gives bit-identical runs for any thread count.
 
 pub mod bbo;
+pub mod cmaes;
+pub mod de;
 pub mod executor;
 pub mod functions;
 pub mod gwo;
@@ -180,7 +182,7 @@ pub trait Optimizer: Send {
     fn best(&self) -> (Vec<f64>, f64);
 }
 
-/// Any of the four optimisers; serialisable with its full state (RNG
+/// Any of the optimisers; serialisable with its full state (RNG
 /// included) for checkpoints.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "algorithm", rename_all = "lowercase")]
@@ -189,6 +191,8 @@ pub enum AnyOptimizer {
     Iwo(iwo::Iwo),
     Gwo(gwo::Gwo),
     Bbo(bbo::Bbo),
+    De(de::De),
+    Cmaes(Box<cmaes::Cmaes>),
 }
 
 macro_rules! each {
@@ -198,6 +202,8 @@ macro_rules! each {
             AnyOptimizer::Iwo($o) => $e,
             AnyOptimizer::Gwo($o) => $e,
             AnyOptimizer::Bbo($o) => $e,
+            AnyOptimizer::De($o) => $e,
+            AnyOptimizer::Cmaes($o) => $e,
         }
     };
 }
@@ -218,6 +224,18 @@ impl AnyOptimizer {
         let s = self;
         each!(s, o => o.settings())
     }
+
+    /// The value of the algorithm's schedule at its last step, where it has
+    /// one: GWO's `a`, IWO's sigma, CMA-ES's step size (fraction of each
+    /// range).
+    pub fn schedule(&self) -> Option<f64> {
+        match self {
+            AnyOptimizer::Gwo(o) => Some(o.a()),
+            AnyOptimizer::Iwo(o) => Some(o.last_sigma()),
+            AnyOptimizer::Cmaes(o) => Some(o.sigma()),
+            _ => None,
+        }
+    }
 }
 
 impl Optimizer for AnyOptimizer {
@@ -235,20 +253,35 @@ impl Optimizer for AnyOptimizer {
     }
 }
 
-/// Build an optimiser for `bounds`; `iterations` sets the schedules (GWO's
-/// `a`, IWO's sigma); `initial` (row-major) replaces the random initial
-/// population (its first rows are used).
+/// Update steps of a run whose budget names neither `iterations` nor
+/// `max_evaluations` (the paper's 200).
+pub const DEFAULT_ITERATIONS: usize = 200;
+
+/// What the schedules of an optimiser (GWO's `a`, IWO's sigma) run over:
+/// a number of update steps, or an evaluation budget (the initial
+/// population's evaluations included), so that a schedule ends where the
+/// run ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Horizon {
+    Iterations(usize),
+    Evaluations(usize),
+}
+
+/// Build an optimiser for `bounds`; `horizon` sets the schedules (GWO's
+/// `a`, IWO's sigma; [`Budget::horizon`]); `initial` (row-major) replaces
+/// the random initial population (its first rows are used).
 pub fn build(
     settings: &Settings,
     bounds: Bounds,
-    iterations: usize,
+    horizon: Horizon,
     seed: u64,
     initial: Option<&[f64]>,
 ) -> Result<AnyOptimizer> {
     settings.validate()?;
     let rng = Rng::new(seed);
     let dim = bounds.dim();
-    let needed = settings.initial_population();
+    let needed = settings.initial_population(dim);
     let init = match initial {
         Some(x) => {
             if x.len() % dim != 0 || x.len() / dim < needed {
@@ -288,21 +321,24 @@ pub fn build(
     };
     Ok(match settings {
         Settings::Pso(s) => AnyOptimizer::Pso(pso::Pso::new(s.clone(), bounds, rng, init)),
-        Settings::Gwo(s) => {
-            AnyOptimizer::Gwo(gwo::Gwo::new(s.clone(), bounds, iterations, rng, init))
-        }
-        Settings::Iwo(s) => {
-            AnyOptimizer::Iwo(iwo::Iwo::new(s.clone(), bounds, iterations, rng, init))
-        }
+        Settings::Gwo(s) => AnyOptimizer::Gwo(gwo::Gwo::new(s.clone(), bounds, horizon, rng, init)),
+        Settings::Iwo(s) => AnyOptimizer::Iwo(iwo::Iwo::new(s.clone(), bounds, horizon, rng, init)),
         Settings::Bbo(s) => AnyOptimizer::Bbo(bbo::Bbo::new(s.clone(), bounds, rng, init)),
+        Settings::De(s) => AnyOptimizer::De(de::De::new(s.clone(), bounds, rng, init)),
+        Settings::Cmaes(s) => {
+            AnyOptimizer::Cmaes(Box::new(cmaes::Cmaes::new(s.clone(), bounds, rng, init)))
+        }
     })
 }
 
-/// When to stop.
+/// When to stop. With `max_evaluations` alone, the run stops at the budget
+/// and the schedules run over it; with both, the run stops at whichever
+/// comes first (its `stop` says which) and the schedules run over
+/// `iterations`.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Budget {
     /// Update steps after the initial population.
-    pub iterations: usize,
+    pub iterations: Option<usize>,
     /// Evaluation cap, met exactly (the last batch is cut short).
     pub max_evaluations: Option<usize>,
     /// Stop once the best fitness is at or below this.
@@ -312,10 +348,11 @@ pub struct Budget {
 
 impl Budget {
     /// A validated budget: `max_evaluations` at least 1; `time_limit` (s)
-    /// finite, positive and representable as a duration; `target` not NaN.
-    /// Errors name the field (`prefix` + field name).
+    /// finite, positive and representable as a duration; `target` not NaN;
+    /// neither `iterations` nor `max_evaluations` given: the paper's
+    /// [`DEFAULT_ITERATIONS`]. Errors name the field (`prefix` + field name).
     pub fn new(
-        iterations: usize,
+        iterations: Option<usize>,
         max_evaluations: Option<usize>,
         target: Option<f64>,
         time_limit: Option<f64>,
@@ -350,12 +387,44 @@ impl Budget {
                     })?,
             ),
         };
+        let iterations = match (iterations, max_evaluations) {
+            (None, None) => Some(DEFAULT_ITERATIONS),
+            (it, _) => it,
+        };
         Ok(Budget {
             iterations,
             max_evaluations,
             target,
             time_limit,
         })
+    }
+}
+
+impl Budget {
+    /// A budget of `iterations` update steps and nothing else.
+    pub fn iterations(iterations: usize) -> Budget {
+        Budget {
+            iterations: Some(iterations),
+            ..Budget::default()
+        }
+    }
+
+    /// A budget of `max_evaluations` evaluations and nothing else.
+    pub fn evaluations(max_evaluations: usize) -> Budget {
+        Budget {
+            max_evaluations: Some(max_evaluations),
+            ..Budget::default()
+        }
+    }
+
+    /// What the schedules run over: `iterations` when given, else
+    /// `max_evaluations`, else the default iterations.
+    pub fn horizon(&self) -> Horizon {
+        match (self.iterations, self.max_evaluations) {
+            (Some(t), _) => Horizon::Iterations(t),
+            (None, Some(b)) => Horizon::Evaluations(b),
+            (None, None) => Horizon::Iterations(DEFAULT_ITERATIONS),
+        }
     }
 }
 
@@ -465,7 +534,7 @@ impl Run {
             best_x,
         });
         self.iteration += 1;
-        if self.iteration > self.budget.iterations {
+        if self.budget.iterations.is_some_and(|t| self.iteration > t) {
             self.stop = Some(StopReason::Iterations);
         }
         if let Some(m) = self.budget.max_evaluations {
@@ -513,6 +582,11 @@ impl Run {
 
     pub fn best(&self) -> (Vec<f64>, f64) {
         self.opt.best()
+    }
+
+    /// The optimiser and its state.
+    pub fn optimizer(&self) -> &AnyOptimizer {
+        &self.opt
     }
 
     /// The run as JSON (full optimiser and RNG state), for a checkpoint.
@@ -586,13 +660,16 @@ impl Run {
                 format!("{} does not match the history", self.evaluations),
             );
         }
-        if self.iteration > budget.iterations + 1 {
+        if let Some(t) = budget.iterations.filter(|&t| self.iteration > t + 1) {
             return fail(
                 "iteration",
-                format!(
-                    "{} is past the budget's {}",
-                    self.iteration, budget.iterations
-                ),
+                format!("{} is past the budget's {t}", self.iteration),
+            );
+        }
+        if let Some(m) = budget.max_evaluations.filter(|&m| self.evaluations > m) {
+            return fail(
+                "evaluations",
+                format!("{} is past the budget's {m}", self.evaluations),
             );
         }
         for r in &self.history {
@@ -630,7 +707,7 @@ pub fn minimize(
     initial: Option<&[f64]>,
 ) -> Result<Run> {
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
-    let opt = build(settings, bounds, budget.iterations, seed, initial)?;
+    let opt = build(settings, bounds, budget.horizon(), seed, initial)?;
     let mut run = Run::new(opt, problem.dim(), budget);
     let mut evaluate = |pop: &[f64]| Ok(problem.evaluate(pop));
     execute(&mut run, &mut evaluate, &mut [])?;

@@ -11,17 +11,25 @@ pub enum Algorithm {
     Iwo,
     Gwo,
     Bbo,
+    De,
+    Cmaes,
 }
 
-pub const ALGORITHMS: [&str; 4] = ["pso", "iwo", "gwo", "bbo"];
+/// Every algorithm's name: the paper's four, then the two yardsticks.
+pub const ALGORITHMS: [&str; 6] = ["pso", "iwo", "gwo", "bbo", "de", "cmaes"];
+
+/// The paper's four algorithms (its study and Table 5).
+pub const PAPER_ALGORITHMS: [&str; 4] = ["pso", "iwo", "gwo", "bbo"];
 
 impl Algorithm {
     /// Every algorithm, in [`ALGORITHMS`] order.
-    pub const ALL: [Algorithm; 4] = [
+    pub const ALL: [Algorithm; 6] = [
         Algorithm::Pso,
         Algorithm::Iwo,
         Algorithm::Gwo,
         Algorithm::Bbo,
+        Algorithm::De,
+        Algorithm::Cmaes,
     ];
 
     /// One line for users: the method and its source.
@@ -33,6 +41,12 @@ impl Algorithm {
             Algorithm::Iwo => "invasive weed optimisation (Mehrabian and Lucas 2006)",
             Algorithm::Gwo => "grey wolf optimiser (Mirjalili et al. 2014)",
             Algorithm::Bbo => "biogeography-based optimisation (Simon 2008)",
+            Algorithm::De => {
+                "differential evolution (Storn and Price 1997; jDE: Brest et al. 2006)"
+            }
+            Algorithm::Cmaes => {
+                "covariance matrix adaptation evolution strategy (Hansen and Ostermeier 2001)"
+            }
         }
     }
 
@@ -50,6 +64,8 @@ impl Algorithm {
             "iwo" => Ok(Algorithm::Iwo),
             "gwo" => Ok(Algorithm::Gwo),
             "bbo" => Ok(Algorithm::Bbo),
+            "de" => Ok(Algorithm::De),
+            "cmaes" | "cma-es" => Ok(Algorithm::Cmaes),
             _ => Err(Error::config(
                 "algorithm",
                 format!(
@@ -65,6 +81,8 @@ impl Algorithm {
             Algorithm::Iwo => "iwo",
             Algorithm::Gwo => "gwo",
             Algorithm::Bbo => "bbo",
+            Algorithm::De => "de",
+            Algorithm::Cmaes => "cmaes",
         }
     }
 }
@@ -108,6 +126,17 @@ impl Default for GwoSettings {
     }
 }
 
+/// How IWO shares seeds among its plants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SeedRule {
+    /// Linear in fitness between the worst and the best plant (the original).
+    #[default]
+    Fitness,
+    /// Linear in rank.
+    Rank,
+}
+
 /// Invasive weed optimisation (Mehrabian and Lucas 2006).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -121,6 +150,8 @@ pub struct IwoSettings {
     /// Initial and final standard deviation, in parameter units.
     pub sigma_initial: f64,
     pub sigma_final: f64,
+    /// Seeds linear in fitness (default, as the original) or in rank.
+    pub seed_rule: SeedRule,
 }
 
 impl Default for IwoSettings {
@@ -133,8 +164,21 @@ impl Default for IwoSettings {
             n: 2.0,
             sigma_initial: 0.5,
             sigma_final: 0.001,
+            seed_rule: SeedRule::Fitness,
         }
     }
+}
+
+/// How BBO keeps its elites.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Elitism {
+    /// The elites are kept unchanged and not re-evaluated (the paper's text).
+    #[default]
+    PaperText,
+    /// Every habitat changes and is evaluated; the previous elites then
+    /// replace the worst (Simon's published BBO.m).
+    SimonCode,
 }
 
 /// Biogeography-based optimisation (Simon 2008).
@@ -148,8 +192,10 @@ pub struct BboSettings {
     pub e_max: f64,
     /// Mutation probability per dimension.
     pub m_max: f64,
-    /// Habitats kept unchanged each generation.
+    /// Habitats kept each generation.
     pub elites: usize,
+    /// How the elites are kept.
+    pub elitism: Elitism,
 }
 
 impl Default for BboSettings {
@@ -160,7 +206,97 @@ impl Default for BboSettings {
             e_max: 1.0,
             m_max: 0.1,
             elites: 2,
+            elitism: Elitism::PaperText,
         }
+    }
+}
+
+/// The mutation strategy of differential evolution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum DeStrategy {
+    /// `v = x_r1 + F (x_r2 - x_r3)`.
+    #[default]
+    #[serde(rename = "rand/1/bin")]
+    Rand1Bin,
+    /// `v = x_i + F (x_best - x_i) + F (x_r1 - x_r2)`.
+    #[serde(rename = "current-to-best/1/bin")]
+    CurrentToBest1Bin,
+}
+
+/// Differential evolution (Storn and Price 1997), binomial crossover,
+/// optionally self-adaptive (jDE, Brest et al. 2006).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DeSettings {
+    pub population: usize,
+    pub strategy: DeStrategy,
+    /// Differential weight F.
+    pub f: f64,
+    /// Crossover rate CR.
+    pub cr: f64,
+    /// Self-adapt F and CR per individual (jDE: tau1 = tau2 = 0.1, F in
+    /// [0.1, 1], CR in [0, 1]); `f` and `cr` are then the initial values.
+    pub jde: bool,
+}
+
+impl Default for DeSettings {
+    fn default() -> Self {
+        DeSettings {
+            population: 30,
+            strategy: DeStrategy::Rand1Bin,
+            f: 0.5,
+            cr: 0.9,
+            jde: false,
+        }
+    }
+}
+
+/// How CMA-ES keeps its samples in the box.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CmaBounds {
+    /// pycma's default `BoundTransform`: a periodic linear-quadratic map of
+    /// the unbounded search space onto the box.
+    #[default]
+    Transform,
+    /// pycma's `BoundPenalty`: evaluate the sample repaired onto the box and
+    /// add an adaptive quadratic penalty for the distance.
+    Penalty,
+}
+
+/// CMA-ES (Hansen and Ostermeier 2001; Hansen 2016's tutorial), the
+/// (mu/mu_w, lambda) strategy with cumulative step-size adaptation, in
+/// coordinates scaled so the box is the unit cube.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CmaesSettings {
+    /// lambda, the samples per generation (default `4 + floor(3 ln n)`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub population: Option<usize>,
+    /// Initial step size, as a fraction of each dimension's range.
+    pub sigma0: f64,
+    pub bound_handling: CmaBounds,
+    /// Restart with a doubled population whenever a stopping rule fires
+    /// (IPOP-CMA-ES, Auger and Hansen 2005).
+    pub ipop: bool,
+}
+
+impl Default for CmaesSettings {
+    fn default() -> Self {
+        CmaesSettings {
+            population: None,
+            sigma0: 0.3,
+            bound_handling: CmaBounds::Transform,
+            ipop: false,
+        }
+    }
+}
+
+impl CmaesSettings {
+    /// lambda in dimension `n`.
+    pub fn lambda(&self, n: usize) -> usize {
+        self.population
+            .unwrap_or_else(|| 4 + (3.0 * (n.max(1) as f64).ln()).floor() as usize)
     }
 }
 
@@ -171,6 +307,8 @@ pub enum Settings {
     Iwo(IwoSettings),
     Gwo(GwoSettings),
     Bbo(BboSettings),
+    De(DeSettings),
+    Cmaes(CmaesSettings),
 }
 
 /// Largest population any algorithm accepts (a typo must not allocate
@@ -186,6 +324,8 @@ impl Settings {
             Settings::Pso(s) => ("pso.population", s.population),
             Settings::Gwo(s) => ("gwo.population", s.population),
             Settings::Bbo(s) => ("bbo.population", s.population),
+            Settings::De(s) => ("de.population", s.population),
+            Settings::Cmaes(s) => ("cmaes.population", s.population.unwrap_or(0)),
             Settings::Iwo(s) => {
                 need(
                     s.initial_population <= MAX_POPULATION,
@@ -236,6 +376,8 @@ impl Settings {
             Algorithm::Iwo => Settings::Iwo(IwoSettings::default()),
             Algorithm::Gwo => Settings::Gwo(GwoSettings::default()),
             Algorithm::Bbo => Settings::Bbo(BboSettings::default()),
+            Algorithm::De => Settings::De(DeSettings::default()),
+            Algorithm::Cmaes => Settings::Cmaes(CmaesSettings::default()),
         }
     }
 
@@ -245,6 +387,8 @@ impl Settings {
             Settings::Iwo(_) => Algorithm::Iwo,
             Settings::Gwo(_) => Algorithm::Gwo,
             Settings::Bbo(_) => Algorithm::Bbo,
+            Settings::De(_) => Algorithm::De,
+            Settings::Cmaes(_) => Algorithm::Cmaes,
         }
     }
 
@@ -269,6 +413,8 @@ impl Settings {
             Algorithm::Iwo => Settings::Iwo(parse(a, json)?),
             Algorithm::Gwo => Settings::Gwo(parse(a, json)?),
             Algorithm::Bbo => Settings::Bbo(parse(a, json)?),
+            Algorithm::De => Settings::De(parse(a, json)?),
+            Algorithm::Cmaes => Settings::Cmaes(parse(a, json)?),
         };
         s.validate()?;
         Ok(s)
@@ -281,50 +427,21 @@ impl Settings {
             Settings::Iwo(s) => serde_json::to_string(s),
             Settings::Gwo(s) => serde_json::to_string(s),
             Settings::Bbo(s) => serde_json::to_string(s),
+            Settings::De(s) => serde_json::to_string(s),
+            Settings::Cmaes(s) => serde_json::to_string(s),
         };
         r.unwrap_or_default()
     }
 
-    /// Update steps these settings need to spend `budget` evaluations: PSO
-    /// and GWO `ceil(budget / population) - 1`; BBO
-    /// `ceil((budget - population) / (population - elites))` (the elites are
-    /// not re-evaluated); IWO by following its population's growth from the
-    /// initial plants (seeds per plant as [`super::iwo::Iwo::seed_count`]
-    /// gives them, the population capped at its maximum). At least 1.
-    pub fn iterations_for_budget(&self, budget: usize) -> usize {
-        let t = match self {
-            Settings::Pso(PsoSettings { population, .. })
-            | Settings::Gwo(GwoSettings { population, .. }) => {
-                budget.div_ceil((*population).max(1)).saturating_sub(1)
-            }
-            Settings::Bbo(s) => budget
-                .saturating_sub(s.population)
-                .div_ceil(s.population.saturating_sub(s.elites).max(1)),
-            Settings::Iwo(s) => {
-                let mut m = s.initial_population.min(s.max_population);
-                let (mut spent, mut t) = (m, 0);
-                while spent < budget {
-                    let seeds: usize = (0..m).map(|r| super::iwo::Iwo::seed_count(r, m, s)).sum();
-                    if seeds == 0 {
-                        break;
-                    }
-                    spent += seeds;
-                    m = (m + seeds).min(s.max_population);
-                    t += 1;
-                }
-                t
-            }
-        };
-        t.max(1)
-    }
-
-    /// Rows of the initial population.
-    pub fn initial_population(&self) -> usize {
+    /// Rows of the initial population in dimension `dim`.
+    pub fn initial_population(&self, dim: usize) -> usize {
         match self {
             Settings::Pso(s) => s.population,
             Settings::Iwo(s) => s.initial_population,
             Settings::Gwo(s) => s.population,
             Settings::Bbo(s) => s.population,
+            Settings::De(s) => s.population,
+            Settings::Cmaes(s) => s.lambda(dim),
         }
     }
 
@@ -422,6 +539,39 @@ impl Settings {
                     format!(
                         "must be below population ({}), got {}",
                         s.population, s.elites
+                    ),
+                )
+            }
+            Settings::De(s) => {
+                need(
+                    s.population >= 4,
+                    "de.population",
+                    format!(
+                        "must be >= 4 (a target and three others), got {}",
+                        s.population
+                    ),
+                )?;
+                need(
+                    s.f.is_finite() && s.f > 0.0 && s.f <= 2.0,
+                    "de.f",
+                    format!("must be in (0, 2], got {:?}", s.f),
+                )?;
+                need(
+                    s.cr.is_finite() && (0.0..=1.0).contains(&s.cr),
+                    "de.cr",
+                    format!("must be in [0, 1], got {:?}", s.cr),
+                )
+            }
+            Settings::Cmaes(s) => {
+                if let Some(l) = s.population {
+                    need(l >= 2, "cmaes.population", format!("must be >= 2, got {l}"))?;
+                }
+                need(
+                    s.sigma0.is_finite() && s.sigma0 > 0.0 && s.sigma0 <= 1.0,
+                    "cmaes.sigma0",
+                    format!(
+                        "must be in (0, 1] (a fraction of each range), got {:?}",
+                        s.sigma0
                     ),
                 )
             }
