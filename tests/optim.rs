@@ -212,18 +212,24 @@ fn bbo_rates_and_elitism() {
     let (l, m) = Bbo::rates(29, 30, &s);
     assert!((l - (1.0 - 1.0 / 30.0)).abs() < 1e-15 && (m - 1.0 / 30.0).abs() < 1e-15);
     let f = Shifted::new(Function::Rastrigin, 6, -5.0, 5.0);
+    elites_survive(&f, s, 2, 28);
+}
+
+/// BBO over 30 generations on `f`: each asks `per_generation` habitats, and
+/// the two elites survive (the new best two are no worse).
+fn elites_survive(f: &Shifted, s: BboSettings, seed: u64, per_generation: usize) {
+    let dim = f.dim();
     let b = Bounds::new(f.lower.clone(), f.upper.clone()).unwrap();
-    let mut opt = Bbo::new(s.clone(), b, Rng::new(2), None);
+    let mut opt = Bbo::new(s, b, Rng::new(seed), None);
     let cand = opt.ask();
-    assert_eq!(cand.len() / 6, 30);
+    assert_eq!(cand.len() / dim, 30);
     opt.tell(&f.evaluate(&cand));
     let mut prev = opt.population_fitness();
     for _ in 0..30 {
         let cand = opt.ask();
-        assert_eq!(cand.len() / 6, 28, "elites are not re-evaluated");
+        assert_eq!(cand.len() / dim, per_generation);
         opt.tell(&f.evaluate(&cand));
         let now = opt.population_fitness();
-        // The two elites survive: the new best two are no worse.
         assert!(now[0] <= prev[0] && now[1] <= prev[1]);
         prev = now;
     }
@@ -492,23 +498,7 @@ fn bbo_elitism_modes() {
         ..BboSettings::default()
     };
     let f = Shifted::new(Function::Rastrigin, 6, -5.0, 5.0);
-    let mut o = Bbo::new(
-        s,
-        Bounds::new(f.lower.clone(), f.upper.clone()).unwrap(),
-        Rng::new(5),
-        None,
-    );
-    let c = o.ask();
-    o.tell(&f.evaluate(&c));
-    let mut prev = o.population_fitness();
-    for _ in 0..20 {
-        let c = o.ask();
-        assert_eq!(c.len() / 6, 30, "every habitat is evaluated");
-        o.tell(&f.evaluate(&c));
-        let now = o.population_fitness();
-        assert!(now[0] <= prev[0] && now[1] <= prev[1]);
-        prev = now;
-    }
+    elites_survive(&f, s, 5, 30);
 }
 
 #[test]

@@ -155,8 +155,42 @@ def _initial(initial: Any, dim: int) -> Optional[np.ndarray]:
     return a
 
 
+class _ScipyNames:
+    """``scipy.optimize.OptimizeResult``'s names for a run's result."""
+
+    fitness: float
+    evaluations: int
+    iterations: int
+    stop: str
+
+    @property
+    def fun(self) -> float:
+        """``fitness``."""
+        return self.fitness
+
+    @property
+    def nfev(self) -> int:
+        """``evaluations``."""
+        return self.evaluations
+
+    @property
+    def nit(self) -> int:
+        """``iterations``."""
+        return self.iterations
+
+    @property
+    def success(self) -> bool:
+        """The run ended by its budget or stop rules (not by a callback)."""
+        return _success(self.stop)
+
+    @property
+    def message(self) -> str:
+        """Why the run stopped, in words."""
+        return _message(self.stop, self.iterations, self.evaluations)
+
+
 @dataclass(frozen=True)
-class TuneResult:
+class TuneResult(_ScipyNames):
     """A tuning run.
 
     Attributes
@@ -204,34 +238,9 @@ class TuneResult:
         """``best`` as a vector (``Params.to_vector``)."""
         return np.asarray(self.best.to_vector())
 
-    @property
-    def fun(self) -> float:
-        """``fitness``."""
-        return self.fitness
-
-    @property
-    def nfev(self) -> int:
-        """``evaluations``."""
-        return self.evaluations
-
-    @property
-    def nit(self) -> int:
-        """``iterations``."""
-        return self.iterations
-
-    @property
-    def success(self) -> bool:
-        """The run ended by its budget or stop rules (not by a callback)."""
-        return _success(self.stop)
-
-    @property
-    def message(self) -> str:
-        """Why the run stopped, in words."""
-        return _message(self.stop, self.iterations, self.evaluations)
-
 
 @dataclass(frozen=True)
-class OptimizeResult:
+class OptimizeResult(_ScipyNames):
     """Result of ``optimize``: ``x``, ``fitness``, ``evaluations``, ``iterations``,
     ``history`` (same columns as ``TuneResult.history``, with ``best.x<i>``),
     ``settings``, ``stop``, ``elapsed``, and ``schedule`` (the last value of
@@ -247,32 +256,6 @@ class OptimizeResult:
     stop: str
     elapsed: float
     schedule: Optional[float] = None
-
-    # scipy.optimize.OptimizeResult's names.
-    @property
-    def fun(self) -> float:
-        """``fitness``."""
-        return self.fitness
-
-    @property
-    def nfev(self) -> int:
-        """``evaluations``."""
-        return self.evaluations
-
-    @property
-    def nit(self) -> int:
-        """``iterations``."""
-        return self.iterations
-
-    @property
-    def success(self) -> bool:
-        """The run ended by its budget or stop rules (not by a callback)."""
-        return _success(self.stop)
-
-    @property
-    def message(self) -> str:
-        """Why the run stopped, in words."""
-        return _message(self.stop, self.iterations, self.evaluations)
 
 
 def _success(stop: str) -> bool:
