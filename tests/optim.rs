@@ -542,7 +542,7 @@ fn de_selection_is_greedy_and_trials_stay_in_the_box() {
 
 #[test]
 fn cmaes_linquad_map_matches_pycma() {
-    use gantry_rs::optim::cmaes::linquad;
+    use gantry_rs::optim::cmaes::{linquad, linquad_inverse};
     // pycma's BoxConstraintsLinQuadTransformation on [0, 1] (margins 0.05):
     // the identity on [0.05, 0.95], quadratic to the faces, mirrored and
     // periodic beyond (values from its closed form).
@@ -557,5 +557,10 @@ fn cmaes_linquad_map_matches_pycma() {
     for y in [-3.7, -0.4, 0.2, 0.77, 1.3, 5.1] {
         assert!((linquad(y + period) - linquad(y)).abs() < 1e-12);
         assert!((0.0..=1.0).contains(&linquad(y)));
+    }
+    // The inverse (which places a given initial population) round-trips.
+    for k in 0..=200 {
+        let z = k as f64 / 200.0;
+        assert!((linquad(linquad_inverse(z)) - z).abs() < 1e-12, "z = {z}");
     }
 }
