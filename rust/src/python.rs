@@ -430,10 +430,7 @@ fn fitness_batch<'py>(
 ) -> Res<Bound<'py, PyArray1<f64>>> {
     let (pop, dim) = population_rows(&population, &sim)?;
     let shape = [pop.len() / dim, dim];
-    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
-    if cs.is_empty() {
-        return Err(ContourError::new_err("contours: need at least one contour"));
-    }
+    let cs = nonempty_curves(&curves)?;
     let pool = build_pool(threads)?;
     let s: &PySimulator = &sim;
     let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
@@ -458,6 +455,14 @@ fn fitness_batch<'py>(
 
 /// The rows of a population (rows, 18|19), each checked under the
 /// simulator's law, and the row length.
+/// The curves of a fitness call, at least one.
+fn nonempty_curves<'a>(curves: &'a [PyRef<'_, PyCurve>]) -> Res<Vec<&'a PyCurve>> {
+    if curves.is_empty() {
+        return Err(ContourError::new_err("contours: need at least one contour"));
+    }
+    Ok(curves.iter().map(|c| &**c).collect())
+}
+
 fn population_rows(
     population: &PyReadonlyArray2<'_, f64>,
     sim: &PySimulator,
@@ -504,10 +509,7 @@ fn metrics_batch<'py>(
     use rayon::prelude::*;
     let (pop, dim) = population_rows(&population, &sim)?;
     let rows = pop.len() / dim;
-    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
-    if cs.is_empty() {
-        return Err(ContourError::new_err("contours: need at least one contour"));
-    }
+    let cs = nonempty_curves(&curves)?;
     let pool = build_pool(threads)?;
     let s: &PySimulator = &sim;
     let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
@@ -994,10 +996,7 @@ fn tune_gantry<'py>(
 ) -> Res<Bound<'py, PyDict>> {
     let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
     let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
-    let cs: Vec<&PyCurve> = curves.iter().map(|c| &**c).collect();
-    if cs.is_empty() {
-        return Err(ContourError::new_err("contours: need at least one contour"));
-    }
+    let cs = nonempty_curves(&curves)?;
     let pool = build_pool(threads)?;
     let s: &PySimulator = &sim;
     let problem = py
