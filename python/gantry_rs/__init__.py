@@ -22,7 +22,16 @@ from ._core import (
     __version__,
 )
 from .calibration import CalibrationResult, Hypothesis, calibrate, paper_case
-from .config import Axes, AxisScale, Fuzzy, Oustaloup, Plant, SimConfig, TransferFunction
+from .config import (
+    Axes,
+    AxisScale,
+    Fuzzy,
+    Oustaloup,
+    Plant,
+    ScaleBounds,
+    SimConfig,
+    TransferFunction,
+)
 from .contours import Nurbs
 from .optim import (
     ALGORITHMS,
@@ -32,6 +41,7 @@ from .optim import (
     algorithms,
     optimize,
     resume,
+    split_vector,
     tune,
 )
 from .params import AxisGains, Params
@@ -53,6 +63,7 @@ __all__ = [
     "Fuzzy",
     "AxisScale",
     "Axes",
+    "ScaleBounds",
     "Plant",
     "TransferFunction",
     "Params",
@@ -68,6 +79,7 @@ __all__ = [
     "tune",
     "resume",
     "optimize",
+    "split_vector",
     "TuneResult",
     "OptimizeResult",
     "Progress",

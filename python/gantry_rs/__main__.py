@@ -218,6 +218,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     config = _config(args.config, args.conventions)
+    if args.tune_scales:
+        config = config.replace(tune_scales=True)
     try:
         spec = StudySpec(
             algorithms=tuple(a.strip().lower() for a in args.algorithms.split(",")),
@@ -299,6 +301,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     )
     r.add_argument("--config", help="TOML SimConfig file")
     r.add_argument("--conventions", **conventions)  # type: ignore[arg-type]
+    r.add_argument(
+        "--tune-scales",
+        action="store_true",
+        help="tune the nine normalisation scales (log10, over the config's scale_bounds) "
+        "with the gains; the report lists them",
+    )
     p = sub.add_parser("presets", help="the paper's Table 4 gains in this simulator vs its Table 5")
     p.add_argument("--config", help="TOML SimConfig file")
     p.add_argument("--conventions", **conventions)  # type: ignore[arg-type]

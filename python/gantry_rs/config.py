@@ -27,6 +27,7 @@ __all__ = [
     "Fuzzy",
     "AxisScale",
     "Axes",
+    "ScaleBounds",
     "Plant",
     "TransferFunction",
 ]
@@ -231,7 +232,36 @@ class Axes:
                 object.__setattr__(self, name, AxisScale(**base))
 
 
-_NESTED = {"oustaloup": Oustaloup, "fuzzy": Fuzzy, "axes": Axes, "plant": Plant}
+_S = _DEFAULTS["scale_bounds"]
+
+
+@dataclass(frozen=True)
+class ScaleBounds:
+    """The optimiser's box for the scales under ``tune_scales``, in decades:
+    ``(lower, upper)`` of log10 of ``e_scale`` (um), ``de_scale`` (um/s^mu)
+    and ``u_scale`` (V), the same for every axis."""
+
+    e_scale: Tuple[float, float] = tuple(_S["e_scale"])  # type: ignore[assignment]
+    de_scale: Tuple[float, float] = tuple(_S["de_scale"])  # type: ignore[assignment]
+    u_scale: Tuple[float, float] = tuple(_S["u_scale"])  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 2:
+                raise ConfigError(
+                    f"scale_bounds.{f.name}: expected (lower, upper) in decades, got {v!r}"
+                )
+            object.__setattr__(self, f.name, (v[0], v[1]))
+
+
+_NESTED = {
+    "oustaloup": Oustaloup,
+    "fuzzy": Fuzzy,
+    "axes": Axes,
+    "scale_bounds": ScaleBounds,
+    "plant": Plant,
+}
 
 
 @dataclass(frozen=True)
@@ -257,6 +287,8 @@ class SimConfig:
     kc: float = _DEFAULTS["kc"]
     tune_kc: bool = _DEFAULTS["tune_kc"]
     kc_bounds: Tuple[float, float] = tuple(_DEFAULTS["kc_bounds"])  # type: ignore[assignment]
+    tune_scales: bool = _DEFAULTS["tune_scales"]
+    scale_bounds: ScaleBounds = field(default_factory=ScaleBounds)
     integral_mode: str = _DEFAULTS["integral_mode"]
     contour_variant: str = _DEFAULTS["contour_variant"]
     oustaloup: Oustaloup = field(default_factory=Oustaloup)
@@ -318,7 +350,9 @@ class SimConfig:
 
     @property
     def parameter_names(self) -> Tuple[str, ...]:
-        """Names of the tuned vector's entries (18, or 19 with ``tune_kc``)."""
+        """Names of the tuned vector's entries: 18 gains, then ``kc`` with
+        ``tune_kc``, then the nine log10 scales (``x.log10_e_scale``, ...,
+        ``ys.log10_u_scale``) with ``tune_scales``."""
         return tuple(self._sim.parameter_names())  # type: ignore[attr-defined]
 
     @property

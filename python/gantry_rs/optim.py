@@ -1,7 +1,9 @@
 """Metaheuristic tuning: the paper's PSO, IWO, GWO and BBO, and the DE and
 CMA-ES yardsticks, from the Rust core.
 
-``tune`` tunes the gantry's 18 (or 19) parameters on the fitness of eq. 29;
+``tune`` tunes the gantry's 18 gains (plus ``kc`` with ``tune_kc``, plus the
+nine normalisation scales in log10 with ``tune_scales``) on the fitness of
+eq. 29;
 ``optimize`` minimises any objective a user brings. Both take the same
 budget, seed and callback arguments and return a history as a Polars
 DataFrame. The same seed gives the same run for any thread count.
@@ -9,10 +11,11 @@ DataFrame. The same seed gives the same run for any thread count.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import polars as pl
@@ -31,6 +34,7 @@ __all__ = [
     "tune",
     "resume",
     "optimize",
+    "split_vector",
     "algorithms",
     "ALGORITHMS",
 ]
@@ -189,6 +193,36 @@ class _ScipyNames:
         return _message(self.stop, self.iterations, self.evaluations)
 
 
+def split_vector(
+    x: Any, config: Union[SimConfig, Mapping[str, Any], None] = None
+) -> Tuple[Params, SimConfig]:
+    """The ``(Params, SimConfig)`` pair a vector of ``config``'s layout runs
+    as: ``p, c = split_vector(x, cfg); simulate(p, "circle", c)`` simulates it.
+
+    Without ``tune_scales`` that is ``Params.from_vector(x)`` and ``config``
+    itself. With it, ``x`` ends in the nine log10 scales
+    (``config.parameter_names``): they become the returned config's ``axes``
+    (converted by the core, so it runs the same bits as the vector did in
+    tuning), with ``tune_scales`` off, and the rest becomes the Params.
+    """
+    cfg = resolve_config(config)
+    v = np.asarray(x, dtype=float)
+    if v.ndim != 1 or (cfg.tune_scales and v.shape[0] != cfg.dim):
+        raise ParamsError(
+            f"params: need a vector of {cfg.dim} values ({', '.join(cfg.parameter_names[-3:])} "
+            f"last), got shape {v.shape}"
+        )
+    if not cfg.tune_scales:
+        return Params.from_vector(v, check_bounds=False), cfg
+    n = cfg.dim - 9
+    s = _core.scales_from_log([float(t) for t in v[n:]])
+    axes = {
+        a: {"e_scale": s[3 * i], "de_scale": s[3 * i + 1], "u_scale": s[3 * i + 2]}
+        for i, a in enumerate(("x", "ym", "ys"))
+    }
+    return Params.from_vector(v[:n], check_bounds=False), cfg.replace(tune_scales=False, axes=axes)
+
+
 @dataclass(frozen=True)
 class TuneResult(_ScipyNames):
     """A tuning run.
@@ -212,11 +246,17 @@ class TuneResult(_ScipyNames):
     schedule : float or None
         The last value of the algorithm's schedule: GWO's a, IWO's sigma,
         CMA-ES's step size (fraction of each range); None for the others.
+    config : SimConfig or None
+        The config ``best`` runs under, so ``simulate(r.best, "circle",
+        r.config)`` reproduces ``metrics``: the tuning config, or with
+        ``tune_scales`` that config with the tuned scales as its ``axes``
+        and ``tune_scales`` off (:func:`split_vector`).
     algorithm, seed, stop ('iterations' | 'max_evaluations' | 'target' |
     'time_limit' | 'callback'), elapsed (s).
 
     Also under ``scipy.optimize.OptimizeResult``'s names: ``x`` (the best
-    vector), ``fun``, ``nfev``, ``nit``, ``success``, ``message``.
+    vector as the optimiser saw it, log10 scales included), ``fun``,
+    ``nfev``, ``nit``, ``success``, ``message``.
     """
 
     algorithm: str
@@ -231,12 +271,23 @@ class TuneResult(_ScipyNames):
     stop: str
     elapsed: float
     schedule: Optional[float] = None
+    config: Optional[SimConfig] = None
+    log_scales: Optional[Tuple[float, ...]] = None
+
+    @property
+    def scales(self) -> Optional[Dict[str, Dict[str, float]]]:
+        """The tuned scales by axis (``{"x": {"e_scale": ...}, ...}``), or
+        None when the config's were used."""
+        if self.log_scales is None or self.config is None:
+            return None
+        return {a: dataclasses.asdict(getattr(self.config.axes, a)) for a in ("x", "ym", "ys")}
 
     # scipy.optimize.OptimizeResult's names.
     @property
     def x(self) -> np.ndarray:
-        """``best`` as a vector (``Params.to_vector``)."""
-        return np.asarray(self.best.to_vector())
+        """The best vector: ``best.to_vector()``, then the log10 scales when
+        they were tuned."""
+        return np.asarray(list(self.best.to_vector()) + list(self.log_scales or ()))
 
 
 @dataclass(frozen=True)
@@ -299,7 +350,9 @@ def tune(
     contours : contour names or Nurbs curves; the fitness is the mean ITAE
         over them (eq. 29).
     config : SimConfig or dict; with ``tune_kc=True`` the cross-coupling gain
-        is a 19th parameter in ``kc_bounds``.
+        is a 19th parameter in ``kc_bounds``; with ``tune_scales=True`` the
+        nine normalisation scales follow, in log10 over ``scale_bounds``
+        (``result.config`` then holds the tuned scales).
     iterations : update steps after the initial population. None (the
         default): the paper's 200, unless ``max_evaluations`` is given.
     population : the population size (for IWO the maximum population; its
@@ -377,8 +430,9 @@ def tune(
 def _tune_result(
     d: Dict[str, Any], algorithm: str, seed: int, cfg: SimConfig, curves: List[Nurbs]
 ) -> TuneResult:
-    best = Params.from_vector(d["best_x"], check_bounds=False)
-    names = Params.names(cfg.tune_kc)
+    best, run_cfg = split_vector(d["best_x"], cfg)
+    names = cfg.parameter_names
+    n = len(best.to_vector())
     return TuneResult(
         algorithm=algorithm,
         best=best,
@@ -386,12 +440,14 @@ def _tune_result(
         evaluations=int(d["evaluations"]),
         iterations=int(d["iterations"]),
         history=_history(d, names),
-        metrics=evaluate(best, curves, cfg),  # type: ignore[arg-type]
+        metrics=evaluate(best, curves, run_cfg),  # type: ignore[arg-type]
         settings=json.loads(d["settings"]),
         seed=seed,
         stop=str(d["stop"]),
         elapsed=float(d["elapsed"]),
         schedule=d.get("schedule"),
+        config=run_cfg,
+        log_scales=tuple(float(v) for v in d["best_x"][n:]) if cfg.tune_scales else None,
     )
 
 

@@ -34,6 +34,9 @@ class TuningRun:
         history.csv: iteration, evaluations, best, mean, std, best.<name>.
     best : Params or None
         From best.json (None while the run is unfinished).
+    best_config : SimConfig or None
+        The config ``best`` runs under: ``config``, or with ``tune_scales``
+        that config holding the tuned scales (see ``split_vector``).
     fitness : float or None
     metrics : polars.DataFrame or None
         One row per contour, from best.json.
@@ -53,6 +56,7 @@ class TuningRun:
     metrics: Any
     traces: Dict[str, pl.DataFrame]
     info: Dict[str, Any]
+    best_config: Any = None
 
 
 def load_run(path: Union[str, Path]) -> TuningRun:
@@ -71,13 +75,14 @@ def load_run(path: Union[str, Path]) -> TuningRun:
     optimizer = json.loads(opt_json)
     hist_file = p / "history.csv"
     history = _read(hist_file, _read_history) if hist_file.is_file() else pl.DataFrame()
-    best = fitness = metrics = None
+    best = fitness = metrics = best_config = None
     info: Dict[str, Any] = {}
     best_file = p / "best.json"
     if best_file.is_file():
-        best, fitness, metrics, info = _read(best_file, _read_best)
+        best, best_config, fitness, metrics, info = _read(
+            best_file, lambda f: _read_best(f, config)
+        )
     traces = {f.stem[len("trace_") :]: _read(f, _read_trace) for f in sorted(p.glob("trace_*.csv"))}
-    traces = {f.stem[len("trace_") :]: pl.read_csv(f) for f in sorted(p.glob("trace_*.csv"))}
     return TuningRun(
         path=p,
         config=config,
@@ -88,6 +93,7 @@ def load_run(path: Union[str, Path]) -> TuningRun:
         metrics=metrics,
         traces=traces,
         info=info,
+        best_config=best_config,
     )
 
 
@@ -123,12 +129,24 @@ _read_history = _csv_with(("iteration", "evaluations", "best"))
 _read_trace = _csv_with(TRACE_COLUMNS)
 
 
-def _read_best(file: Path) -> Tuple[Params, float, pl.DataFrame, Dict[str, Any]]:
+def _read_best(
+    file: Path, config: SimConfig
+) -> Tuple[Params, SimConfig, float, pl.DataFrame, Dict[str, Any]]:
     doc = json.loads(file.read_text(encoding="utf-8"))
     if not isinstance(doc, dict):
         raise ConfigError(f"expected a JSON object, got {type(doc).__name__}")
-    best = Params.from_dict(doc.pop("params"), check_bounds=False)
+    params = doc.pop("params")
+    doc.pop("scales", None)  # the same scales as the params' log10 entries
+    if config.tune_scales:
+        from .optim import split_vector
+
+        missing = [n for n in config.parameter_names if n not in params]
+        if missing:
+            raise ConfigError(f"params: missing {missing[0]!r} (the run tuned the scales)")
+        best, best_config = split_vector([params[n] for n in config.parameter_names], config)
+    else:
+        best, best_config = Params.from_dict(params, check_bounds=False), config
     fitness = doc.pop("fitness")
     per = doc.pop("metrics")
     metrics = pl.DataFrame([{"contour": name, **m} for name, m in per.items()])
-    return best, fitness, metrics, doc
+    return best, best_config, fitness, metrics, doc

@@ -25,6 +25,15 @@ pub struct AxisScale {
 }
 
 impl AxisScale {
+    /// From `[e_scale, de_scale, u_scale]`.
+    pub fn from_array(a: [f64; 3]) -> AxisScale {
+        AxisScale {
+            e_scale: a[0],
+            de_scale: a[1],
+            u_scale: a[2],
+        }
+    }
+
     pub const X: AxisScale = AxisScale {
         e_scale: 200.0,
         de_scale: 6000.0,
@@ -36,6 +45,63 @@ impl AxisScale {
         u_scale: 10.0,
     };
 }
+
+/// The optimiser's box for the scales when `tune_scales` is set, in
+/// decades (log10 of the scale), the same for every axis.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScaleBounds {
+    /// log10 of `e_scale` (um): default [0, 5], 1 um to 10 cm.
+    pub e_scale: [f64; 2],
+    /// log10 of `de_scale` (um/s^mu): default [1, 8].
+    pub de_scale: [f64; 2],
+    /// log10 of `u_scale` (V): default [-1, 3].
+    pub u_scale: [f64; 2],
+}
+
+impl Default for ScaleBounds {
+    fn default() -> Self {
+        ScaleBounds {
+            e_scale: [0.0, 5.0],
+            de_scale: [1.0, 8.0],
+            u_scale: [-1.0, 3.0],
+        }
+    }
+}
+
+/// Largest |log10| of a tuned scale: 10^x stays a normal positive number
+/// far from overflow.
+pub const MAX_LOG_SCALE: f64 = 12.0;
+
+impl ScaleBounds {
+    /// `[e_scale, de_scale, u_scale]` bounds, in the vector's order.
+    pub fn per_axis(&self) -> [[f64; 2]; 3] {
+        [self.e_scale, self.de_scale, self.u_scale]
+    }
+
+    fn validate(&self) -> Result<()> {
+        for (name, [lo, hi]) in SCALE_NAMES.iter().zip(self.per_axis()) {
+            let ok = lo.is_finite()
+                && hi.is_finite()
+                && lo < hi
+                && lo >= -MAX_LOG_SCALE
+                && hi <= MAX_LOG_SCALE;
+            if !ok {
+                return Err(Error::config(
+                    format!("scale_bounds.{name}"),
+                    format!(
+                        "must be [lower, upper] in decades with -{MAX_LOG_SCALE} <= lower < \
+                         upper <= {MAX_LOG_SCALE}, got [{lo}, {hi}]"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The scales of one axis, in vector order.
+pub const SCALE_NAMES: [&str; 3] = ["e_scale", "de_scale", "u_scale"];
 
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -119,6 +185,10 @@ pub struct Config {
     /// Tune `kc` as a 19th parameter.
     pub tune_kc: bool,
     pub kc_bounds: [f64; 2],
+    /// Tune the nine scales (`axes`), in log10 over `scale_bounds`, as
+    /// parameters after the gains (and `kc`).
+    pub tune_scales: bool,
+    pub scale_bounds: ScaleBounds,
     pub integral_mode: IntegralMode,
     pub contour_variant: Variant,
     pub oustaloup: OustaloupConfig,
@@ -142,6 +212,8 @@ impl Default for Config {
             kc: -5.0,
             tune_kc: false,
             kc_bounds: [-10.0, 10.0],
+            tune_scales: false,
+            scale_bounds: ScaleBounds::default(),
             integral_mode: IntegralMode::Paper,
             contour_variant: Variant::Corrected,
             oustaloup: OustaloupConfig::default(),
@@ -192,6 +264,7 @@ impl Config {
             ));
         }
         self.oustaloup.validate(self.ts)?;
+        self.scale_bounds.validate()?;
         for (name, a) in [
             ("x", &self.axes.x),
             ("ym", &self.axes.ym),
@@ -205,7 +278,8 @@ impl Config {
         Ok(())
     }
 
-    /// Number of tuned parameters (18, or 19 with `tune_kc`).
+    /// Number of tuned parameters (18, one more with `tune_kc`, nine more
+    /// with `tune_scales`).
     pub fn dim(&self) -> usize {
         crate::controller::Layout::of(self).dim()
     }

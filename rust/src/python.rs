@@ -276,6 +276,13 @@ fn params_from(sim: &Simulator, v: &[f64]) -> Res<Params> {
     sim.params(v).map_err(to_py)
 }
 
+/// The scales of tuned log10 entries (the core's conversion, so a config
+/// built from them runs the same bits as the tuned vector).
+#[pyfunction]
+fn scales_from_log(v: Vec<f64>) -> Vec<f64> {
+    v.into_iter().map(controller::scale_of_log).collect()
+}
+
 /// Defaults of every config field, as JSON.
 #[pyfunction]
 fn default_config_json() -> String {
@@ -470,10 +477,16 @@ fn population_rows(
     let shape = population.shape().to_vec();
     let dim = shape[1];
     let n = 3 * crate::controller::FOFPID_GAINS.len();
-    if dim != n && dim != n + 1 {
+    let mut dims = vec![n, n + 1];
+    if sim.sim.cfg.tune_scales {
+        let k = crate::controller::SCALE_ENTRIES;
+        dims.extend([n + k, n + k + 1]);
+    }
+    if !dims.contains(&dim) {
+        let want: Vec<String> = dims.iter().map(|d| format!("(rows, {d})")).collect();
         return Err(ParamsError::new_err(format!(
-            "params: population must have shape (rows, {n}) or (rows, {}), got {shape:?}",
-            n + 1
+            "params: population must have shape {}, got {shape:?}",
+            want.join(" or ")
         )));
     }
     let pop = population
@@ -1146,6 +1159,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("INPUT_LABELS", crate::fuzzy::INPUT_LABELS.to_vec())?;
     m.add("OUTPUT_LABELS", crate::fuzzy::OUTPUT_LABELS.to_vec())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add_function(wrap_pyfunction!(scales_from_log, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(config_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;

@@ -8,7 +8,7 @@
 
 use crate::config::{parse_toml, serde_error, Config};
 use crate::contours::CONTOUR_NAMES;
-use crate::controller::{param_name, Law, Layout, Params};
+use crate::controller::{Law, Layout, Params};
 use crate::error::{Error, Result};
 use crate::metrics::Metrics;
 use crate::optim::nonfinite::F;
@@ -320,8 +320,12 @@ impl RunDir {
         Run::from_json(&cp.run.to_string())
     }
 
-    pub fn write_history(&self, run: &Run) -> std::io::Result<()> {
-        write_atomic(&self.file("history.csv"), history_csv(run).as_bytes())
+    /// history.csv, the best vector's entries under `names`.
+    pub fn write_history(&self, run: &Run, names: &[String]) -> std::io::Result<()> {
+        write_atomic(
+            &self.file("history.csv"),
+            history_csv(run, names).as_bytes(),
+        )
     }
 
     pub fn write_trace(&self, contour: &str, tr: &Trace) -> std::io::Result<()> {
@@ -500,7 +504,7 @@ impl<'a> RunFiles<'a> {
 
     fn save_progress(&self, run: &Run) -> Result<()> {
         self.dir
-            .write_history(run)
+            .write_history(run, &Layout::of(&self.problem.sim.cfg).names())
             .map_err(|e| Error::io(&self.dir.file("history.csv"), e))?;
         self.dir
             .write_checkpoint(run, self.config)
@@ -526,6 +530,7 @@ impl<'a> RunFiles<'a> {
             "seed": self.config.optimizer.seed,
             "fitness": F(bf),
             "params": params_json(&best),
+            "scales": scales_json(&best),
             "metrics": metrics,
             "evaluations": run.evaluations,
             "iterations": run.iteration.saturating_sub(1),
@@ -557,11 +562,11 @@ impl<E: From<Error>> Observer<E> for RunFiles<'_> {
 }
 
 /// history.csv: iteration, evaluations, best, mean, std, then the best
-/// vector by parameter name.
-pub fn history_csv(run: &Run) -> String {
+/// vector by parameter name (`names`, one per entry).
+pub fn history_csv(run: &Run, names: &[String]) -> String {
     let mut s = String::from("iteration,evaluations,best,mean,std");
-    for i in 0..run.dim() {
-        let _ = write!(s, ",best.{}", param_name(i));
+    for n in names.iter().take(run.dim()) {
+        let _ = write!(s, ",best.{n}");
     }
     s.push('\n');
     for r in &run.history {
@@ -615,13 +620,21 @@ pub fn metrics_json(m: &Metrics) -> serde_json::Value {
     serde_json::Value::Object(o)
 }
 
-/// Params by name, as best.json and `--params` files hold them.
+/// Params by name, as best.json and `--params` files hold them (tuned
+/// scales as their log10, `x.log10_e_scale`, ...).
 pub fn params_json(p: &Params) -> serde_json::Value {
     let mut m = serde_json::Map::new();
-    for (i, v) in p.to_vector().into_iter().enumerate() {
-        m.insert(param_name(i), serde_json::json!(v));
+    for (n, v) in p.layout().names().into_iter().zip(p.to_vector()) {
+        m.insert(n, serde_json::json!(v));
     }
     serde_json::Value::Object(m)
+}
+
+/// Tuned scales by axis, `{"x": {"e_scale": ...}, ...}` (best.json), or
+/// null when the scales were the config's.
+pub fn scales_json(p: &Params) -> serde_json::Value {
+    p.scales()
+        .map_or(serde_json::Value::Null, |a| serde_json::json!(a))
 }
 
 /// Read params by name from a JSON file: either `{"x.ke": ...}` or a
@@ -636,8 +649,15 @@ pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
     let layout = Layout {
         law: Law::Fofpid,
         kc: None,
+        scales: None,
     };
-    let mut vec = Vec::with_capacity(layout.dim() + 1);
+    let all = Layout {
+        law: Law::Fofpid,
+        kc: Some([0.0, 0.0]),
+        scales: Some(Default::default()),
+    };
+    let scale_names: Vec<String> = all.names().split_off(layout.dim() + 1);
+    let mut vec = Vec::with_capacity(all.dim());
     for n in layout.names() {
         let x = obj.get(&n).and_then(|x| x.as_f64()).ok_or_else(|| {
             Error::params(field, format!("missing or non-numeric parameter {n:?}"))
@@ -650,15 +670,29 @@ pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
                 .ok_or_else(|| Error::params(field, "kc must be a number"))?,
         );
     }
+    if scale_names.iter().any(|n| obj.contains_key(n)) {
+        for n in &scale_names {
+            let x = obj.get(n).and_then(|x| x.as_f64()).ok_or_else(|| {
+                Error::params(
+                    field,
+                    format!(
+                        "missing or non-numeric parameter {n:?} (tuned scales come nine together)"
+                    ),
+                )
+            })?;
+            vec.push(x);
+        }
+    }
+    let known = all.names();
     for k in obj.keys() {
-        if !(0..=layout.dim()).any(|i| param_name(i) == *k) {
+        if !known.contains(k) {
             return Err(Error::params(
                 field,
                 format!("unknown parameter name {k:?}"),
             ));
         }
     }
-    Params::from_vector(&vec)
+    Params::from_layout(&all, &vec)
 }
 
 #[cfg(test)]
@@ -700,5 +734,23 @@ mod tests {
         let wrapped = serde_json::json!({"params": params_json(&p), "fitness": 1.0}).to_string();
         assert_eq!(params_from_json(&wrapped, "params").unwrap(), p);
         assert!(params_from_json("{\"x.ke\": 1}", "params").is_err());
+        // Tuned scales travel by name, all nine or none.
+        let layout = Layout {
+            law: Law::Fofpid,
+            kc: None,
+            scales: Some(Default::default()),
+        };
+        let mut v = p.to_vector();
+        v.extend([2.0, 3.0, 1.0, 3.0, 5.0, 1.0, 3.0, 5.0, 1.0]);
+        let q = Params::from_layout(&layout, &v).unwrap();
+        let j = params_json(&q);
+        assert_eq!(j["x.log10_de_scale"], 3.0);
+        assert_eq!(params_from_json(&j.to_string(), "params").unwrap(), q);
+        assert_eq!(scales_json(&q)["x"]["e_scale"], 100.0);
+        assert_eq!(scales_json(&p), serde_json::Value::Null);
+        let mut partial = j.clone();
+        partial.as_object_mut().unwrap().remove("ys.log10_u_scale");
+        let e = params_from_json(&partial.to_string(), "params").unwrap_err();
+        assert!(e.message.contains("ys.log10_u_scale"), "{e}");
     }
 }

@@ -17,6 +17,7 @@ import polars as pl
 
 from .. import _core
 from ..config import SimConfig
+from ..optim import split_vector
 from ..params import Params
 from ..results import simulate
 from ..study import RunResult, StudyOutcome, StudySpec, friedman
@@ -104,7 +105,9 @@ def write_report(
     for r in results:
         if r.algorithm not in best_run or r.fitness < best_run[r.algorithm].fitness:
             best_run[r.algorithm] = r
-    best = {a: Params.from_vector(r.best, check_bounds=False) for a, r in best_run.items()}
+    split = {a: split_vector(r.best, cfg) for a, r in best_run.items()}
+    best = {a: p for a, (p, _) in split.items()}
+    configs = {a: c for a, (_, c) in split.items()}
 
     # The figures first: with a ClusterMap they are drawn on its workers
     # while this process computes the tables.
@@ -116,7 +119,7 @@ def write_report(
     for a, p in best.items():
         for name in spec.contours:
             path = figs / f"tracking_{a}_{name}.png"
-            jobs.append(("tracking", path, a, name, p, cfg))
+            jobs.append(("tracking", path, a, name, p, configs[a]))
             fig_paths.append(path)
     pending = None
     if pmap is None:
@@ -128,7 +131,7 @@ def write_report(
         list(pmap(_draw_job, jobs))
     try:
         fr = friedman(results)
-        tables = study_tables(spec, results, best, fr)
+        tables = study_tables(spec, results, best, fr, configs)
         if pending is not None:
             pending.result()
     except BaseException:
@@ -172,6 +175,7 @@ _TITLES = {
         "beside the paper's Table 5"
     ),
     "published_gains": "The paper's own Table 4 gains run in this simulator, beside its Table 5",
+    "tuned_scales": "The normalisation scales tuned with the gains (tune_scales), per algorithm",
     "runs": "Every run",
     "statistics": "Final fitness over seeds (median, quartiles, best, worst; mean Friedman rank)",
     "ranksum_pvalues": "Pairwise Wilcoxon rank-sum p-values (two-sided)",

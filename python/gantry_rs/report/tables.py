@@ -178,15 +178,38 @@ def to_html_table(df: pl.DataFrame, digits: int = 4) -> str:
     return "".join(out)
 
 
+def scales_table(configs: Dict[str, SimConfig]) -> pl.DataFrame:
+    """The normalisation scales each algorithm's best runs under (tuned
+    with ``tune_scales``), one row per algorithm and axis."""
+    rows = []
+    for alg, c in configs.items():
+        for axis in AXES:
+            s = getattr(c.axes, axis)
+            rows.append(
+                {
+                    "algorithm": display_name(alg),
+                    "axis": axis,
+                    "e_scale": s.e_scale,
+                    "de_scale": s.de_scale,
+                    "u_scale": s.u_scale,
+                }
+            )
+    return pl.DataFrame(rows)
+
+
 def study_tables(
     spec: StudySpec,
     results: Sequence[RunResult],
     best: Dict[str, Params],
     fr: Dict[str, Any],
+    configs: Optional[Dict[str, SimConfig]] = None,
 ) -> Dict[str, pl.DataFrame]:
-    """Every table of the report, written to ``tables/`` by the caller."""
+    """Every table of the report, written to ``tables/`` by the caller.
+    ``configs``: the config each algorithm's best runs under (with tuned
+    scales, its own); by default the study's."""
     cfg = spec.config
-    per_contour = {a: evaluate(p, list(spec.contours), cfg) for a, p in best.items()}
+    configs = configs or {a: cfg for a in best}
+    per_contour = {a: evaluate(p, list(spec.contours), configs[a]) for a, p in best.items()}
     tables: Dict[str, pl.DataFrame] = {
         "table4_gains": table4(best),
         "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
@@ -203,6 +226,8 @@ def study_tables(
         ),
         "statistics": summary_statistics(results, fr),
     }
+    if cfg.tune_scales:
+        tables["tuned_scales"] = scales_table(configs)
     if len({r.seed for r in results}) >= 2:
         tables["ranksum_pvalues"] = pairwise_ranksums(results)
     return tables

@@ -80,9 +80,12 @@ def run_task(
     cfg = SimConfig.from_toml(task["config"])
     dim = cfg.dim
     init = initial_population(task["seed"], task["population"], dim)
-    if cfg.tune_kc:
-        lo, hi = cfg.kc_bounds
-        init[:, 18] = lo + (hi - lo) * (init[:, 18] - 0.1) / 1.8
+    # The draw is in the gains' box [0.1, 1.9]; kc and the log10 scales, when
+    # tuned, take the same uniform draw mapped onto their own boxes.
+    lower, upper = cfg._sim.parameter_bounds()  # type: ignore[attr-defined]
+    for j in range(18, dim):
+        lo, hi = lower[j], upper[j]
+        init[:, j] = lo + (hi - lo) * (init[:, j] - 0.1) / 1.8
     r = tune(
         task["algorithm"],
         contours=task["contours"],
@@ -99,7 +102,7 @@ def run_task(
             algorithm=task["algorithm"],
             seed=task["seed"],
             fitness=r.fitness,
-            best=[float(v) for v in r.best.to_vector()],
+            best=[float(v) for v in r.x],
             evaluations=r.evaluations,
             iterations=r.iterations,
             history={

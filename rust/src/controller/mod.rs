@@ -14,7 +14,7 @@ pub use fofpid::{
     AxisGains, ControllerLanes, ControllerLanesState, Fofpid, FofpidState, FOFPID_GAINS,
 };
 
-use crate::config::{AxisScale, Config};
+use crate::config::{Axes, AxisScale, Config, ScaleBounds, MAX_LOG_SCALE, SCALE_NAMES};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -64,21 +64,35 @@ pub const GAIN_NAMES: [&str; 6] = ["ke", "kde", "alpha", "beta", "mu", "lambda"]
 pub const GAIN_BOUNDS: [f64; 2] = [FOFPID_GAINS[0].lower, FOFPID_GAINS[0].upper];
 
 /// The flat parameter vector of a law: its gains for X, YM and YS, then the
-/// cross-coupling gain `kc` when it is tuned.
+/// cross-coupling gain `kc` when it is tuned, then the nine normalisation
+/// scales in log10 (`x.log10_e_scale`, ..., `ys.log10_u_scale`) when they
+/// are.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Layout {
     pub law: Law,
     /// `kc`'s box when `kc` is a parameter.
     pub kc: Option<[f64; 2]>,
+    /// The scales' box (decades) when the scales are parameters.
+    pub scales: Option<ScaleBounds>,
+}
+
+/// Entries the tuned scales add to the vector: three per axis.
+pub const SCALE_ENTRIES: usize = 9;
+
+/// A tuned scale from its vector entry (log10): every path that turns the
+/// entry into a scale goes through here, so they agree to the bit.
+pub fn scale_of_log(x: f64) -> f64 {
+    10f64.powf(x)
 }
 
 impl Layout {
     /// The layout a config tunes: its `controller`'s gains (`tune_kc` adds
-    /// `kc` in `kc_bounds`).
+    /// `kc` in `kc_bounds`, `tune_scales` the scales in `scale_bounds`).
     pub fn of(cfg: &Config) -> Layout {
         Layout {
             law: cfg.controller,
             kc: cfg.tune_kc.then_some(cfg.kc_bounds),
+            scales: cfg.tune_scales.then_some(cfg.scale_bounds),
         }
     }
 
@@ -89,16 +103,27 @@ impl Layout {
 
     /// Entries of the vector.
     pub fn dim(&self) -> usize {
-        3 * self.per_axis() + self.kc.is_some() as usize
+        3 * self.per_axis()
+            + self.kc.is_some() as usize
+            + SCALE_ENTRIES * self.scales.is_some() as usize
     }
 
-    /// Name of entry `i`, e.g. `ym.kde` or `kc`.
+    /// Name of entry `i`, e.g. `ym.kde`, `kc` or `x.log10_e_scale`.
     pub fn name(&self, i: usize) -> String {
         let n = self.per_axis();
-        if i >= 3 * n {
-            "kc".to_string()
+        if i < 3 * n {
+            return format!("{}.{}", AXIS_NAMES[i / n], self.law.gains()[i % n].name);
+        }
+        let j = i - 3 * n;
+        if self.kc.is_some() && j == 0 {
+            return "kc".to_string();
+        }
+        let k = j - self.kc.is_some() as usize;
+        if self.scales.is_some() && k < SCALE_ENTRIES {
+            format!("{}.log10_{}", AXIS_NAMES[k / 3], SCALE_NAMES[k % 3])
         } else {
-            format!("{}.{}", AXIS_NAMES[i / n], self.law.gains()[i % n].name)
+            // Past the end: what a vector with kc would call it.
+            "kc".to_string()
         }
     }
 
@@ -115,17 +140,28 @@ impl Layout {
             lower.push(lo);
             upper.push(hi);
         }
+        if let Some(b) = self.scales {
+            for _ in 0..3 {
+                for [lo, hi] in b.per_axis() {
+                    lower.push(lo);
+                    upper.push(hi);
+                }
+            }
+        }
         (lower, upper)
     }
 }
 
-/// The tuned parameters: each axis's gains of one law (X, YM, YS), and the
-/// cross-coupling gain `kc` when it is a parameter.
+/// The tuned parameters: each axis's gains of one law (X, YM, YS), the
+/// cross-coupling gain `kc` when it is a parameter, and the normalisation
+/// scales (log10, X, YM, YS, each `e_scale, de_scale, u_scale`) when they
+/// are; without them the config's `axes` apply.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Params {
     pub law: Law,
     gains: [[f64; MAX_GAINS]; 3],
     pub kc: Option<f64>,
+    pub log_scales: Option<[f64; SCALE_ENTRIES]>,
 }
 
 /// Most gains a law has per axis.
@@ -154,6 +190,7 @@ impl Params {
         let layout = Layout {
             law,
             kc: Some([0.0, 0.0]),
+            scales: None,
         };
         for (i, x) in v.iter().enumerate() {
             if !x.is_finite() {
@@ -180,7 +217,79 @@ impl Params {
             law,
             gains,
             kc: v.get(n).copied(),
+            log_scales: None,
         })
+    }
+
+    /// From a vector of `layout`: the law's gains [, kc] as
+    /// [`Params::from_law_vector`] reads them, and, when the layout tunes
+    /// the scales, optionally followed by the nine log10 scales (a vector
+    /// without them runs under the config's `axes`).
+    pub fn from_layout(layout: &Layout, v: &[f64]) -> Result<Params> {
+        let n = 3 * layout.per_axis();
+        let with_scales = layout.scales.is_some()
+            && matches!(v.len().checked_sub(SCALE_ENTRIES), Some(m) if m == n || m == n + 1);
+        if !with_scales {
+            if layout.scales.is_some() && v.len() != n && v.len() != n + 1 {
+                return Err(Error::params(
+                    "params",
+                    format!(
+                        "need {} values ({} with kc) with the tuned scales, or {n} ({}) \
+                         without them, got {}",
+                        n + SCALE_ENTRIES,
+                        n + SCALE_ENTRIES + 1,
+                        n + 1,
+                        v.len()
+                    ),
+                ));
+            }
+            return Self::from_law_vector(layout.law, v);
+        }
+        let (head, tail) = v.split_at(v.len() - SCALE_ENTRIES);
+        let mut p = Self::from_law_vector(layout.law, head)?;
+        let named = Layout {
+            law: layout.law,
+            kc: p.kc.map(|_| [0.0, 0.0]),
+            scales: layout.scales,
+        };
+        let mut s = [0.0; SCALE_ENTRIES];
+        for (k, (&x, out)) in tail.iter().zip(&mut s).enumerate() {
+            if !(x.is_finite() && x.abs() <= MAX_LOG_SCALE) {
+                return Err(Error::params(
+                    named.name(head.len() + k),
+                    format!(
+                        "log10 of a scale must be finite and within +-{MAX_LOG_SCALE}, got {x:?}"
+                    ),
+                ));
+            }
+            *out = x;
+        }
+        p.log_scales = Some(s);
+        Ok(p)
+    }
+
+    /// The tuned scales as scales (10^x), if they are parameters.
+    pub fn scales(&self) -> Option<Axes> {
+        self.log_scales.map(|s| {
+            let axis = |a: usize| {
+                AxisScale::from_array(std::array::from_fn(|k| scale_of_log(s[3 * a + k])))
+            };
+            Axes {
+                x: axis(0),
+                ym: axis(1),
+                ys: axis(2),
+            }
+        })
+    }
+
+    /// The layout of this vector (its entries' names; the boxes are
+    /// placeholders).
+    pub fn layout(&self) -> Layout {
+        Layout {
+            law: self.law,
+            kc: self.kc.map(|_| [0.0, 0.0]),
+            scales: self.log_scales.map(|_| ScaleBounds::default()),
+        }
     }
 
     /// FOFPID's gains by name.
@@ -193,6 +302,7 @@ impl Params {
             law: Law::Fofpid,
             gains,
             kc,
+            log_scales: None,
         }
     }
 
@@ -201,10 +311,12 @@ impl Params {
         &self.gains[a][..self.law.gains().len()]
     }
 
-    /// The flat vector (with `kc` last when it is set).
+    /// The flat vector (then `kc` when it is set, then the log10 scales
+    /// when they are).
     pub fn to_vector(&self) -> Vec<f64> {
         let mut v: Vec<f64> = (0..3).flat_map(|a| self.axis(a).to_vec()).collect();
         v.extend(self.kc);
+        v.extend(self.log_scales.iter().flatten());
         v
     }
 }
@@ -214,6 +326,7 @@ pub fn param_name(i: usize) -> String {
     Layout {
         law: Law::Fofpid,
         kc: Some([0.0, 0.0]),
+        scales: None,
     }
     .name(i)
 }
@@ -293,5 +406,83 @@ mod tests {
         v[11] = 2.0; // ym.lambda, a fractional order
         let e = Params::from_vector(&v).unwrap_err();
         assert_eq!(e.field, "ym.lambda");
+    }
+
+    #[test]
+    fn tuned_scales_follow_the_gains_and_kc() {
+        let mut cfg = Config {
+            tune_scales: true,
+            ..Config::default()
+        };
+        let l = Layout::of(&cfg);
+        assert_eq!(l.dim(), 27);
+        assert_eq!(l.name(18), "x.log10_e_scale");
+        assert_eq!(l.name(23), "ym.log10_u_scale");
+        assert_eq!(l.name(26), "ys.log10_u_scale");
+        let (lo, hi) = l.bounds();
+        let b = ScaleBounds::default();
+        assert_eq!((lo[18], hi[18]), (b.e_scale[0], b.e_scale[1]));
+        assert_eq!((lo[25], hi[25]), (b.de_scale[0], b.de_scale[1]));
+        cfg.tune_kc = true;
+        let l = Layout::of(&cfg);
+        assert_eq!(
+            (l.dim(), l.name(18), l.name(19)),
+            (28, "kc".into(), "x.log10_e_scale".into())
+        );
+        // Integer decades are exact powers of ten.
+        let mut v = vec![1.0; 19];
+        v.extend([2.0, 3.0, 1.0, 0.0, 5.0, -1.0, 4.0, 6.0, 2.0]);
+        let p = Params::from_layout(&l, &v).unwrap();
+        assert_eq!(p.kc, Some(1.0));
+        let s = p.scales().unwrap();
+        assert_eq!(
+            (s.x.e_scale, s.x.de_scale, s.x.u_scale),
+            (100.0, 1000.0, 10.0)
+        );
+        assert_eq!((s.ym.e_scale, s.ym.de_scale, s.ym.u_scale), (1.0, 1e5, 0.1));
+        assert_eq!(
+            (s.ys.e_scale, s.ys.de_scale, s.ys.u_scale),
+            (1e4, 1e6, 100.0)
+        );
+        assert_eq!(p.to_vector(), v);
+        assert_eq!(p.layout().names(), l.names());
+        // Without the scales the config's apply; a vector of another length
+        // is refused, naming both forms.
+        let plain = Params::from_layout(&l, &v[..19]).unwrap();
+        assert_eq!((plain.log_scales, plain.kc), (None, Some(1.0)));
+        let e = Params::from_layout(&l, &v[..25]).unwrap_err();
+        assert!(e.message.contains("27 values (28 with kc)"), "{e}");
+        v[20] = f64::NAN;
+        assert_eq!(
+            Params::from_layout(&l, &v).unwrap_err().field,
+            "x.log10_de_scale"
+        );
+        v[20] = 13.0;
+        assert_eq!(
+            Params::from_layout(&l, &v).unwrap_err().field,
+            "x.log10_de_scale"
+        );
+    }
+
+    #[test]
+    fn scale_bounds_are_checked() {
+        for (toml, field) in [
+            (
+                "tune_scales = true\n[scale_bounds]\ne_scale = [3.0, 1.0]\n",
+                "scale_bounds.e_scale",
+            ),
+            (
+                "[scale_bounds]\nu_scale = [-13.0, 1.0]\n",
+                "scale_bounds.u_scale",
+            ),
+        ] {
+            let e = Config::from_toml(toml).unwrap_err();
+            assert_eq!(e.field, field, "{e}");
+        }
+        let c = Config::from_toml("tune_scales = true\n[scale_bounds]\nde_scale = [2.0, 7.0]\n")
+            .unwrap();
+        assert_eq!(c.scale_bounds.de_scale, [2.0, 7.0]);
+        assert_eq!(c.scale_bounds.e_scale, ScaleBounds::default().e_scale);
+        assert_eq!(c.dim(), 27);
     }
 }

@@ -20,7 +20,7 @@ pub use scenario::Scenario;
 pub use step::Candidate;
 
 use crate::config::Config;
-use crate::controller::{ControllerLanes, Params};
+use crate::controller::{ControllerLanes, Layout, Params};
 use crate::error::Result;
 use crate::metrics::Metrics;
 use crate::plant::{DiscretePlant, MAX_LANE_ORDER};
@@ -74,9 +74,10 @@ impl Simulator {
             .unwrap_or_else(|| self.fitness_reference(v, scenarios))
     }
 
-    /// The parameters of vector `v` under this config's controller law.
+    /// The parameters of vector `v` under this config's layout (its
+    /// controller law; the tuned scales when `tune_scales`).
     pub fn params(&self, v: &[f64]) -> Result<Params> {
-        Params::from_law_vector(self.cfg.controller, v)
+        Params::from_layout(&Layout::of(&self.cfg), v)
     }
 
     /// Fitness of eq. 29 by the reference loop.

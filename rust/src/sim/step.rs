@@ -18,12 +18,15 @@ pub struct Candidate {
 }
 
 impl Candidate {
+    /// The controllers of `p` under `cfg`: `p`'s own scales when it has
+    /// them, else the config's `axes`.
     pub fn new(cfg: &Config, p: &Params) -> Result<Candidate> {
+        let s = p.scales().unwrap_or(cfg.axes);
         Ok(Candidate {
             axes: [
-                AxisController::new(p.law, p.axis(0), cfg.axes.x, cfg, "x")?,
-                AxisController::new(p.law, p.axis(1), cfg.axes.ym, cfg, "ym")?,
-                AxisController::new(p.law, p.axis(2), cfg.axes.ys, cfg, "ys")?,
+                AxisController::new(p.law, p.axis(0), s.x, cfg, "x")?,
+                AxisController::new(p.law, p.axis(1), s.ym, cfg, "ym")?,
+                AxisController::new(p.law, p.axis(2), s.ys, cfg, "ys")?,
             ],
             kc: p.kc.unwrap_or(cfg.kc),
         })
