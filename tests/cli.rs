@@ -581,3 +581,78 @@ fn a_budget_alone_and_an_algorithm_override() {
         serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap();
     assert_eq!(best["evaluations"], 50);
 }
+
+#[test]
+fn tuned_scales_travel_with_the_best_parameters() {
+    // A run that tunes the scales writes them into best.json; `evaluate
+    // --params best.json` then runs them under any config, the same bits as
+    // the gains alone under a config holding those scales.
+    let d = tmp("scales");
+    let cfg = write(
+        &d,
+        "c.toml",
+        "duration = 0.3\ntune_scales = true\n[optimizer]\nalgorithm = \"gwo\"\n\
+         max_evaluations = 40\ncontours = [\"circle\"]\n[optimizer.settings]\npopulation = 8\n",
+    );
+    let out = d.join("run");
+    let o = run(&[
+        "--quiet",
+        "tune",
+        "--config",
+        &cfg,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let best_file = out.join("best.json");
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&best_file).unwrap()).unwrap();
+    assert!(best["params"]["ys.log10_u_scale"].is_f64(), "{best}");
+    assert_eq!(best["metrics"]["circle"]["itae"], best["fitness"]);
+    let plain = write(&d, "plain.toml", "duration = 0.3\n");
+    let with_scales = run(&[
+        "evaluate",
+        "--config",
+        &plain,
+        "--params",
+        best_file.to_str().unwrap(),
+        "--contours",
+        "circle",
+    ]);
+    assert!(
+        with_scales.status.success(),
+        "{}",
+        String::from_utf8_lossy(&with_scales.stderr)
+    );
+    let s = &best["scales"];
+    let mut axes = String::from("duration = 0.3\n");
+    for a in ["x", "ym", "ys"] {
+        axes += &format!(
+            "[axes.{a}]\ne_scale = {}\nde_scale = {}\nu_scale = {}\n",
+            s[a]["e_scale"], s[a]["de_scale"], s[a]["u_scale"]
+        );
+    }
+    let fixed = write(&d, "fixed.toml", &axes);
+    let mut gains = best["params"].as_object().unwrap().clone();
+    gains.retain(|k, _| !k.contains("log10_"));
+    let gains = write(
+        &d,
+        "gains.json",
+        &serde_json::Value::Object(gains).to_string(),
+    );
+    let o = run(&[
+        "evaluate",
+        "--config",
+        &fixed,
+        "--params",
+        &gains,
+        "--contours",
+        "circle",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(with_scales.stdout, o.stdout);
+    let table = String::from_utf8_lossy(&o.stdout);
+    let itae = best["fitness"].as_f64().unwrap();
+    // The table prints the ITAE to four decimals.
+    assert!(table.contains(&format!("{itae:.4}")), "{table}\n{itae}");
+}

@@ -53,6 +53,10 @@ def test_a_vector_with_scales_runs_as_a_config_holding_them():
     assert fast[0] == g.evaluate(gains, ["circle", "star"], plain)["itae"][-1]
     # Other scales give another result (the entries are not ignored).
     assert fast[1] != fast[0]
+    # The tuned vector carries its scales under any config.
+    assert g.simulate(v, "circle", SHORT).metrics == b.metrics
+    p, c = g.split_vector(v, SHORT)
+    assert g.simulate(p, "circle", c).metrics == b.metrics
     # Without the scales, the config's own axes apply.
     assert g.simulate(gains, "circle", tuned).metrics == g.simulate(gains, "circle", SHORT).metrics
 
@@ -109,8 +113,8 @@ def test_bad_scale_entries_name_the_entry():
         g.simulate(v, "circle", cfg)
     with pytest.raises(ParamsError, match="18 or 19 or 27 or 28"):
         g.simulate(v[:24], "circle", cfg)
-    with pytest.raises(ParamsError, match="18"):
-        g.simulate(np.full(27, 1.0), "circle", SimConfig(**SHORT))
+    with pytest.raises(ParamsError, match="18 or 19 or 27 or 28"):
+        g.simulate(np.full(20, 1.0), "circle", SimConfig(**SHORT))
     with pytest.raises(ParamsError, match="27 values"):
         g.split_vector(v[:19], cfg)
 

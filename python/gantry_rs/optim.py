@@ -199,9 +199,10 @@ def split_vector(
     """The ``(Params, SimConfig)`` pair a vector of ``config``'s layout runs
     as: ``p, c = split_vector(x, cfg); simulate(p, "circle", c)`` simulates it.
 
-    Without ``tune_scales`` that is ``Params.from_vector(x)`` and ``config``
-    itself. With it, ``x`` ends in the nine log10 scales
-    (``config.parameter_names``): they become the returned config's ``axes``
+    A vector of 18 (19) entries is ``Params.from_vector(x)`` and ``config``
+    itself. One of 27 (28) ends in the nine log10 scales (as
+    ``config.parameter_names`` lists them under ``tune_scales``, where that
+    length is required): they become the returned config's ``axes``
     (converted by the core, so it runs the same bits as the vector did in
     tuning), with ``tune_scales`` off, and the rest becomes the Params.
     """
@@ -212,9 +213,9 @@ def split_vector(
             f"params: need a vector of {cfg.dim} values ({', '.join(cfg.parameter_names[-3:])} "
             f"last), got shape {v.shape}"
         )
-    if not cfg.tune_scales:
+    if v.shape[0] < 27:
         return Params.from_vector(v, check_bounds=False), cfg
-    n = cfg.dim - 9
+    n = v.shape[0] - 9
     s = _core.scales_from_log([float(t) for t in v[n:]])
     axes = {
         a: {"e_scale": s[3 * i], "de_scale": s[3 * i + 1], "u_scale": s[3 * i + 2]}

@@ -84,15 +84,13 @@ class SimResult:
         return iter((self.time, self.outputs))
 
 
-def _params_vector(params: ParamsLike, cfg: Optional[SimConfig] = None) -> np.ndarray:
-    """The vector of ``params``: 18 gains [, kc]; under a ``tune_scales``
-    config also followed by the nine log10 scales."""
+def _params_vector(params: ParamsLike) -> np.ndarray:
+    """The vector of ``params``: 18 gains [, kc], optionally followed by the
+    nine log10 scales (a tuned vector, which runs under its own scales)."""
     if isinstance(params, Params):
         return params.to_vector()
     arr = np.asarray(params, dtype=float)
-    dims = [_DIM, _DIM + 1]
-    if cfg is not None and cfg.tune_scales:
-        dims += [_DIM + 9, _DIM + 10]
+    dims = [_DIM, _DIM + 1, _DIM + 9, _DIM + 10]
     if arr.ndim != 1 or arr.shape[0] not in dims:
         want = " or ".join(map(str, dims))
         raise ParamsError(
@@ -127,14 +125,14 @@ def simulate(
 
     Parameters
     ----------
-    params : Params or array of 18 (19 with kc) values in specification §6 order;
-        under a ``tune_scales`` config also a tuned vector (the nine log10
-        scales last), which runs under its own scales.
+    params : Params or array of 18 (19 with kc) values in specification §6 order,
+        or a tuned vector with the nine log10 scales last (``TuneResult.x``
+        under ``tune_scales``), which runs under its own scales.
     contour : a paper contour name ('circle', 'heart', 'bow', 'star') or a Nurbs.
     config : SimConfig, a dict of fields, or None for the defaults.
     """
     cfg = resolve_config(config)
-    v = _params_vector(params, cfg)
+    v = _params_vector(params)
     curve = _contour(contour, cfg)
     cols, metrics = _core.simulate(v, curve._curve, cfg._sim)  # type: ignore[attr-defined]
     trace = pl.DataFrame({name: cols[name] for name in TRACE_COLUMNS})
@@ -165,7 +163,7 @@ def evaluate(
     if isinstance(params, np.ndarray) and params.ndim == 2:
         pop = np.ascontiguousarray(params, dtype=float)
         return _core.fitness_batch(pop, handles, sim, threads)
-    v = _params_vector(params, cfg)
+    v = _params_vector(params)
     rows = _core.evaluate_contours(v, handles, sim, threads)
     df = pl.DataFrame(
         [{"contour": c.name, **{k: r[k] for k in METRIC_KEYS}} for c, r in zip(curves, rows)],
@@ -193,5 +191,5 @@ def fitness(
 ) -> float:
     """The fitness of eq. 29: mean contour ITAE (no contour errors computed)."""
     cfg = resolve_config(config)
-    v = _params_vector(params, cfg)
+    v = _params_vector(params)
     return float(evaluate(v[None, :], contours, cfg)[0])

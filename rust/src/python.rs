@@ -477,11 +477,8 @@ fn population_rows(
     let shape = population.shape().to_vec();
     let dim = shape[1];
     let n = 3 * crate::controller::FOFPID_GAINS.len();
-    let mut dims = vec![n, n + 1];
-    if sim.sim.cfg.tune_scales {
-        let k = crate::controller::SCALE_ENTRIES;
-        dims.extend([n + k, n + k + 1]);
-    }
+    let k = crate::controller::SCALE_ENTRIES;
+    let dims = [n, n + 1, n + k, n + k + 1];
     if !dims.contains(&dim) {
         let want: Vec<String> = dims.iter().map(|d| format!("(rows, {d})")).collect();
         return Err(ParamsError::new_err(format!(

@@ -222,23 +222,24 @@ impl Params {
     }
 
     /// From a vector of `layout`: the law's gains [, kc] as
-    /// [`Params::from_law_vector`] reads them, and, when the layout tunes
-    /// the scales, optionally followed by the nine log10 scales (a vector
-    /// without them runs under the config's `axes`).
+    /// [`Params::from_law_vector`] reads them, optionally followed by the
+    /// nine log10 scales. A vector with them carries its own scales under
+    /// any config (as a best.json does); one without them runs under the
+    /// config's `axes`, with or without `tune_scales`.
     pub fn from_layout(layout: &Layout, v: &[f64]) -> Result<Params> {
         let n = 3 * layout.per_axis();
-        let with_scales = layout.scales.is_some()
-            && matches!(v.len().checked_sub(SCALE_ENTRIES), Some(m) if m == n || m == n + 1);
+        let with_scales =
+            matches!(v.len().checked_sub(SCALE_ENTRIES), Some(m) if m == n || m == n + 1);
         if !with_scales {
-            if layout.scales.is_some() && v.len() != n && v.len() != n + 1 {
+            if v.len() != n && v.len() != n + 1 {
                 return Err(Error::params(
                     "params",
                     format!(
-                        "need {} values ({} with kc) with the tuned scales, or {n} ({}) \
-                         without them, got {}",
+                        "need {n} values ({} with kc), or {} ({}) with the nine log10 scales, \
+                         got {}",
+                        n + 1,
                         n + SCALE_ENTRIES,
                         n + SCALE_ENTRIES + 1,
-                        n + 1,
                         v.len()
                     ),
                 ));
@@ -250,7 +251,7 @@ impl Params {
         let named = Layout {
             law: layout.law,
             kc: p.kc.map(|_| [0.0, 0.0]),
-            scales: layout.scales,
+            scales: Some(layout.scales.unwrap_or_default()),
         };
         let mut s = [0.0; SCALE_ENTRIES];
         for (k, (&x, out)) in tail.iter().zip(&mut s).enumerate() {
@@ -451,7 +452,13 @@ mod tests {
         let plain = Params::from_layout(&l, &v[..19]).unwrap();
         assert_eq!((plain.log_scales, plain.kc), (None, Some(1.0)));
         let e = Params::from_layout(&l, &v[..25]).unwrap_err();
-        assert!(e.message.contains("27 values (28 with kc)"), "{e}");
+        assert!(
+            e.message.contains("or 27 (28) with the nine log10 scales"),
+            "{e}"
+        );
+        // A vector with the scales carries them under any config.
+        let plain_layout = Layout::of(&Config::default());
+        assert_eq!(Params::from_layout(&plain_layout, &v).unwrap(), p);
         v[20] = f64::NAN;
         assert_eq!(
             Params::from_layout(&l, &v).unwrap_err().field,
