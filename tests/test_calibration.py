@@ -169,6 +169,27 @@ def test_calibrate_paper_quick_writes_its_tables(tmp_path):
     assert (tmp_path / "ratios.png").stat().st_size > 10_000
 
 
+def test_calibrate_paper_reads_ate_both_ways_on_request(tmp_path):
+    import subprocess
+    import sys
+
+    import polars as pl
+
+    cmd = [sys.executable, "-m", "gantry_rs", "calibrate-paper", "--quick", "--ate", "contour"]
+    r = subprocess.run(
+        [*cmd, "--iterations", "3", "--population", "6", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    ranking = pl.read_csv(tmp_path / "ranking.csv")
+    assert ranking.height == 4 and set(ranking["ate"]) == {"contour"}
+    assert all(n.endswith("/ate-contour") for n in ranking["hypothesis"])
+    bad = subprocess.run([*cmd[:-1], "sideways"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--ate" in bad.stderr
+
+
 def test_contour_ate_reads_the_contour_error_and_changes_nothing_else():
     z = np.log10([200, 6000, 10, 1300, 1.3e5, 10])
     track = simulate_cells(GAINS, Hypothesis(), z, ["star"], SHORT)

@@ -99,15 +99,18 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
     if args.population < 4:
         raise UsageError(f"--population: must be >= 4, got {args.population}")
     config = _config(args.config)
+    ate = {"tracking": ("tracking",), "contour": ("contour",), "both": ("tracking", "contour")}[
+        args.ate
+    ]
     if args.quick:
         # Two readings, two wirings, one ITAE mode, shared Y: the command's
         # shape in well under a minute.
         cands = hypotheses(
-            ("literal", "mu-lambda"), ("superposition", "omitted"), ("mean",), (True,)
+            ("literal", "mu-lambda"), ("superposition", "omitted"), ("mean",), (True,), ate
         )
         iterations, population, zoom = min(args.iterations, 12), min(args.population, 12), (0.5,)
     else:
-        cands = hypotheses(READINGS, COUPLINGS, ITAE_MODES, (True, False))
+        cands = hypotheses(READINGS, COUPLINGS, ITAE_MODES, (True, False), ate)
         iterations, population, zoom = args.iterations, args.population, (0.5, 0.1)
     gains = {a: Params.paper(a) for a in ("PSO", "IWO", "BBO", "GWO")}
     out = _output_dir(args.out)
@@ -321,6 +324,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     c.add_argument("--iterations", type=int, default=30, help="iterations per search (30)")
     c.add_argument("--population", type=int, default=20, help="population per search (20)")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--ate",
+        choices=("tracking", "contour", "both"),
+        default="tracking",
+        help="what the published ATE and TESD are read as: the tracking error (default), "
+        "the contour error (the distance to the curve; about 4 times the cost per run), "
+        "or both readings as separate hypotheses",
+    )
     c.add_argument("--config", help="TOML SimConfig file (every other setting)")
     args = ap.parse_args(argv)
     commands = {

@@ -70,7 +70,7 @@ ITAE_MODES: Tuple[str, ...] = ("mean", "sum")
 #: What a published ATE and TESD measure: the tracking error (the distance
 #: from the carriage to its reference point, eq. 30-31 as this package reads
 #: them) or the contour error (the distance to the curve, without the lag
-#: along it; 15 times the cost to simulate).
+#: along it; about 4 times the cost to simulate).
 ATE_MODES: Tuple[str, ...] = ("tracking", "contour")
 #: The three metrics of a published cell, in order.
 CELL_METRICS: Tuple[str, ...] = ("ate", "tesd", "itae")

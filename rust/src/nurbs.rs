@@ -321,7 +321,16 @@ pub struct Projector {
     breaks: Vec<f64>,
     /// Bounding boxes of blocks of `BLOCK` segments: (xmin, xmax, ymin, ymax).
     boxes: Vec<[f64; 4]>,
+    /// The curve's point at each breakpoint.
+    break_pts: Vec<[f64; 2]>,
+    /// A bound on the distance between the curve and its polyline: the
+    /// largest distance from a curve point to its segment's chord, sampled
+    /// at `SAG_SAMPLES` interior points of every segment, doubled.
+    sag: f64,
 }
+
+/// Interior points per segment sampled for the polyline's deviation bound.
+const SAG_SAMPLES: usize = 7;
 
 const BLOCK: usize = 32;
 
@@ -359,6 +368,33 @@ impl Projector {
             boxes.push(bx);
             b0 = b1;
         }
+        let mut sag: f64 = 0.0;
+        for s in 0..nseg {
+            let (a, b) = (pts[s], pts[s + 1]);
+            let ab = [b[0] - a[0], b[1] - a[1]];
+            let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+            for k in 1..=SAG_SAMPLES {
+                let f = k as f64 / (SAG_SAMPLES + 1) as f64;
+                let p = curve.point(us[s] + f * (us[s + 1] - us[s]));
+                let ap = [p[0] - a[0], p[1] - a[1]];
+                let t = if l2 > 0.0 {
+                    ((ap[0] * ab[0] + ap[1] * ab[1]) / l2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                sag = sag.max((ap[0] - t * ab[0]).hypot(ap[1] - t * ab[1]));
+            }
+        }
+        // Doubled for the deviation between samples; plus a rounding floor
+        // relative to the curve's extent.
+        let extent = boxes.iter().fold(0.0f64, |m, b| {
+            m.max(b[0].abs())
+                .max(b[1].abs())
+                .max(b[2].abs())
+                .max(b[3].abs())
+        });
+        let sag = 2.0 * sag + 1e-12 * extent;
+        let break_pts = breaks.iter().map(|&u| curve.point(u)).collect();
         Projector {
             curve: curve.clone(),
             us,
@@ -366,21 +402,58 @@ impl Projector {
             seg_span,
             breaks,
             boxes,
+            break_pts,
+            sag,
         }
     }
 
-    /// Nearest segment: (squared distance, segment index, fraction along it).
-    fn nearest_segment(&self, q: [f64; 2], skip_span: Option<usize>) -> Option<(f64, usize, f64)> {
-        let mut best: Option<(f64, usize, f64)> = None;
+    /// Squared distance from `q` to segment `s` and the fraction along it.
+    #[inline]
+    fn segment_distance(&self, q: [f64; 2], s: usize) -> (f64, f64) {
+        let a = self.pts[s];
+        let b = self.pts[s + 1];
+        let ab = [b[0] - a[0], b[1] - a[1]];
+        let aq = [q[0] - a[0], q[1] - a[1]];
+        let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+        let t = if l2 > 0.0 {
+            ((aq[0] * ab[0] + aq[1] * ab[1]) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = [aq[0] - t * ab[0], aq[1] - t * ab[1]];
+        (d[0] * d[0] + d[1] * d[1], t)
+    }
+
+    /// Nearest segment: (squared distance, segment index, fraction along
+    /// it). `seed`, a segment likely to be near (the previous answer of a
+    /// sequence of nearby points), starts the search: its distance prunes
+    /// the blocks that cannot hold a nearer one. The answer is the nearest
+    /// segment with or without a seed; only among segments at exactly the
+    /// same distance may the seed change which one is returned.
+    ///
+    /// `within`: only segments at a squared distance below it count (None
+    /// when there is none).
+    fn nearest_segment(
+        &self,
+        q: [f64; 2],
+        skip_span: Option<usize>,
+        seed: Option<usize>,
+        within: f64,
+    ) -> Option<(f64, usize, f64)> {
         let nseg = self.pts.len() - 1;
+        let mut best: Option<(f64, usize, f64)> = seed
+            .filter(|&s| s < nseg && Some(self.seg_span[s]) != skip_span)
+            .map(|s| {
+                let (d2, t) = self.segment_distance(q, s);
+                (d2, s, t)
+            })
+            .filter(|&(d2, _, _)| d2 < within);
         for (bi, bx) in self.boxes.iter().enumerate() {
             let dx = (bx[0] - q[0]).max(0.0).max(q[0] - bx[1]);
             let dy = (bx[2] - q[1]).max(0.0).max(q[1] - bx[3]);
             let lb = dx * dx + dy * dy;
-            if let Some((bd, _, _)) = best {
-                if lb > bd {
-                    continue;
-                }
+            if lb > best.map_or(within, |(bd, _, _)| bd) {
+                continue;
             }
             let s0 = bi * BLOCK;
             let s1 = ((bi + 1) * BLOCK).min(nseg);
@@ -388,19 +461,8 @@ impl Projector {
                 if Some(self.seg_span[s]) == skip_span {
                     continue;
                 }
-                let a = self.pts[s];
-                let b = self.pts[s + 1];
-                let ab = [b[0] - a[0], b[1] - a[1]];
-                let aq = [q[0] - a[0], q[1] - a[1]];
-                let l2 = ab[0] * ab[0] + ab[1] * ab[1];
-                let t = if l2 > 0.0 {
-                    ((aq[0] * ab[0] + aq[1] * ab[1]) / l2).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                let d = [aq[0] - t * ab[0], aq[1] - t * ab[1]];
-                let d2 = d[0] * d[0] + d[1] * d[1];
-                if best.is_none_or(|(bd, _, _)| d2 < bd) {
+                let (d2, t) = self.segment_distance(q, s);
+                if d2 < best.map_or(within, |(bd, _, _)| bd) {
                     best = Some((d2, s, t));
                 }
             }
@@ -411,34 +473,46 @@ impl Projector {
     /// Newton projection restricted to span `s`, starting at `u0`.
     fn refine(&self, q: [f64; 2], s: usize, u0: f64) -> (f64, f64) {
         let (a, b) = (self.breaks[s], self.breaks[s + 1]);
-        let dist2 = |u: f64| {
-            let p = self.curve.point(u);
-            (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)
-        };
+        let dist2 = |p: [f64; 2]| (p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2);
         let mut u = u0.clamp(a, b);
         let mut best_u = u;
-        let mut best_d = dist2(u);
+        let mut best_d = f64::INFINITY;
+        // Each iterate's distance comes from the derivatives evaluated there
+        // (one curve evaluation per Newton step); the last iterate, if the
+        // loop leaves before evaluating it, is evaluated on its own.
+        let mut pending = true;
         for _ in 0..30 {
             let c = self.curve.derivs(u, 2);
             let r = [c[0][0] - q[0], c[0][1] - q[1]];
+            let d = r[0] * r[0] + r[1] * r[1];
+            if d < best_d {
+                best_d = d;
+                best_u = u;
+            }
+            pending = false;
             let g = r[0] * c[1][0] + r[1] * c[1][1];
             let h = c[1][0] * c[1][0] + c[1][1] * c[1][1] + r[0] * c[2][0] + r[1] * c[2][1];
             if h <= 0.0 || !h.is_finite() {
                 break;
             }
             let un = (u - g / h).clamp(a, b);
-            let dn = dist2(un);
-            if dn < best_d {
-                best_d = dn;
-                best_u = un;
-            }
-            if (un - u).abs() <= 1e-15 * (1.0 + u.abs()) {
+            let done = (un - u).abs() <= 1e-15 * (1.0 + u.abs());
+            u = un;
+            pending = true;
+            if done {
                 break;
             }
-            u = un;
         }
-        for e in [a, b] {
-            let d = dist2(e);
+        if pending {
+            let d = dist2(self.curve.point(u));
+            if d < best_d {
+                best_d = d;
+                best_u = u;
+            }
+        }
+        // The span's ends (their points kept from construction).
+        for (e, p) in [(a, self.break_pts[s]), (b, self.break_pts[s + 1])] {
+            let d = dist2(p);
             if d < best_d {
                 best_d = d;
                 best_u = e;
@@ -449,15 +523,41 @@ impl Projector {
 
     /// `(distance, u)` of the nearest curve point to `q`.
     pub fn project(&self, q: [f64; 2]) -> (f64, f64) {
-        let Some((_, seg, t)) = self.nearest_segment(q, None) else {
-            return (f64::NAN, f64::NAN);
+        let (d, u, _) = self.project_seeded(q, Seeds::default());
+        (d, u)
+    }
+
+    /// [`Projector::project`] of each point of a sequence in turn, each
+    /// search seeded with the segments the previous point's answer came
+    /// from (a trajectory's samples lie close together, so the seeds prune
+    /// nearly every block). The distances are [`Projector::project`]'s:
+    /// the searches find the same nearest segments, and can differ only in
+    /// which of two segments at exactly the same distance they keep.
+    pub fn project_sequence(&self, qs: impl IntoIterator<Item = [f64; 2]>) -> Vec<(f64, f64)> {
+        let mut seeds = Seeds::default();
+        qs.into_iter()
+            .map(|q| {
+                let (d, u, next) = self.project_seeded(q, seeds);
+                seeds = next;
+                (d, u)
+            })
+            .collect()
+    }
+
+    fn project_seeded(&self, q: [f64; 2], seeds: Seeds) -> (f64, f64, Seeds) {
+        let Some((_, seg, t)) = self.nearest_segment(q, None, seeds.first, f64::INFINITY) else {
+            return (f64::NAN, f64::NAN, Seeds::default());
         };
         let u0 = self.us[seg] + t * (self.us[seg + 1] - self.us[seg]);
         let span = self.seg_span[seg];
         let (mut bd, mut bu) = self.refine(q, span, u0);
         // A second candidate from another span guards near self-intersections
         // and corners where the polyline's nearest span is not the curve's.
-        if let Some((_, seg2, t2)) = self.nearest_segment(q, Some(span)) {
+        // A span none of whose segments comes within `sag` of the distance
+        // found holds no nearer curve point, so only such segments count.
+        let reach = bd.sqrt() + self.sag;
+        let second = self.nearest_segment(q, Some(span), seeds.second, reach * reach);
+        if let Some((_, seg2, t2)) = second {
             let u2 = self.us[seg2] + t2 * (self.us[seg2 + 1] - self.us[seg2]);
             let (d2, uu2) = self.refine(q, self.seg_span[seg2], u2);
             if d2 < bd {
@@ -465,8 +565,19 @@ impl Projector {
                 bu = uu2;
             }
         }
-        (bd.sqrt(), bu)
+        let next = Seeds {
+            first: Some(seg),
+            second: second.map(|(_, s2, _)| s2).or(seeds.second),
+        };
+        (bd.sqrt(), bu, next)
     }
+}
+
+/// The segments a projection starts its two searches from.
+#[derive(Debug, Clone, Copy, Default)]
+struct Seeds {
+    first: Option<usize>,
+    second: Option<usize>,
 }
 
 #[cfg(test)]
@@ -536,6 +647,85 @@ mod tests {
                 "{d} vs {}",
                 rad - 25000.0
             );
+        }
+    }
+
+    /// The nearest of `n + 1` evenly spaced curve points: a brute-force
+    /// reference, exact to the sampling's resolution.
+    fn brute_force(c: &Nurbs, q: [f64; 2], dense: &[[f64; 2]]) -> f64 {
+        let _ = c;
+        dense
+            .iter()
+            .map(|p| (p[0] - q[0]).hypot(p[1] - q[1]))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn sequences_project_as_single_points_do() {
+        use crate::contours::{contour, Variant, CONTOUR_NAMES};
+        for name in CONTOUR_NAMES {
+            let c = contour(name, Variant::Corrected).unwrap();
+            let pr = Projector::new(&c, 128);
+            let dense: Vec<[f64; 2]> = (0..=400_000).map(|i| c.point(i as f64 / 4e5)).collect();
+            // A trajectory along the curve, offset along the normal by up
+            // to 2 mm either side and lagging along it, as tracking errors do.
+            let n = 20_000;
+            let qs: Vec<[f64; 2]> = (0..n)
+                .map(|k| {
+                    let u = (k as f64 / n as f64 - 0.002).clamp(0.0, 1.0);
+                    let d = c.derivs(u, 1);
+                    let len = d[1][0].hypot(d[1][1]).max(1e-300);
+                    let off = 2000.0 * (k as f64 * 0.0031).sin() * (k as f64 * 0.00047).cos();
+                    [d[0][0] - off * d[1][1] / len, d[0][1] + off * d[1][0] / len]
+                })
+                .collect();
+            let seq = pr.project_sequence(qs.iter().copied());
+            let mut same = 0;
+            for (k, (&q, &(d, u))) in qs.iter().zip(&seq).enumerate() {
+                let (d1, _) = pr.project(q);
+                same += usize::from(d == d1);
+                assert!(
+                    (d - d1).abs() <= 1e-9 * (1.0 + d1),
+                    "{name} sample {k}: {d} vs {d1}"
+                );
+                // The answer's point is at the stated distance.
+                let p = c.point(u);
+                assert!(((p[0] - q[0]).hypot(p[1] - q[1]) - d).abs() <= 1e-6);
+                if k % 97 == 0 {
+                    let b = brute_force(&c, q, &dense);
+                    assert!(
+                        d <= b + 1e-6 && d >= b - 2.0,
+                        "{name} sample {k}: {d} vs brute {b}"
+                    );
+                }
+            }
+            // Only exact ties between segments may resolve differently.
+            assert!(same * 1000 >= 999 * n, "{name}: {same} of {n} identical");
+        }
+    }
+
+    #[test]
+    fn points_near_corners_find_the_nearer_span() {
+        // Inside and outside the star's and the heart's sharp corners the
+        // nearest span is not always the polyline's nearest: the bound on
+        // the polyline's deviation must keep the second span's search.
+        use crate::contours::{contour, Variant};
+        for name in ["star", "heart", "bow"] {
+            let c = contour(name, Variant::Corrected).unwrap();
+            let pr = Projector::new(&c, 128);
+            let dense: Vec<[f64; 2]> = (0..=400_000).map(|i| c.point(i as f64 / 4e5)).collect();
+            for &b in pr.breaks.iter() {
+                let p = c.point(b);
+                for k in 0..64 {
+                    let ang = k as f64 * 0.1963;
+                    for r in [0.5, 3.0, 20.0, 150.0] {
+                        let q = [p[0] + r * ang.cos(), p[1] + r * ang.sin()];
+                        let (d, _) = pr.project(q);
+                        let bf = brute_force(&c, q, &dense);
+                        assert!(d <= bf + 1e-6, "{name} break {b} r {r}: {d} vs brute {bf}");
+                    }
+                }
+            }
         }
     }
 

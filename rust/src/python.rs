@@ -501,7 +501,7 @@ fn population_rows(
 /// Every metric of each row of `population` on each contour, as an array
 /// (rows, contours, 14) in `METRIC_NAMES` order (`diverged` as 0 or 1,
 /// `diverged_at` NaN when the run did not diverge). The contour errors need
-/// a trace and a projection per sample (about 15 times the run's cost):
+/// a trace and a projection per sample (about 4 times the run's cost):
 /// computed with `contour=True`, NaN otherwise. Runs in parallel over rows
 /// and contours on the reference loop; signals (Ctrl-C) are checked between
 /// chunks of rows.

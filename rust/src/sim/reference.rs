@@ -138,9 +138,9 @@ pub fn run(
         plant_state.advance(plant, u[0], u[1], u[2]);
     }
     if let Some(tr) = trace.as_deref() {
-        for i in 0..tr.t.len() {
-            let q = [tr.x[i], 0.5 * (tr.ym[i] + tr.ys[i])];
-            acc.add_contour_error(sc.contour_error(q));
+        let qs = (0..tr.t.len()).map(|i| [tr.x[i], 0.5 * (tr.ym[i] + tr.ys[i])]);
+        for d in sc.contour_errors(qs) {
+            acc.add_contour_error(d);
         }
     }
     Ok(acc.finish(cfg.ts, n, stopped))

@@ -57,6 +57,17 @@ impl Scenario {
     pub fn contour_error(&self, q: [f64; 2]) -> f64 {
         self.projector.project(q).0
     }
+
+    /// Distance from each point of a trajectory to the curve: the same
+    /// distances as [`Scenario::contour_error`] point by point, each search
+    /// seeded by the previous point's answer.
+    pub fn contour_errors(&self, qs: impl IntoIterator<Item = [f64; 2]>) -> Vec<f64> {
+        self.projector
+            .project_sequence(qs)
+            .into_iter()
+            .map(|(d, _)| d)
+            .collect()
+    }
 }
 
 /// Scenarios kept for reuse, keyed by the identity of their curve (an
