@@ -1,6 +1,8 @@
 """All six optimisers at one evaluation budget on shifted benchmark
-functions, beside two independent references: pycma (``pip install cma``)
-for CMA-ES and scipy's ``differential_evolution`` for DE.
+functions, beside independent references: pycma (``pip install cma``) for
+CMA-ES, scipy's ``differential_evolution`` for DE, and numpy
+implementations of PSO, IWO, GWO and BBO written here from the original
+papers (``np_pso`` ... ``np_bbo``).
 
     python benches/optimisers.py [--seeds 15] [--budget 3000] [--dim 18]
 
@@ -25,6 +27,7 @@ import time
 
 import gantry_rs as g
 import numpy as np
+from numpy_references import NUMPY_REFERENCES  # benches/, the script's own directory
 
 
 def shift(dim: int) -> np.ndarray:
@@ -126,6 +129,8 @@ def main() -> None:
             runners[key] = lambda fn, a=a, st=st, **k: ours(a, fn, **k, **st)
     runners["pycma"] = lambda fn, **k: pycma(fn, **k)
     runners["scipy-de"] = lambda fn, **k: scipy_de(fn, **k)
+    for a, ref in NUMPY_REFERENCES.items():
+        runners[f"numpy-{a}"] = lambda fn, ref=ref, **k: ref(fn, **k)
     print(
         f"{args.dim}-D, box [-5, 5], {args.budget} evaluations, {args.seeds} seeds; "
         "final best: median [quartiles]"
@@ -145,7 +150,9 @@ def main() -> None:
             q1, med, q3 = np.percentile(finals[key], [25, 50, 75])
             cells.append(f"{med:.3g} [{q1:.3g}, {q3:.3g}]")
         print(f"| {name} | {' | '.join(cells)} |")
-        for a, ref in (("cmaes", "pycma"), ("de", "scipy-de")):
+        pairs = [("cmaes", "pycma"), ("de", "scipy-de")]
+        pairs += [(a, f"numpy-{a}") for a in NUMPY_REFERENCES]
+        for a, ref in pairs:
             p = mannwhitneyu(finals[a], finals[ref]).pvalue
             ratio = np.median(finals[a]) / np.median(finals[ref])
             print(

@@ -1,5 +1,7 @@
-"""DE and CMA-ES against independent references at equal budgets: scipy's
-``differential_evolution`` and pycma (``cma`` on PyPI).
+"""The optimisers against independent references at equal budgets: DE
+against scipy's ``differential_evolution``, CMA-ES against pycma (``cma`` on
+PyPI), and the paper's four against numpy implementations written from the
+original papers (``benches/numpy_references.py``).
 
 The functions are shifted (optimum off the centre and off zero) in
 [-5, 5]^18. Thresholds are stated factors on the reference's median over
@@ -123,3 +125,31 @@ def test_ipop_restarts_double_the_population():
     g.optimize(f, [(-5.0, 5.0)] * 4, "cmaes", max_evaluations=20_000, seed=1, ipop=True)
     assert sizes[0] == 8  # 4 + floor(3 ln 4)
     assert max(sizes) >= 16 and all(s in (8, 16, 32, 64, 128, 256) for s in sizes[:-1])
+
+
+def _numpy_references():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benches"))
+    try:
+        from numpy_references import NUMPY_REFERENCES
+    finally:
+        sys.path.pop(0)
+    return NUMPY_REFERENCES
+
+
+@pytest.mark.parametrize("algorithm", ["pso", "iwo", "gwo", "bbo"])
+@pytest.mark.parametrize("fn", [rosenbrock, rastrigin], ids=lambda f: f.__name__)
+def test_the_papers_four_match_numpy_references(algorithm, fn):
+    """Medians over 7 seeds at 2 000 evaluations within a factor of 2.5 either
+    way (measured: 0.70 to 1.77; at 3 000 evaluations and 15 seeds 0.83 to
+    1.62 with no difference Mann-Whitney finds at 60 seeds)."""
+    ref = _numpy_references()[algorithm]
+    budget = 2000
+    ours = [
+        g.optimize(fn, BOUNDS, algorithm, max_evaluations=budget, seed=s).fitness for s in SEEDS
+    ]
+    theirs = [ref(fn, dim=DIM, budget=budget, seed=s) for s in SEEDS]
+    ratio = np.median(ours) / np.median(theirs)
+    assert 1 / 2.5 < ratio < 2.5, (algorithm, fn.__name__, ratio)
