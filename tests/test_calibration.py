@@ -2,6 +2,7 @@
 nothing else, and the fit recovers conventions it is given."""
 
 import dataclasses
+import json
 import math
 
 import gantry_rs as g
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 from gantry_rs import AxisScale, Params, SimConfig, TransferFunction
 from gantry_rs.calibration import (
+    PAPER_SCALES_LOG10,
     Hypothesis,
     calibrate,
     coupled_plant,
@@ -111,7 +113,10 @@ def test_calibration_recovers_known_conventions():
         log10_bounds=(0.0, 6.0),
         config=SHORT,
         algorithm="bbo",
-        iterations=40,
+        # 40 iterations were enough until the scales' conversion moved into
+        # the core (same values to rounding); the seed-0 search then ended at
+        # 0.082 (seed 1: 0.026), so the budget is the search's, not the fit's.
+        iterations=60,
         population=24,
         restarts=1,
         progress=False,
@@ -259,3 +264,23 @@ def test_presets_under_the_paper_conventions_read_table4_its_way(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text("ts = 0.001\n")
     assert main(["presets", "--conventions", "paper", "--config", str(cfg)]) == 2
+
+
+def test_a_toml_file_can_start_from_the_paper_conventions(tmp_path):
+    cfg = SimConfig.from_toml('preset = "paper"\n')
+    assert cfg == SimConfig.preset("paper")
+    # Its own keys override the preset's, the rest stays the preset's.
+    over = SimConfig.from_toml('preset = "paper"\nduration = 2.0\n[axes.x]\ne_scale = 50.0\n')
+    assert over.duration == 2.0 and over.axes.x.e_scale == 50.0
+    assert over.axes.x.de_scale == cfg.axes.x.de_scale and over.plant == cfg.plant
+    # The preset's scales are the recorded log10 values through the core's
+    # conversion, the same as the calibration's own.
+    assert cfg.axes.x.e_scale == pytest.approx(10 ** PAPER_SCALES_LOG10[0], rel=1e-15)
+    assert SimConfig.from_toml('preset = "spec"\n') == SimConfig()
+    with pytest.raises(g.ConfigError, match='^preset: unknown conventions "matlab"'):
+        SimConfig.from_toml('preset = "matlab"\n')
+    # The binary's run files read it too.
+    run = tmp_path / "run.toml"
+    run.write_text('preset = "paper"\n[optimizer]\nalgorithm = "gwo"\n')
+    sim_json, _ = g._core.run_config_from_toml(run.read_text())
+    assert SimConfig.from_dict(json.loads(sim_json)) == cfg

@@ -24,6 +24,8 @@ __all__ = [
     "METRIC_NAMES",
     "OUTPUT_LABELS",
     "PRESET_NAMES",
+    "CONVENTION_NAMES",
+    "PAPER_SCALES_LOG10",
     "ParamsError",
     "PlantError",
     "Simulator",
@@ -33,6 +35,7 @@ __all__ = [
     "algorithm_settings",
     "config_from_toml",
     "config_to_toml",
+    "conventions_json",
     "contour_definition",
     "default_config_json",
     "evaluate_contours",
@@ -65,6 +68,8 @@ GAIN_NAMES: List[str]
 AXIS_NAMES: List[str]
 GAIN_BOUNDS: List[float]
 CONTOUR_NAMES: List[str]
+CONVENTION_NAMES: List[str]
+PAPER_SCALES_LOG10: List[float]
 INPUT_LABELS: List[str]
 OUTPUT_LABELS: List[str]
 
@@ -97,6 +102,7 @@ class Curve:
     def __reduce__(self) -> Tuple[Any, _Curve]: ...
 
 def default_config_json() -> str: ...
+def conventions_json(name: str) -> str: ...
 def scales_from_log(v: List[float]) -> List[float]: ...
 def config_to_toml(json: str) -> str: ...
 def config_from_toml(text: str) -> str: ...

@@ -158,7 +158,8 @@ class Hypothesis:
 
     def scales(self, z: np.ndarray) -> Dict[str, AxisScale]:
         """Per-axis scales from the log10 vector ``z`` (in ``scale_names`` order)."""
-        s = 10.0 ** np.asarray(z, dtype=float)
+        # The core's conversion, as for tuned scales and the "paper" preset.
+        s = _core.scales_from_log([float(v) for v in np.asarray(z, dtype=float).ravel()])
         if self.shared_y:
             x, y = AxisScale(*s[0:3]), AxisScale(*s[3:6])
             return {"x": x, "ym": y, "ys": y}
@@ -537,19 +538,14 @@ def calibrate(
 #: star it was fitted on and 3.06 on the held-out heart and bow. Not a
 #: reproduction; see docs/reproduction.md.
 PAPER_HYPOTHESIS = Hypothesis("mu-lambda", "omitted", "mean", True, "contour")
-PAPER_SCALES_LOG10: Tuple[float, ...] = (
-    2.6136816724302574,
-    4.438769863847084,
-    0.8622830361868192,
-    1.7231325019281944,
-    1.8186199497741338,
-    0.4848205852362792,
-)
+PAPER_SCALES_LOG10: Tuple[float, ...] = tuple(_core.PAPER_SCALES_LOG10)
 
 
 def paper_conventions(base: Optional[SimConfig] = None) -> SimConfig:
     """``base`` (default ``SimConfig()``) under :data:`PAPER_HYPOTHESIS`
-    with :data:`PAPER_SCALES_LOG10`: what ``SimConfig.preset("paper")`` is."""
+    with :data:`PAPER_SCALES_LOG10`. With the default base this is the
+    core's ``"paper"`` conventions, ``SimConfig.preset("paper")`` and
+    ``preset = "paper"`` in a TOML file."""
     return PAPER_HYPOTHESIS.config(resolve_config(base), np.asarray(PAPER_SCALES_LOG10))
 
 

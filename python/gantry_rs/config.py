@@ -397,14 +397,14 @@ class SimConfig:
         typical factor of 2.45 on its training contours and 3.06 on the
         held-out ones, so it is not a reproduction; see docs/reproduction.md.
         Use it with the gains read the same way: ``gantry_rs.paper_case``.
-        """
-        if name == "spec":
-            return cls()
-        if name == "paper":
-            from .calibration import paper_conventions
 
-            return paper_conventions()
-        raise ConfigError(f"preset: unknown {name!r}; valid: spec, paper")
+        Both are defined in the Rust core, so a TOML file (or a run file for
+        the binary) can start from one: ``preset = "paper"``, its other keys
+        overriding the preset's.
+        """
+        if not isinstance(name, str):
+            raise ConfigError(f"preset: expected a name (a string), got {name!r}")
+        return cls.from_dict(json.loads(_core.conventions_json(name)))
 
 
 @functools.lru_cache(maxsize=32)

@@ -288,8 +288,21 @@ impl Config {
         Self::from_toml_table(parse_toml(text)?)
     }
 
-    /// From an already parsed TOML table (validated).
-    pub fn from_toml_table(table: toml::Table) -> Result<Config> {
+    /// From an already parsed TOML table (validated). A top-level `preset`
+    /// (`"spec"` or `"paper"`, [`crate::presets::conventions`]) is the base
+    /// the table's other keys override; without one the base is the
+    /// defaults.
+    pub fn from_toml_table(mut table: toml::Table) -> Result<Config> {
+        if let Some(p) = table.remove("preset") {
+            let name = p.as_str().ok_or_else(|| {
+                Error::config("preset", format!("expected a name (a string), got {p}"))
+            })?;
+            let base = crate::presets::conventions(name)?;
+            let mut merged: toml::Table = toml::from_str(&base.to_toml())
+                .map_err(|e| Error::config("preset", e.to_string()))?;
+            merge_tables(&mut merged, table);
+            table = merged;
+        }
         let cfg: Config = serde_path_to_error::deserialize(toml::Value::Table(table))
             .map_err(|e| serde_error(e.path().to_string(), e.inner().to_string()))?;
         cfg.validate()?;
@@ -310,6 +323,18 @@ impl Config {
 
     pub fn to_json(&self) -> String {
         serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// `over` laid over `base`: tables merge key by key, anything else replaces.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
     }
 }
 

@@ -1,9 +1,11 @@
-//! The paper's tuned gains (Table 4), entered by name.
+//! The paper's tuned gains (Table 4), entered by name, and the named
+//! simulation conventions (`preset = "paper"` in a config file).
 //!
 //! Table 4 prints each axis as (Ke, mu, Kde, lambda, beta, alpha), not in the
 //! parameter vector's order; [`row`] takes the table's order and binds each
 //! value to its named field, so nothing depends on positions.
 
+use crate::config::{AxisScale, Config};
 use crate::controller::{AxisGains, Params};
 use crate::error::{Error, Result};
 
@@ -63,9 +65,82 @@ pub fn paper(name: &str) -> Result<Params> {
     Ok(Params::fofpid(axes, None))
 }
 
+/// Names of the simulation conventions ([`conventions`]).
+pub const CONVENTION_NAMES: [&str; 2] = ["spec", "paper"];
+
+/// The normalisation recovered from the paper's Tables 4 and 5 by inverse
+/// calibration (`calibrate-paper`; docs/reproduction.md), log10 of X's
+/// `e_scale`, `de_scale`, `u_scale`, then the same for both Y axes.
+pub const PAPER_SCALES_LOG10: [f64; 6] = [
+    2.6136816724302574,
+    4.438769863847084,
+    0.8622830361868192,
+    1.7231325019281944,
+    1.8186199497741338,
+    0.4848205852362792,
+];
+
+/// Named simulation conventions: `"spec"`, the specification's defaults
+/// (`Config::default()`); `"paper"`, the conventions recovered from the
+/// paper: [`PAPER_SCALES_LOG10`] as the scales (converted as tuned scales
+/// are, [`crate::controller::scale_of_log`]) and the Y coupling models
+/// omitted (their numerators zero), everything else the defaults. (How the
+/// paper's Table 4 is read and what its ATE measures are not simulation
+/// settings; the Python `paper_case` applies them.)
+pub fn conventions(name: &str) -> Result<Config> {
+    let mut c = Config::default();
+    match name {
+        "spec" => {}
+        "paper" => {
+            let s = PAPER_SCALES_LOG10.map(crate::controller::scale_of_log);
+            c.axes.x = AxisScale::from_array([s[0], s[1], s[2]]);
+            c.axes.ym = AxisScale::from_array([s[3], s[4], s[5]]);
+            c.axes.ys = c.axes.ym;
+            c.plant.ms.num = vec![0.0];
+            c.plant.sm.num = vec![0.0];
+        }
+        other => {
+            return Err(Error::config(
+                "preset",
+                format!(
+                    "unknown conventions {other:?}; valid: {}",
+                    CONVENTION_NAMES.join(", ")
+                ),
+            ))
+        }
+    }
+    Ok(c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn conventions_by_name() {
+        assert_eq!(conventions("spec").unwrap(), Config::default());
+        let p = conventions("paper").unwrap();
+        assert_eq!(p.axes.ym, p.axes.ys);
+        assert_eq!(p.axes.x.e_scale, 10f64.powf(PAPER_SCALES_LOG10[0]));
+        assert_eq!(
+            (p.plant.ms.num.clone(), p.plant.sm.num.clone()),
+            (vec![0.0], vec![0.0])
+        );
+        assert_eq!(p.plant.ms.den, Config::default().plant.ms.den);
+        assert_eq!(conventions("papr").unwrap_err().field, "preset");
+        // A TOML file starts from its preset; its own keys override it.
+        let t =
+            Config::from_toml("preset = \"paper\"\nts = 5e-4\n[axes.x]\ne_scale = 7.0\n").unwrap();
+        assert_eq!(
+            (t.ts, t.axes.x.e_scale, t.axes.x.de_scale),
+            (5e-4, 7.0, p.axes.x.de_scale)
+        );
+        assert_eq!((t.plant.clone(), t.axes.ym), (p.plant.clone(), p.axes.ym));
+        let e = Config::from_toml("preset = \"none\"\n").unwrap_err();
+        assert_eq!(e.field, "preset");
+        let e = Config::from_toml("preset = 3\n").unwrap_err();
+        assert_eq!(e.field, "preset");
+    }
 
     #[test]
     fn gwo_vector_order() {

@@ -283,6 +283,12 @@ fn scales_from_log(v: Vec<f64>) -> Vec<f64> {
     v.into_iter().map(controller::scale_of_log).collect()
 }
 
+/// The named simulation conventions (`spec`, `paper`) as config JSON.
+#[pyfunction]
+fn conventions_json(name: &str) -> Res<String> {
+    Ok(crate::presets::conventions(name).map_err(to_py)?.to_json())
+}
+
 /// Defaults of every config field, as JSON.
 #[pyfunction]
 fn default_config_json() -> String {
@@ -1178,6 +1184,15 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(paper_preset, m)?)?;
     m.add_function(wrap_pyfunction!(run_config_from_toml, m)?)?;
     m.add("PRESET_NAMES", crate::presets::PRESET_NAMES.to_vec())?;
+    m.add(
+        "CONVENTION_NAMES",
+        crate::presets::CONVENTION_NAMES.to_vec(),
+    )?;
+    m.add(
+        "PAPER_SCALES_LOG10",
+        crate::presets::PAPER_SCALES_LOG10.to_vec(),
+    )?;
+    m.add_function(wrap_pyfunction!(conventions_json, m)?)?;
     m.add_function(wrap_pyfunction!(algorithm_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(algorithm_settings, m)?)?;
     m.add_function(wrap_pyfunction!(tune_gantry, m)?)?;
