@@ -548,30 +548,32 @@ fn resume_refuses_an_optimiser_state_no_run_can_be_in() {
     assert!(r.is_ok(), "{:?}", r.err());
 }
 
+/// `gantry-tune --quiet tune` on a run file written into a fresh directory
+/// `name`, with `extra` arguments; asserts success and returns the directory
+/// and the run directory.
+fn quick_tune(name: &str, run_file: &str, extra: &[&str]) -> (PathBuf, PathBuf) {
+    let d = tmp(name);
+    let cfg = write(&d, "c.toml", run_file);
+    let out = d.join("run");
+    let out_s = out.to_str().unwrap().to_string();
+    let mut args = vec!["--quiet", "tune", "--config", &cfg, "--out", &out_s];
+    args.extend_from_slice(extra);
+    let o = run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    (d, out)
+}
+
 #[test]
 fn a_budget_alone_and_an_algorithm_override() {
     // A run file for CMA-ES with only an evaluation budget, run as DE from
     // the command line: the population carries over, CMA-ES's own settings
     // do not, and the run spends exactly its budget.
-    let d = tmp("override");
-    let cfg = write(
-        &d,
-        "c.toml",
+    let (_, out) = quick_tune(
+        "override",
         "duration = 0.3\n[optimizer]\nalgorithm = \"cmaes\"\nmax_evaluations = 50\n\
          contours = [\"circle\"]\n[optimizer.settings]\npopulation = 8\nsigma0 = 0.2\n",
+        &["--algorithm", "de"],
     );
-    let out = d.join("run");
-    let o = run(&[
-        "--quiet",
-        "tune",
-        "--config",
-        &cfg,
-        "--algorithm",
-        "de",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rc = RunDir::open(&out).unwrap().read_config().unwrap();
     assert_eq!(rc.optimizer.algorithm, "de");
     assert_eq!(rc.optimizer.iterations, None);
@@ -587,23 +589,12 @@ fn tuned_scales_travel_with_the_best_parameters() {
     // A run that tunes the scales writes them into best.json; `evaluate
     // --params best.json` then runs them under any config, the same bits as
     // the gains alone under a config holding those scales.
-    let d = tmp("scales");
-    let cfg = write(
-        &d,
-        "c.toml",
+    let (d, out) = quick_tune(
+        "scales",
         "duration = 0.3\ntune_scales = true\n[optimizer]\nalgorithm = \"gwo\"\n\
          max_evaluations = 40\ncontours = [\"circle\"]\n[optimizer.settings]\npopulation = 8\n",
+        &[],
     );
-    let out = d.join("run");
-    let o = run(&[
-        "--quiet",
-        "tune",
-        "--config",
-        &cfg,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let best_file = out.join("best.json");
     let best: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&best_file).unwrap()).unwrap();
