@@ -2,7 +2,7 @@
 
     python -m gantry_rs reproduce --seeds 10 --out A
     python -m gantry_rs reproduce --seeds 10 --tune-scales --out B
-    python benches/tune_scales.py A B [--conventions paper]
+    python benches/tune_scales.py A B [--conventions paper | --config FILE]
 
 Each run's best is evaluated on the four contours under its own scales
 (`gantry_rs.split_vector`); the script prints, per contour, the medians of
@@ -42,8 +42,13 @@ def main() -> None:
     ap.add_argument("fixed")
     ap.add_argument("tuned")
     ap.add_argument("--conventions", default="spec")
+    ap.add_argument("--config", help="the TOML config both studies ran under (--config)")
     a = ap.parse_args()
-    base = g.SimConfig.preset(a.conventions)
+    if a.config:
+        with open(a.config, encoding="utf-8") as f:
+            base = g.SimConfig.from_toml(f.read())
+    else:
+        base = g.SimConfig.preset(a.conventions)
     tuned_cfg = base.replace(tune_scales=True)
     x, y = per_contour(a.fixed, base), per_contour(a.tuned, tuned_cfg)
     print("contour | metric: fixed scales -> tuned scales (Mann-Whitney p)")
