@@ -327,6 +327,26 @@ def test_arbitrary_curves_give_a_named_error_or_a_valid_run(degree, points, knot
     assert_valid_metrics(m)
 
 
+@pytest.mark.parametrize(
+    "num, den",
+    [
+        # Found by the property test below (they hung the balancing of the
+        # matrix exponential: a tiny leading coefficient makes the companion
+        # matrix's entries overflow to infinity, and a column sum of
+        # infinity never shrank).
+        (
+            [3.9e-263, -1e-09, 5e-324],
+            [2.2250738585072014e-308, 0.001, -1.7976931348623157e308, 2.5],
+        ),
+        ([-1.2080278262954522e255], [-1.61617962128e-312, -456096.0, -1.4418166895345248e130]),
+        ([8.4e-114, 2.5, 0.0], [1e-300, 692926.0, -793645.0, 1e9]),
+    ],
+)
+def test_plants_whose_realisation_overflows_are_refused_by_name(num, den):
+    with pytest.raises(GantryError, match=r"^plant\.x"):
+        SimConfig(plant={"x": {"num": num, "den": den}}, **SHORT)
+
+
 @HYPO
 @given(st.lists(ANY, max_size=5), st.lists(ANY, max_size=5))
 def test_arbitrary_plants_give_a_named_error_or_a_valid_run(num, den):

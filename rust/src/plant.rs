@@ -244,7 +244,10 @@ fn expm_balanced(m: &DMatrix<f64>) -> DMatrix<f64> {
                     r += a[(i, j)].abs();
                 }
             }
-            if c == 0.0 || r == 0.0 {
+            // A zero row or column needs no balancing; an infinite one
+            // cannot be balanced (dividing infinity by 4 never ends the
+            // loops below) and is reported as a non-finite result.
+            if c == 0.0 || r == 0.0 || !c.is_finite() || !r.is_finite() {
                 continue;
             }
             let s = c + r;
