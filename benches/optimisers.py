@@ -1,8 +1,8 @@
 """All six optimisers at one evaluation budget on shifted benchmark
 functions, beside independent references: pycma (``pip install cma``) for
 CMA-ES, scipy's ``differential_evolution`` for DE, and numpy
-implementations of PSO, IWO, GWO and BBO written here from the original
-papers (``np_pso`` ... ``np_bbo``).
+implementations of PSO, IWO, GWO and BBO written from the original papers;
+the functions and every reference are in ``benches/references.py``.
 
     python benches/optimisers.py [--seeds 15] [--budget 3000] [--dim 18]
 
@@ -27,34 +27,7 @@ import time
 
 import gantry_rs as g
 import numpy as np
-from numpy_references import NUMPY_REFERENCES  # benches/, the script's own directory
-
-
-def shift(dim: int) -> np.ndarray:
-    return 0.8 * (-3.5 + 7.0 * np.arange(dim) / max(dim - 1, 1))
-
-
-def sphere(z: np.ndarray) -> np.ndarray:
-    return np.sum(z * z, axis=-1)
-
-
-def rosenbrock(z: np.ndarray) -> np.ndarray:
-    z = z + 1.0  # optimum of the shifted function at the shift
-    return np.sum(100.0 * (z[..., 1:] - z[..., :-1] ** 2) ** 2 + (1.0 - z[..., :-1]) ** 2, axis=-1)
-
-
-def rastrigin(z: np.ndarray) -> np.ndarray:
-    return 10.0 * z.shape[-1] + np.sum(z * z - 10.0 * np.cos(2 * np.pi * z), axis=-1)
-
-
-FUNCTIONS = {"sphere": sphere, "rosenbrock": rosenbrock, "rastrigin": rastrigin}
-
-
-def objective(name: str, dim: int):
-    o = shift(dim)
-    f = FUNCTIONS[name]
-    return lambda x: f(np.atleast_2d(x) - o)
-
+from references import NUMPY_REFERENCES, objective, pycma, scipy_de  # benches/, this directory
 
 #: Settings other than the defaults, measured with ``--variants``.
 VARIANTS = {
@@ -70,47 +43,6 @@ VARIANTS = {
 def ours(alg: str, fn, dim: int, budget: int, seed: int, **settings) -> float:
     bounds = [(-5.0, 5.0)] * dim
     return g.optimize(fn, bounds, alg, max_evaluations=budget, seed=seed, **settings).fitness
-
-
-def pycma(fn, dim: int, budget: int, seed: int) -> float:
-    import cma
-
-    rng = np.random.default_rng(seed)
-    x0 = rng.uniform(-5, 5, dim)
-    es = cma.CMAEvolutionStrategy(
-        x0,
-        3.0,
-        {"bounds": [-5, 5], "maxfevals": budget, "seed": seed + 1, "verbose": -9},
-    )
-    best = np.inf
-    while not es.stop() and es.countevals < budget:
-        xs = es.ask()
-        f = fn(np.asarray(xs))
-        best = min(best, float(np.min(f)))
-        es.tell(xs, list(f))
-    return best
-
-
-def scipy_de(fn, dim: int, budget: int, seed: int) -> float:
-    from scipy.optimize import differential_evolution
-
-    rng = np.random.default_rng(seed)
-    init = rng.uniform(-5, 5, (30, dim))
-    r = differential_evolution(
-        lambda x: float(fn(x)[0]),
-        [(-5, 5)] * dim,
-        strategy="rand1bin",
-        mutation=0.5,
-        recombination=0.9,
-        init=init,
-        maxiter=budget // 30 - 1,
-        tol=0,
-        atol=0,
-        polish=False,
-        updating="deferred",
-        rng=seed,
-    )
-    return float(r.fun)
 
 
 def main() -> None:

@@ -1,13 +1,84 @@
-"""Independent numpy references for the paper's four optimisers (PSO, IWO,
-GWO, BBO), written from the original papers with the settings
-docs/optimisers.md gives, for ``benches/optimisers.py`` and
-``tests/test_yardsticks.py``. Each minimises ``fn`` (a function of a
-``(rows, dim)`` array) in the box [-5, 5]^dim and returns the best fitness.
+"""The benchmark functions and the independent references the optimisers
+are compared with, for ``benches/optimisers.py`` and
+``tests/test_yardsticks.py``: pycma (CMA-ES), scipy's
+``differential_evolution`` (DE), and numpy implementations of the paper's
+four (PSO, IWO, GWO, BBO) written from the original papers with the
+settings docs/optimisers.md gives. Each reference minimises ``fn`` (a
+function of a ``(rows, dim)`` array) in the box [-5, 5]^dim and returns the
+best fitness found.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def shift(dim: int) -> np.ndarray:
+    return 0.8 * (-3.5 + 7.0 * np.arange(dim) / max(dim - 1, 1))
+
+
+def sphere(z: np.ndarray) -> np.ndarray:
+    return np.sum(z * z, axis=-1)
+
+
+def rosenbrock(z: np.ndarray) -> np.ndarray:
+    z = z + 1.0  # optimum of the shifted function at the shift
+    return np.sum(100.0 * (z[..., 1:] - z[..., :-1] ** 2) ** 2 + (1.0 - z[..., :-1]) ** 2, axis=-1)
+
+
+def rastrigin(z: np.ndarray) -> np.ndarray:
+    return 10.0 * z.shape[-1] + np.sum(z * z - 10.0 * np.cos(2 * np.pi * z), axis=-1)
+
+
+FUNCTIONS = {"sphere": sphere, "rosenbrock": rosenbrock, "rastrigin": rastrigin}
+
+
+def objective(name: str, dim: int):
+    o = shift(dim)
+    f = FUNCTIONS[name]
+    return lambda x: f(np.atleast_2d(x) - o)
+
+
+def pycma(fn, dim: int, budget: int, seed: int) -> float:
+    import cma
+
+    rng = np.random.default_rng(seed)
+    x0 = rng.uniform(-5, 5, dim)
+    es = cma.CMAEvolutionStrategy(
+        x0,
+        3.0,
+        {"bounds": [-5, 5], "maxfevals": budget, "seed": seed + 1, "verbose": -9},
+    )
+    best = np.inf
+    while not es.stop() and es.countevals < budget:
+        xs = es.ask()
+        f = fn(np.asarray(xs))
+        best = min(best, float(np.min(f)))
+        es.tell(xs, list(f))
+    return best
+
+
+def scipy_de(fn, dim: int, budget: int, seed: int) -> float:
+    from scipy.optimize import differential_evolution
+
+    rng = np.random.default_rng(seed)
+    init = rng.uniform(-5, 5, (30, dim))
+    r = differential_evolution(
+        lambda x: float(fn(x)[0]),
+        [(-5, 5)] * dim,
+        strategy="rand1bin",
+        mutation=0.5,
+        recombination=0.9,
+        init=init,
+        maxiter=budget // 30 - 1,
+        tol=0,
+        atol=0,
+        polish=False,
+        updating="deferred",
+        rng=seed,
+    )
+    return float(r.fun)
+
 
 # The same budget rule as the core's: the run ends at ``budget``
 # evaluations and every schedule ends there. No code is shared with it.
