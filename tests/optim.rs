@@ -17,6 +17,19 @@ fn budget(iterations: usize) -> Budget {
     Budget::iterations(iterations)
 }
 
+/// `a` with its default settings on `p` for 6 000 evaluations (the
+/// calibration's budget).
+fn default_run(p: &Shifted, a: Algorithm, seed: u64) -> Run {
+    minimize(
+        p,
+        &Settings::default_for(a),
+        Budget::evaluations(6000),
+        seed,
+        None,
+    )
+    .unwrap()
+}
+
 #[test]
 fn shifted_sphere_accuracy() {
     let p = Shifted::new(Function::Sphere, 18, -5.0, 5.0);
@@ -33,14 +46,7 @@ fn shifted_sphere_accuracy() {
     ];
     for (a, lim) in limits {
         for seed in [1, 2, 3] {
-            let run = minimize(
-                &p,
-                &Settings::default_for(a),
-                Budget::evaluations(6000),
-                seed,
-                None,
-            )
-            .unwrap();
+            let run = default_run(&p, a, seed);
             assert_eq!(run.evaluations, 6000);
             let best = run.best().1;
             assert!(best < lim, "{a:?} seed {seed}: {best}");
@@ -57,14 +63,7 @@ fn shifted_rastrigin_progress() {
     // over 10 seeds.
     for a in ALL {
         for seed in [4, 5] {
-            let run = minimize(
-                &p,
-                &Settings::default_for(a),
-                Budget::evaluations(6000),
-                seed,
-                None,
-            )
-            .unwrap();
+            let run = default_run(&p, a, seed);
             let ratio = run.best().1 / run.history[0].best;
             assert!(ratio < 0.6, "{a:?} seed {seed}: ratio {ratio}");
         }
