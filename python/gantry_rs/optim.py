@@ -24,7 +24,7 @@ from . import _core
 from ._core import ConfigError, ParamsError
 from .config import SimConfig, _check_finite, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
-from .params import Params
+from .params import _DIM, _SCALE_ENTRIES, Params
 from .results import _contours, evaluate
 
 __all__ = [
@@ -213,9 +213,9 @@ def split_vector(
             f"params: need a vector of {cfg.dim} values ({', '.join(cfg.parameter_names[-3:])} "
             f"last), got shape {v.shape}"
         )
-    if v.shape[0] < 27:
+    if v.shape[0] < _DIM + _SCALE_ENTRIES:
         return Params.from_vector(v, check_bounds=False), cfg
-    n = v.shape[0] - 9
+    n = v.shape[0] - _SCALE_ENTRIES
     s = _core.scales_from_log([float(t) for t in v[n:]])
     axes = {
         a: {"e_scale": s[3 * i], "de_scale": s[3 * i + 1], "u_scale": s[3 * i + 2]}

@@ -24,6 +24,8 @@ BOUNDS: Tuple[float, float] = (GAIN_BOUNDS[0], GAIN_BOUNDS[1])
 #: Gains per axis and entries of the vector without ``kc`` (the core's layout).
 _PER_AXIS = len(GAIN_NAMES)
 _DIM = len(AXIS_NAMES) * _PER_AXIS
+#: Entries the tuned scales add after the gains (and kc): three per axis.
+_SCALE_ENTRIES = len(AXIS_NAMES) * 3
 
 
 @dataclass(frozen=True)

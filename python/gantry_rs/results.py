@@ -12,7 +12,7 @@ from . import _core
 from ._core import ContourError, ParamsError
 from .config import SimConfig, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
-from .params import _DIM, Params
+from .params import _DIM, _SCALE_ENTRIES, Params
 
 __all__ = ["SimResult", "simulate", "evaluate", "fitness", "METRIC_KEYS", "TRACE_COLUMNS"]
 
@@ -90,7 +90,7 @@ def _params_vector(params: ParamsLike) -> np.ndarray:
     if isinstance(params, Params):
         return params.to_vector()
     arr = np.asarray(params, dtype=float)
-    dims = [_DIM, _DIM + 1, _DIM + 9, _DIM + 10]
+    dims = [_DIM, _DIM + 1, _DIM + _SCALE_ENTRIES, _DIM + _SCALE_ENTRIES + 1]
     if arr.ndim != 1 or arr.shape[0] not in dims:
         want = " or ".join(map(str, dims))
         raise ParamsError(

@@ -533,15 +533,15 @@ impl Projector {
     /// nearly every block). The distances are [`Projector::project`]'s:
     /// the searches find the same nearest segments, and can differ only in
     /// which of two segments at exactly the same distance they keep.
-    pub fn project_sequence(&self, qs: impl IntoIterator<Item = [f64; 2]>) -> Vec<(f64, f64)> {
-        let mut seeds = Seeds::default();
-        qs.into_iter()
-            .map(|q| {
-                let (d, u, next) = self.project_seeded(q, seeds);
-                seeds = next;
-                (d, u)
-            })
-            .collect()
+    pub fn project_sequence<'a>(
+        &'a self,
+        qs: impl IntoIterator<Item = [f64; 2]> + 'a,
+    ) -> impl Iterator<Item = (f64, f64)> + 'a {
+        qs.into_iter().scan(Seeds::default(), move |seeds, q| {
+            let (d, u, next) = self.project_seeded(q, *seeds);
+            *seeds = next;
+            Some((d, u))
+        })
     }
 
     fn project_seeded(&self, q: [f64; 2], seeds: Seeds) -> (f64, f64, Seeds) {
@@ -652,8 +652,7 @@ mod tests {
 
     /// The nearest of `n + 1` evenly spaced curve points: a brute-force
     /// reference, exact to the sampling's resolution.
-    fn brute_force(c: &Nurbs, q: [f64; 2], dense: &[[f64; 2]]) -> f64 {
-        let _ = c;
+    fn brute_force(q: [f64; 2], dense: &[[f64; 2]]) -> f64 {
         dense
             .iter()
             .map(|p| (p[0] - q[0]).hypot(p[1] - q[1]))
@@ -679,7 +678,7 @@ mod tests {
                     [d[0][0] - off * d[1][1] / len, d[0][1] + off * d[1][0] / len]
                 })
                 .collect();
-            let seq = pr.project_sequence(qs.iter().copied());
+            let seq: Vec<(f64, f64)> = pr.project_sequence(qs.iter().copied()).collect();
             let mut same = 0;
             for (k, (&q, &(d, u))) in qs.iter().zip(&seq).enumerate() {
                 let (d1, _) = pr.project(q);
@@ -692,7 +691,7 @@ mod tests {
                 let p = c.point(u);
                 assert!(((p[0] - q[0]).hypot(p[1] - q[1]) - d).abs() <= 1e-6);
                 if k % 97 == 0 {
-                    let b = brute_force(&c, q, &dense);
+                    let b = brute_force(q, &dense);
                     assert!(
                         d <= b + 1e-6 && d >= b - 2.0,
                         "{name} sample {k}: {d} vs brute {b}"
@@ -721,7 +720,7 @@ mod tests {
                     for r in [0.5, 3.0, 20.0, 150.0] {
                         let q = [p[0] + r * ang.cos(), p[1] + r * ang.sin()];
                         let (d, _) = pr.project(q);
-                        let bf = brute_force(&c, q, &dense);
+                        let bf = brute_force(q, &dense);
                         assert!(d <= bf + 1e-6, "{name} break {b} r {r}: {d} vs brute {bf}");
                     }
                 }

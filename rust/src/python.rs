@@ -153,6 +153,8 @@ fn sim_or_default(sim: Option<&PySimulator>) -> Res<std::borrow::Cow<'_, Simulat
 #[pyclass(frozen, name = "Curve", module = "gantry_rs._core")]
 struct PyCurve {
     curve: Arc<Nurbs>,
+    /// Built by the first `project` call and kept for the next ones.
+    projector: std::sync::OnceLock<Projector>,
 }
 
 #[pymethods]
@@ -162,6 +164,7 @@ impl PyCurve {
     fn new(degree: usize, points: Vec<[f64; 2]>, knots: Vec<f64>, weights: Vec<f64>) -> Res<Self> {
         Ok(PyCurve {
             curve: Arc::new(Nurbs::new(degree, points, knots, weights).map_err(to_py)?),
+            projector: std::sync::OnceLock::new(),
         })
     }
 
@@ -219,9 +222,10 @@ impl PyCurve {
                 "points: coordinates must be finite, got {bad:?}"
             )));
         }
-        let c = &*self.curve;
         let (d, u): (Vec<f64>, Vec<f64>) = py.detach(|| {
-            let pr = Projector::new(c, 128);
+            let pr = self
+                .projector
+                .get_or_init(|| Projector::new(&self.curve, 128));
             qs.chunks(2).map(|p| pr.project([p[0], p[1]])).unzip()
         });
         Ok((vec1(py, d), vec1(py, u)))

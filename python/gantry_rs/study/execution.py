@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple
 
 from ..config import SimConfig
+from ..params import _DIM
 from .interrupt import _sigint_deferred
 from .spec import StudySpec, initial_population
 
@@ -83,7 +84,7 @@ def run_task(
     # The draw is in the gains' box [0.1, 1.9]; kc and the log10 scales, when
     # tuned, take the same uniform draw mapped onto their own boxes.
     lower, upper = cfg._sim.parameter_bounds()  # type: ignore[attr-defined]
-    for j in range(18, dim):
+    for j in range(_DIM, dim):
         lo, hi = lower[j], upper[j]
         init[:, j] = lo + (hi - lo) * (init[:, j] - 0.1) / 1.8
     r = tune(

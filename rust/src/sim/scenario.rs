@@ -53,20 +53,14 @@ impl Scenario {
         [self.reference.rx[0], self.reference.ry[0]]
     }
 
-    /// Distance from `q` to the curve.
-    pub fn contour_error(&self, q: [f64; 2]) -> f64 {
-        self.projector.project(q).0
-    }
-
     /// Distance from each point of a trajectory to the curve: the same
-    /// distances as [`Scenario::contour_error`] point by point, each search
-    /// seeded by the previous point's answer.
-    pub fn contour_errors(&self, qs: impl IntoIterator<Item = [f64; 2]>) -> Vec<f64> {
-        self.projector
-            .project_sequence(qs)
-            .into_iter()
-            .map(|(d, _)| d)
-            .collect()
+    /// distances as projecting point by point, each search seeded by the
+    /// previous point's answer.
+    pub fn contour_errors<'a>(
+        &'a self,
+        qs: impl IntoIterator<Item = [f64; 2]> + 'a,
+    ) -> impl Iterator<Item = f64> + 'a {
+        self.projector.project_sequence(qs).map(|(d, _)| d)
     }
 }
 
