@@ -89,6 +89,16 @@ fn population(c: &mut Criterion) {
             b.iter(|| pool.install(|| black_box(sim.fitness_batch(&pop, 18, &all))))
         });
     }
+    // Early abandoning's contour-by-contour schedule with limits no row
+    // reaches: its overhead over the plain batch.
+    let inf = vec![f64::INFINITY; pop.len() / 18];
+    group.bench_function("within_no_cut_threads_2", |b| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        b.iter(|| pool.install(|| black_box(sim.fitness_batch_within(&pop, 18, &all, &inf))))
+    });
     group.finish();
 }
 

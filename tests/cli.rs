@@ -81,7 +81,9 @@ fn short_tune_writes_the_run_directory() {
     assert_eq!(rc.optimizer.iterations, Some(4));
     let hist = std::fs::read_to_string(out.join("history.csv")).unwrap();
     assert_eq!(hist.lines().count(), 6);
-    assert!(hist.starts_with("iteration,evaluations,best,mean,std,best.x.ke"));
+    assert!(
+        hist.starts_with("iteration,evaluations,best,mean,std,abandoned,abandoned_work,best.x.ke")
+    );
 }
 
 fn wait_for(path: &Path, limit: Duration) {

@@ -17,7 +17,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Iterator, List, Optional, Tuple
+from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 import polars as pl
 
@@ -230,6 +230,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             iterations=iterations,
             population=population,
             config=config,
+            early_abandoning=not args.no_early_abandoning,
         )
     except (ValueError, GantryError) as e:
         raise UsageError(f"--{e}") from None  # the field is the option's name
@@ -261,7 +262,25 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         f"{t2 - t1:.1f} s, report {t3 - t2:.1f} s): {rep.html} ({len(rep.figures)} figures)",
         file=sys.stderr,
     )
+    print(_abandoning_summary(outcome.results), file=sys.stderr)
     return 1 if outcome.failed else 0
+
+
+def _abandoning_summary(results: List[Any]) -> str:
+    """One line: the share of the study's closed-loop samples that early
+    abandoning did not have to run, per algorithm."""
+    per: Dict[str, List[float]] = {}
+    for r in results:
+        h = r.history
+        saved = sum(h.get("abandoned", [])) - sum(h.get("abandoned_work", []))
+        tot = per.setdefault(r.algorithm, [0.0, 0.0])
+        tot[0] += saved
+        tot[1] += r.evaluations
+    if not per or all(t[0] == 0 for t in per.values()):
+        return "early abandoning: nothing abandoned (off, or no algorithm that supports it)"
+    saved = sum(t[0] for t in per.values()) / max(sum(t[1] for t in per.values()), 1)
+    parts = ", ".join(f"{a} {100 * t[0] / max(t[1], 1):.0f}%" for a, t in per.items())
+    return f"early abandoning: {100 * saved:.0f}% of the samples not run ({parts})"
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -304,6 +323,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     )
     r.add_argument("--config", help="TOML SimConfig file")
     r.add_argument("--conventions", **conventions)  # type: ignore[arg-type]
+    r.add_argument(
+        "--no-early-abandoning",
+        action="store_true",
+        help="evaluate every candidate to the end (the results are the same bits; "
+        "for timing the saving)",
+    )
     r.add_argument(
         "--tune-scales",
         action="store_true",

@@ -166,6 +166,7 @@ def tune_gantry(
     initial: Optional[_F64] = None,
     callback: Optional[Callable[[int, int, float, _F64], bool]] = None,
     threads: Optional[int] = None,
+    early_abandoning: bool = True,
 ) -> Dict[str, Any]: ...
 def tune_dir(
     sim: Simulator,

@@ -100,6 +100,8 @@ def _history(d: Dict[str, Any], names: Sequence[str]) -> pl.DataFrame:
         "best": d["h_best"],
         "mean": d["h_mean"],
         "std": d["h_std"],
+        "abandoned": d["h_abandoned"],
+        "abandoned_work": d["h_abandoned_work"],
     }
     for i, n in enumerate(names):
         cols[f"best.{n}"] = bx[:, i]
@@ -239,7 +241,10 @@ class TuneResult(_ScipyNames):
         Update steps after the initial population.
     history : polars.DataFrame
         iteration, evaluations, best, mean, std (population fitness over its
-        finite values), and ``best.<name>`` for every parameter.
+        finite values; abandoned evaluations are left out), abandoned (the
+        iteration's evaluations stopped early), abandoned_work (the work
+        they did, in evaluations: the sum of the fractions of their samples
+        that ran), and ``best.<name>`` for every parameter.
     metrics : polars.DataFrame
         ``evaluate(best, contours, config)``: one row per contour and the average.
     settings : dict
@@ -340,6 +345,7 @@ def tune(
     threads: Optional[int] = None,
     checkpoint: Union[str, os.PathLike, None] = None,
     checkpoint_every: int = 10,
+    early_abandoning: bool = True,
     **settings: Any,
 ) -> TuneResult:
     """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo' (the
@@ -382,6 +388,16 @@ def tune(
         run is refused.
     checkpoint_every : with ``checkpoint``, write it every this many
         iterations (0: only at the end and on Ctrl-C).
+    early_abandoning : stop an evaluation as soon as its fitness can no
+        longer change what the algorithm does with it (ITAE only grows along
+        a run): PSO, a particle that cannot beat its personal best; GWO, a
+        wolf that cannot enter the three leaders; DE, a trial that cannot
+        beat its target; IWO, once the colony is full, a seed that cannot
+        displace its worst plant. Exact: ``best``, ``fitness``, the
+        evaluations and the history's best columns are the same bits as
+        without it; only the history's ``mean`` and ``std`` change (they
+        leave the abandoned evaluations out). BBO and CMA-ES rank every
+        candidate and are evaluated whole.
     **settings : the algorithm's own settings (see :func:`algorithms`).
 
     Ctrl-C raises KeyboardInterrupt between iterations (after writing the
@@ -406,6 +422,7 @@ def tune(
                 "target": target,
                 "time_limit": time_limit,
                 "settings": json.loads(sj),
+                "early_abandoning": _flag(early_abandoning, "early_abandoning"),
             },
             initial,
             callback,
@@ -424,8 +441,15 @@ def tune(
         _initial(initial, dim),
         _wrap_callback(callback),
         threads,
+        _flag(early_abandoning, "early_abandoning"),
     )
     return _tune_result(d, algorithm.lower(), int(seed), cfg, curves)
+
+
+def _flag(v: Any, name: str) -> bool:
+    if not isinstance(v, (bool, np.bool_)):
+        raise ConfigError(f"{name}: must be True or False, got {v!r}")
+    return bool(v)
 
 
 def _tune_result(

@@ -31,7 +31,8 @@ class TuningRun:
     optimizer : dict
         Its ``[optimizer]`` table (algorithm, seed, iterations, settings, ...).
     history : polars.DataFrame
-        history.csv: iteration, evaluations, best, mean, std, best.<name>.
+        history.csv: iteration, evaluations, best, mean, std, abandoned,
+        abandoned_work, best.<name> (as ``TuneResult.history``).
     best : Params or None
         From best.json (None while the run is unfinished).
     best_config : SimConfig or None

@@ -84,8 +84,34 @@ impl Metrics {
 
 /// The finite divergence penalty for a run stopped at sample `k` of `n`.
 pub fn divergence_penalty(k: usize, n: usize) -> f64 {
-    1e9 * (2.0 - k as f64 / n as f64)
+    PENALTY_FLOOR * (2.0 - k as f64 / n as f64)
 }
+
+/// A contour's ITAE (eq. 20) from its four `t_k |e_k|` sums: each times
+/// `ts`, then their mean, in the one order every loop uses.
+#[inline]
+pub fn contour_itae(sums: [f64; 4], ts: f64) -> f64 {
+    mean_of_four(sums.map(|v| v * ts))
+}
+
+#[inline]
+fn mean_of_four(it: [f64; 4]) -> f64 {
+    (it[0] + it[1] + it[2] + it[3]) / 4.0
+}
+
+/// A lower bound on a contour's final ITAE from the sums of its first
+/// samples (a run that has not stopped): the run either ends, and its sums
+/// only grow (adding non-negative terms never lowers a sum in IEEE
+/// arithmetic, and [`contour_itae`] is monotone in each sum), or diverges
+/// later, and its penalty is at least 1e9.
+#[inline]
+pub fn contour_itae_bound(partial: [f64; 4], ts: f64) -> f64 {
+    contour_itae(partial, ts).min(PENALTY_FLOOR)
+}
+
+/// The least divergence penalty: [`divergence_penalty`] of a run stopped
+/// before its last sample is at least this.
+pub const PENALTY_FLOOR: f64 = 1e9;
 
 /// Streaming accumulator, fed one sample at a time in the closed loop.
 #[derive(Debug, Clone, Default)]
@@ -151,7 +177,7 @@ impl Accumulator {
     /// Final metrics; `stopped_at` is `Some(k)` when the run diverged at k.
     pub fn finish(&self, ts: f64, n_total: usize, stopped_at: Option<usize>) -> Metrics {
         let it = self.itae.map(|v| v * ts);
-        let mean4 = (it[0] + it[1] + it[2] + it[3]) / 4.0;
+        let mean4 = mean_of_four(it);
         let (itae, diverged, at) = match stopped_at {
             Some(k) => (divergence_penalty(k, n_total), true, Some(k as f64 * ts)),
             None => (mean4, false, None),

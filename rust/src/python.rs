@@ -769,7 +769,8 @@ fn rule_table<'py>(py: Python<'py>) -> Res<Bound<'py, PyArray2<i64>>> {
 
 use crate::optim::settings::{ALGORITHMS, PAPER_ALGORITHMS};
 use crate::optim::{
-    execute, Bounds, Budget, Evaluate, Flow, Observer, Problem, Record, Run, Settings, StopReason,
+    execute, Bounds, Budget, Evaluate, Flow, Observer, Problem, Record, Run, Scores, Settings,
+    StopReason,
 };
 use crate::tuning::GantryProblem;
 
@@ -988,6 +989,15 @@ fn run_result<'py>(
     d.set_item("h_best", vec1(py, h.iter().map(|r| r.best).collect()))?;
     d.set_item("h_mean", vec1(py, h.iter().map(|r| r.mean).collect()))?;
     d.set_item("h_std", vec1(py, h.iter().map(|r| r.std).collect()))?;
+    d.set_item(
+        "h_abandoned",
+        h.iter().map(|r| r.abandoned as i64).collect::<Vec<_>>(),
+    )?;
+    d.set_item(
+        "h_abandoned_work",
+        vec1(py, h.iter().map(|r| r.abandoned_work).collect()),
+    )?;
+    d.set_item("early_abandoning", run.early_abandoning())?;
     let flat: Vec<f64> = h.iter().flat_map(|r| r.best_x.iter().copied()).collect();
     d.set_item("h_best_x", vec1(py, flat))?;
     d.set_item("dim", dim)?;
@@ -997,7 +1007,7 @@ fn run_result<'py>(
 /// Tune the gantry: the fitness of eq. 29 over `curves`, evaluated in
 /// parallel with the GIL released.
 #[pyfunction]
-#[pyo3(signature = (algorithm, settings_json, curves, sim, iterations, seed, max_evaluations=None, target=None, time_limit=None, initial=None, callback=None, threads=None))]
+#[pyo3(signature = (algorithm, settings_json, curves, sim, iterations, seed, max_evaluations=None, target=None, time_limit=None, initial=None, callback=None, threads=None, early_abandoning=true))]
 #[allow(clippy::too_many_arguments)]
 fn tune_gantry<'py>(
     py: Python<'py>,
@@ -1013,6 +1023,7 @@ fn tune_gantry<'py>(
     initial: Option<PyReadonlyArray2<'py, f64>>,
     callback: Option<Bound<'py, PyAny>>,
     threads: Option<usize>,
+    early_abandoning: bool,
 ) -> Res<Bound<'py, PyDict>> {
     let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
     let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
@@ -1027,8 +1038,9 @@ fn tune_gantry<'py>(
     let dim = problem.dim();
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
     let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
-    let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
-        Ok(py.detach(|| in_pool(&pool, || problem.evaluate(pop))))
+    run.set_early_abandoning(early_abandoning);
+    let mut eval = |pop: &[f64], limits: Option<&[f64]>| -> Res<Scores> {
+        Ok(py.detach(|| in_pool(&pool, || problem.score(pop, limits))))
     };
     drive(py, &mut run, &mut eval, callback)?;
     run_result(py, &run, dim, &settings)
@@ -1080,8 +1092,8 @@ fn drive_disk<'py>(
     pool: &Option<rayon::ThreadPool>,
 ) -> Res<Bound<'py, PyDict>> {
     let mut o = PyObservers::new(py, callback);
-    let mut eval = |p: &GantryProblem, pop: &[f64]| -> Res<Vec<f64>> {
-        Ok(py.detach(|| in_pool(pool, || p.evaluate(pop))))
+    let mut eval = |p: &GantryProblem, pop: &[f64], limits: Option<&[f64]>| -> Res<Scores> {
+        Ok(py.detach(|| in_pool(pool, || p.score(pop, limits))))
     };
     disk.drive(&mut eval, &mut o.list())?;
     o.end()?;
@@ -1120,7 +1132,8 @@ fn optimize_fn<'py>(
     let bounds = Bounds::new(lower, upper).map_err(to_py)?;
     let dim = bounds.dim();
     let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
-    let mut eval = |pop: &[f64]| -> Res<Vec<f64>> {
+    // A user objective is evaluated whole (the run passes no limits).
+    let mut eval = |pop: &[f64], _limits: Option<&[f64]>| -> Res<Scores> {
         let rows = pop.len() / dim;
         let arr = PyArray1::from_slice(py, pop).reshape([rows, dim])?;
         let out = func.call1((arr,))?;
@@ -1133,7 +1146,7 @@ fn optimize_fn<'py>(
             )));
         }
         let v: Vec<f64> = a.call_method0("tolist")?.extract()?;
-        Ok(v)
+        Ok(v.into())
     };
     drive(py, &mut run, &mut eval, callback)?;
     run_result(py, &run, dim, &settings)

@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use crate::metrics::Metrics;
 use crate::optim::nonfinite::F;
 use crate::optim::{
-    build, execute, Bounds, Budget, Flow, Observer, Outcome, Problem, Record, Run, Settings,
+    build, execute, Bounds, Budget, Flow, Observer, Outcome, Problem, Record, Run, Scores, Settings,
 };
 use crate::sim::{Trace, TRACE_COLUMNS};
 use crate::tuning::GantryProblem;
@@ -52,6 +52,9 @@ pub struct OptimizerSection {
     pub checkpoint_every: usize,
     /// The algorithm's own settings by name (defaults: the paper's).
     pub settings: toml::Table,
+    /// Stop an evaluation as soon as its fitness can no longer change the
+    /// search (PSO, GWO, DE and IWO; exact: the same results).
+    pub early_abandoning: bool,
 }
 
 impl Default for OptimizerSection {
@@ -66,6 +69,7 @@ impl Default for OptimizerSection {
             contours: CONTOUR_NAMES.iter().map(|s| s.to_string()).collect(),
             checkpoint_every: 10,
             settings: toml::Table::new(),
+            early_abandoning: true,
         }
     }
 }
@@ -175,7 +179,9 @@ impl RunConfig {
             self.optimizer.seed,
             None,
         )?;
-        Ok(Run::new(opt, problem.dim(), self.budget()))
+        let mut run = Run::new(opt, problem.dim(), self.budget());
+        run.set_early_abandoning(self.optimizer.early_abandoning);
+        Ok(run)
     }
 }
 
@@ -341,9 +347,10 @@ impl RunDir {
     }
 }
 
-/// Evaluates a batch (row-major) on the run's problem.
+/// Evaluates a batch (row-major) on the run's problem, within the
+/// optimiser's limits when the run passes them ([`Problem::score`]).
 pub type EvaluateOn<'a, E> =
-    dyn FnMut(&GantryProblem, &[f64]) -> std::result::Result<Vec<f64>, E> + 'a;
+    dyn FnMut(&GantryProblem, &[f64], Option<&[f64]>) -> std::result::Result<Scores, E> + 'a;
 
 /// A tuning run on disk, ready to be driven: its directory, resolved run
 /// file, problem and run. Both ways in (a new run, a resume) check what the
@@ -457,7 +464,7 @@ impl DiskRun {
             all.push(&mut **o);
         }
         let problem = &self.problem;
-        let mut batch = |pop: &[f64]| evaluate(problem, pop);
+        let mut batch = |pop: &[f64], limits: Option<&[f64]>| evaluate(problem, pop, limits);
         execute(&mut self.run, &mut batch, &mut all)
     }
 
@@ -466,7 +473,8 @@ impl DiskRun {
         let dir = RunDir::open(path)?;
         let lock = RunLock::take(&dir)?;
         let config = dir.read_config()?;
-        let run = dir.read_checkpoint(&config)?;
+        let mut run = dir.read_checkpoint(&config)?;
+        run.set_early_abandoning(config.optimizer.early_abandoning);
         let problem = config.problem()?;
         let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
         run.check(&bounds, &config.budget())?;
@@ -561,10 +569,11 @@ impl<E: From<Error>> Observer<E> for RunFiles<'_> {
     }
 }
 
-/// history.csv: iteration, evaluations, best, mean, std, then the best
-/// vector by parameter name (`names`, one per entry).
+/// history.csv: iteration, evaluations, best, mean, std, abandoned,
+/// abandoned_work, then the best vector by parameter name (`names`, one per
+/// entry).
 pub fn history_csv(run: &Run, names: &[String]) -> String {
-    let mut s = String::from("iteration,evaluations,best,mean,std");
+    let mut s = String::from("iteration,evaluations,best,mean,std,abandoned,abandoned_work");
     for n in names.iter().take(run.dim()) {
         let _ = write!(s, ",best.{n}");
     }
@@ -572,8 +581,8 @@ pub fn history_csv(run: &Run, names: &[String]) -> String {
     for r in &run.history {
         let _ = write!(
             s,
-            "{},{},{},{},{}",
-            r.iteration, r.evaluations, r.best, r.mean, r.std
+            "{},{},{},{},{},{},{}",
+            r.iteration, r.evaluations, r.best, r.mean, r.std, r.abandoned, r.abandoned_work
         );
         for v in &r.best_x {
             let _ = write!(s, ",{v}");

@@ -4,8 +4,8 @@
 use crate::config::Config;
 use crate::controller::Layout;
 use crate::error::Result;
-use crate::optim::{minimize, Budget, Problem, Run, Settings};
-use crate::sim::{Scenario, Simulator};
+use crate::optim::{build, execute, Bounds, Budget, Problem, Run, Scores, Settings};
+use crate::sim::{Fitness, Scenario, Simulator};
 
 pub struct GantryProblem {
     pub sim: Simulator,
@@ -58,9 +58,32 @@ impl Problem for GantryProblem {
             .map(|r| r.unwrap_or(f64::INFINITY))
             .collect()
     }
+    /// Early abandoning: ITAE only grows along a run, so a row stops once a
+    /// lower bound on its fitness reaches its limit
+    /// ([`Simulator::fitness_batch_within`]).
+    fn evaluate_within(&self, pop: &[f64], limits: &[f64]) -> Scores {
+        let mut s = Scores::default();
+        for (row, r) in self
+            .sim
+            .fitness_batch_within(pop, self.dim(), &self.scenarios, limits)
+            .into_iter()
+            .enumerate()
+        {
+            s.values.push(match r {
+                Ok(Fitness::Value(f)) => f,
+                Ok(Fitness::Abandoned(work)) => {
+                    s.abandoned.push((row, work));
+                    f64::INFINITY
+                }
+                Err(_) => f64::INFINITY,
+            });
+        }
+        s
+    }
 }
 
-/// Tune the gantry to completion (Rust API; Python drives [`Run`] itself).
+/// Tune the gantry to completion with early abandoning (Rust API; Python
+/// drives [`Run`] itself).
 pub fn tune(
     cfg: &Config,
     contours: &[&str],
@@ -69,5 +92,11 @@ pub fn tune(
     seed: u64,
 ) -> Result<Run> {
     let p = GantryProblem::named(cfg, contours)?;
-    minimize(&p, settings, budget, seed, None)
+    let b = Bounds::new(p.lower().to_vec(), p.upper().to_vec())?;
+    let opt = build(settings, b, budget.horizon(), seed, None)?;
+    let mut run = Run::new(opt, p.dim(), budget);
+    run.set_early_abandoning(true);
+    let mut evaluate = |pop: &[f64], limits: Option<&[f64]>| Ok(p.score(pop, limits));
+    execute(&mut run, &mut evaluate, &mut [])?;
+    Ok(run)
 }

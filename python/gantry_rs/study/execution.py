@@ -96,6 +96,7 @@ def run_task(
         max_evaluations=task["budget"],
         initial=init,
         callback=progress,
+        early_abandoning=task.get("early_abandoning", True),
     )
     h = r.history
     return asdict(
@@ -111,6 +112,8 @@ def run_task(
                 "evaluations": h["evaluations"].to_list(),
                 "best": h["best"].to_list(),
                 "mean": h["mean"].to_list(),
+                "abandoned": h["abandoned"].to_list(),
+                "abandoned_work": h["abandoned_work"].to_list(),
             },
             elapsed=r.elapsed,
             key=task["key"],

@@ -34,6 +34,9 @@ class StudySpec:
     contours: Tuple[str, ...] = tuple(CONTOUR_NAMES)
     config: SimConfig = field(default_factory=SimConfig)
     budget: Optional[int] = None
+    #: Stop evaluations that can no longer change the search (exact: the
+    #: same results; see ``tune``).
+    early_abandoning: bool = True
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
@@ -63,6 +66,7 @@ class StudySpec:
                     "budget": self.evaluations,
                     "contours": list(self.contours),
                     "config": cfg,
+                    "early_abandoning": bool(self.early_abandoning),
                 }
                 t["key"] = task_key(t)
                 out.append(t)

@@ -336,6 +336,8 @@ impl Observer<Fail> for JsonLines {
             "best": F(r.best),
             "mean": F(r.mean),
             "std": F(r.std),
+            "abandoned": r.abandoned,
+            "abandoned_work": r.abandoned_work,
             "elapsed_s": run.elapsed().as_secs_f64(),
         });
         let mut out = std::io::stdout().lock();
@@ -366,7 +368,8 @@ fn drive(ui: &Ui, mut disk: DiskRun) -> Result<(), Fail> {
         observers.push(&mut json);
     }
     observers.push(&mut signals);
-    let mut evaluate = |p: &GantryProblem, pop: &[f64]| Ok(p.evaluate(pop));
+    let mut evaluate =
+        |p: &GantryProblem, pop: &[f64], limits: Option<&[f64]>| Ok(p.score(pop, limits));
     match disk.drive(&mut evaluate, &mut observers)? {
         Outcome::Finished => Ok(()),
         Outcome::Interrupted => {

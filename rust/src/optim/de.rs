@@ -206,4 +206,13 @@ impl Optimizer for De {
     fn best(&self) -> (Vec<f64>, f64) {
         (self.best.x.clone(), self.best.f)
     }
+
+    /// Above each target's fitness (a trial replaces its target when it is
+    /// at most as fit): the next float up, so a trial at or above the limit
+    /// loses to its target and cannot be the best. None for the initial
+    /// population, which is kept whatever its fitness.
+    fn limits(&self) -> Option<Vec<f64>> {
+        self.told
+            .then(|| self.f.iter().map(|f| f.next_up()).collect())
+    }
 }

@@ -4,10 +4,13 @@
 //! and the observers decide when it ends. The binary and the Python bindings
 //! are sets of observers over [`execute`].
 
-use super::{Record, Run, StopReason};
+use super::{Record, Run, Scores, StopReason};
 
-/// Evaluates the rows of a batch (row-major) the budget allows: their fitness.
-pub type Evaluate<'a, E> = dyn FnMut(&[f64]) -> Result<Vec<f64>, E> + 'a;
+/// Evaluates the rows of a batch (row-major) the budget allows: their
+/// fitness. The limits, when the run passes them, are the optimiser's
+/// ([`Optimizer::limits`](super::Optimizer::limits)): an evaluator may stop
+/// a row whose fitness is known to reach its limit and report it abandoned.
+pub type Evaluate<'a, E> = dyn FnMut(&[f64], Option<&[f64]>) -> Result<Scores, E> + 'a;
 
 /// What an observer wants after an iteration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]

@@ -152,4 +152,11 @@ impl Optimizer for Gwo {
     fn best(&self) -> (Vec<f64>, f64) {
         (self.leaders[0].x.clone(), self.leaders[0].f)
     }
+
+    /// The third leader's fitness before the pack is told: the leaders only
+    /// improve as a batch is told, so a wolf at or above it enters none of
+    /// them.
+    fn limits(&self) -> Option<Vec<f64>> {
+        Some(vec![self.leaders[2].f; self.s.population])
+    }
 }

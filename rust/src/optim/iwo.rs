@@ -235,4 +235,16 @@ impl Optimizer for Iwo {
     fn best(&self) -> (Vec<f64>, f64) {
         (self.best.x.clone(), self.best.f)
     }
+
+    /// Once the colony is full, its worst plant's fitness for every seed:
+    /// the plants come before the seeds in the stable sort, so a seed at or
+    /// above the worst plant has `max_population` plants ahead of it and is
+    /// not kept. None while the colony is still growing (every seed is kept
+    /// and ranked) and for the initial population.
+    fn limits(&self) -> Option<Vec<f64>> {
+        let dim = self.b.dim();
+        let full = self.t > 0 && self.f.len() >= self.s.max_population;
+        let worst = *self.f.last()?;
+        full.then(|| vec![worst; self.seeds.len() / dim])
+    }
 }

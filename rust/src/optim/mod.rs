@@ -34,6 +34,42 @@ pub trait Problem: Sync {
     fn upper(&self) -> &[f64];
     /// Fitness of each row of the row-major `(rows, dim)` array `pop`.
     fn evaluate(&self, pop: &[f64]) -> Vec<f64>;
+    /// [`Problem::evaluate`] where row `i` is only needed if its fitness is
+    /// below `limits[i]` ([`Optimizer::limits`]): a problem that can tell
+    /// early that a row's fitness reaches its limit may stop it and report
+    /// it abandoned. By default every row is evaluated whole.
+    fn evaluate_within(&self, pop: &[f64], limits: &[f64]) -> Scores {
+        let _ = limits;
+        self.evaluate(pop).into()
+    }
+    /// [`Problem::evaluate_within`] when `limits` is given, else
+    /// [`Problem::evaluate`].
+    fn score(&self, pop: &[f64], limits: Option<&[f64]>) -> Scores {
+        match limits {
+            Some(l) => self.evaluate_within(pop, l),
+            None => self.evaluate(pop).into(),
+        }
+    }
+}
+
+/// The fitness of a batch's rows. A row abandoned early (its fitness was
+/// known to be at least its limit, so it could not change the search) has
+/// the value +inf and is listed in `abandoned` with the fraction of its
+/// work that ran.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Scores {
+    pub values: Vec<f64>,
+    /// `(row, fraction of its work done)`, rows ascending.
+    pub abandoned: Vec<(usize, f64)>,
+}
+
+impl From<Vec<f64>> for Scores {
+    fn from(values: Vec<f64>) -> Scores {
+        Scores {
+            values,
+            abandoned: Vec::new(),
+        }
+    }
 }
 
 /// The random source of an optimiser: ChaCha8 seeded from a u64.
@@ -180,6 +216,14 @@ pub trait Optimizer: Send {
     fn population_fitness(&self) -> Vec<f64>;
     /// Best point and fitness found so far.
     fn best(&self) -> (Vec<f64>, f64);
+    /// Per row of the last ask, a limit such that telling any fitness at or
+    /// above it moves the search exactly as telling +inf would (the same
+    /// future asks, the same best): a row whose fitness is known to reach
+    /// its limit need not be evaluated to the end. `None` where no such
+    /// limit is exact (the default).
+    fn limits(&self) -> Option<Vec<f64>> {
+        None
+    }
 }
 
 /// Any of the optimisers; serialisable with its full state (RNG
@@ -250,6 +294,9 @@ impl Optimizer for AnyOptimizer {
     }
     fn best(&self) -> (Vec<f64>, f64) {
         each!(self, o => o.best())
+    }
+    fn limits(&self) -> Option<Vec<f64>> {
+        each!(self, o => o.limits())
     }
 }
 
@@ -441,6 +488,14 @@ pub struct Record {
     #[serde(with = "nonfinite::num")]
     pub std: f64,
     pub best_x: Vec<f64>,
+    /// Evaluations of this iteration abandoned early (counted in
+    /// `evaluations`; left out of `mean` and `std`).
+    #[serde(default)]
+    pub abandoned: usize,
+    /// The work those abandoned evaluations did, in evaluations (the sum of
+    /// the fractions of their samples that ran).
+    #[serde(default)]
+    pub abandoned_work: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -470,6 +525,11 @@ pub struct Run {
     #[serde(skip, default = "Instant::now")]
     started: Instant,
     pub stop: Option<StopReason>,
+    /// Whether the run applies the optimiser's limits
+    /// ([`Optimizer::limits`]) and passes them to the evaluator to abandon
+    /// evaluations early.
+    #[serde(default)]
+    early_abandoning: bool,
 }
 
 impl Run {
@@ -484,7 +544,23 @@ impl Run {
             elapsed_before: 0.0,
             started: Instant::now(),
             stop: None,
+            early_abandoning: false,
         }
+    }
+
+    /// Early abandoning on or off. On, every iteration takes the
+    /// optimiser's limits: a row whose fitness reaches its limit is told as
+    /// +inf (which moves the search exactly as its value would), counted in
+    /// the record's `abandoned` and left out of `mean` and `std`; and the
+    /// evaluator is given the limits so that it may stop such rows early.
+    /// The results and best vectors are the same bits either way; so is the
+    /// history but for `mean`, `std` and the two abandoning columns.
+    pub fn set_early_abandoning(&mut self, on: bool) {
+        self.early_abandoning = on;
+    }
+
+    pub fn early_abandoning(&self) -> bool {
+        self.early_abandoning
     }
 
     pub fn dim(&self) -> usize {
@@ -514,11 +590,40 @@ impl Run {
     /// Report the fitness of the first `values.len()` rows of the last ask
     /// (NaN counts as +inf) and record the iteration.
     pub fn tell(&mut self, rows: usize, values: &[f64]) -> &Record {
+        self.tell_scores(rows, &Scores::from(values.to_vec()), None)
+    }
+
+    /// [`Run::tell`] with the rows the evaluator abandoned and the limits
+    /// of the batch: abandoned rows, and rows whose fitness reached their
+    /// limit, are told as +inf and counted in the record (a row that ran in
+    /// full counts as a whole evaluation's work).
+    pub fn tell_scores(&mut self, rows: usize, scores: &Scores, limits: Option<&[f64]>) -> &Record {
+        let values = &scores.values;
         let mut fit: Vec<f64> = values
             .iter()
             .map(|v| if v.is_nan() { f64::INFINITY } else { *v })
             .collect();
         let evaluated = fit.len();
+        let mut work = vec![None; evaluated];
+        for &(row, w) in &scores.abandoned {
+            if row < evaluated {
+                work[row] = Some(w);
+            }
+        }
+        if let Some(l) = limits {
+            for ((w, f), l) in work.iter_mut().zip(&fit).zip(l) {
+                if w.is_none() && *f >= *l {
+                    *w = Some(1.0);
+                }
+            }
+        }
+        for (f, w) in fit.iter_mut().zip(&work) {
+            if w.is_some() {
+                *f = f64::INFINITY;
+            }
+        }
+        let abandoned = work.iter().flatten().count();
+        let abandoned_work: f64 = work.iter().flatten().sum();
         fit.resize(rows, f64::INFINITY);
         self.opt.tell(&fit);
         self.evaluations += evaluated;
@@ -532,6 +637,8 @@ impl Run {
             mean,
             std,
             best_x,
+            abandoned,
+            abandoned_work,
         });
         self.iteration += 1;
         if self.budget.iterations.is_some_and(|t| self.iteration > t) {
@@ -562,12 +669,20 @@ impl Run {
     ) -> std::result::Result<Record, E> {
         let (cand, allowed) = self.ask();
         let rows = cand.len() / self.dim;
-        let fit = if allowed > 0 {
-            evaluate(&cand[..allowed * self.dim])?
+        let limits = if self.early_abandoning {
+            self.opt.limits().map(|mut l| {
+                l.truncate(allowed);
+                l
+            })
         } else {
-            Vec::new()
+            None
         };
-        Ok(self.tell(rows, &fit).clone())
+        let scores = if allowed > 0 {
+            evaluate(&cand[..allowed * self.dim], limits.as_deref())?
+        } else {
+            Scores::default()
+        };
+        Ok(self.tell_scores(rows, &scores, limits.as_deref()).clone())
     }
 
     /// One iteration on a Rust problem; `None` once finished.
@@ -576,7 +691,7 @@ impl Run {
             return None;
         }
         let r: std::result::Result<Record, std::convert::Infallible> =
-            self.step_with(&mut |pop| Ok(problem.evaluate(pop)));
+            self.step_with(&mut |pop, limits| Ok(problem.score(pop, limits)));
         r.ok()
     }
 
@@ -709,7 +824,7 @@ pub fn minimize(
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
     let opt = build(settings, bounds, budget.horizon(), seed, initial)?;
     let mut run = Run::new(opt, problem.dim(), budget);
-    let mut evaluate = |pop: &[f64]| Ok(problem.evaluate(pop));
+    let mut evaluate = |pop: &[f64], limits: Option<&[f64]>| Ok(problem.score(pop, limits));
     execute(&mut run, &mut evaluate, &mut [])?;
     Ok(run)
 }

@@ -119,4 +119,10 @@ impl Optimizer for Pso {
     fn best(&self) -> (Vec<f64>, f64) {
         (self.gbest.clone(), self.gbest_f)
     }
+
+    /// Each particle's personal best: a fitness at or above it changes
+    /// neither that best nor the global one (which is at most it).
+    fn limits(&self) -> Option<Vec<f64>> {
+        Some(self.pbest_f.clone())
+    }
 }

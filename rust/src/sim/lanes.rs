@@ -145,6 +145,45 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         self.dispatch::<false>(scs).map(|m| m.itae)
     }
 
+    /// Each candidate's contour ITAE, candidate `c` on `scs[c]`, as
+    /// [`Lanes::run_itae_each`], or `None` for a candidate stopped early by
+    /// `cut` (see [`Cut`]): every [`CUT_EVERY`] samples, once its bound
+    /// reaches its limit. The second array holds the samples each stopped
+    /// candidate had run.
+    pub fn run_itae_cut(
+        &self,
+        scs: [&Scenario; C],
+        cut: &Cut<C>,
+    ) -> ([Option<f64>; C], [usize; C]) {
+        let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
+        let cut = Some(cut);
+        #[cfg(target_arch = "x86_64")]
+        let (m, cut_at) = if self.isa == Isa::Avx2 && Isa::Avx2.available() {
+            // SAFETY: the CPU reports AVX2.
+            unsafe {
+                if one {
+                    self.run_avx2::<false, true, true>(scs, cut)
+                } else {
+                    self.run_avx2::<false, false, true>(scs, cut)
+                }
+            }
+        } else if one {
+            self.run_baseline::<false, true, true>(scs, cut)
+        } else {
+            self.run_baseline::<false, false, true>(scs, cut)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (m, cut_at) = if one {
+            self.run_baseline::<false, true, true>(scs, cut)
+        } else {
+            self.run_baseline::<false, false, true>(scs, cut)
+        };
+        (
+            std::array::from_fn(|l| cut_at[l].is_none().then_some(m[l].itae)),
+            cut_at.map(|k| k.unwrap_or(0)),
+        )
+    }
+
     fn dispatch<const ALL_METRICS: bool>(&self, scs: [&Scenario; C]) -> [Metrics; C] {
         // Lanes on one contour (most groups of a population) broadcast its
         // reference; lanes on several gather theirs.
@@ -154,45 +193,53 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             // SAFETY: the CPU reports AVX2.
             return unsafe {
                 if one {
-                    self.run_avx2::<ALL_METRICS, true>(scs)
+                    self.run_avx2::<ALL_METRICS, true, false>(scs, None).0
                 } else {
-                    self.run_avx2::<ALL_METRICS, false>(scs)
+                    self.run_avx2::<ALL_METRICS, false, false>(scs, None).0
                 }
             };
         }
         if one {
-            self.run_baseline::<ALL_METRICS, true>(scs)
+            self.run_baseline::<ALL_METRICS, true, false>(scs, None).0
         } else {
-            self.run_baseline::<ALL_METRICS, false>(scs)
+            self.run_baseline::<ALL_METRICS, false, false>(scs, None).0
         }
     }
 
     // Each copy of the loop is its own function: inlined into its callers,
     // the loop body makes release builds of the tests and benches take minutes.
     #[inline(never)]
-    fn run_baseline<const ALL_METRICS: bool, const ONE_CONTOUR: bool>(
+    #[allow(clippy::type_complexity)]
+    fn run_baseline<const ALL_METRICS: bool, const ONE_CONTOUR: bool, const CUT: bool>(
         &self,
         scs: [&Scenario; C],
-    ) -> [Metrics; C] {
-        self.run_loop::<ALL_METRICS, ONE_CONTOUR>(scs)
+        cut: Option<&Cut<C>>,
+    ) -> ([Metrics; C], [Option<usize>; C]) {
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT>(scs, cut)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
-    fn run_avx2<const ALL_METRICS: bool, const ONE_CONTOUR: bool>(
+    #[allow(clippy::type_complexity)]
+    fn run_avx2<const ALL_METRICS: bool, const ONE_CONTOUR: bool, const CUT: bool>(
         &self,
         scs: [&Scenario; C],
-    ) -> [Metrics; C] {
-        self.run_loop::<ALL_METRICS, ONE_CONTOUR>(scs)
+        cut: Option<&Cut<C>>,
+    ) -> ([Metrics; C], [Option<usize>; C]) {
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT>(scs, cut)
     }
 
-    /// The loop; with `ONE_CONTOUR` every lane is on `scs[0]`.
+    /// The loop; with `ONE_CONTOUR` every lane is on `scs[0]`; with `CUT`
+    /// (fitness only) a lane stops once `cut` says its candidate cannot
+    /// matter, and the second array says at which sample.
     #[inline(always)]
-    fn run_loop<const ALL_METRICS: bool, const ONE_CONTOUR: bool>(
+    #[allow(clippy::type_complexity)]
+    fn run_loop<const ALL_METRICS: bool, const ONE_CONTOUR: bool, const CUT: bool>(
         &self,
         scs: [&Scenario; C],
-    ) -> [Metrics; C] {
+        cut: Option<&Cut<C>>,
+    ) -> ([Metrics; C], [Option<usize>; C]) {
         let branch_free = C > 1;
         let mut x = PlantLanes::<N, C>::ZERO;
         let mut bs = ControllerLanesState::<B>::ZERO;
@@ -215,6 +262,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         // nor reached the end of its reference).
         let mut live = [u64::MAX; C];
         let mut stopped: [Option<usize>; C] = [None; C];
+        let mut cut_at: [Option<usize>; C] = [None; C];
         let mut alive = C;
         // The next sample at which some lane's reference has ended.
         let mut next_end = len.into_iter().min().unwrap_or(0);
@@ -306,17 +354,72 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                         sum[l] += select(live[l], t * e[l].abs(), 0.0);
                     }
                 }
+                if CUT && (k + 1) % CUT_EVERY == 0 {
+                    if let Some(c) = cut {
+                        for l in 0..C {
+                            if live[l] != 0 && c.reached(l, [0, 1, 2, 3].map(|j| itae[j][l]), ts) {
+                                live[l] = 0;
+                                cut_at[l] = Some(k + 1);
+                                alive -= 1;
+                            }
+                        }
+                        if alive == 0 {
+                            break;
+                        }
+                    }
+                }
             }
             self.plant.advance(&mut x, &ux, &um, &us);
         }
-        std::array::from_fn(|l| {
+        let metrics = std::array::from_fn(|l| {
             if !ALL_METRICS {
-                // The loop only ends early once every lane has stopped or
-                // ended, so a lane that never stopped recorded all its samples.
+                // The loop only ends early once every lane has stopped, been
+                // cut or ended, so a lane that did none of these recorded all
+                // its samples.
                 let samples = stopped[l].unwrap_or(len[l]);
                 acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples);
             }
             acc[l].finish(ts, len[l], stopped[l])
-        })
+        });
+        (metrics, cut_at)
+    }
+}
+
+/// How often (in samples) a cut run compares its candidates' bounds with
+/// their limits.
+pub const CUT_EVERY: usize = 128;
+
+/// Early abandoning of a fitness run on one of several contours: candidate
+/// `l`'s fitness will be `(prior[l] + itae + later contours' ITAE) / count`,
+/// summed in that order, and its search only needs it if it is below
+/// `limit[l]`. From a contour ITAE's lower bound
+/// ([`contour_itae_bound`](crate::metrics::contour_itae_bound)) the same
+/// expression, with the later contours at 0, bounds the fitness from below
+/// (IEEE addition and division by a positive number are monotone), so a
+/// candidate whose bound reaches its limit can stop: its fitness is at least
+/// the limit.
+#[derive(Debug, Clone, Copy)]
+pub struct Cut<const C: usize> {
+    pub prior: [f64; C],
+    pub limit: [f64; C],
+    pub count: f64,
+}
+
+impl<const C: usize> Cut<C> {
+    /// Whether lane `l`, with `partial` ITAE sums, can be stopped.
+    #[inline]
+    pub fn reached(&self, l: usize, partial: [f64; 4], ts: f64) -> bool {
+        Self::bound(
+            self.prior[l],
+            crate::metrics::contour_itae_bound(partial, ts),
+            self.count,
+        ) >= self.limit[l]
+    }
+
+    /// The fitness bound from the contours done (`prior`) and this one's
+    /// bound: the fitness's own expression, later contours at 0.
+    #[inline]
+    pub fn bound(prior: f64, contour: f64, count: f64) -> f64 {
+        (prior + contour) / count
     }
 }

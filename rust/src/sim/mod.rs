@@ -10,6 +10,7 @@
 //! forms (the results are the same bits either way), the reference loop
 //! otherwise. The kernels below know nothing of [`Simulator`].
 
+pub mod cut;
 pub mod lanes;
 pub mod reference;
 pub mod scenario;
@@ -24,7 +25,18 @@ use crate::controller::{ControllerLanes, Layout, Params};
 use crate::error::Result;
 use crate::metrics::Metrics;
 use crate::plant::{DiscretePlant, MAX_LANE_ORDER};
-use lanes::{LaneGroup, LANES};
+use lanes::{Cut, LaneGroup, LANES};
+
+/// The fitness of one row evaluated with a limit
+/// ([`Simulator::fitness_batch_within`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Fitness {
+    /// Evaluated in full: the same bits as [`Simulator::fitness_batch`].
+    Value(f64),
+    /// Stopped once its fitness was known to be at least its limit, after
+    /// this fraction of its samples (over all the contours) had run.
+    Abandoned(f64),
+}
 
 /// Config plus the discretised plant; cheap to share across threads.
 #[derive(Debug, Clone)]
@@ -107,6 +119,90 @@ impl Simulator {
             });
         }
         self.batch(pop, dim, scenarios, true)
+    }
+
+    /// [`Simulator::fitness_batch`] with early abandoning: row `i` is only
+    /// needed if its fitness is below `limits[i]`, so it stops as soon as a
+    /// lower bound on its fitness reaches that limit. The contours run in
+    /// order, all the rows still running side by side on each, and a row's
+    /// bound is checked every [`lanes::CUT_EVERY`] samples and after each
+    /// contour; a row that runs to the end has exactly the value
+    /// [`Simulator::fitness_batch`] gives it, and a stopped row's value is
+    /// at least its limit. Rows off the lane loop are evaluated whole.
+    pub fn fitness_batch_within(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+        limits: &[f64],
+    ) -> Vec<Result<Fitness>> {
+        let whole = |v: Vec<Result<f64>>| v.into_iter().map(|r| r.map(Fitness::Value)).collect();
+        if dim == 0 || scenarios.is_empty() || limits.len() != pop.len() / dim {
+            return whole(self.fitness_batch(pop, dim, scenarios));
+        }
+        match self.max_order() {
+            0..=2 => self.batch_cut_n::<2>(pop, dim, scenarios, limits),
+            3 => self.batch_cut_n::<3>(pop, dim, scenarios, limits),
+            4 => self.batch_cut_n::<4>(pop, dim, scenarios, limits),
+            _ => whole(self.fitness_batch(pop, dim, scenarios)),
+        }
+    }
+
+    /// [`Simulator::fitness_batch_within`] for plant order `N`. Each row
+    /// runs its contours in order, [`LANES`] rows side by side; the threads
+    /// take the next [`LANES`] rows ready for a contour as they become free
+    /// (a row is ready for its next contour once the previous one has ended
+    /// without reaching its limit), so no thread waits for a whole
+    /// contour's worth of rows. Which rows share a group changes only the
+    /// speed: a lane's results, and when it stops, depend on its own row
+    /// alone.
+    fn batch_cut_n<const N: usize>(
+        &self,
+        pop: &[f64],
+        dim: usize,
+        scenarios: &[Scenario],
+        limits: &[f64],
+    ) -> Vec<Result<Fitness>> {
+        let cands: Vec<Result<Candidate>> = map_chunks(pop, dim, true, |v| {
+            Candidate::new(&self.cfg, &self.params(v)?)
+        });
+        let fits = |c: &Candidate| c.axes.iter().all(ControllerLanes::<1>::accepts);
+        let rows = cands.len();
+        let fast: Vec<usize> = (0..rows)
+            .filter(|&i| matches!(&cands[i], Ok(c) if fits(c)))
+            .collect();
+        let schedule = cut::Schedule::new(&fast, rows, scenarios, limits);
+        let run_group = |group: &[cut::Job]| {
+            let pick = |l: usize| &group[l.min(group.len() - 1)];
+            let cand = |l: usize| match &cands[pick(l).row] {
+                Ok(c) => c,
+                Err(_) => unreachable!("only valid candidates are scheduled"),
+            };
+            let cut = Cut::<LANES> {
+                prior: std::array::from_fn(|l| pick(l).prior),
+                limit: std::array::from_fn(|l| limits[pick(l).row]),
+                count: scenarios.len() as f64,
+            };
+            let scs = std::array::from_fn(|l| &scenarios[pick(l).contour]);
+            match LaneGroup::<N>::new(&self.cfg, &self.plant, std::array::from_fn(cand)) {
+                Some(lanes) => lanes.run_itae_cut(scs, &cut),
+                // Every candidate here fits; a group that did not would be a
+                // bug, and is ranked last rather than aborting.
+                None => ([Some(f64::INFINITY); LANES], [0; LANES]),
+            }
+        };
+        let (sums, stopped) = schedule.run(LANES, run_group);
+        let count = scenarios.len() as f64;
+        let out: Vec<(usize, &[f64])> = pop.chunks(dim).enumerate().collect();
+        map_chunks(&out, 1, true, |r| {
+            let (row, v) = r[0];
+            match (&cands[row], stopped[row]) {
+                (Err(e), _) => Err(e.clone()),
+                (Ok(_), Some(work)) => Ok(Fitness::Abandoned(work)),
+                (Ok(c), None) if fits(c) => Ok(Fitness::Value(sums[row] / count)),
+                (Ok(_), None) => self.fitness_reference(v, scenarios).map(Fitness::Value),
+            }
+        })
     }
 
     /// [`Simulator::fitness_batch`] by the reference loop, row by row.

@@ -1,0 +1,250 @@
+//! Exact early abandoning: a gantry fitness run stops once a lower bound on
+//! its fitness reaches the limit its optimiser gives it, and the search is
+//! the same bits as without it.
+
+use gantry_rs::config::Sync;
+use gantry_rs::contours::CONTOUR_NAMES;
+use gantry_rs::metrics::{contour_itae, contour_itae_bound, divergence_penalty, PENALTY_FLOOR};
+use gantry_rs::optim::functions::{Function, Shifted};
+use gantry_rs::optim::{build, Algorithm, Bounds, Budget, Optimizer, Problem, Run, Settings};
+use gantry_rs::sim::lanes::CUT_EVERY;
+use gantry_rs::sim::Fitness;
+use gantry_rs::tuning::GantryProblem;
+use gantry_rs::{Config, Simulator};
+
+/// Uniform in [0, 1) from a 64-bit LCG.
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Short runs (2 s) so the tests are quick; `abort` low enough that some
+/// random gain sets diverge and take the penalty.
+fn short(sync: Sync, abort: f64) -> Config {
+    Config {
+        duration: 2.0,
+        sync,
+        abort_error: abort,
+        ..Config::default()
+    }
+}
+
+fn population(r: &mut Lcg, rows: usize) -> Vec<f64> {
+    (0..rows * 18).map(|_| 0.1 + 1.8 * r.next()).collect()
+}
+
+#[test]
+fn the_bound_never_exceeds_the_final_value() {
+    // Prefix sums of non-negative terms, as a run accumulates them.
+    let mut r = Lcg(3);
+    let ts = 1e-3;
+    for _ in 0..200 {
+        let mut sums = [0.0f64; 4];
+        let mut bounds = Vec::new();
+        for k in 0..500 {
+            for s in sums.iter_mut() {
+                *s += (k as f64 * ts) * (r.next() * 10f64.powf(6.0 * r.next() - 3.0));
+            }
+            bounds.push(contour_itae_bound(sums, ts));
+        }
+        let last = contour_itae(sums, ts);
+        assert!(bounds.windows(2).all(|w| w[0] <= w[1]));
+        assert!(bounds.iter().all(|&b| b <= last));
+    }
+    // A run that diverges later pays at least the floor.
+    for n in [1usize, 2, 3, 10, 10_001, 1 << 20] {
+        for k in [0, n / 3, n / 2, n.saturating_sub(1)] {
+            assert!(divergence_penalty(k, n) >= PENALTY_FLOOR, "{k} of {n}");
+        }
+    }
+}
+
+/// Limits spread over the plain fitness values: about a third of the rows
+/// are below theirs.
+fn spread_limits(plain: &[f64], r: &mut Lcg) -> Vec<f64> {
+    let mut sorted: Vec<f64> = plain.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    plain
+        .iter()
+        .map(|_| sorted[((r.next() * sorted.len() as f64) as usize).min(sorted.len() - 1)])
+        .collect()
+}
+
+#[test]
+fn rows_within_their_limits_keep_their_bits_and_stopped_rows_reach_them() {
+    let mut r = Lcg(11);
+    let mut seen = [0usize; 3]; // full below the limit, full at or above, stopped
+    for (sync, abort) in [
+        (Sync::Parallel, 225_000.0),
+        (Sync::CrossCoupled, 300.0),
+        (Sync::MasterSlave, 2_000.0),
+    ] {
+        let cfg = short(sync, abort);
+        let sim = Simulator::new(&cfg).unwrap();
+        let scs = sim.scenarios(&CONTOUR_NAMES).unwrap();
+        let rows = 23; // not a multiple of the lane count
+        let pop = population(&mut r, rows);
+        let plain: Vec<f64> = sim
+            .fitness_batch(&pop, 18, &scs)
+            .into_iter()
+            .map(|v| v.unwrap())
+            .collect();
+        let mut limits = spread_limits(&plain, &mut r);
+        limits[0] = f64::INFINITY;
+        limits[1] = 0.0;
+        let within = sim.fitness_batch_within(&pop, 18, &scs, &limits);
+        let total: usize = scs.iter().map(|s| s.n()).sum();
+        for (i, w) in within.iter().enumerate() {
+            match *w.as_ref().unwrap() {
+                Fitness::Value(v) => {
+                    assert_eq!(v.to_bits(), plain[i].to_bits(), "row {i}");
+                    seen[if v < limits[i] { 0 } else { 1 }] += 1;
+                }
+                Fitness::Abandoned(work) => {
+                    assert!(
+                        plain[i] >= limits[i],
+                        "row {i}: {} < {}",
+                        plain[i],
+                        limits[i]
+                    );
+                    assert!(work > 0.0 && work < 1.0, "row {i}: work {work}");
+                    seen[2] += 1;
+                }
+            }
+        }
+        assert!(matches!(within[0], Ok(Fitness::Value(_))));
+        // A limit of 0 stops the row at its first check.
+        assert_eq!(
+            within[1].as_ref().unwrap(),
+            &Fitness::Abandoned(CUT_EVERY as f64 / total as f64)
+        );
+        // The same with one thread (another grouping of the rows).
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let one = pool.install(|| sim.fitness_batch_within(&pop, 18, &scs, &limits));
+        assert_eq!(
+            format!("{one:?}"),
+            format!("{within:?}"),
+            "thread count changed a result"
+        );
+    }
+    assert!(seen.iter().all(|&n| n > 0), "vacuous: {seen:?}");
+}
+
+/// The limit contract itself: telling any value at or above a row's limit
+/// moves the search as +inf does (same asks, same best), checked by running
+/// two copies side by side, one told the true values, one +inf for every
+/// row at or above its limit.
+#[test]
+fn values_at_their_limits_move_the_search_as_infinity_does() {
+    let f = Shifted::new(Function::Rastrigin, 6, -5.0, 5.0);
+    for a in [
+        Algorithm::Pso,
+        Algorithm::Gwo,
+        Algorithm::De,
+        Algorithm::Iwo,
+    ] {
+        let b = Bounds::new(f.lower().to_vec(), f.upper().to_vec()).unwrap();
+        let s = Settings::default_for(a);
+        let mut x = build(&s, b.clone(), Budget::iterations(40).horizon(), 5, None).unwrap();
+        let mut y = build(&s, b, Budget::iterations(40).horizon(), 5, None).unwrap();
+        let mut replaced = 0;
+        for it in 0..40 {
+            let cx = x.ask();
+            let cy = y.ask();
+            assert_eq!(cx, cy, "{a:?} iteration {it}");
+            let v = f.evaluate(&cx);
+            let limits = x.limits();
+            let w: Vec<f64> = match &limits {
+                Some(l) => v
+                    .iter()
+                    .zip(l)
+                    .map(|(&v, &l)| if v >= l { f64::INFINITY } else { v })
+                    .collect(),
+                None => v.clone(),
+            };
+            replaced += w.iter().zip(&v).filter(|(a, b)| a != b).count();
+            x.tell(&v);
+            y.tell(&w);
+            assert_eq!(x.best(), y.best(), "{a:?} iteration {it}");
+        }
+        assert!(replaced > 0, "{a:?}: no value reached its limit");
+    }
+}
+
+fn history_without_means(run: &Run) -> Vec<(usize, usize, u64, Vec<u64>)> {
+    run.history
+        .iter()
+        .map(|r| {
+            (
+                r.iteration,
+                r.evaluations,
+                r.best.to_bits(),
+                r.best_x.iter().map(|v| v.to_bits()).collect(),
+            )
+        })
+        .collect()
+}
+
+fn tune_run(p: &GantryProblem, a: Algorithm, on: bool, budget: Budget) -> Run {
+    let b = Bounds::new(p.lower().to_vec(), p.upper().to_vec()).unwrap();
+    let s =
+        Settings::from_json(a.name(), &format!("{{\"{}\": 12}}", a.population_setting())).unwrap();
+    let opt = build(&s, b, budget.horizon(), 21, None).unwrap();
+    let mut run = Run::new(opt, p.dim(), budget);
+    run.set_early_abandoning(on);
+    while run.step(p).is_some() {}
+    run
+}
+
+#[test]
+fn tuning_with_and_without_abandoning_is_the_same_search() {
+    let cfg = short(Sync::CrossCoupled, 225_000.0);
+    let p = GantryProblem::named(&cfg, &CONTOUR_NAMES).unwrap();
+    for a in [
+        Algorithm::Pso,
+        Algorithm::Gwo,
+        Algorithm::De,
+        Algorithm::Iwo,
+    ] {
+        // An evaluation cap that cuts a batch short, as a user's budget may.
+        let budget = Budget::evaluations(190);
+        let off = tune_run(&p, a, false, budget.clone());
+        let on = tune_run(&p, a, true, budget);
+        assert_eq!(off.best(), on.best(), "{a:?}");
+        assert_eq!(off.evaluations, on.evaluations, "{a:?}");
+        assert_eq!(
+            history_without_means(&off),
+            history_without_means(&on),
+            "{a:?}"
+        );
+        assert_eq!(off.history.iter().map(|r| r.abandoned).sum::<usize>(), 0);
+        let abandoned: usize = on.history.iter().map(|r| r.abandoned).sum();
+        let work: f64 = on.history.iter().map(|r| r.abandoned_work).sum();
+        assert!(abandoned > 0, "{a:?}: nothing abandoned");
+        assert!(work < abandoned as f64, "{a:?}: nothing stopped early");
+        // Its checkpoint carries the setting and resumes to the same end.
+        let text = on.to_json();
+        assert!(Run::from_json(&text).unwrap().early_abandoning());
+    }
+}
+
+#[test]
+fn algorithms_without_exact_limits_are_evaluated_whole() {
+    let cfg = short(Sync::Parallel, 225_000.0);
+    let p = GantryProblem::named(&cfg, &["circle", "bow"]).unwrap();
+    for a in [Algorithm::Bbo, Algorithm::Cmaes] {
+        let on = tune_run(&p, a, true, Budget::evaluations(60));
+        let off = tune_run(&p, a, false, Budget::evaluations(60));
+        assert!(on.history.iter().all(|r| r.abandoned == 0), "{a:?}");
+        assert_eq!(format!("{:?}", on.history), format!("{:?}", off.history));
+    }
+}
