@@ -33,6 +33,13 @@ from .config import (
     TransferFunction,
 )
 from .contours import Nurbs
+from .identify import (
+    GantryIdentification,
+    Identification,
+    IdentificationError,
+    identify,
+    identify_gantry,
+)
 from .optim import (
     ALGORITHMS,
     OptimizeResult,
@@ -70,6 +77,11 @@ __all__ = [
     "AxisGains",
     "Nurbs",
     "contours",
+    "identify",
+    "identify_gantry",
+    "Identification",
+    "GantryIdentification",
+    "IdentificationError",
     "SimResult",
     "simulate",
     "evaluate",

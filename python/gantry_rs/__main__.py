@@ -89,6 +89,45 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_identify(args: argparse.Namespace) -> int:
+    from .identify import IdentificationError, demo, identify
+
+    if args.demo:
+        table, wall = demo(noise=args.noise, seed=args.seed)
+        with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=6, tbl_width_chars=200):
+            print(
+                "The paper's plant (eq. 8-12) identified from PRBS experiments: noise-free, "
+                f"then with {args.noise} um noise and 1 um quantisation"
+            )
+            print(table)
+        print(f"noisy identification of the five models: {wall:.2f} s", file=sys.stderr)
+        return 0
+    if args.data is None:
+        raise UsageError("give a CSV file of the experiment, or --demo")
+    names = args.columns.split(",")
+    if len(names) != 3:
+        raise UsageError(f"--columns: need three names (t,u,y), got {args.columns!r}")
+    try:
+        r = identify(
+            args.data,
+            columns=dict(zip(("t", "u", "y"), names)),
+            structure=args.structure,
+            resolution=args.resolution,
+        )
+    except IdentificationError as e:
+        raise UsageError(str(e)) from None
+    print(r.summary())
+    if args.out:
+        text = (
+            f"[plant.{args.model}]\n"
+            f"num = {[float(v) for v in r.tf.num]}\n"
+            f"den = {[float(v) for v in r.tf.den]}\n"
+        )
+        Path(args.out).write_text(text, encoding="utf-8")
+        print(f"wrote [plant.{args.model}] to {args.out}", file=sys.stderr)
+    return 0
+
+
 def cmd_calibrate_paper(args: argparse.Namespace) -> int:
     from .calibration import COUPLINGS, ITAE_MODES, READINGS, calibrate, fig_ratios, hypotheses
     from .paper import TABLE5
@@ -358,11 +397,29 @@ def main(argv: Optional[List[str]] = None) -> int:
         "or both readings as separate hypotheses",
     )
     c.add_argument("--config", help="TOML SimConfig file (every other setting)")
+    i = sub.add_parser(
+        "identify", help="fit a transfer function to a measured experiment (or --demo)"
+    )
+    i.add_argument("data", nargs="?", help="CSV of the experiment: time (s), input (V), output")
+    i.add_argument("--demo", action="store_true", help="the worked example on the paper's plant")
+    i.add_argument("--columns", default="t,u,y", help="the CSV's time, input and output columns")
+    i.add_argument("--structure", default="integrator+2", help="model structure (integrator+2)")
+    i.add_argument("--resolution", type=float, default=1.0, help="output units per count (1.0)")
+    i.add_argument(
+        "--model",
+        default="x",
+        choices=("x", "mm", "ms", "ss", "sm"),
+        help="which of the plant's models the data is, for --out (x)",
+    )
+    i.add_argument("--out", help="write the model as a [plant.<model>] TOML table here")
+    i.add_argument("--noise", type=float, default=0.5, help="--demo: noise in um (0.5)")
+    i.add_argument("--seed", type=int, default=0, help="--demo: seed (0)")
     args = ap.parse_args(argv)
     commands = {
         "reproduce": cmd_reproduce,
         "presets": cmd_presets,
         "calibrate-paper": cmd_calibrate_paper,
+        "identify": cmd_identify,
     }
     if args.command not in commands:
         ap.print_help()

@@ -1,0 +1,216 @@
+"""Identification from sampled data: recovery of the paper's five models on
+data simulated independently (scipy's exact ZOH), uncertainty that covers
+the truth, wrong structures flagged, bad data refused by name, and the
+coupled Y procedure."""
+
+import gantry_rs as g
+import numpy as np
+import polars as pl
+import pytest
+from gantry_rs.identify import IdentificationError, identify, identify_gantry, prbs
+from scipy import signal
+
+TS = 1e-3
+PLANT = g.Plant()
+KEYS = ["x", "mm", "ms", "ss", "sm"]
+
+
+def scipy_response(tf, u, ts=TS):
+    """The model's ZOH response to u from rest, by scipy alone."""
+    a, b, c, d = signal.tf2ss(tf.num, tf.den)
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), ts, method="zoh")
+    _, y, _ = signal.dlsim((ad, bd, cd, dd, ts), u)
+    return y[:, 0]
+
+
+def truth(tf):
+    return np.array(list(tf.num) + list(tf.den[1:3]))
+
+
+def experiment(tf, seed, n=4000, noise=0.5, start=0.0):
+    u = prbs(n, 50, 1.0, seed=seed)
+    y = scipy_response(tf, u)
+    rng = np.random.default_rng(1000 + seed)
+    # 1 um encoder quantisation of a noisy position.
+    ym = np.round(start + y + rng.normal(0.0, noise, n)) if noise else start + y
+    return np.arange(n) * TS, u, ym
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_noise_free_data_gives_the_coefficients(key):
+    tf = getattr(PLANT, key)
+    t, u, y = experiment(tf, seed=1, noise=0.0)
+    r = identify(t, u, y, offset="none")
+    np.testing.assert_allclose(r.values, truth(tf), rtol=1e-6)
+    assert r.names == ("b0", "a1", "a0")
+    assert r.tf.den[0] == 1.0 and r.tf.den[-1] == 0.0
+    assert r.nrmse > 99.9999
+    assert r.exact and r.white and "exact to rounding" in r.summary()
+
+
+@pytest.mark.parametrize("key", ["x", "ss"])
+def test_the_reported_uncertainty_covers_the_truth(key):
+    """1 um quantisation and 0.5 um noise, 12 seeds: with all three
+    parameters within 2.5 standard deviations of the truth in at least 10
+    seeds (the normal approximation's 99 % is 2.58), and the errors' spread
+    matching the reported standard deviations within a factor of 2."""
+    tf = getattr(PLANT, key)
+    z = []
+    for seed in range(12):
+        t, u, y = experiment(tf, seed, start=350.0)
+        r = identify(t, u, y)
+        z.append((r.values - truth(tf)) / r.std)
+        assert r.offset == pytest.approx(350.0, abs=1.0)
+    z = np.array(z)
+    covered = int(np.sum(np.all(np.abs(z) < 2.5, axis=1)))
+    assert covered >= 10, z
+    assert 0.5 < z.std() < 2.0, z.std()
+
+
+def test_too_few_poles_fit_visibly_worse_and_say_so():
+    tf = PLANT.ss
+    t, u, y = experiment(tf, seed=3)
+    right = identify(t, u, y)
+    wrong = identify(t, u, y, structure="integrator+1")
+    # The position's excursion dominates NRMSE on an integrating axis; the
+    # residuals show the difference: four times the RMS here.
+    assert wrong.nrmse < right.nrmse
+    rms = lambda r: np.sqrt(np.mean(r.residuals**2))  # noqa: E731
+    assert rms(wrong) > 2.0 * rms(right)
+    assert right.white and not wrong.white and not right.exact
+    assert "not white" in wrong.summary()
+    assert "not white" not in right.summary()
+
+
+def test_an_input_bias_explains_drift():
+    tf = PLANT.x
+    n = 4000
+    u = prbs(n, 50, 1.0, seed=4)
+    y = scipy_response(tf, u + 0.05)  # 50 mV of amplifier offset: drift
+    t = np.arange(n) * TS
+    r = identify(t, u, y, input_bias=True, offset="none")
+    assert r.input_bias == pytest.approx(0.05, rel=1e-6)
+    np.testing.assert_allclose(r.values, truth(tf), rtol=1e-6)
+    plain = identify(t, u, y, offset="none")
+    assert plain.nrmse < r.nrmse - 1e-3
+
+
+def test_frames_csv_and_encoder_counts(tmp_path):
+    tf = PLANT.mm
+    t, u, y = experiment(tf, seed=5, noise=0.0)
+    counts = y / 0.5  # a 0.5 um encoder
+    frame = pl.DataFrame({"time": t, "volts": u, "enc": counts})
+    cols = {"t": "time", "u": "volts", "y": "enc"}
+    a = identify(frame, columns=cols, resolution=0.5, offset="none")
+    np.testing.assert_allclose(a.values, truth(tf), rtol=1e-6)
+    path = tmp_path / "step.csv"
+    frame.write_csv(path)
+    b = identify(str(path), columns=cols, resolution=0.5, offset="none")
+    np.testing.assert_allclose(b.values, a.values, rtol=1e-9)
+    import pandas as pd
+
+    pdf = pd.DataFrame({"time": t, "volts": u, "enc": counts})
+    c = identify(pdf, columns=cols, resolution=0.5, offset="none")
+    np.testing.assert_allclose(c.values, a.values, rtol=1e-9)
+
+
+def test_bootstrap_agrees_with_the_jacobian():
+    t, u, y = experiment(PLANT.sm, seed=6)
+    jac = identify(t, u, y)
+    boot = identify(t, u, y, bootstrap=30, seed=1)
+    assert boot.method.startswith("bootstrap")
+    ratio = boot.std / jac.std
+    assert np.all((ratio > 0.5) & (ratio < 2.0)), ratio
+
+
+def bad_cases():
+    n = 2000
+    t = np.arange(n) * TS
+    u = prbs(n, 50, 1.0)
+    y = scipy_response(PLANT.x, u)
+    y_nan = y.copy()
+    y_nan[17] = np.nan
+    t_uneven = t.copy()
+    t_uneven[100:] += 0.5 * TS
+    return [
+        ((t, np.ones(n), y), {}, "u: the input is constant"),
+        ((t[:30], u[:30], y[:30]), {}, "too few"),
+        ((t, u, y_nan), {}, "y: must be finite.*sample 17"),
+        ((t_uneven, u, y), {}, "t: must be evenly sampled"),
+        ((t, u[:-1], y), {}, "u, y: must have one value per sample"),
+        ((t, u, y), {"structure": "fourth-order"}, "structure: unknown"),
+        ((t, u, y), {"n_poles": 3, "n_zeros": 3}, "n_zeros"),
+        ((t, u, y), {"offset": "mean"}, "offset"),
+        ((t, u, y), {"resolution": -1.0}, "resolution"),
+        ((pl.DataFrame({"t": t, "u": u}),), {}, "columns.y: no column 'y'"),
+    ]
+
+
+@pytest.mark.parametrize("args,kw,match", bad_cases())
+def test_bad_data_is_refused_by_name(args, kw, match):
+    with pytest.raises(IdentificationError, match=match):
+        identify(*args, **kw)
+    assert issubclass(IdentificationError, ValueError)
+
+
+def test_the_coupled_procedure_recovers_the_inverted_differential_mode():
+    n = 4000
+    t = np.arange(n) * TS
+    rng = np.random.default_rng(9)
+
+    def measure(y):
+        return np.round(y + rng.normal(0.0, 0.5, n))
+
+    ux = prbs(n, 50, 1.0, seed=11)
+    um = prbs(n, 50, 1.0, seed=12)
+    us = prbs(n, 50, 1.0, seed=13)
+    x_exp = {"t": t, "u": ux, "y": measure(scipy_response(PLANT.x, ux))}
+    # Master excited, slave free: both carriages move (T_MM and T_MS).
+    master = {
+        "t": t,
+        "u": um,
+        "y_m": measure(scipy_response(PLANT.mm, um)),
+        "y_s": measure(scipy_response(PLANT.ms, um)),
+    }
+    slave = {
+        "t": t,
+        "u": us,
+        "y_m": measure(scipy_response(PLANT.sm, us)),
+        "y_s": measure(scipy_response(PLANT.ss, us)),
+    }
+    gi = identify_gantry(x_exp, master, slave)
+    for k in KEYS:
+        np.testing.assert_allclose(gi.fits[k].values, truth(getattr(PLANT, k)), rtol=0.05)
+    true_diff = sum(
+        s * g._core.velocity_gain(list(getattr(PLANT, k).num), list(getattr(PLANT, k).den))
+        for k, s in (("mm", 1), ("sm", -1), ("ms", -1), ("ss", 1))
+    )
+    d = gi.differential_velocity_gain()
+    assert -139 < d < -119 and true_diff < 0
+    assert d == pytest.approx(true_diff, rel=0.05)
+    # The identified plant and plants drawn from its uncertainty simulate.
+    cfg = g.SimConfig(plant=gi.plant, duration=1.0)
+    assert np.isfinite(g.fitness(g.Params.paper("GWO"), ["circle"], cfg))
+    plants = gi.sample_plants(3, seed=2)
+    assert len(plants) == 3 and len({p.x for p in plants}) == 3
+    for p in plants:
+        g.SimConfig(plant=p, duration=0.5)
+
+
+def test_the_command_writes_a_plant_table(tmp_path):
+    from gantry_rs.__main__ import main
+
+    t, u, y = experiment(PLANT.ms, seed=7, noise=0.0)
+    csv = tmp_path / "ms.csv"
+    pl.DataFrame({"time": t, "volts": u, "um": y}).write_csv(csv)
+    out = tmp_path / "plant.toml"
+    code = main(
+        ["identify", str(csv), "--columns", "time,volts,um", "--model", "ms", "--out", str(out)]
+    )
+    assert code == 0
+    cfg = g.SimConfig.from_toml(out.read_text())
+    np.testing.assert_allclose(
+        cfg.plant.ms.num + cfg.plant.ms.den, PLANT.ms.num + PLANT.ms.den, rtol=1e-6
+    )
+    assert cfg.plant.x == PLANT.x
+    assert main(["identify", "--demo", "--noise", "0.5"]) == 0
