@@ -12,17 +12,8 @@ use gantry_rs::sim::Fitness;
 use gantry_rs::tuning::GantryProblem;
 use gantry_rs::{Config, Simulator};
 
-/// Uniform in [0, 1) from a 64-bit LCG.
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+mod common;
+use common::Lcg;
 
 /// Short runs (2 s) so the tests are quick; `abort` low enough that some
 /// random gain sets diverge and take the penalty.

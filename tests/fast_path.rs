@@ -11,19 +11,8 @@ use gantry_rs::sim::Candidate;
 use gantry_rs::trajectory::TimeLaw;
 use gantry_rs::{Config, Metrics, Params, Simulator};
 
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn pick<T: Copy>(&mut self, v: &[T]) -> T {
-        v[((self.next() * v.len() as f64) as usize).min(v.len() - 1)]
-    }
-}
+mod common;
+use common::Lcg;
 
 fn bits(m: &Metrics) -> Vec<u64> {
     let mut v: Vec<u64> = [

@@ -78,32 +78,26 @@ def test_a_user_objective_is_evaluated_whole():
 
 
 def test_run_directories_record_the_setting(tmp_path):
-    out = tmp_path / "run"
-    r = g.tune(
-        "gwo",
-        contours=["circle", "star"],
-        config=SHORT,
-        population=8,
-        iterations=3,
-        seed=2,
-        checkpoint=out,
-        early_abandoning=False,
-    )
-    run = g.load_run(out)
-    assert run.optimizer["early_abandoning"] is False
-    assert run.history["abandoned"].sum() == 0
-    on = g.tune(
-        "gwo",
-        contours=["circle", "star"],
-        config=SHORT,
-        population=8,
-        iterations=3,
-        seed=2,
-        checkpoint=tmp_path / "on",
-    )
-    assert g.load_run(tmp_path / "on").optimizer["early_abandoning"] is True
-    assert on.fitness == r.fitness
-    assert g.load_run(tmp_path / "on").history["abandoned"].sum() > 0
+    def into(name, **kw):
+        r = g.tune(
+            "gwo",
+            contours=["circle", "star"],
+            config=SHORT,
+            population=8,
+            iterations=3,
+            seed=2,
+            checkpoint=tmp_path / name,
+            **kw,
+        )
+        return r, g.load_run(tmp_path / name)
+
+    off, off_run = into("off", early_abandoning=False)
+    on, on_run = into("on")
+    assert off_run.optimizer["early_abandoning"] is False
+    assert on_run.optimizer["early_abandoning"] is True
+    assert off_run.history["abandoned"].sum() == 0
+    assert on_run.history["abandoned"].sum() > 0
+    assert on.fitness == off.fitness
 
 
 @pytest.mark.parametrize("bad", [1, "yes", None])

@@ -123,10 +123,10 @@ impl Simulator {
 
     /// [`Simulator::fitness_batch`] with early abandoning: row `i` is only
     /// needed if its fitness is below `limits[i]`, so it stops as soon as a
-    /// lower bound on its fitness reaches that limit. The contours run in
-    /// order, all the rows still running side by side on each, and a row's
-    /// bound is checked every [`lanes::CUT_EVERY`] samples and after each
-    /// contour; a row that runs to the end has exactly the value
+    /// lower bound on its fitness reaches that limit. Each row runs its
+    /// contours in order, and its bound is checked every
+    /// [`lanes::CUT_EVERY`] samples and after each contour ([`cut`]); a row
+    /// that runs to the end has exactly the value
     /// [`Simulator::fitness_batch`] gives it, and a stopped row's value is
     /// at least its limit. Rows off the lane loop are evaluated whole.
     pub fn fitness_batch_within(
@@ -163,10 +163,8 @@ impl Simulator {
         scenarios: &[Scenario],
         limits: &[f64],
     ) -> Vec<Result<Fitness>> {
-        let cands: Vec<Result<Candidate>> = map_chunks(pop, dim, true, |v| {
-            Candidate::new(&self.cfg, &self.params(v)?)
-        });
-        let fits = |c: &Candidate| c.axes.iter().all(ControllerLanes::<1>::accepts);
+        let cands = self.candidates(pop, dim, true);
+        let fits = fits_lanes;
         let rows = cands.len();
         let fast: Vec<usize> = (0..rows)
             .filter(|&i| matches!(&cands[i], Ok(c) if fits(c)))
@@ -259,12 +257,8 @@ impl Simulator {
         scenarios: &[Scenario],
         par: bool,
     ) -> Vec<Result<f64>> {
-        let cands: Vec<Result<Candidate>> = map_chunks(pop, dim, par, |v| {
-            Candidate::new(&self.cfg, &self.params(v)?)
-        });
-        // Whether a candidate's controllers fit the lane form (the plant
-        // does: N was chosen for it).
-        let fits = |c: &Candidate| c.axes.iter().all(ControllerLanes::<1>::accepts);
+        let cands = self.candidates(pop, dim, par);
+        let fits = fits_lanes;
         let mut fast: Vec<&Candidate> = Vec::with_capacity(cands.len());
         let index: Vec<Option<usize>> = cands
             .iter()
@@ -313,6 +307,21 @@ impl Simulator {
             }
         })
     }
+}
+
+impl Simulator {
+    /// The controllers of each row of a row-major population.
+    fn candidates(&self, pop: &[f64], dim: usize, par: bool) -> Vec<Result<Candidate>> {
+        map_chunks(pop, dim, par, |v| {
+            Candidate::new(&self.cfg, &self.params(v)?)
+        })
+    }
+}
+
+/// Whether a candidate's controllers fit the lane form (the plant does: the
+/// lane loop's order was chosen for it).
+fn fits_lanes(c: &Candidate) -> bool {
+    c.axes.iter().all(ControllerLanes::<1>::accepts)
 }
 
 /// `f` on each `size`-chunk of `items`, in order; with rayon's
