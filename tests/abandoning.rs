@@ -239,3 +239,48 @@ fn algorithms_without_exact_limits_are_evaluated_whole() {
         assert_eq!(format!("{:?}", on.history), format!("{:?}", off.history));
     }
 }
+
+/// A user objective is evaluated whole (its problem has no
+/// `evaluate_within`), but the run still applies the limits to its values:
+/// the search is the same with abandoning on or off, and the rows at their
+/// limits are counted as abandoned having done all their work.
+#[test]
+fn a_user_objective_gives_the_same_search_evaluated_whole() {
+    let f = Shifted::new(Function::Rastrigin, 8, -5.0, 5.0);
+    for a in [
+        Algorithm::Pso,
+        Algorithm::Gwo,
+        Algorithm::De,
+        Algorithm::Iwo,
+    ] {
+        let go = |on: bool| {
+            let b = Bounds::new(f.lower().to_vec(), f.upper().to_vec()).unwrap();
+            let opt = build(
+                &Settings::default_for(a),
+                b,
+                Budget::evaluations(900).horizon(),
+                3,
+                None,
+            )
+            .unwrap();
+            let mut run = Run::new(opt, f.dim(), Budget::evaluations(900));
+            run.set_early_abandoning(on);
+            while run.step(&f).is_some() {}
+            run
+        };
+        let (off, on) = (go(false), go(true));
+        assert_eq!(off.best(), on.best(), "{a:?}");
+        assert_eq!(
+            history_without_means(&off),
+            history_without_means(&on),
+            "{a:?}"
+        );
+        let abandoned: usize = on.history.iter().map(|r| r.abandoned).sum();
+        let work: f64 = on.history.iter().map(|r| r.abandoned_work).sum();
+        assert!(abandoned > 0, "{a:?}");
+        assert_eq!(
+            work, abandoned as f64,
+            "{a:?}: a whole evaluation is all its work"
+        );
+    }
+}
