@@ -197,8 +197,6 @@ def _structure(structure: str, n_poles: Optional[int], n_zeros: Optional[int], i
         raise IdentificationError(f"integrator: must be True or False, got {integ!r}")
     if not 1 <= np_ <= 6:
         raise IdentificationError(f"n_poles: must be in 1..6, got {np_}")
-    if integ and np_ < 1:
-        raise IdentificationError("n_poles: an integrator needs at least one pole")
     if not 0 <= nz < np_:
         raise IdentificationError(
             f"n_zeros: must be in 0..n_poles-1 (a strictly proper model), got {nz}"

@@ -4,7 +4,7 @@
 use crate::config::Config;
 use crate::controller::Layout;
 use crate::error::Result;
-use crate::optim::{build, execute, Bounds, Budget, Problem, Run, Scores, Settings};
+use crate::optim::{start, Budget, Problem, Run, Scores, Settings};
 use crate::sim::{Fitness, Scenario, Simulator};
 
 pub struct GantryProblem {
@@ -92,11 +92,8 @@ pub fn tune(
     seed: u64,
 ) -> Result<Run> {
     let p = GantryProblem::named(cfg, contours)?;
-    let b = Bounds::new(p.lower().to_vec(), p.upper().to_vec())?;
-    let opt = build(settings, b, budget.horizon(), seed, None)?;
-    let mut run = Run::new(opt, p.dim(), budget);
+    let mut run = start(&p, settings, budget, seed, None)?;
     run.set_early_abandoning(true);
-    let mut evaluate = |pop: &[f64], limits: Option<&[f64]>| Ok(p.score(pop, limits));
-    execute(&mut run, &mut evaluate, &mut [])?;
+    while run.step(&p).is_some() {}
     Ok(run)
 }

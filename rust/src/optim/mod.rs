@@ -813,8 +813,8 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
-/// Run to completion on a Rust problem.
-pub fn minimize(
+/// A new run of `settings` on a Rust problem's box, not started.
+pub fn start(
     problem: &dyn Problem,
     settings: &Settings,
     budget: Budget,
@@ -823,9 +823,19 @@ pub fn minimize(
 ) -> Result<Run> {
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
     let opt = build(settings, bounds, budget.horizon(), seed, initial)?;
-    let mut run = Run::new(opt, problem.dim(), budget);
-    let mut evaluate = |pop: &[f64], limits: Option<&[f64]>| Ok(problem.score(pop, limits));
-    execute(&mut run, &mut evaluate, &mut [])?;
+    Ok(Run::new(opt, problem.dim(), budget))
+}
+
+/// Run to completion on a Rust problem.
+pub fn minimize(
+    problem: &dyn Problem,
+    settings: &Settings,
+    budget: Budget,
+    seed: u64,
+    initial: Option<&[f64]>,
+) -> Result<Run> {
+    let mut run = start(problem, settings, budget, seed, initial)?;
+    while run.step(problem).is_some() {}
     Ok(run)
 }
 

@@ -161,10 +161,9 @@ impl<'a> Schedule<'a> {
     /// the fraction of their samples that ran.
     pub fn run<const C: usize>(
         self,
-        size: usize,
         run_group: impl Fn(&[Job]) -> GroupResult<C> + Sync,
     ) -> (Vec<f64>, Vec<Option<f64>>) {
-        let size = size.clamp(1, C);
+        let size = C.max(1);
         let threads = rayon::current_num_threads().max(1);
         let this = &self;
         let run_group = &run_group;

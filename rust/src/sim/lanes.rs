@@ -131,7 +131,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
     /// `scs[c]` (the contours may differ in length: a lane that reaches the
     /// end of its reference stops accumulating, as its own run would end).
     pub fn run_each(&self, scs: [&Scenario; C]) -> [Metrics; C] {
-        self.dispatch::<true>(scs)
+        self.dispatch::<true, false>(scs, None).0
     }
 
     /// Only each candidate's contour ITAE (the fitness's term), the same bits
@@ -142,7 +142,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
 
     /// [`Lanes::run_itae`] with candidate `c` on `scs[c]`.
     pub fn run_itae_each(&self, scs: [&Scenario; C]) -> [f64; C] {
-        self.dispatch::<false>(scs).map(|m| m.itae)
+        self.dispatch::<false, false>(scs, None).0.map(|m| m.itae)
     }
 
     /// Each candidate's contour ITAE, candidate `c` on `scs[c]`, as
@@ -155,36 +155,20 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         scs: [&Scenario; C],
         cut: &Cut<C>,
     ) -> ([Option<f64>; C], [usize; C]) {
-        let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
-        let cut = Some(cut);
-        #[cfg(target_arch = "x86_64")]
-        let (m, cut_at) = if self.isa == Isa::Avx2 && Isa::Avx2.available() {
-            // SAFETY: the CPU reports AVX2.
-            unsafe {
-                if one {
-                    self.run_avx2::<false, true, true>(scs, cut)
-                } else {
-                    self.run_avx2::<false, false, true>(scs, cut)
-                }
-            }
-        } else if one {
-            self.run_baseline::<false, true, true>(scs, cut)
-        } else {
-            self.run_baseline::<false, false, true>(scs, cut)
-        };
-        #[cfg(not(target_arch = "x86_64"))]
-        let (m, cut_at) = if one {
-            self.run_baseline::<false, true, true>(scs, cut)
-        } else {
-            self.run_baseline::<false, false, true>(scs, cut)
-        };
+        let (m, cut_at) = self.dispatch::<false, true>(scs, Some(cut));
         (
             std::array::from_fn(|l| cut_at[l].is_none().then_some(m[l].itae)),
             cut_at.map(|k| k.unwrap_or(0)),
         )
     }
 
-    fn dispatch<const ALL_METRICS: bool>(&self, scs: [&Scenario; C]) -> [Metrics; C] {
+    /// The copy of the loop for this CPU and these contours.
+    #[allow(clippy::type_complexity)]
+    fn dispatch<const ALL_METRICS: bool, const CUT: bool>(
+        &self,
+        scs: [&Scenario; C],
+        cut: Option<&Cut<C>>,
+    ) -> ([Metrics; C], [Option<usize>; C]) {
         // Lanes on one contour (most groups of a population) broadcast its
         // reference; lanes on several gather theirs.
         let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
@@ -193,16 +177,16 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             // SAFETY: the CPU reports AVX2.
             return unsafe {
                 if one {
-                    self.run_avx2::<ALL_METRICS, true, false>(scs, None).0
+                    self.run_avx2::<ALL_METRICS, true, CUT>(scs, cut)
                 } else {
-                    self.run_avx2::<ALL_METRICS, false, false>(scs, None).0
+                    self.run_avx2::<ALL_METRICS, false, CUT>(scs, cut)
                 }
             };
         }
         if one {
-            self.run_baseline::<ALL_METRICS, true, false>(scs, None).0
+            self.run_baseline::<ALL_METRICS, true, CUT>(scs, cut)
         } else {
-            self.run_baseline::<ALL_METRICS, false, false>(scs, None).0
+            self.run_baseline::<ALL_METRICS, false, CUT>(scs, cut)
         }
     }
 

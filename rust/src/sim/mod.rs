@@ -164,10 +164,9 @@ impl Simulator {
         limits: &[f64],
     ) -> Vec<Result<Fitness>> {
         let cands = self.candidates(pop, dim, true);
-        let fits = fits_lanes;
         let rows = cands.len();
         let fast: Vec<usize> = (0..rows)
-            .filter(|&i| matches!(&cands[i], Ok(c) if fits(c)))
+            .filter(|&i| matches!(&cands[i], Ok(c) if fits_lanes(c)))
             .collect();
         let schedule = cut::Schedule::new(&fast, rows, scenarios, limits);
         let run_group = |group: &[cut::Job]| {
@@ -189,7 +188,7 @@ impl Simulator {
                 None => ([Some(f64::INFINITY); LANES], [0; LANES]),
             }
         };
-        let (sums, stopped) = schedule.run(LANES, run_group);
+        let (sums, stopped) = schedule.run(run_group);
         let count = scenarios.len() as f64;
         let out: Vec<(usize, &[f64])> = pop.chunks(dim).enumerate().collect();
         map_chunks(&out, 1, true, |r| {
@@ -197,7 +196,7 @@ impl Simulator {
             match (&cands[row], stopped[row]) {
                 (Err(e), _) => Err(e.clone()),
                 (Ok(_), Some(work)) => Ok(Fitness::Abandoned(work)),
-                (Ok(c), None) if fits(c) => Ok(Fitness::Value(sums[row] / count)),
+                (Ok(c), None) if fits_lanes(c) => Ok(Fitness::Value(sums[row] / count)),
                 (Ok(_), None) => self.fitness_reference(v, scenarios).map(Fitness::Value),
             }
         })
@@ -258,12 +257,11 @@ impl Simulator {
         par: bool,
     ) -> Vec<Result<f64>> {
         let cands = self.candidates(pop, dim, par);
-        let fits = fits_lanes;
         let mut fast: Vec<&Candidate> = Vec::with_capacity(cands.len());
         let index: Vec<Option<usize>> = cands
             .iter()
             .map(|c| match c {
-                Ok(c) if fits(c) => {
+                Ok(c) if fits_lanes(c) => {
                     fast.push(c);
                     Some(fast.len() - 1)
                 }
