@@ -103,22 +103,29 @@ fn population(c: &mut Criterion) {
 }
 
 /// The paper's X axis model, discretised: one ZOH step (output and state
-/// update) 1 000 times.
+/// update) 1 000 times, in the realisation the simulator uses (modal) and in
+/// the companion form.
 fn plant(c: &mut Criterion) {
+    use gantry_rs::plant::{DiscreteSiso, RealisationChoice};
     let cfg = Config::default();
-    let d = gantry_rs::plant::DiscreteSiso::zoh(&cfg.plant.x, cfg.ts);
-    c.bench_function("plant_step_1000", |b| {
-        b.iter(|| {
-            let mut x = vec![0.0; d.n];
-            let mut tmp = vec![0.0; d.n];
-            let mut acc = 0.0;
-            for i in 0..1000 {
-                acc += d.output(&x);
-                d.advance(&mut x, &mut tmp, black_box((i as f64 * 0.01).sin()));
-            }
-            acc
-        })
-    });
+    for (name, choice) in [
+        ("plant_step_1000", RealisationChoice::Modal),
+        ("plant_step_1000_companion", RealisationChoice::Companion),
+    ] {
+        let d = DiscreteSiso::realise(&cfg.plant.x, cfg.ts, choice);
+        c.bench_function(name, |b| {
+            b.iter(|| {
+                let mut x = vec![0.0; d.n];
+                let mut tmp = vec![0.0; d.n];
+                let mut acc = 0.0;
+                for i in 0..1000 {
+                    acc += d.output(&x);
+                    d.advance(&mut x, &mut tmp, black_box((i as f64 * 0.01).sin()));
+                }
+                acc
+            })
+        });
+    }
 }
 
 /// A whole GWO tune with a small budget (population 8, 4 iterations: 40

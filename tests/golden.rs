@@ -8,6 +8,12 @@
 //! every value and compares bits. A change that is meant to alter numerics
 //! must re-record the file in the same commit and say why.
 //!
+//! The modal plant realisation (the default since) changed the rounding of
+//! every simulation, not its mathematics: the original values stay, computed
+//! with `plant_realisation = "companion"` (so they also guard that form, bit
+//! for bit), and the modal form's were recorded beside them under `modal`
+//! (`modal_and_companion_agree` bounds their difference).
+//!
 //! Coverage: the four contours, the three sync modes, both integral modes,
 //! the three time laws, 18 and 19 parameters, a diverging run, the reference
 //! path, the one-vector fast path and the population path, and a short tune
@@ -17,6 +23,7 @@ use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
 use gantry_rs::fractional::IntegralMode;
 use gantry_rs::optim::{minimize, Budget, Settings};
+use gantry_rs::plant::RealisationChoice;
 use gantry_rs::trajectory::TimeLaw;
 use gantry_rs::tuning::GantryProblem;
 use gantry_rs::{Config, Metrics, Params, Simulator, Trace};
@@ -128,10 +135,17 @@ fn cases() -> Vec<Case> {
     out
 }
 
-fn compute() -> Value {
+/// Every value, with the plant in the realisation `plant`: the companion
+/// form's values are the file's original ones (recorded before the modal
+/// form existed), the modal form's sit under `modal`.
+fn compute_with(plant: RealisationChoice) -> Value {
     let mut sims = Map::new();
     for (ci, case) in cases().iter().enumerate() {
-        let sim = Simulator::new(&case.cfg).unwrap();
+        let cfg = Config {
+            plant_realisation: plant,
+            ..case.cfg.clone()
+        };
+        let sim = Simulator::new(&cfg).unwrap();
         let scs = sim.scenarios(&CONTOUR_NAMES).unwrap();
         let v = vector(case.dim, ci as f64 * 0.1);
         let p = Params::from_vector(&v).unwrap();
@@ -170,6 +184,7 @@ fn compute() -> Value {
         duration: 0.5,
         sync: Sync::CrossCoupled,
         tune_kc: true,
+        plant_realisation: plant,
         ..Config::default()
     };
     let problem = GantryProblem::named(&cfg, &["star", "circle"]).unwrap();
@@ -215,6 +230,12 @@ fn compute() -> Value {
     json!({"simulations": sims, "tunes": tunes})
 }
 
+fn compute() -> Value {
+    let mut all = compute_with(RealisationChoice::Companion);
+    all["modal"] = compute_with(RealisationChoice::Modal);
+    all
+}
+
 const FILE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/values.json");
 
 #[test]
@@ -252,4 +273,70 @@ fn compare(path: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
         _ if a != b => out.push(format!("{path}: {a} -> {b}")),
         _ => {}
     }
+}
+
+/// The two realisations give the same simulations within rounding, as an
+/// independent check of the modal form on the closed loop (the plant alone
+/// is checked against scipy in tests/test_plant.py). Some of these loops
+/// amplify rounding (a chattering fuzzy controller with an exact integrator):
+/// there the companion form itself moves as far when its gains change by 4
+/// ulps. So each run's difference must be within 1e-9 relative plus 100 times
+/// that sensitivity, on every metric and for every run of the golden cases,
+/// and most runs must agree to 1e-11.
+#[test]
+fn modal_and_companion_agree() {
+    let mut diffs = Vec::new();
+    for (ci, case) in cases().iter().enumerate() {
+        let v = vector(case.dim, ci as f64 * 0.1);
+        let p = Params::from_vector(&v).unwrap();
+        let nudged = 1.0 + 4.0 * f64::EPSILON;
+        let runs: Vec<Vec<Metrics>> = [
+            (RealisationChoice::Companion, 1.0),
+            (RealisationChoice::Modal, 1.0),
+            (RealisationChoice::Companion, nudged),
+        ]
+        .into_iter()
+        .map(|(plant, gain)| {
+            let mut cfg = Config {
+                plant_realisation: plant,
+                ..case.cfg.clone()
+            };
+            let pl = &mut cfg.plant;
+            for tf in [&mut pl.x, &mut pl.mm, &mut pl.ms, &mut pl.ss, &mut pl.sm] {
+                tf.num[0] *= gain;
+            }
+            let sim = Simulator::new(&cfg).unwrap();
+            let scs = sim.scenarios(&CONTOUR_NAMES).unwrap();
+            scs.iter()
+                .map(|sc| sim.run(&p, sc, None).unwrap())
+                .collect()
+        })
+        .collect();
+        for ((a, b), c) in runs[0].iter().zip(&runs[1]).zip(&runs[2]) {
+            assert_eq!(
+                (a.diverged, a.samples),
+                (b.diverged, b.samples),
+                "{}",
+                case.name
+            );
+            let rel = |x: f64, y: f64| (x - y).abs() / x.abs().max(1e-300);
+            let pick = |m: &Metrics| [m.itae, m.ate, m.tesd, m.max_sync, m.max_error];
+            for ((x, y), z) in pick(a).into_iter().zip(pick(b)).zip(pick(c)) {
+                let (d, sensitivity) = (rel(x, y), rel(x, z));
+                assert!(
+                    d <= 1e-9 + 100.0 * sensitivity,
+                    "{}: {x} vs {y} (4 ulps of gain move it {sensitivity:.1e})",
+                    case.name
+                );
+                diffs.push(d);
+            }
+        }
+    }
+    diffs.sort_by(f64::total_cmp);
+    let median = diffs[diffs.len() / 2];
+    eprintln!(
+        "relative differences: median {median:.1e}, largest {:.1e}",
+        diffs[diffs.len() - 1]
+    );
+    assert!(median <= 1e-11, "{median}");
 }

@@ -23,6 +23,59 @@ def test_open_loop_matches_scipy_zoh(key):
     np.testing.assert_allclose(ours, y, rtol=0, atol=1e-9 * np.abs(y).max())
 
 
+def _scipy_response(num, den, ts, u):
+    a, b, c, d = signal.tf2ss(num, den)
+    ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), ts, method="zoh")
+    return signal.dlsim((ad, bd, cd, dd, ts), u)[1][:, 0]
+
+
+# The paper's five models, a complex pair beside the integrator, a repeated
+# pole, two poles 1e-9 apart (relative), distinct real poles without an
+# integrator, and two poles at the origin; with the realisation each takes.
+TEN_SECOND_CASES = [(k, getattr(PLANT, k).num, getattr(PLANT, k).den) for k in "x mm ms sm".split()]
+TEN_SECOND_CASES = [(k, n, d, "modal") for k, n, d in TEN_SECOND_CASES] + [
+    ("ss", PLANT.ss.num, PLANT.ss.den, "modal-block"),
+    ("complex pair", [2.0e8], [1.0, 40.0, 4.0e4, 0.0], "modal-block"),
+    ("repeated", [1.0e9], [1.0, 600.0, 9.0e4, 0.0], "modal-block"),
+    ("near-repeated", [1.0e9], [1.0, 300.0 * (2 + 1e-9), 9.0e4 * (1 + 1e-9), 0.0], "modal-block"),
+    ("no integrator", [2.0, 3.0], [1.0, 3.0, 2.0], "modal"),
+    ("double integrator", [3.0e4], [1.0, 20.0, 0.0, 0.0], "companion"),
+]
+
+
+@pytest.mark.parametrize(
+    "name, num, den, kind", TEN_SECOND_CASES, ids=[c[0] for c in TEN_SECOND_CASES]
+)
+@pytest.mark.parametrize("realisation", ["modal", "companion"])
+def test_ten_seconds_match_scipy_in_either_realisation(name, num, den, kind, realisation):
+    """Specification §2: the simulator's plant (the realisation it chose) and
+    the companion form against scipy's cont2discrete + dlsim over a 10 s run
+    at 1 kHz, within 1e-10 of the largest output."""
+    u = np.random.default_rng(3).uniform(-10, 10, 10_001)
+    ours = _core.open_loop(list(num), list(den), 1e-3, u, realisation=realisation)
+    y = _scipy_response(num, den, 1e-3, u)
+    np.testing.assert_allclose(ours, y, rtol=0, atol=1e-10 * np.abs(y).max())
+    cfg = g.SimConfig(plant={"x": (list(num), list(den))}, plant_realisation=realisation)
+    assert cfg.plant_realisations["x"] == (kind if realisation == "modal" else "companion")
+
+
+def test_paper_plant_realisations_are_reported():
+    assert g.SimConfig().plant_realisations == {
+        "x": "modal",
+        "mm": "modal",
+        "ms": "modal",
+        "ss": "modal-block",
+        "sm": "modal",
+    }
+    assert set(g.SimConfig(plant_realisation="companion").plant_realisations.values()) == {
+        "companion"
+    }
+    with pytest.raises(g.ConfigError, match="plant_realisation"):
+        g.SimConfig(plant_realisation="diagonal")
+    with pytest.raises(g.ConfigError, match="realisation"):
+        _core.open_loop([1.0], [1.0, 1.0], 1e-3, np.ones(3), realisation="jordan")
+
+
 @pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
 def test_other_sampling_period_matches_scipy():
     num, den = [3.0, 2.0], [1.0, 0.7, 4.0, 0.0]

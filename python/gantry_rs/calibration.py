@@ -535,7 +535,8 @@ def calibrate(
 #: error. Fitted by ``calibrate(gains, TABLE5, [PAPER_HYPOTHESIS],
 #: restarts=1)`` (seed 0, the default search, 175 s on two cores): the
 #: published cells are missed by a typical factor of 2.45 on the circle and
-#: star it was fitted on and 3.06 on the held-out heart and bow. Not a
+#: star it was fitted on and 3.05 on the held-out heart and bow (3.06 when
+#: recorded, before the modal plant realisation changed the rounding). Not a
 #: reproduction; see docs/reproduction.md.
 PAPER_HYPOTHESIS = Hypothesis("mu-lambda", "omitted", "mean", True, "contour")
 PAPER_SCALES_LOG10: Tuple[float, ...] = tuple(_core.PAPER_SCALES_LOG10)

@@ -291,6 +291,7 @@ class SimConfig:
     scale_bounds: ScaleBounds = field(default_factory=ScaleBounds)
     integral_mode: str = _DEFAULTS["integral_mode"]
     contour_variant: str = _DEFAULTS["contour_variant"]
+    plant_realisation: str = _DEFAULTS["plant_realisation"]
     oustaloup: Oustaloup = field(default_factory=Oustaloup)
     fuzzy: Fuzzy = field(default_factory=Fuzzy)
     axes: Axes = field(default_factory=Axes)
@@ -349,6 +350,19 @@ class SimConfig:
         return self._sim.config_json()  # type: ignore[attr-defined,no-any-return]
 
     @property
+    def plant_realisations(self) -> Dict[str, str]:
+        """The realisation each plant model got, by name (``x``, ``mm``,
+        ``ms``, ``ss``, ``sm``): ``"modal"`` (every pole its own state, a
+        diagonal update), ``"modal-block"`` (the integrator and distinct real
+        poles their own states, the rest, such as a complex pair or nearly
+        repeated poles, one block in companion form) or ``"companion"`` (the
+        whole model in companion form: two poles at the origin, a split that
+        would amplify rounding more than 1e3 times, or
+        ``plant_realisation="companion"``). Every form is the same exact
+        zero-order-hold discretisation; only rounding differs."""
+        return dict(self._sim.plant_realisations())  # type: ignore[attr-defined]
+
+    @property
     def parameter_names(self) -> Tuple[str, ...]:
         """Names of the tuned vector's entries: 18 gains, then ``kc`` with
         ``tune_kc``, then the nine log10 scales (``x.log10_e_scale``, ...,
@@ -394,7 +408,7 @@ class SimConfig:
         calibrate-paper``): the normalisation scales fitted under the best
         hypothesis (``gantry_rs.calibration.PAPER_HYPOTHESIS``) and the Y
         coupling models omitted. The fit misses the published cells by a
-        typical factor of 2.45 on its training contours and 3.06 on the
+        typical factor of 2.45 on its training contours and 3.05 on the
         held-out ones, so it is not a reproduction; see docs/reproduction.md.
         Use it with the gains read the same way: ``gantry_rs.paper_case``.
 

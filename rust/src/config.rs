@@ -6,7 +6,7 @@ use crate::contours::Variant;
 use crate::error::{check_positive, Error, ErrorKind, Result};
 use crate::fractional::{IntegralMode, OustaloupConfig};
 use crate::fuzzy::FuzzyConfig;
-use crate::plant::PlantConfig;
+use crate::plant::{PlantConfig, RealisationChoice};
 use crate::trajectory::TimeLaw;
 use serde::{Deserialize, Serialize};
 
@@ -191,6 +191,9 @@ pub struct Config {
     pub scale_bounds: ScaleBounds,
     pub integral_mode: IntegralMode,
     pub contour_variant: Variant,
+    /// How the plant's models are realised (the same transfer functions, the
+    /// same exact discretisation; rounding differs).
+    pub plant_realisation: RealisationChoice,
     pub oustaloup: OustaloupConfig,
     pub fuzzy: FuzzyConfig,
     pub axes: Axes,
@@ -216,6 +219,7 @@ impl Default for Config {
             scale_bounds: ScaleBounds::default(),
             integral_mode: IntegralMode::Paper,
             contour_variant: Variant::Corrected,
+            plant_realisation: RealisationChoice::Modal,
             oustaloup: OustaloupConfig::default(),
             fuzzy: FuzzyConfig::default(),
             axes: Axes::default(),

@@ -1,12 +1,26 @@
 //! LTI plant models: transfer functions, their state-space realisation and the
 //! exact zero-order-hold discretisation (specification §2).
 //!
-//! A transfer function is realised in controllable canonical form (the form
-//! `scipy.signal.tf2ss` returns) and discretised through the matrix exponential
-//! of the augmented matrix `[[A, B], [0, 0]] * ts`, so the only approximation is
-//! floating point. The discrete systems model *deviations* from the start
-//! point: the carriages begin at rest with zero state, and the simulator adds
-//! the reference's start point to each output.
+//! Each transfer function is realised in one of two forms, both discretised
+//! exactly under a zero-order hold (the only approximation is floating point):
+//!
+//! - **modal** (the default where it is well conditioned): a pole at the
+//!   origin and each distinct real pole become a state of their own
+//!   (`x+ = a x + b u`, with `a = e^(p ts)` and `b = (e^(p ts) - 1) / p`, or
+//!   `a = 1`, `b = ts` for the integrator), the output the sum of the states
+//!   weighted by their residues. Poles that cannot be split safely (a complex
+//!   pair, repeated or nearly repeated poles, a remainder above order 2) stay
+//!   together in one block in the companion form below
+//!   ([`Realisation::ModalBlock`]).
+//! - **companion**: controllable canonical form (the form `scipy.signal.tf2ss`
+//!   returns), discretised through the matrix exponential of the augmented
+//!   matrix `[[A, B], [0, 0]] * ts`: the fallback for a model whose modal
+//!   split would amplify rounding ([`modal_amplification`]), and the whole
+//!   model under `plant_realisation = "companion"`.
+//!
+//! The discrete systems model *deviations* from the start point: the
+//! carriages begin at rest with zero state, and the simulator adds the
+//! reference's start point to each output.
 
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
@@ -124,21 +138,313 @@ fn trim_leading_zeros(c: &[f64]) -> Vec<f64> {
     c[first..].to_vec()
 }
 
+/// Which realisation the simulator asks for (config `plant_realisation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RealisationChoice {
+    /// Modal where its split is well conditioned, else the companion form,
+    /// chosen per model ([`DiscreteSiso::realise`]).
+    #[default]
+    Modal,
+    /// Every model in the companion form.
+    Companion,
+}
+
+/// The realisation a discrete model got.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Realisation {
+    /// Every pole its own state: the update is diagonal.
+    Modal,
+    /// The integrator and distinct real poles their own states, the other
+    /// poles one block in companion form.
+    ModalBlock,
+    /// The whole model in companion form.
+    Companion,
+}
+
+impl Realisation {
+    /// "modal", "modal-block" or "companion".
+    pub fn name(self) -> &'static str {
+        match self {
+            Realisation::Modal => "modal",
+            Realisation::ModalBlock => "modal-block",
+            Realisation::Companion => "companion",
+        }
+    }
+}
+
+/// A modal split is kept only if it amplifies rounding at most this much
+/// (see [`modal_amplification`]): at most three of double precision's
+/// sixteen digits.
+pub const MAX_MODAL_AMPLIFICATION: f64 = 1e3;
+
+/// Samples of each test input [`modal_amplification`] runs.
+const AMPLIFICATION_SAMPLES: usize = 2048;
+
+/// How much a realisation amplifies rounding in its output: the largest sum
+/// of the magnitudes of the output's terms `|c_i x_i|` over the largest
+/// `|y|`, under a unit step and under a pseudo-random +-1 sequence of
+/// [`AMPLIFICATION_SAMPLES`] samples each (the larger of the two). Near 1 when
+/// the terms add; large when they cancel, as the residues of nearly repeated
+/// poles (or of a slow pole beside the integrator) do. Infinite for a model
+/// whose response is zero or not finite.
+pub fn modal_amplification(d: &DiscreteSiso) -> f64 {
+    let mut worst: f64 = 0.0;
+    for input in TEST_INPUTS {
+        let (mut max_y, mut max_terms) = (0.0f64, 0.0f64);
+        test_response(d, input, |st| {
+            let terms: f64 = d.c.iter().zip(&st.x).map(|(c, x)| (c * x).abs()).sum();
+            max_y = max_y.max(st.output(d).abs());
+            max_terms = max_terms.max(terms);
+        });
+        let a = max_terms / max_y;
+        if !a.is_finite() || !max_terms.is_finite() {
+            return f64::INFINITY;
+        }
+        worst = worst.max(a);
+    }
+    worst
+}
+
+/// The test inputs: a unit step, and a pseudo-random +-1 sequence.
+const TEST_INPUTS: [bool; 2] = [false, true];
+
+/// Run `d` from rest under a test input (`random`) for
+/// [`AMPLIFICATION_SAMPLES`] samples, calling `at` with the state at each.
+fn test_response(d: &DiscreteSiso, random: bool, mut at: impl FnMut(&SisoState)) {
+    let mut st = SisoState::new(d.n);
+    let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+    for _ in 0..AMPLIFICATION_SAMPLES {
+        at(&st);
+        let u = if random {
+            seed = seed
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            if seed >> 63 == 1 {
+                1.0
+            } else {
+                -1.0
+            }
+        } else {
+            1.0
+        };
+        st.advance(d, u);
+    }
+}
+
+/// A modal form must agree with the companion form this closely (relative
+/// to the largest output) under the test inputs, or it is not kept: a guard
+/// against a split that loses a pole to rounding.
+pub const MODAL_AGREEMENT: f64 = 1e-9;
+
+/// Whether `m` and `c` give the same response to each test input within
+/// [`MODAL_AGREEMENT`] of its largest value.
+fn agrees(m: &DiscreteSiso, c: &DiscreteSiso) -> bool {
+    TEST_INPUTS.iter().all(|&input| {
+        let mut ym = Vec::with_capacity(AMPLIFICATION_SAMPLES);
+        test_response(m, input, |st| ym.push(st.output(m)));
+        let (mut worst, mut scale) = (0.0f64, 0.0f64);
+        let mut k = 0;
+        test_response(c, input, |st| {
+            let y = st.output(c);
+            worst = worst.max((ym[k] - y).abs());
+            scale = scale.max(y.abs());
+            k += 1;
+        });
+        worst <= MODAL_AGREEMENT * scale
+    })
+}
+
+/// A first-order mode `x+ = a x + b u` with output weight `c`.
+#[derive(Debug, Clone, Copy)]
+struct Mode {
+    a: f64,
+    b: f64,
+    c: f64,
+}
+
+impl Mode {
+    /// The exact ZOH of `c / (s - p)`, `p != 0`.
+    fn real(p: f64, c: f64, ts: f64) -> Mode {
+        let pt = p * ts;
+        Mode {
+            a: pt.exp(),
+            b: pt.exp_m1() / p,
+            c,
+        }
+    }
+}
+
+/// `num / den` (monic `den`, `num` of lower degree) as the poles it splits
+/// into safely: the exact split of a pole at the origin, then the distinct
+/// real poles of a remainder of order 2 or less; what remains is one block.
+/// The candidates come finest first; none where no split exists (two or
+/// more poles at the origin, a complex pair or a remainder above order 2
+/// without an integrator to split off): the caller takes the companion form.
+#[allow(clippy::type_complexity)]
+fn modal_parts(num: &[f64], den: &[f64], ts: f64) -> Vec<(Vec<Mode>, Option<TransferFunction>)> {
+    let n = den.len() - 1;
+    let at_origin = den.iter().rev().take_while(|&&v| v == 0.0).count();
+    if at_origin >= 2 {
+        return Vec::new();
+    }
+    // num padded on the left to length n.
+    let mut b = vec![0.0; n - num.len()];
+    b.extend_from_slice(num);
+    let mut modes = Vec::new();
+    let (q, r) = if at_origin == 1 {
+        // num / (s q) = r0 / s + (num - r0 q) / (s q), r0 = num(0) / q(0); the
+        // second numerator vanishes at 0 exactly (its constant term is set
+        // to zero), so s divides out.
+        let q = den[..n].to_vec();
+        let r0 = b[n - 1] / q[n - 1];
+        let mut rest: Vec<f64> = (0..n).map(|i| b[i] - r0 * q[i]).collect();
+        rest.pop();
+        modes.push(Mode {
+            a: 1.0,
+            b: ts,
+            c: r0,
+        });
+        (q, rest)
+    } else {
+        (den.to_vec(), b)
+    };
+    let order = q.len() - 1;
+    // The remainder's numerator, padded on the left to length `order`.
+    debug_assert_eq!(r.len(), order);
+    let block = (order > 0).then(|| TransferFunction::new(r.clone(), q.clone()));
+    let mut out = Vec::new();
+    match order {
+        0 => out.push((modes.clone(), None)),
+        1 => {
+            let mut m = modes.clone();
+            m.push(Mode::real(-q[1], r[0], ts));
+            out.push((m, None));
+        }
+        2 => {
+            let (a1, a0) = (q[1], q[2]);
+            let disc = a1 * a1 - 4.0 * a0;
+            if disc > 0.0 {
+                // The larger root without cancellation, the other from the
+                // product of the roots.
+                let t = -(a1 + a1.signum() * disc.sqrt()) / 2.0;
+                let (p1, p2) = (t, a0 / t);
+                let (n1, n0) = (r[0], r[1]);
+                let mut m = modes.clone();
+                m.push(Mode::real(p1, (n1 * p1 + n0) / (p1 - p2), ts));
+                m.push(Mode::real(p2, (n1 * p2 + n0) / (p2 - p1), ts));
+                out.push((m, None));
+            }
+        }
+        _ => {}
+    }
+    if at_origin == 1 && order >= 2 {
+        out.push((modes, block));
+    }
+    out
+}
+
 /// Highest model order accepted (the paper's are 3): a higher order costs
 /// its square per sample and is no gantry axis.
 pub const MAX_PLANT_ORDER: usize = 20;
 
 /// Exact ZOH discretisation of one SISO model: `x+ = Ad x + Bd u`, `y = C x`.
+///
+/// `Ad` is block diagonal: the first `diag` states each evolve alone
+/// (`Ad[i][i]` only), the others form one dense block.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DiscreteSiso {
     pub n: usize,
-    /// Row-major `n x n`.
+    /// Row-major `n x n` (zero outside the blocks).
     pub ad: Vec<f64>,
     pub bd: Vec<f64>,
     pub c: Vec<f64>,
+    /// The leading states with diagonal dynamics.
+    pub diag: usize,
+    pub realisation: Realisation,
 }
 
 impl DiscreteSiso {
+    /// The model realised as `choice` asks: modal where a split passes
+    /// [`MAX_MODAL_AMPLIFICATION`] (the finest such split), else the
+    /// companion form ([`Self::zoh`]).
+    pub fn realise(tf: &TransferFunction, ts: f64, choice: RealisationChoice) -> DiscreteSiso {
+        if choice == RealisationChoice::Modal {
+            if let Some(d) = Self::modal(tf, ts) {
+                return d;
+            }
+        }
+        Self::zoh(tf, ts)
+    }
+
+    /// The finest modal split of `tf` whose rounding amplification is within
+    /// [`MAX_MODAL_AMPLIFICATION`] and whose response agrees with the
+    /// companion form's ([`MODAL_AGREEMENT`]), or `None`.
+    pub fn modal(tf: &TransferFunction, ts: f64) -> Option<DiscreteSiso> {
+        let companion = Self::zoh(tf, ts);
+        if !companion.is_finite() {
+            return None;
+        }
+        let den = trim_leading_zeros(&tf.den);
+        let num = trim_leading_zeros(&tf.num);
+        let lead = den[0];
+        let den: Vec<f64> = den.iter().map(|v| v / lead).collect();
+        let num: Vec<f64> = num.iter().map(|v| v / lead).collect();
+        for (modes, block) in modal_parts(&num, &den, ts) {
+            let block = block.map(|b| Self::zoh(&b, ts));
+            let d = Self::assemble(&modes, block.as_ref());
+            if d.is_finite()
+                && modal_amplification(&d) <= MAX_MODAL_AMPLIFICATION
+                && agrees(&d, &companion)
+            {
+                return Some(d);
+            }
+        }
+        None
+    }
+
+    fn is_finite(&self) -> bool {
+        self.ad
+            .iter()
+            .chain(&self.bd)
+            .chain(&self.c)
+            .all(|v| v.is_finite())
+    }
+
+    /// First-order modes, then a block.
+    fn assemble(modes: &[Mode], block: Option<&DiscreteSiso>) -> DiscreteSiso {
+        let k = modes.len();
+        let n = k + block.map_or(0, |b| b.n);
+        let mut d = DiscreteSiso {
+            n,
+            ad: vec![0.0; n * n],
+            bd: vec![0.0; n],
+            c: vec![0.0; n],
+            diag: k,
+            realisation: if block.is_some() {
+                Realisation::ModalBlock
+            } else {
+                Realisation::Modal
+            },
+        };
+        for (i, m) in modes.iter().enumerate() {
+            d.ad[i * n + i] = m.a;
+            d.bd[i] = m.b;
+            d.c[i] = m.c;
+        }
+        if let Some(b) = block {
+            for i in 0..b.n {
+                for j in 0..b.n {
+                    d.ad[(k + i) * n + k + j] = b.ad[i * b.n + j];
+                }
+                d.bd[k + i] = b.bd[i];
+                d.c[k + i] = b.c[i];
+            }
+        }
+        d
+    }
+
+    /// The companion form, exactly discretised.
     pub fn zoh(tf: &TransferFunction, ts: f64) -> DiscreteSiso {
         let (a, b, c) = tf.state_space();
         let n = a.nrows();
@@ -159,15 +465,22 @@ impl DiscreteSiso {
             ad,
             bd,
             c: c.iter().copied().collect(),
+            diag: 0,
+            realisation: Realisation::Companion,
         }
     }
 
-    /// [`Self::zoh`], refusing a model whose discretisation is not finite in
+    /// [`Self::realise`], refusing a model whose discretisation is not finite in
     /// `f64` (coefficients so large or small that the realisation or its
     /// matrix exponential overflows), naming it as `field`.
-    pub fn zoh_checked(tf: &TransferFunction, ts: f64, field: &str) -> Result<DiscreteSiso> {
-        let d = Self::zoh(tf, ts);
-        if !d.ad.iter().chain(&d.bd).chain(&d.c).all(|v| v.is_finite()) {
+    pub fn realise_checked(
+        tf: &TransferFunction,
+        ts: f64,
+        choice: RealisationChoice,
+        field: &str,
+    ) -> Result<DiscreteSiso> {
+        let d = Self::realise(tf, ts, choice);
+        if !d.is_finite() {
             return Err(Error::plant(
                 field,
                 format!(
@@ -182,9 +495,8 @@ impl DiscreteSiso {
         let mut reaches = false;
         for _ in 0..d.n {
             reaches |= d.c.iter().zip(&v).any(|(c, x)| c * x != 0.0);
-            v = (0..d.n)
-                .map(|i| (0..d.n).map(|j| d.ad[i * d.n + j] * v[j]).sum())
-                .collect();
+            let mut next = vec![0.0; d.n];
+            d.advance(&mut v, &mut next, 0.0);
         }
         if !reaches && tf.num.iter().any(|&c| c != 0.0) {
             return Err(Error::plant(
@@ -211,11 +523,14 @@ impl DiscreteSiso {
     /// Advance `x` one period with input `u` held; `tmp` is scratch of length n.
     #[inline]
     pub fn advance(&self, x: &mut [f64], tmp: &mut [f64], u: f64) {
-        let n = self.n;
-        for i in 0..n {
+        let (n, k) = (self.n, self.diag);
+        for i in 0..k {
+            tmp[i] = self.bd[i] * u + self.ad[i * n + i] * x[i];
+        }
+        for i in k..n {
             let row = &self.ad[i * n..(i + 1) * n];
             let mut acc = self.bd[i] * u;
-            for j in 0..n {
+            for j in k..n {
                 acc += row[j] * x[j];
             }
             tmp[i] = acc;
@@ -348,25 +663,27 @@ impl PlantConfig {
         Ok(())
     }
 
-    pub fn discretise(&self, ts: f64) -> DiscretePlant {
+    pub fn discretise(&self, ts: f64, choice: RealisationChoice) -> DiscretePlant {
+        let r = |tf| DiscreteSiso::realise(tf, ts, choice);
         DiscretePlant {
-            x: DiscreteSiso::zoh(&self.x, ts),
-            mm: DiscreteSiso::zoh(&self.mm, ts),
-            ms: DiscreteSiso::zoh(&self.ms, ts),
-            ss: DiscreteSiso::zoh(&self.ss, ts),
-            sm: DiscreteSiso::zoh(&self.sm, ts),
+            x: r(&self.x),
+            mm: r(&self.mm),
+            ms: r(&self.ms),
+            ss: r(&self.ss),
+            sm: r(&self.sm),
         }
     }
 
     /// [`Self::discretise`], refusing a model whose discretisation is not
-    /// finite (see [`DiscreteSiso::zoh_checked`]), naming the model.
-    pub fn discretise_checked(&self, ts: f64) -> Result<DiscretePlant> {
+    /// finite (see [`DiscreteSiso::realise_checked`]), naming the model.
+    pub fn discretise_checked(&self, ts: f64, choice: RealisationChoice) -> Result<DiscretePlant> {
+        let r = |tf, name| DiscreteSiso::realise_checked(tf, ts, choice, name);
         Ok(DiscretePlant {
-            x: DiscreteSiso::zoh_checked(&self.x, ts, "plant.x")?,
-            mm: DiscreteSiso::zoh_checked(&self.mm, ts, "plant.mm")?,
-            ms: DiscreteSiso::zoh_checked(&self.ms, ts, "plant.ms")?,
-            ss: DiscreteSiso::zoh_checked(&self.ss, ts, "plant.ss")?,
-            sm: DiscreteSiso::zoh_checked(&self.sm, ts, "plant.sm")?,
+            x: r(&self.x, "plant.x")?,
+            mm: r(&self.mm, "plant.mm")?,
+            ms: r(&self.ms, "plant.ms")?,
+            ss: r(&self.ss, "plant.ss")?,
+            sm: r(&self.sm, "plant.sm")?,
         })
     }
 }
@@ -378,6 +695,19 @@ pub struct DiscretePlant {
     pub ms: DiscreteSiso,
     pub ss: DiscreteSiso,
     pub sm: DiscreteSiso,
+}
+
+impl DiscretePlant {
+    /// Each model's name (`x`, `mm`, `ms`, `ss`, `sm`) and realisation.
+    pub fn realisations(&self) -> [(&'static str, Realisation); 5] {
+        [
+            ("x", self.x.realisation),
+            ("mm", self.mm.realisation),
+            ("ms", self.ms.realisation),
+            ("ss", self.ss.realisation),
+            ("sm", self.sm.realisation),
+        ]
+    }
 }
 
 /// State of one discrete SISO system, with its scratch buffer.
@@ -445,10 +775,15 @@ impl PlantState {
 
 /// Open-loop response of one transfer function to a voltage sequence
 /// (ZOH, zero initial state): `y_k` for k = 0..len(u)-1.
-pub fn open_loop(tf: &TransferFunction, ts: f64, u: &[f64]) -> Result<Vec<f64>> {
+pub fn open_loop(
+    tf: &TransferFunction,
+    ts: f64,
+    choice: RealisationChoice,
+    u: &[f64],
+) -> Result<Vec<f64>> {
     tf.validate("tf")?;
     crate::error::check_positive(crate::error::ErrorKind::Config, "ts", ts)?;
-    let sys = DiscreteSiso::zoh_checked(tf, ts, "tf")?;
+    let sys = DiscreteSiso::realise_checked(tf, ts, choice, "tf")?;
     let mut st = SisoState::new(sys.n);
     Ok(u.iter()
         .map(|&uk| {
@@ -465,15 +800,18 @@ pub fn open_loop(tf: &TransferFunction, ts: f64, u: &[f64]) -> Result<Vec<f64>> 
 pub const MAX_LANE_ORDER: usize = 4;
 
 /// One discrete SISO model for `L` independent lanes, zero-padded to order
-/// `N` (the padding leaves the output unchanged). Each coefficient is repeated
-/// across the lanes, so every product takes its coefficient as a vector
-/// operand. Per lane, the same operations in the same order as
-/// [`DiscreteSiso::output`] and [`DiscreteSiso::advance`].
+/// `N` (the padding states come first, diagonal and zero, which leaves the
+/// output unchanged). Each coefficient is repeated across the lanes, so every
+/// product takes its coefficient as a vector operand. Per lane, the same
+/// operations in the same order as [`DiscreteSiso::output`] and
+/// [`DiscreteSiso::advance`].
 #[derive(Debug, Clone, Copy)]
 pub struct SisoLanes<const N: usize, const L: usize> {
     ad: [[[f64; L]; N]; N],
     bd: [[f64; L]; N],
     c: [[f64; L]; N],
+    /// The leading states with diagonal dynamics (the padding included).
+    diag: usize,
 }
 
 impl<const N: usize, const L: usize> SisoLanes<N, L> {
@@ -482,17 +820,19 @@ impl<const N: usize, const L: usize> SisoLanes<N, L> {
         if d.n > N {
             return None;
         }
+        let pad = N - d.n;
         let mut s = SisoLanes {
             ad: [[[0.0; L]; N]; N],
             bd: [[0.0; L]; N],
             c: [[0.0; L]; N],
+            diag: pad + d.diag,
         };
         for i in 0..d.n {
             for j in 0..d.n {
-                s.ad[i][j] = [d.ad[i * d.n + j]; L];
+                s.ad[pad + i][pad + j] = [d.ad[i * d.n + j]; L];
             }
-            s.bd[i] = [d.bd[i]; L];
-            s.c[i] = [d.c[i]; L];
+            s.bd[pad + i] = [d.bd[i]; L];
+            s.c[pad + i] = [d.c[i]; L];
         }
         Some(s)
     }
@@ -508,17 +848,54 @@ impl<const N: usize, const L: usize> SisoLanes<N, L> {
         y
     }
 
+    /// A diagonal state's update.
     #[inline(always)]
-    pub fn advance(&self, x: &mut [[f64; L]; N], u: &[f64; L]) {
-        let mut t = [[0.0; L]; N];
-        for (i, ti) in t.iter_mut().enumerate() {
-            let mut acc: [f64; L] = std::array::from_fn(|l| self.bd[i][l] * u[l]);
-            for (j, xj) in x.iter().enumerate() {
+    fn mode(&self, i: usize, x: &[f64; L], u: &[f64; L]) -> [f64; L] {
+        std::array::from_fn(|l| self.bd[i][l] * u[l] + self.ad[i][i][l] * x[l])
+    }
+
+    /// A block state's update, the block being states `from..N`. (Every
+    /// index is a constant once the loops unroll, so the states can live in
+    /// registers; a loop from a run-time `from` would put them in memory.)
+    #[inline(always)]
+    fn row(&self, i: usize, from: usize, x: &[[f64; L]; N], u: &[f64; L]) -> [f64; L] {
+        let mut acc: [f64; L] = std::array::from_fn(|l| self.bd[i][l] * u[l]);
+        for (j, xj) in x.iter().enumerate() {
+            if j >= from {
                 for l in 0..L {
                     acc[l] += self.ad[i][j][l] * xj[l];
                 }
             }
-            *ti = acc;
+        }
+        acc
+    }
+
+    /// One period. The layouts the gantry's models take (all diagonal, or a
+    /// trailing 2 x 2 block) have their own unrolled copies; the branch is
+    /// the same for every sample.
+    #[inline(always)]
+    pub fn advance(&self, x: &mut [[f64; L]; N], u: &[f64; L]) {
+        let mut t = [[0.0; L]; N];
+        if self.diag == N {
+            for i in 0..N {
+                t[i] = self.mode(i, &x[i], u);
+            }
+        } else if N >= 2 && self.diag == N - 2 {
+            for i in 0..N - 2 {
+                t[i] = self.mode(i, &x[i], u);
+            }
+            for i in N - 2..N {
+                t[i] = self.row(i, N - 2, x, u);
+            }
+        } else {
+            let k = self.diag;
+            for i in 0..N {
+                t[i] = if i < k {
+                    self.mode(i, &x[i], u)
+                } else {
+                    self.row(i, k, x, u)
+                };
+            }
         }
         *x = t;
     }
@@ -606,11 +983,18 @@ mod tests {
                 ..PlantConfig::default()
             };
             p.validate().unwrap();
-            let e = p.discretise_checked(1e-3).unwrap_err();
-            assert_eq!(e.field, "plant.sm", "{den:?}: {e}");
-            assert_eq!(e.kind, crate::error::ErrorKind::Plant);
+            // The modal form is only offered where the companion form is
+            // finite (a split of such a model can stay finite and still
+            // lose a pole to rounding).
+            for choice in [RealisationChoice::Companion, RealisationChoice::Modal] {
+                let e = p.discretise_checked(1e-3, choice).unwrap_err();
+                assert_eq!(e.field, "plant.sm", "{den:?}: {e}");
+                assert_eq!(e.kind, crate::error::ErrorKind::Plant);
+            }
         }
-        assert!(PlantConfig::default().discretise_checked(1e-3).is_ok());
+        assert!(PlantConfig::default()
+            .discretise_checked(1e-3, RealisationChoice::Modal)
+            .is_ok());
         // A finite model on which nalgebra's own choice of squarings
         // overflowed and never ended (found by the property test).
         let p = PlantConfig {
@@ -620,7 +1004,9 @@ mod tests {
             ),
             ..PlantConfig::default()
         };
-        let d = p.discretise_checked(1e-3).unwrap();
+        let d = p
+            .discretise_checked(1e-3, RealisationChoice::Modal)
+            .unwrap();
         assert!(d.x.ad.iter().all(|v| v.is_finite()));
     }
 
@@ -637,7 +1023,7 @@ mod tests {
     fn double_integrator_closed_form() {
         // 1/s^2 step: y(t) = t^2/2 exactly at samples.
         let tf = TransferFunction::new(vec![1.0], vec![1.0, 0.0, 0.0]);
-        let y = open_loop(&tf, 0.01, &vec![1.0; 101]).unwrap();
+        let y = open_loop(&tf, 0.01, RealisationChoice::Modal, &vec![1.0; 101]).unwrap();
         for (k, yk) in y.iter().enumerate() {
             let t = k as f64 * 0.01;
             assert!((yk - t * t / 2.0).abs() < 1e-12, "k={k} {yk}");
@@ -668,7 +1054,7 @@ mod tests {
     fn lanes_equal_the_plain_plant_bitwise() {
         // Lanes driven by different inputs, against one PlantState each;
         // order 3 in N = 3 and N = 4 (zero-padded).
-        let p = PlantConfig::default().discretise(1e-3);
+        let p = PlantConfig::default().discretise(1e-3, RealisationChoice::Modal);
         fn check<const N: usize>(p: &DiscretePlant) {
             let lanes = PlantLanes::<N, 3>::new(p).unwrap();
             let mut st = PlantLanes::<N, 3>::ZERO;
@@ -692,5 +1078,174 @@ mod tests {
         check::<3>(&p);
         check::<4>(&p);
         assert!(PlantLanes::<2, 3>::new(&p).is_none());
+        let c = PlantConfig::default().discretise(1e-3, RealisationChoice::Companion);
+        check::<3>(&c);
+        check::<4>(&c);
+        // Every layout: diagonal (orders 1 and 2), a trailing 2 x 2 block, a
+        // 3 x 3 block beside the integrator, and the companion form.
+        let t = |num: &[f64], den: &[f64]| TransferFunction::new(num.to_vec(), den.to_vec());
+        let mixed = PlantConfig {
+            x: t(&[2.0, 3.0], &[1.0, 3.0, 2.0]),
+            mm: t(&[1e9], &[1.0, 600.0, 90_000.0, 0.0]),
+            ms: t(&[4.0], &[1.0, 0.0]),
+            ss: t(&[1e9], &[1.0, 20.0, 300.0, 1000.0, 0.0]),
+            sm: t(&[3.0], &[1.0, 2.0, 0.0, 0.0]),
+        }
+        .discretise(1e-3, RealisationChoice::Modal);
+        let kinds = mixed.realisations().map(|(_, r)| r);
+        assert_eq!(
+            kinds,
+            [
+                Realisation::Modal,
+                Realisation::ModalBlock,
+                Realisation::Modal,
+                Realisation::ModalBlock,
+                Realisation::Companion
+            ]
+        );
+        assert_eq!(mixed.ss.diag, 1);
+        check::<4>(&mixed);
+    }
+}
+
+#[cfg(test)]
+mod realisation_tests {
+    use super::*;
+
+    fn tf(num: &[f64], den: &[f64]) -> TransferFunction {
+        TransferFunction::new(num.to_vec(), den.to_vec())
+    }
+
+    fn realised(num: &[f64], den: &[f64]) -> DiscreteSiso {
+        DiscreteSiso::realise(&tf(num, den), 1e-3, RealisationChoice::Modal)
+    }
+
+    /// Step response of `d`.
+    fn step(d: &DiscreteSiso, n: usize) -> Vec<f64> {
+        let mut st = SisoState::new(d.n);
+        (0..n)
+            .map(|_| {
+                let y = st.output(d);
+                st.advance(d, 1.0);
+                y
+            })
+            .collect()
+    }
+
+    #[test]
+    fn paper_models_take_the_modal_form_ss_keeps_its_complex_pair_in_a_block() {
+        let p = PlantConfig::default().discretise(1e-3, RealisationChoice::Modal);
+        let names = p.realisations().map(|(k, r)| (k, r.name()));
+        assert_eq!(
+            names,
+            [
+                ("x", "modal"),
+                ("mm", "modal"),
+                ("ms", "modal"),
+                ("ss", "modal-block"),
+                ("sm", "modal"),
+            ]
+        );
+        // T_SS: the integrator alone, the complex pair one 2 x 2 block.
+        assert_eq!((p.ss.n, p.ss.diag), (3, 1));
+        assert_eq!((p.x.n, p.x.diag), (3, 3));
+        // The integrator's mode: a = 1, b = ts, weight K / a0.
+        assert_eq!((p.x.ad[0], p.x.bd[0]), (1.0, 1e-3));
+        assert!((p.x.c[0] - 1.41e7 / 144.73).abs() < 1e-9);
+        let c = PlantConfig::default().discretise(1e-3, RealisationChoice::Companion);
+        assert!(c
+            .realisations()
+            .iter()
+            .all(|(_, r)| *r == Realisation::Companion));
+    }
+
+    #[test]
+    fn poles_that_cannot_be_split_safely_stay_together() {
+        // A repeated pole, and two 1e-9 apart (relative): one block beside
+        // the integrator.
+        for den in [
+            [1.0, 600.0, 90_000.0, 0.0],
+            [1.0, 300.0 * (2.0 + 1e-9), 300.0 * 300.0 * (1.0 + 1e-9), 0.0],
+        ] {
+            let d = realised(&[1e9], &den);
+            assert_eq!(
+                (d.realisation, d.diag),
+                (Realisation::ModalBlock, 1),
+                "{den:?}"
+            );
+        }
+        // Two poles at the origin, a complex pair and nothing to split off,
+        // and a slow pole beside the integrator (the split's residues cancel):
+        // the companion form.
+        for den in [
+            vec![1.0, 2.0, 0.0, 0.0],
+            vec![1.0, 2.0, 5.0],
+            vec![1.0, 1e-9, 0.0],
+        ] {
+            assert_eq!(
+                realised(&[1e9], &den).realisation,
+                Realisation::Companion,
+                "{den:?}"
+            );
+        }
+        // Distinct real poles, with and without an integrator, a zero, and
+        // a first-order model: modal.
+        for (num, den) in [
+            (vec![2.0, 3.0], vec![1.0, 3.0, 2.0]),
+            (vec![5.0, 1.0, 2.0], vec![1.0, 9.0, 14.0, 0.0]),
+            (vec![4.0], vec![2.0, 8.0]),
+            (vec![4.0], vec![1.0, 0.0]),
+        ] {
+            let d = realised(&num, &den);
+            assert_eq!(
+                (d.realisation, d.diag),
+                (Realisation::Modal, d.n),
+                "{den:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_split_amplification_tells_cancelling_residues_apart() {
+        // Poles 1e-5 apart (relative) beside the integrator: residues near
+        // 1e4 times the output, beyond the limit; 30 % apart: near 1.
+        let near = [1.0, 300.0 * (2.0 + 1e-5), 300.0 * 300.0 * (1.0 + 1e-5), 0.0];
+        let far = [1.0, 300.0 * 2.3, 300.0 * 300.0 * 1.3, 0.0];
+        let split = |den: &[f64]| {
+            let q = den.iter().map(|v| v / den[0]).collect::<Vec<_>>();
+            let (modes, _) = modal_parts(&[1e9], &q, 1e-3).remove(0);
+            assert_eq!(modes.len(), 3);
+            modal_amplification(&DiscreteSiso::assemble(&modes, None))
+        };
+        let (a_near, a_far) = (split(&near), split(&far));
+        assert!(a_near > MAX_MODAL_AMPLIFICATION, "{a_near}");
+        assert!(a_far < 3.0, "{a_far}");
+        assert_eq!(realised(&[1e9], &near).realisation, Realisation::ModalBlock);
+    }
+
+    #[test]
+    fn every_realisation_gives_the_same_response() {
+        // The companion form as the yardstick (scipy's agreement with both
+        // is tested from Python).
+        for (num, den) in [
+            (vec![1.41e7], vec![1.0, 76.1, 144.73, 0.0]),
+            (vec![1.804e9], vec![1.0, 862.93, 1.862e5, 0.0]),
+            (vec![5.0, 1.0, 2.0], vec![1.0, 9.0, 14.0, 0.0]),
+            (vec![2.0, 3.0], vec![1.0, 3.0, 2.0]),
+            (vec![1e9], vec![1.0, 600.0, 90_000.0, 0.0]),
+        ] {
+            let t = tf(&num, &den);
+            let m = step(
+                &DiscreteSiso::realise(&t, 1e-3, RealisationChoice::Modal),
+                10_001,
+            );
+            let c = step(&DiscreteSiso::zoh(&t, 1e-3), 10_001);
+            let scale = c.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let worst = m
+                .iter()
+                .zip(&c)
+                .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+            assert!(worst <= 1e-12 * scale, "{den:?}: {worst} of {scale}");
+        }
     }
 }

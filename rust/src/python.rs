@@ -130,6 +130,17 @@ impl PySimulator {
     }
 
     /// Scenarios this simulator keeps (for tests of the cache).
+    /// Each plant model's name and the realisation it got ("modal",
+    /// "modal-block" or "companion").
+    fn plant_realisations(&self) -> Vec<(String, String)> {
+        self.sim
+            .plant
+            .realisations()
+            .iter()
+            .map(|(k, r)| (k.to_string(), r.name().to_string()))
+            .collect()
+    }
+
     fn cached_scenarios(&self) -> usize {
         self.scenarios.len()
     }
@@ -571,17 +582,30 @@ fn metrics_batch<'py>(
         .map_err(|e| ConfigError::new_err(format!("metrics: {e}")))
 }
 
-/// Open-loop ZOH response of `num/den` to the voltage sequence `u`.
+/// Open-loop ZOH response of `num/den` to the voltage sequence `u`, the
+/// model realised as the simulator would (`realisation`: "modal" or
+/// "companion").
 #[pyfunction]
+#[pyo3(signature = (num, den, ts, u, realisation = "modal"))]
 fn open_loop<'py>(
     py: Python<'py>,
     num: Vec<f64>,
     den: Vec<f64>,
     ts: f64,
     u: PyReadonlyArray1<'py, f64>,
+    realisation: &str,
 ) -> Res<Bound<'py, PyArray1<f64>>> {
+    let choice = match realisation {
+        "modal" => plant::RealisationChoice::Modal,
+        "companion" => plant::RealisationChoice::Companion,
+        other => {
+            return Err(ConfigError::new_err(format!(
+                "realisation: expected \"modal\" or \"companion\", got {other:?}"
+            )))
+        }
+    };
     let tf = TransferFunction::new(num, den);
-    let y = plant::open_loop(&tf, ts, slice1(&u, "u")?).map_err(to_py)?;
+    let y = plant::open_loop(&tf, ts, choice, slice1(&u, "u")?).map_err(to_py)?;
     Ok(vec1(py, y))
 }
 

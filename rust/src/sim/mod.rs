@@ -50,7 +50,9 @@ impl Simulator {
         cfg.validate()?;
         Ok(Simulator {
             cfg: cfg.clone(),
-            plant: cfg.plant.discretise_checked(cfg.ts)?,
+            plant: cfg
+                .plant
+                .discretise_checked(cfg.ts, cfg.plant_realisation)?,
         })
     }
 
