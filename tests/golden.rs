@@ -8,11 +8,19 @@
 //! every value and compares bits. A change that is meant to alter numerics
 //! must re-record the file in the same commit and say why.
 //!
-//! The modal plant realisation (the default since) changed the rounding of
-//! every simulation, not its mathematics: the original values stay, computed
-//! with `plant_realisation = "companion"` (so they also guard that form, bit
-//! for bit), and the modal form's were recorded beside them under `modal`
-//! (`modal_and_companion_agree` bounds their difference).
+//! Issue 14 changed the rounding of every simulation, not its mathematics:
+//! the plant's modal realisation and the fractional operators' parallel form
+//! (the defaults since), and multiplications by `1 / ts`, `ke / e_scale` and
+//! `kde / de_scale` where the loop divided. The file was re-recorded then:
+//! its top level holds the companion plant and the cascade operators (the
+//! forms the original values were computed in), `defaults` the default
+//! forms. Against the values before (`python benches/golden_drift.py OLD
+//! NEW`), the top level's 1 851 metric values moved by a median 1.2e-14
+//! relative and at most 3.0e-4 (the reciprocals alone), the defaults' by a
+//! median 4.3e-14 and at most 1.6e-3 against the modal plant with the
+//! cascade; the largest in the cross-coupled, exact-integrator runs whose
+//! chattering controllers amplify any rounding change. `realisations_agree`
+//! bounds the two forms' difference by the loops' own sensitivity.
 //!
 //! Coverage: the four contours, the three sync modes, both integral modes,
 //! the three time laws, 18 and 19 parameters, a diverging run, the reference
@@ -21,7 +29,7 @@
 
 use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
-use gantry_rs::fractional::IntegralMode;
+use gantry_rs::fractional::{Form, IntegralMode};
 use gantry_rs::optim::{minimize, Budget, Settings};
 use gantry_rs::plant::RealisationChoice;
 use gantry_rs::trajectory::TimeLaw;
@@ -135,16 +143,22 @@ fn cases() -> Vec<Case> {
     out
 }
 
-/// Every value, with the plant in the realisation `plant`: the companion
-/// form's values are the file's original ones (recorded before the modal
-/// form existed), the modal form's sit under `modal`.
-fn compute_with(plant: RealisationChoice) -> Value {
+/// `cfg` with the plant realised as `plant` and the operators run in `form`.
+fn with_forms(cfg: &Config, (plant, form): (RealisationChoice, Form)) -> Config {
+    let mut c = cfg.clone();
+    c.plant_realisation = plant;
+    c.oustaloup.realisation = form;
+    c
+}
+
+const OTHER_FORMS: (RealisationChoice, Form) = (RealisationChoice::Companion, Form::Cascade);
+const DEFAULT_FORMS: (RealisationChoice, Form) = (RealisationChoice::Modal, Form::Parallel);
+
+/// Every value, with the plant and the operators in `forms`.
+fn compute_with(forms: (RealisationChoice, Form)) -> Value {
     let mut sims = Map::new();
     for (ci, case) in cases().iter().enumerate() {
-        let cfg = Config {
-            plant_realisation: plant,
-            ..case.cfg.clone()
-        };
+        let cfg = with_forms(&case.cfg, forms);
         let sim = Simulator::new(&cfg).unwrap();
         let scs = sim.scenarios(&CONTOUR_NAMES).unwrap();
         let v = vector(case.dim, ci as f64 * 0.1);
@@ -180,13 +194,15 @@ fn compute_with(plant: RealisationChoice) -> Value {
         );
     }
     let mut tunes = Map::new();
-    let cfg = Config {
-        duration: 0.5,
-        sync: Sync::CrossCoupled,
-        tune_kc: true,
-        plant_realisation: plant,
-        ..Config::default()
-    };
+    let cfg = with_forms(
+        &Config {
+            duration: 0.5,
+            sync: Sync::CrossCoupled,
+            tune_kc: true,
+            ..Config::default()
+        },
+        forms,
+    );
     let problem = GantryProblem::named(&cfg, &["star", "circle"]).unwrap();
     // The paper's four as recorded before DE and CMA-ES were added (IWO
     // with the rank rule it had then); the new algorithms and rules have
@@ -231,8 +247,8 @@ fn compute_with(plant: RealisationChoice) -> Value {
 }
 
 fn compute() -> Value {
-    let mut all = compute_with(RealisationChoice::Companion);
-    all["modal"] = compute_with(RealisationChoice::Modal);
+    let mut all = compute_with(OTHER_FORMS);
+    all["defaults"] = compute_with(DEFAULT_FORMS);
     all
 }
 
@@ -275,32 +291,31 @@ fn compare(path: &str, a: &Value, b: &Value, out: &mut Vec<String>) {
     }
 }
 
-/// The two realisations give the same simulations within rounding, as an
-/// independent check of the modal form on the closed loop (the plant alone
-/// is checked against scipy in tests/test_plant.py). Some of these loops
+/// The default forms (modal plant, parallel operators) and the others
+/// (companion, cascade) give the same simulations within rounding, as an
+/// independent check of the default forms on the closed loop (the plant and
+/// the operators alone are checked against scipy in tests/test_plant.py and
+/// tests/test_fractional.py). Some of these loops
 /// amplify rounding (a chattering fuzzy controller with an exact integrator):
 /// there the companion form itself moves as far when its gains change by 4
 /// ulps. So each run's difference must be within 1e-9 relative plus 100 times
 /// that sensitivity, on every metric and for every run of the golden cases,
 /// and most runs must agree to 1e-11.
 #[test]
-fn modal_and_companion_agree() {
+fn realisations_agree() {
     let mut diffs = Vec::new();
     for (ci, case) in cases().iter().enumerate() {
         let v = vector(case.dim, ci as f64 * 0.1);
         let p = Params::from_vector(&v).unwrap();
         let nudged = 1.0 + 4.0 * f64::EPSILON;
         let runs: Vec<Vec<Metrics>> = [
-            (RealisationChoice::Companion, 1.0),
-            (RealisationChoice::Modal, 1.0),
-            (RealisationChoice::Companion, nudged),
+            (OTHER_FORMS, 1.0),
+            (DEFAULT_FORMS, 1.0),
+            (OTHER_FORMS, nudged),
         ]
         .into_iter()
-        .map(|(plant, gain)| {
-            let mut cfg = Config {
-                plant_realisation: plant,
-                ..case.cfg.clone()
-            };
+        .map(|(forms, gain)| {
+            let mut cfg = with_forms(&case.cfg, forms);
             let pl = &mut cfg.plant;
             for tf in [&mut pl.x, &mut pl.mm, &mut pl.ms, &mut pl.ss, &mut pl.sm] {
                 tf.num[0] *= gain;

@@ -112,10 +112,11 @@ def test_calibration_recovers_known_conventions():
         held_out=("heart",),
         log10_bounds=(0.0, 6.0),
         config=SHORT,
-        algorithm="bbo",
-        # 40 iterations were enough until the scales' conversion moved into
-        # the core (same values to rounding); the seed-0 search then ended at
-        # 0.082 (seed 1: 0.026), so the budget is the search's, not the fit's.
+        # CMA-ES: BBO at this budget ended anywhere from 0.017 to 0.059 in
+        # training error as the loop's rounding changed; CMA-ES gave 0.018 to
+        # 0.044 (held out 0.038 to 0.051, the wrong reading 0.21 to 0.27)
+        # over seeds 0 to 2.
+        algorithm="cmaes",
         iterations=60,
         population=24,
         restarts=1,
@@ -126,15 +127,12 @@ def test_calibration_recovers_known_conventions():
     # (RMS log ratio) on the training contours and 10 % on the held-out one.
     # The scales themselves are not identifiable one by one (other scales
     # give the same cells to a few per cent), so they are not compared, and
-    # where in that valley the search stops moves the held-out error: over
-    # seeds 0 to 2 and both plant realisations (whose rounding differs) this
-    # budget gave training errors of 0.017 to 0.046 and held-out errors of
-    # 0.022 to 0.074.
+    # where in that valley the search stops moves both errors (figures
+    # above).
     assert res.best.train_error < 0.06, res.ranking()
     assert res.best.held_out_error < 0.1, res.ranking()
-    # The wrong reading fits visibly worse: 3.6 times the true one's
-    # training error at seed 0 with the modal plant (over 4 with the
-    # companion form).
+    # The wrong reading fits visibly worse: at least 4.8 times the true
+    # one's training error in the runs above.
     assert res.fits[1].train_error > 3 * res.best.train_error
     cells = res.cells()
     assert cells.height == 4 * 3 * 3

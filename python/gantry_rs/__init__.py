@@ -31,6 +31,7 @@ from .config import (
     ScaleBounds,
     SimConfig,
     TransferFunction,
+    fractional_form,
 )
 from .contours import Nurbs
 from .identify import (
@@ -66,6 +67,7 @@ __all__ = [
     "ParamsError",
     "PlantError",
     "SimConfig",
+    "fractional_form",
     "Oustaloup",
     "Fuzzy",
     "AxisScale",

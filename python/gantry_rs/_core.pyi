@@ -42,6 +42,7 @@ __all__ = [
     "fitness_batch",
     "metrics_batch",
     "frac_filter",
+    "frac_form",
     "frac_response",
     "fuzzy_eval",
     "open_loop",
@@ -137,6 +138,7 @@ def open_loop(
     num: List[float], den: List[float], ts: float, u: _F64, realisation: str = "modal"
 ) -> _F64: ...
 def velocity_gain(num: List[float], den: List[float]) -> Optional[float]: ...
+def frac_form(q: float, sim: Optional[Simulator] = None, integral: bool = False) -> str: ...
 def frac_response(
     q: float,
     w: _F64,

@@ -179,12 +179,17 @@ _O = _DEFAULTS["oustaloup"]
 
 @dataclass(frozen=True)
 class Oustaloup:
-    """Oustaloup filter band (rad/s), order N (2N+1 pairs) and discretisation."""
+    """Oustaloup filter band (rad/s), order N (2N+1 pairs), discretisation
+    ('tustin' | 'matched' | 'zoh') and how the sections run: ``realisation``
+    'parallel' (partial fractions, one state per pole; an operator whose
+    split is not well conditioned runs its cascade, see
+    :func:`fractional_form`) or 'cascade'."""
 
     wb: float = _O["wb"]
     wh: float = _O["wh"]
     n: int = _O["n"]
     method: str = _O["method"]
+    realisation: str = _O["realisation"]
 
 
 _F = _DEFAULTS["fuzzy"]
@@ -438,3 +443,19 @@ def resolve_config(config: Union[SimConfig, Mapping[str, Any], None]) -> SimConf
     if isinstance(config, Mapping):
         return SimConfig.from_dict(config)
     raise ConfigError(f"config: expected SimConfig, dict or None, got {type(config).__name__}")
+
+
+def fractional_form(
+    q: float, config: Union[SimConfig, Mapping[str, Any], None] = None, integral: bool = False
+) -> str:
+    """How the controller runs the operator ``s^q`` (``I^q`` when
+    ``integral``) under ``config``: ``"parallel"`` (the Oustaloup filter's
+    partial fractions, one state per pole), ``"cascade"`` (its sections one
+    after the other: ``oustaloup.realisation="cascade"``, or a parallel
+    split that would amplify rounding more than 1e3 times) or ``"none"`` (an
+    integer order, no fractional part). Both forms are the same discretised
+    filter; only rounding differs."""
+    cfg = resolve_config(config)
+    if isinstance(q, bool) or not isinstance(q, (int, float)):
+        raise ConfigError(f"q: expected a number, got {q!r}")
+    return _core.frac_form(float(q), cfg._sim, integral)  # type: ignore[attr-defined,no-any-return]

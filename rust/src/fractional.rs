@@ -2,8 +2,11 @@
 //!
 //! `q = n + f` with `n = trunc(q)` and |f| < 1. The integer part is exact in
 //! discrete time (backward difference for `s`, trapezoidal rule for `1/s`);
-//! the fractional part is Oustaloup's recursive filter, realised and run as a
-//! cascade of first-order sections (never as one expanded polynomial).
+//! the fractional part is Oustaloup's recursive filter, its first-order
+//! sections discretised one by one and run either in parallel (partial
+//! fractions: one state per pole, all updated from the same input, the
+//! default where well conditioned) or as their cascade (never as one
+//! expanded polynomial).
 
 use crate::error::{Error, Result};
 use crate::select::{choose, mask};
@@ -23,6 +26,29 @@ pub enum Method {
     Zoh,
 }
 
+/// How the discretised sections are run (`[oustaloup] realisation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Form {
+    /// Partial fractions of the discretised filter: `y = D v + sum s_k`,
+    /// `s_k+ = pi_k s_k + w_k v`; the cascade where that split is not well
+    /// conditioned ([`MAX_PARALLEL_AMPLIFICATION`]).
+    #[default]
+    Parallel,
+    /// The sections one after the other.
+    Cascade,
+}
+
+impl Form {
+    /// "parallel" or "cascade".
+    pub fn name(self) -> &'static str {
+        match self {
+            Form::Parallel => "parallel",
+            Form::Cascade => "cascade",
+        }
+    }
+}
+
 /// Oustaloup filter settings (`[oustaloup]` in the config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -34,6 +60,9 @@ pub struct OustaloupConfig {
     /// Order: 2N+1 zero/pole pairs.
     pub n: usize,
     pub method: Method,
+    /// The form asked for; an operator whose parallel split is not well
+    /// conditioned runs its cascade ([`FracOp::form`] says which).
+    pub realisation: Form,
 }
 
 impl Default for OustaloupConfig {
@@ -43,6 +72,7 @@ impl Default for OustaloupConfig {
             wh: 1e2,
             n: 3,
             method: Method::Tustin,
+            realisation: Form::Parallel,
         }
     }
 }
@@ -202,10 +232,105 @@ impl Section {
         let zinv = Complex::new(0.0, -w * ts).exp();
         (zinv * self.b1 + self.b0) / (zinv * self.a1 + 1.0)
     }
+
+    /// The discretised `(s + z) / (s + p)` as `b0 (1 - zeta q) / (1 - pi q)`
+    /// (`q = z^-1`), returning `(b0, 1 - zeta, 1 - pi)`: the complements of
+    /// the discrete zero and pole computed without cancellation (both lie
+    /// near 1 for the band's slow corners), which the parallel form's
+    /// residues need. The same filter as [`Section::discretise`].
+    pub fn complements(z: f64, p: f64, ts: f64, method: Method, w_match: f64) -> (f64, f64, f64) {
+        match method {
+            Method::Tustin => {
+                let c = 2.0 / ts;
+                ((c + z) / (c + p), 2.0 * z / (c + z), 2.0 * p / (c + p))
+            }
+            Method::Matched => {
+                let g = Section::discretise(z, p, ts, method, w_match).b0;
+                (g, -(-z * ts).exp_m1(), -(-p * ts).exp_m1())
+            }
+            Method::Zoh => {
+                // zeta = ad - (z - p) bd = 1 - (1 - ad) z / p.
+                let delta = -(-p * ts).exp_m1();
+                (1.0, delta * z / p, delta)
+            }
+        }
+    }
+}
+
+/// A parallel split is kept only if its step response's terms add to at
+/// most this many times its largest value (see [`Parallel::amplification`]).
+pub const MAX_PARALLEL_AMPLIFICATION: f64 = 1e3;
+
+/// The parallel form of a filter `G prod (1 - zeta_k q) / (1 - pi_k q)`:
+/// `y = direct v + sum s_k`, then `s_k+ = pole_k s_k + weight_k v`. From the
+/// partial fractions `H = D_inf + sum r_k / (1 - pi_k q)`, each term split
+/// as `r_k + r_k pi_k q / (1 - pi_k q)`: `direct = H(q = 0) = G`, `weight_k =
+/// r_k pi_k`, and `r_k pi_k = G (eps_k - delta_k) prod_{j != k} (eps_j -
+/// delta_k) / (delta_j - delta_k)` in the complements `eps = 1 - zeta`,
+/// `delta = 1 - pi` (differences of accurately known numbers).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Parallel {
+    pub direct: f64,
+    pub pole: Vec<f64>,
+    pub weight: Vec<f64>,
+    /// `1 - pole`, for the conditioning measure.
+    delta: Vec<f64>,
+}
+
+impl Parallel {
+    /// From each section's `(b0, eps, delta)` and the filter's gain; `None`
+    /// when two poles coincide or a coefficient is not finite.
+    pub fn new(gain: f64, parts: &[(f64, f64, f64)]) -> Option<Parallel> {
+        let direct = parts.iter().fold(gain, |g, &(b0, _, _)| g * b0);
+        let mut weight = Vec::with_capacity(parts.len());
+        for (k, &(_, eps_k, delta_k)) in parts.iter().enumerate() {
+            let mut w = direct * (eps_k - delta_k);
+            for (j, &(_, eps_j, delta_j)) in parts.iter().enumerate() {
+                if j != k {
+                    w *= (eps_j - delta_k) / (delta_j - delta_k);
+                }
+            }
+            weight.push(w);
+        }
+        let delta: Vec<f64> = parts.iter().map(|&(_, _, d)| d).collect();
+        let out = Parallel {
+            direct,
+            pole: delta.iter().map(|d| 1.0 - d).collect(),
+            weight,
+            delta,
+        };
+        let finite =
+            out.direct.is_finite() && out.weight.iter().chain(&out.pole).all(|v| v.is_finite());
+        finite.then_some(out)
+    }
+
+    /// How much the split amplifies rounding: under a unit step the output
+    /// runs from `direct` to the DC gain `direct + sum weight_k / delta_k`,
+    /// its terms' magnitudes to `|direct| + sum |weight_k / delta_k|`; their
+    /// ratio to the larger end. Near 1 when the terms add (Oustaloup's
+    /// interlaced zeros and poles give residues of one sign), large when they
+    /// cancel.
+    pub fn amplification(&self) -> f64 {
+        let terms: Vec<f64> = self
+            .weight
+            .iter()
+            .zip(&self.delta)
+            .map(|(w, d)| w / d)
+            .collect();
+        let dc = terms.iter().fold(self.direct, |a, t| a + t);
+        let sum = terms.iter().fold(self.direct.abs(), |a, t| a + t.abs());
+        let a = sum / self.direct.abs().max(dc.abs());
+        if a.is_finite() {
+            a
+        } else {
+            f64::INFINITY
+        }
+    }
 }
 
 /// A discretised `s^q`: `int_order` exact integer stages (positive:
-/// differentiators, negative: integrators), then the gain and the sections.
+/// differentiators, negative: integrators), then the fractional part: the
+/// gain and the sections, run as their cascade or in parallel (`form`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FracOp {
     pub q: f64,
@@ -213,7 +338,17 @@ pub struct FracOp {
     pub frac: f64,
     pub gain: f64,
     pub sections: Vec<Section>,
+    /// The parallel form, where the config asks for it and it is well
+    /// conditioned (then `form` is [`Form::Parallel`]).
+    pub parallel: Option<Parallel>,
+    pub form: Form,
+    /// The config asked for the parallel form and its split was not well
+    /// conditioned, so the cascade runs (the lane loop leaves such operators
+    /// to the reference loop).
+    pub fell_back: bool,
     pub ts: f64,
+    /// `1 / ts`: the backward difference multiplies by it.
+    pub inv_ts: f64,
 }
 
 /// Maximum number of exact integer stages (`exact-integrator` mode with
@@ -230,8 +365,8 @@ impl FracOp {
 
     /// `s^n * s^f` with explicit integer part `n` (|n| <= 2) and |f| < 1.
     pub fn from_parts(q: f64, n: i32, f: f64, cfg: &OustaloupConfig, ts: f64) -> FracOp {
-        let (gain, sections) = if f == 0.0 {
-            (1.0, Vec::new())
+        let (gain, sections, parallel) = if f == 0.0 {
+            (1.0, Vec::new(), None)
         } else {
             let (z, p, k) = cfg.zeros_poles(f);
             let w_match = (cfg.wb * cfg.wh).sqrt();
@@ -240,7 +375,18 @@ impl FracOp {
                 .zip(&p)
                 .map(|(&zk, &pk)| Section::discretise(zk, pk, ts, cfg.method, w_match))
                 .collect();
-            (k, secs)
+            let parallel = if cfg.realisation == Form::Parallel {
+                let parts: Vec<(f64, f64, f64)> = z
+                    .iter()
+                    .zip(&p)
+                    .map(|(&zk, &pk)| Section::complements(zk, pk, ts, cfg.method, w_match))
+                    .collect();
+                Parallel::new(k, &parts)
+                    .filter(|par| par.amplification() <= MAX_PARALLEL_AMPLIFICATION)
+            } else {
+                None
+            };
+            (k, secs, parallel)
         };
         FracOp {
             q,
@@ -248,17 +394,38 @@ impl FracOp {
             frac: f,
             gain,
             sections,
+            form: if parallel.is_some() {
+                Form::Parallel
+            } else {
+                Form::Cascade
+            },
+            fell_back: parallel.is_none() && f != 0.0 && cfg.realisation == Form::Parallel,
+            parallel,
             ts,
+            inv_ts: 1.0 / ts,
         }
     }
 
-    /// Discrete frequency response at `w` rad/s.
+    /// Discrete frequency response at `w` rad/s (of the form that runs).
     pub fn response(&self, w: f64) -> Complex<f64> {
         let zinv = Complex::new(0.0, -w * self.ts).exp();
         let one = Complex::new(1.0, 0.0);
         let mut h = Complex::new(self.gain, 0.0);
-        for s in &self.sections {
-            h *= s.response(w, self.ts);
+        if let Some(par) = &self.parallel {
+            // 1 - pi z^-1 with pi = 1 - delta, without cancellation at low
+            // frequencies: (1 - cos th) + delta cos th + j (1 - delta) sin th.
+            let th = w * self.ts;
+            let (sin, cos) = th.sin_cos();
+            let vers = 2.0 * (0.5 * th).sin().powi(2);
+            h = Complex::new(par.direct, 0.0);
+            for (d, wk) in par.delta.iter().zip(&par.weight) {
+                let den = Complex::new(vers + d * cos, (1.0 - d) * sin);
+                h += zinv * *wk / den;
+            }
+        } else {
+            for s in &self.sections {
+                h *= s.response(w, self.ts);
+            }
         }
         let d = (one - zinv) / self.ts; // backward difference
         let i = (one + zinv) / (one - zinv) * (self.ts / 2.0); // trapezoid
@@ -289,7 +456,7 @@ impl FracOp {
                 // x_{-1} = x_0: no derivative kick at k = 0.
                 let prev = if st.started { st.int_prev_in[i] } else { v };
                 st.int_prev_in[i] = v;
-                v = (v - prev) / self.ts;
+                v = (v - prev) * self.inv_ts;
             }
         } else if self.int_order < 0 {
             for i in 0..(-self.int_order) as usize {
@@ -301,7 +468,16 @@ impl FracOp {
             }
         }
         st.started = true;
-        if !self.sections.is_empty() {
+        if let Some(par) = &self.parallel {
+            // The states hold the past inputs' share: the output needs this
+            // input only through `direct`.
+            let mut y = par.direct * v;
+            for ((s, p), w) in st.sec.iter_mut().zip(&par.pole).zip(&par.weight) {
+                y += *s;
+                *s = p * *s + w * v;
+            }
+            v = y;
+        } else if !self.sections.is_empty() {
             v *= self.gain;
             for (sec, s) in self.sections.iter().zip(st.sec.iter_mut()) {
                 let y = sec.b0 * v + *s;
@@ -387,13 +563,20 @@ pub struct FracLanes<const L: usize> {
     /// Stages some lane uses (a prefix of the stages).
     stages: usize,
     ts: f64,
+    inv_ts: f64,
     /// Select mask: the lane has a fractional part.
     has_sec: [u64; L],
     gain: [f64; L],
     n: usize,
+    /// The lanes' operators with sections all run the parallel form (else
+    /// all the cascade).
+    parallel: bool,
     b0: [[f64; L]; MAX_LANE_SECTIONS],
     b1: [[f64; L]; MAX_LANE_SECTIONS],
     a1: [[f64; L]; MAX_LANE_SECTIONS],
+    direct: [f64; L],
+    pole: [[f64; L]; MAX_LANE_SECTIONS],
+    weight: [[f64; L]; MAX_LANE_SECTIONS],
 }
 
 /// Running state of [`FracLanes`]; starts at zero, as [`FracOp::state`].
@@ -416,9 +599,18 @@ impl<const L: usize> FracLanesState<L> {
 
 impl<const L: usize> FracLanes<L> {
     /// `None` when some operator has more than [`MAX_LANE_SECTIONS`]
-    /// sections. The sample time is the first operator's (a run has one).
+    /// sections, or the operators with sections do not all run one form.
+    /// The sample time is the first operator's (a run has one).
     pub fn new(ops: [&FracOp; L]) -> Option<FracLanes<L>> {
         if ops.iter().any(|o| o.sections.len() > MAX_LANE_SECTIONS) {
+            return None;
+        }
+        let mut forms = ops
+            .iter()
+            .filter(|o| !o.sections.is_empty())
+            .map(|o| o.form);
+        let form = forms.next().unwrap_or(Form::Cascade);
+        if forms.any(|f| f != form) {
             return None;
         }
         let n = ops.iter().map(|o| o.sections.len()).max().unwrap_or(0);
@@ -427,12 +619,17 @@ impl<const L: usize> FracLanes<L> {
             trap: [[0; L]; MAX_INT_STAGES],
             stages: 0,
             ts: ops.first().map_or(1.0, |o| o.ts),
+            inv_ts: ops.first().map_or(1.0, |o| o.inv_ts),
             has_sec: [0; L],
             gain: [1.0; L],
             n,
+            parallel: form == Form::Parallel,
             b0: [[1.0; L]; MAX_LANE_SECTIONS],
             b1: [[0.0; L]; MAX_LANE_SECTIONS],
             a1: [[0.0; L]; MAX_LANE_SECTIONS],
+            direct: [1.0; L],
+            pole: [[0.0; L]; MAX_LANE_SECTIONS],
+            weight: [[0.0; L]; MAX_LANE_SECTIONS],
         };
         for (l, o) in ops.iter().enumerate() {
             let stages = (o.int_order.unsigned_abs() as usize).min(MAX_INT_STAGES);
@@ -448,6 +645,13 @@ impl<const L: usize> FracLanes<L> {
                     f.b0[k][l] = sec.b0;
                     f.b1[k][l] = sec.b1;
                     f.a1[k][l] = sec.a1;
+                }
+                if let Some(par) = &o.parallel {
+                    f.direct[l] = par.direct;
+                    for (k, (p, w)) in par.pole.iter().zip(&par.weight).enumerate() {
+                        f.pole[k][l] = *p;
+                        f.weight[k][l] = *w;
+                    }
                 }
             }
         }
@@ -467,7 +671,7 @@ impl<const L: usize> FracLanes<L> {
             for l in 0..L {
                 let x = v[l];
                 let prev = choose(branch_free, started, pin[l], x);
-                let d = (x - prev) / self.ts;
+                let d = (x - prev) * self.inv_ts;
                 let y = pout[l] + half_ts * (x + pin[l]);
                 pin[l] = x;
                 pout[l] = y;
@@ -475,7 +679,22 @@ impl<const L: usize> FracLanes<L> {
             }
         }
         st.started = true;
-        if self.n > 0 {
+        if self.n > 0 && self.parallel {
+            // A lane with fewer poles than the widest has zero states after
+            // its own (they add +0 to its output).
+            let pre = v;
+            let mut y: [f64; L] = std::array::from_fn(|l| self.direct[l] * v[l]);
+            for k in 0..self.n.min(MAX_LANE_SECTIONS) {
+                let (p, w, s) = (&self.pole[k], &self.weight[k], &mut st.s[k]);
+                for l in 0..L {
+                    y[l] += s[l];
+                    s[l] = p[l] * s[l] + w[l] * v[l];
+                }
+            }
+            for l in 0..L {
+                v[l] = choose(branch_free, self.has_sec[l], y[l], pre[l]);
+            }
+        } else if self.n > 0 {
             let pre = v;
             for l in 0..L {
                 v[l] *= self.gain[l];
@@ -580,11 +799,124 @@ mod tests {
                 }
             }
         }
+        // The cascade form in lanes, and a lane group mixing the two forms
+        // (refused: a group runs one form).
+        let cascade = OustaloupConfig {
+            realisation: Form::Cascade,
+            ..OustaloupConfig::default()
+        };
+        let ops_c: Vec<FracOp> = [0.55, 1.45, -0.3, -1.7]
+            .iter()
+            .map(|&q| FracOp::new(q, &cascade, ts, "c").unwrap())
+            .collect();
+        for branch_free in [false, true] {
+            let lanes = FracLanes::new(std::array::from_fn::<_, 4, _>(|l| &ops_c[l])).unwrap();
+            let mut st = FracLanesState::ZERO;
+            let mut plain: Vec<FracState> = ops_c.iter().map(|o| o.state()).collect();
+            for k in 0..400 {
+                let x: [f64; 4] = std::array::from_fn(|l| ((k * (l + 2)) as f64 * 0.01).cos());
+                let y = lanes.step(branch_free, &mut st, x);
+                for l in 0..4 {
+                    let want = ops_c[l].step(&mut plain[l], x[l]);
+                    assert_eq!(y[l].to_bits(), want.to_bits(), "cascade k={k} lane {l}");
+                }
+            }
+        }
+        assert!(FracLanes::new([&ops[0], &ops_c[0]]).is_none());
+        assert!(
+            FracLanes::new([&ops[5], &ops_c[0]]).is_some(),
+            "no sections: either form"
+        );
         let long = OustaloupConfig {
             n: 11,
             ..OustaloupConfig::default()
         };
         let op = FracOp::new(0.5, &long, ts, "h").unwrap();
         assert!(FracLanes::new([&op]).is_none(), "23 sections do not fit");
+    }
+
+    /// A step and a pseudo-random sequence through `op`.
+    fn responses(op: &FracOp) -> Vec<f64> {
+        let mut st = op.state();
+        let mut seed: u64 = 7;
+        (0..6000)
+            .map(|k| {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let x = if k < 3000 {
+                    1.0
+                } else {
+                    (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+                };
+                op.step(&mut st, x)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn parallel_and_cascade_forms_agree_for_every_order_and_method() {
+        let ts = 1e-3;
+        for method in [Method::Tustin, Method::Matched, Method::Zoh] {
+            for n in [1, 3, 6] {
+                let par = OustaloupConfig {
+                    method,
+                    n,
+                    ..OustaloupConfig::default()
+                };
+                let cas = OustaloupConfig {
+                    realisation: Form::Cascade,
+                    ..par.clone()
+                };
+                for i in 0..40 {
+                    let f = -0.999 + 1.998 * i as f64 / 39.0;
+                    let p = FracOp::from_parts(f, 0, f, &par, ts);
+                    let c = FracOp::from_parts(f, 0, f, &cas, ts);
+                    // The parallel split is well conditioned over the whole
+                    // range: Oustaloup's interlaced zeros and poles give
+                    // residues of one sign.
+                    assert_eq!(
+                        (p.form, p.fell_back),
+                        (Form::Parallel, false),
+                        "{method:?} {f}"
+                    );
+                    assert_eq!(c.form, Form::Cascade);
+                    // (A differentiator's step response falls from
+                    // `direct` to near zero, so its terms reach about twice
+                    // its largest value: 2 is the measure's floor there.)
+                    let amp = p.parallel.as_ref().unwrap().amplification();
+                    assert!(amp <= 2.1, "{method:?} n={n} f={f}: {amp}");
+                    let (yp, yc) = (responses(&p), responses(&c));
+                    let scale = yc.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                    let worst = yp
+                        .iter()
+                        .zip(&yc)
+                        .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+                    assert!(worst <= 1e-10 * scale, "{method:?} n={n} f={f}: {worst:e}");
+                    // The frequency responses too (the cascade's own
+                    // evaluation loses digits at low frequency, where its
+                    // sections' poles sit near z = 1).
+                    for w in [1e-3, 0.1, 10.0, 300.0] {
+                        let (hp, hc) = (p.response(w), c.response(w));
+                        assert!((hp - hc).norm() <= 1e-9 * hc.norm(), "{f} {w}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_parallel_split_that_cancels_is_refused() {
+        // Two poles 1e-9 apart with zeros away from them: residues of about
+        // 1e9 and opposite signs.
+        let parts = [(1.0, 0.5, 1e-3), (1.0, 0.6, 1e-3 * (1.0 + 1e-9))];
+        let par = Parallel::new(1.0, &parts).unwrap();
+        assert!(par.amplification() > MAX_PARALLEL_AMPLIFICATION);
+        // Coinciding poles: no split at all.
+        assert!(Parallel::new(1.0, &[(1.0, 0.5, 1e-3), (1.0, 0.6, 1e-3)]).is_none());
+        // Interlaced zeros and poles: residues of one sign (an integrator's
+        // step response rises to its DC gain: the measure is 1).
+        let par = Parallel::new(2.0, &[(1.0, 2e-4, 1e-4), (1.0, 2e-3, 1e-3)]).unwrap();
+        assert!(par.amplification() < 1.0 + 1e-12, "{}", par.amplification());
     }
 }

@@ -690,6 +690,20 @@ fn frac_filter<'py>(
     Ok(vec1(py, y))
 }
 
+/// The form the operator runs: "parallel", "cascade", or "none" for an
+/// integer order (no fractional part).
+#[pyfunction]
+#[pyo3(signature = (q, sim=None, integral=false))]
+fn frac_form(q: f64, sim: Option<PyRef<'_, PySimulator>>, integral: bool) -> Res<&'static str> {
+    let sim = sim_or_default(sim.as_deref())?;
+    let op = frac_op(q, integral, &sim.cfg)?;
+    Ok(if op.sections.is_empty() {
+        "none"
+    } else {
+        op.form.name()
+    })
+}
+
 /// Continuous Oustaloup zeros, poles and gain for `s^f`, |f| < 1.
 #[pyfunction]
 #[pyo3(signature = (f, sim=None))]
@@ -1216,6 +1230,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
     m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;
     m.add_function(wrap_pyfunction!(open_loop, m)?)?;
+    m.add_function(wrap_pyfunction!(frac_form, m)?)?;
     m.add_function(wrap_pyfunction!(velocity_gain, m)?)?;
     m.add_function(wrap_pyfunction!(frac_response, m)?)?;
     m.add_function(wrap_pyfunction!(frac_filter, m)?)?;

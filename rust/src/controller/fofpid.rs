@@ -1,7 +1,8 @@
 //! FOFPID, the paper's axis law (eq. 13):
 //! `E = sat(Ke e / e_scale)`, `dE = sat(Kde D^mu e / de_scale)`,
 //! `c = FLC(E, dE)`, `u = sat(u_scale (alpha c + beta I^lambda c))`;
-//! its plain form and its lane form.
+//! its plain form and its lane form. The loop multiplies by `Ke / e_scale`
+//! and `Kde / de_scale`, computed once, instead of dividing every sample.
 
 use super::{AxisController, GainSpec};
 use crate::config::{AxisScale, Config};
@@ -62,6 +63,10 @@ pub struct Fofpid {
     pub alpha: f64,
     pub beta: f64,
     pub scale: AxisScale,
+    /// `ke / e_scale` and `kde / de_scale`: the loop multiplies by them
+    /// instead of dividing by the scales.
+    pub ke_n: f64,
+    pub kde_n: f64,
     pub u_max: f64,
     pub d_mu: FracOp,
     pub i_lambda: FracOp,
@@ -83,6 +88,8 @@ impl Fofpid {
             alpha: g.alpha,
             beta: g.beta,
             scale,
+            ke_n: g.ke / scale.e_scale,
+            kde_n: g.kde / scale.de_scale,
             u_max: cfg.u_max,
             d_mu: FracOp::new(g.mu, &cfg.oustaloup, cfg.ts, &format!("{axis}.mu"))?,
             i_lambda: integral_op(
@@ -107,8 +114,8 @@ impl Fofpid {
     #[inline]
     pub fn step(&self, st: &mut FofpidState, e: f64) -> f64 {
         let de = self.d_mu.step(&mut st.d, e);
-        let en = self.ke * e / self.scale.e_scale;
-        let den = self.kde * de / self.scale.de_scale;
+        let en = self.ke_n * e;
+        let den = self.kde_n * de;
         let c = self.flc.eval(en, den);
         let ic = self.i_lambda.step(&mut st.i, c);
         let u = self.scale.u_scale * (self.alpha * c + self.beta * ic);
@@ -128,12 +135,10 @@ impl Fofpid {
 /// fuzzy configuration and sample time.
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerLanes<const L: usize> {
-    ke: [f64; L],
-    kde: [f64; L],
+    ke_n: [f64; L],
+    kde_n: [f64; L],
     alpha: [f64; L],
     beta: [f64; L],
-    e_scale: [f64; L],
-    de_scale: [f64; L],
     u_scale: [f64; L],
     u_max: [f64; L],
     d: FracLanes<L>,
@@ -157,13 +162,14 @@ impl<const L: usize> ControllerLanesState<L> {
 
 impl<const L: usize> ControllerLanes<L> {
     /// Whether `c` fits the lane form: a FOFPID whose operators have at most
-    /// [`crate::fractional::MAX_LANE_SECTIONS`] sections each.
+    /// [`crate::fractional::MAX_LANE_SECTIONS`] sections each and run the
+    /// form the config asked for (so that every lane group runs one form).
     pub fn accepts(c: &AxisController) -> bool {
         let limit = crate::fractional::MAX_LANE_SECTIONS;
         match c {
-            AxisController::Fofpid(f) => {
-                f.d_mu.sections.len() <= limit && f.i_lambda.sections.len() <= limit
-            }
+            AxisController::Fofpid(f) => [&f.d_mu, &f.i_lambda]
+                .iter()
+                .all(|op| op.sections.len() <= limit && !op.fell_back),
         }
     }
 
@@ -178,12 +184,10 @@ impl<const L: usize> ControllerLanes<L> {
         }
         let axes: [&Fofpid; L] = fofpid.try_into().ok()?;
         Some(ControllerLanes {
-            ke: axes.map(|a| a.ke),
-            kde: axes.map(|a| a.kde),
+            ke_n: axes.map(|a| a.ke_n),
+            kde_n: axes.map(|a| a.kde_n),
             alpha: axes.map(|a| a.alpha),
             beta: axes.map(|a| a.beta),
-            e_scale: axes.map(|a| a.scale.e_scale),
-            de_scale: axes.map(|a| a.scale.de_scale),
             u_scale: axes.map(|a| a.scale.u_scale),
             u_max: axes.map(|a| a.u_max),
             d: FracLanes::new(axes.map(|a| &a.d_mu))?,
@@ -204,8 +208,8 @@ impl<const L: usize> ControllerLanes<L> {
         let mut en = [0.0; L];
         let mut den = [0.0; L];
         for l in 0..L {
-            en[l] = self.ke[l] * e[l] / self.e_scale[l];
-            den[l] = self.kde[l] * de[l] / self.de_scale[l];
+            en[l] = self.ke_n[l] * e[l];
+            den[l] = self.kde_n[l] * de[l];
         }
         let c = self.flc.eval_lanes(&en, &den);
         let ic = self.i.step(branch_free, &mut st.i, c);
