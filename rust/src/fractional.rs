@@ -766,6 +766,24 @@ mod tests {
         }
     }
 
+    /// `L` operators in lanes against each run plainly, bit for bit, with
+    /// branches and with selects.
+    fn lanes_match<const L: usize>(ops: &[FracOp]) {
+        for branch_free in [false, true] {
+            let lanes = FracLanes::new(std::array::from_fn::<_, L, _>(|l| &ops[l])).unwrap();
+            let mut st = FracLanesState::ZERO;
+            let mut plain: Vec<FracState> = ops.iter().map(|o| o.state()).collect();
+            for k in 0..400 {
+                let x: [f64; L] = std::array::from_fn(|l| ((k * (l + 2)) as f64 * 0.01).cos());
+                let y = lanes.step(branch_free, &mut st, x);
+                for l in 0..L {
+                    let want = ops[l].step(&mut plain[l], x[l]);
+                    assert_eq!(y[l].to_bits(), want.to_bits(), "k={k} lane {l}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn lanes_equal_the_plain_operators_bitwise() {
         // Lanes mixing differentiators, integrators, both integral modes,
@@ -785,20 +803,7 @@ mod tests {
             FracOp::new(1.0, &cfg, ts, "f").unwrap(),
             FracOp::new(-1.7, &short, ts, "g").unwrap(),
         ];
-        let refs: [&FracOp; 7] = std::array::from_fn(|l| &ops[l]);
-        for branch_free in [false, true] {
-            let lanes = FracLanes::new(refs).unwrap();
-            let mut st = FracLanesState::ZERO;
-            let mut plain: Vec<FracState> = ops.iter().map(|o| o.state()).collect();
-            for k in 0..400 {
-                let x: [f64; 7] = std::array::from_fn(|l| ((k * (l + 2)) as f64 * 0.01).cos());
-                let y = lanes.step(branch_free, &mut st, x);
-                for l in 0..7 {
-                    let want = ops[l].step(&mut plain[l], x[l]);
-                    assert_eq!(y[l].to_bits(), want.to_bits(), "k={k} lane {l}");
-                }
-            }
-        }
+        lanes_match::<7>(&ops);
         // The cascade form in lanes, and a lane group mixing the two forms
         // (refused: a group runs one form).
         let cascade = OustaloupConfig {
@@ -809,19 +814,7 @@ mod tests {
             .iter()
             .map(|&q| FracOp::new(q, &cascade, ts, "c").unwrap())
             .collect();
-        for branch_free in [false, true] {
-            let lanes = FracLanes::new(std::array::from_fn::<_, 4, _>(|l| &ops_c[l])).unwrap();
-            let mut st = FracLanesState::ZERO;
-            let mut plain: Vec<FracState> = ops_c.iter().map(|o| o.state()).collect();
-            for k in 0..400 {
-                let x: [f64; 4] = std::array::from_fn(|l| ((k * (l + 2)) as f64 * 0.01).cos());
-                let y = lanes.step(branch_free, &mut st, x);
-                for l in 0..4 {
-                    let want = ops_c[l].step(&mut plain[l], x[l]);
-                    assert_eq!(y[l].to_bits(), want.to_bits(), "cascade k={k} lane {l}");
-                }
-            }
-        }
+        lanes_match::<4>(&ops_c);
         assert!(FracLanes::new([&ops[0], &ops_c[0]]).is_none());
         assert!(
             FracLanes::new([&ops[5], &ops_c[0]]).is_some(),
