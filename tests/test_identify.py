@@ -213,4 +213,16 @@ def test_the_command_writes_a_plant_table(tmp_path):
         cfg.plant.ms.num + cfg.plant.ms.den, PLANT.ms.num + PLANT.ms.den, rtol=1e-6
     )
     assert cfg.plant.x == PLANT.x
-    assert main(["identify", "--demo", "--noise", "0.5"]) == 0
+    fig = tmp_path / "identified.png"
+    assert main(["identify", "--demo", "--noise", "0.5", "--figure", str(fig)]) == 0
+    assert fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and fig.stat().st_size > 50_000
+
+
+@pytest.mark.parametrize("key", ["x", "mm", "ms", "ss", "sm"])
+def test_frequency_response_matches_scipy(key):
+    from gantry_rs.identify import frequency_response
+
+    tf = getattr(PLANT, key)
+    w = np.logspace(-1, 4, 50)
+    _, h = signal.freqs(tf.num, tf.den, worN=w)
+    np.testing.assert_allclose(frequency_response(tf, w), h, rtol=1e-12)

@@ -93,7 +93,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from .identify import IdentificationError, demo, identify
 
     if args.demo:
-        table, wall = demo(noise=args.noise, seed=args.seed)
+        table, wall = demo(noise=args.noise, seed=args.seed, figure=args.figure)
         with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=6, tbl_width_chars=200):
             print(
                 "The paper's plant (eq. 8-12) identified from PRBS experiments: noise-free, "
@@ -101,6 +101,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
             )
             print(table)
         print(f"noisy identification of the five models: {wall:.2f} s", file=sys.stderr)
+        if args.figure:
+            print(f"wrote the Bode plots and step responses to {args.figure}", file=sys.stderr)
         return 0
     if args.data is None:
         raise UsageError("give a CSV file of the experiment, or --demo")
@@ -414,6 +416,11 @@ def main(argv: Optional[List[str]] = None) -> int:
     i.add_argument("--out", help="write the model as a [plant.<model>] TOML table here")
     i.add_argument("--noise", type=float, default=0.5, help="--demo: noise in um (0.5)")
     i.add_argument("--seed", type=int, default=0, help="--demo: seed (0)")
+    i.add_argument(
+        "--figure",
+        help="--demo: draw the fit's Bode plots and step responses against the paper's "
+        "models to this PNG (needs matplotlib)",
+    )
     args = ap.parse_args(argv)
     commands = {
         "reproduce": cmd_reproduce,

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -37,6 +37,8 @@ __all__ = [
     "identify",
     "identify_gantry",
     "demo",
+    "fig_identification",
+    "frequency_response",
     "prbs",
     "STRUCTURES",
 ]
@@ -618,7 +620,84 @@ def prbs(n: int, period: int = 20, amplitude: float = 1.0, seed: int = 0) -> np.
     return amplitude * np.repeat(levels, period)[:n]
 
 
-def demo(n: int = 4000, noise: float = 0.5, seed: int = 0) -> Tuple[Any, float]:
+def frequency_response(tf: TransferFunction, w: Any) -> np.ndarray:
+    """The continuous model's frequency response ``H(j w)`` at ``w`` rad/s."""
+    s = 1j * np.asarray(w, dtype=float)
+    return np.polyval(tf.num, s) / np.polyval(tf.den, s)
+
+
+MODEL_TITLES = {
+    "x": "T_X: X voltage to X position",
+    "mm": "T_MM: master voltage to master",
+    "ms": "T_MS: master voltage to slave",
+    "ss": "T_SS: slave voltage to slave",
+    "sm": "T_SM: slave voltage to master",
+}
+
+
+def fig_identification(
+    truth: Plant,
+    identified: Plant,
+    path: Any,
+    samples: Sequence[Plant] = (),
+    ts: float = 1e-3,
+    t_end: float = 0.3,
+    title: str = "",
+) -> None:
+    """Bode magnitude and phase, the 1 V step response and the relative
+    error of the frequency response ``|H_identified - H_truth| / |H_truth|``
+    of each of the five models: ``truth`` (solid) against ``identified``
+    (dashed), with ``samples`` (plants drawn from the uncertainty, e.g.
+    ``GantryIdentification.sample_plants``) as thin lines. At plotting scale
+    the first three columns overlap wherever the fit is good; the fourth
+    shows how good, and how far the uncertainty reaches. Writes a PNG to
+    ``path``. Needs matplotlib (``pip install 'gantry_rs[report]'``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    w = np.logspace(-1, 4, 400)
+    n = int(round(t_end / ts)) + 1
+    t = np.arange(n) * ts
+    keys = ("x", "mm", "ms", "ss", "sm")
+    fig, axs = plt.subplots(len(keys), 4, figsize=(17, 2.4 * len(keys)), constrained_layout=True)
+    for row, key in zip(axs, keys):
+        curves = [(s, dict(color="tab:blue", lw=0.5, alpha=0.4)) for s in samples]
+        curves += [
+            (truth, dict(color="black", lw=1.6, label="paper (eq. 8-12)")),
+            (identified, dict(color="tab:orange", lw=1.4, ls="--", label="identified")),
+        ]
+        for plant, style in curves:
+            tf = getattr(plant, key)
+            h = frequency_response(tf, w)
+            row[0].semilogx(w, 20 * np.log10(np.abs(h)), **style)
+            row[1].semilogx(w, np.degrees(np.unwrap(np.angle(h))), **style)
+            y = _core.open_loop(list(tf.num), list(tf.den), ts, np.ones(n))
+            row[2].plot(t, y, **style)
+            if plant is not truth:
+                h0 = frequency_response(getattr(truth, key), w)
+                row[3].loglog(w, 100 * np.abs(h - h0) / np.abs(h0), **style)
+        row[0].set_ylabel(f"{key}: |H| (dB, um/V)")
+        row[1].set_ylabel("phase (deg)")
+        row[2].set_ylabel("position (um)")
+        row[3].set_ylabel("error of H (%)")
+        row[0].set_title(MODEL_TITLES[key], fontsize=9, loc="left")
+        for ax in row:
+            ax.grid(True, alpha=0.3)
+    axs[-1][0].set_xlabel("rad/s")
+    axs[-1][1].set_xlabel("rad/s")
+    axs[-1][2].set_xlabel("s after a 1 V step")
+    axs[-1][3].set_xlabel("rad/s")
+    axs[0][2].legend(fontsize=8, loc="upper left")
+    axs[0][3].set_title("|H_identified - H_paper| / |H_paper|", fontsize=9, loc="left")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -> Tuple[Any, float]:
     """The worked example: the paper's plant (eq. 8-12) driven by PRBS
     experiments (X; master excited, slave free; slave excited, master free),
     simulated exactly, measured noise-free and then with ``noise`` um of
@@ -627,7 +706,10 @@ def demo(n: int = 4000, noise: float = 0.5, seed: int = 0) -> Tuple[Any, float]:
 
     Returns a Polars table (model, parameter, paper's value, noise-free
     estimate, noisy estimate, its standard deviation, its error in standard
-    deviations) and the wall time of the noisy identification (s)."""
+    deviations) and the wall time of the noisy identification (s). With
+    ``figure`` (a path), also draws the noisy fit's Bode plots and step
+    responses against the paper's models, with 20 plants drawn from its
+    uncertainty (:func:`fig_identification`)."""
     import time
 
     import polars as pl
@@ -664,6 +746,15 @@ def demo(n: int = 4000, noise: float = 0.5, seed: int = 0) -> Tuple[Any, float]:
     t0 = time.perf_counter()
     noisy = run(True)
     wall = time.perf_counter() - t0
+    if figure is not None:
+        fig_identification(
+            truth,
+            noisy.plant,
+            figure,
+            samples=noisy.sample_plants(20, seed),
+            title=f"The paper's plant identified from PRBS data with {noise} um noise "
+            "and 1 um quantisation (thin: 20 plants drawn from the fit's uncertainty)",
+        )
     rows = []
     for key in ("x", "mm", "ms", "ss", "sm"):
         tf = getattr(truth, key)
