@@ -226,3 +226,25 @@ def test_frequency_response_matches_scipy(key):
     w = np.logspace(-1, 4, 50)
     _, h = signal.freqs(tf.num, tf.den, worN=w)
     np.testing.assert_allclose(frequency_response(tf, w), h, rtol=1e-12)
+
+
+def test_a_controller_tuned_on_the_identified_plant_transfers():
+    """Tuned on a noise-free identification, the controller scores on the
+    true plant what it scored on the identified one (the plants agree to
+    about 1e-12); on plants drawn from a noisy fit's uncertainty its scores
+    spread, and the table says by how much."""
+    from gantry_rs.identify import demo_identifications, tune_identified
+
+    clean, noisy, _ = demo_identifications(n=2000)
+    cfg = g.SimConfig(duration=1.0)
+    result, table = tune_identified(
+        clean, PLANT, "gwo", samples=3, config=cfg, iterations=4, population=6
+    )
+    assert table["plant"].to_list() == ["identified", "truth", "sample 0", "sample 1", "sample 2"]
+    assert table["fitness"][0] == result.fitness
+    assert abs(table["ratio"][1] - 1.0) < 1e-6, table
+    assert result.config.plant == clean.plant and result.config.duration == 1.0
+    _, spread = tune_identified(
+        noisy, PLANT, "gwo", samples=3, config=cfg, iterations=4, population=6
+    )
+    assert (spread["fitness"] > 0).all() and spread["ratio"][0] == 1.0

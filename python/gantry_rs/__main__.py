@@ -103,6 +103,19 @@ def cmd_identify(args: argparse.Namespace) -> int:
         print(f"noisy identification of the five models: {wall:.2f} s", file=sys.stderr)
         if args.figure:
             print(f"wrote the Bode plots and step responses to {args.figure}", file=sys.stderr)
+        if args.tune:
+            from .config import Plant
+            from .identify import demo_identifications, tune_identified
+
+            _, noisy, _ = demo_identifications(noise=args.noise, seed=args.seed)
+            result, check = tune_identified(noisy, Plant(), args.tune, seed=args.seed)
+            print(
+                f"\n{args.tune.upper()} tuned on the noisy identification "
+                f"({result.evaluations} evaluations, {result.elapsed:.1f} s), checked on the "
+                "paper's plant and on 10 plants drawn from the fit's uncertainty:"
+            )
+            with pl.Config(tbl_rows=-1, float_precision=4):
+                print(check)
         return 0
     if args.data is None:
         raise UsageError("give a CSV file of the experiment, or --demo")
@@ -416,6 +429,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     i.add_argument("--out", help="write the model as a [plant.<model>] TOML table here")
     i.add_argument("--noise", type=float, default=0.5, help="--demo: noise in um (0.5)")
     i.add_argument("--seed", type=int, default=0, help="--demo: seed (0)")
+    i.add_argument(
+        "--tune",
+        metavar="ALGORITHM",
+        help="--demo: tune with this algorithm (gwo, pso, ...) on the identified plant at the "
+        "paper's budget and check the result on the paper's plant and on plants drawn from "
+        "the fit's uncertainty",
+    )
     i.add_argument(
         "--figure",
         help="--demo: draw the fit's Bode plots and step responses against the paper's "

@@ -37,7 +37,9 @@ __all__ = [
     "identify",
     "identify_gantry",
     "demo",
+    "demo_identifications",
     "fig_identification",
+    "tune_identified",
     "frequency_response",
     "prbs",
     "STRUCTURES",
@@ -697,22 +699,14 @@ def fig_identification(
     plt.close(fig)
 
 
-def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -> Tuple[Any, float]:
-    """The worked example: the paper's plant (eq. 8-12) driven by PRBS
-    experiments (X; master excited, slave free; slave excited, master free),
-    simulated exactly, measured noise-free and then with ``noise`` um of
-    Gaussian noise and 1 um quantisation, identified by
-    :func:`identify_gantry`.
-
-    Returns a Polars table (model, parameter, paper's value, noise-free
-    estimate, noisy estimate, its standard deviation, its error in standard
-    deviations) and the wall time of the noisy identification (s). With
-    ``figure`` (a path), also draws the noisy fit's Bode plots and step
-    responses against the paper's models, with 20 plants drawn from its
-    uncertainty (:func:`fig_identification`)."""
+def demo_identifications(
+    n: int = 4000, noise: float = 0.5, seed: int = 0
+) -> Tuple[GantryIdentification, GantryIdentification, float]:
+    """The worked example's two identifications of the paper's plant (eq.
+    8-12) from simulated PRBS experiments (X; master excited, slave free;
+    slave excited, master free): noise-free, and with ``noise`` um of
+    Gaussian noise and 1 um quantisation; and the noisy one's wall time (s)."""
     import time
-
-    import polars as pl
 
     truth = Plant()
     t = np.arange(n) * 1e-3
@@ -745,7 +739,26 @@ def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -
     clean = run(False)
     t0 = time.perf_counter()
     noisy = run(True)
-    wall = time.perf_counter() - t0
+    return clean, noisy, time.perf_counter() - t0
+
+
+def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -> Tuple[Any, float]:
+    """The worked example: the paper's plant (eq. 8-12) driven by PRBS
+    experiments (X; master excited, slave free; slave excited, master free),
+    simulated exactly, measured noise-free and then with ``noise`` um of
+    Gaussian noise and 1 um quantisation, identified by
+    :func:`identify_gantry` (:func:`demo_identifications`).
+
+    Returns a Polars table (model, parameter, paper's value, noise-free
+    estimate, noisy estimate, its standard deviation, its error in standard
+    deviations) and the wall time of the noisy identification (s). With
+    ``figure`` (a path), also draws the noisy fit's Bode plots and step
+    responses against the paper's models, with 20 plants drawn from its
+    uncertainty (:func:`fig_identification`)."""
+    import polars as pl
+
+    truth = Plant()
+    clean, noisy, wall = demo_identifications(n, noise, seed)
     if figure is not None:
         fig_identification(
             truth,
@@ -773,3 +786,46 @@ def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -
                 }
             )
     return pl.DataFrame(rows), wall
+
+
+def tune_identified(
+    ident: GantryIdentification,
+    truth: Optional[Plant] = None,
+    algorithm: str = "gwo",
+    samples: int = 10,
+    seed: int = 0,
+    config: Any = None,
+    **tune_args: Any,
+) -> Tuple[Any, Any]:
+    """Tune on the identified plant, then check the tuned controller where it
+    will run: on ``truth`` (when known, as in the worked example) and on
+    ``samples`` plants drawn from the identification's uncertainty.
+
+    ``config`` (a :class:`SimConfig` or dict, the defaults if omitted) gives
+    every setting but the plant; ``tune_args`` go to :func:`gantry_rs.tune`
+    (``iterations``, ``population``, ...). Returns the :class:`TuneResult`
+    and a Polars table, one row per plant (``identified``, ``truth``,
+    ``sample 0`` ...): its fitness (the paper's ITAE objective over the four
+    contours) and the ratio to the fitness on the identified plant."""
+    import polars as pl
+
+    from .config import resolve_config
+    from .optim import tune
+    from .results import fitness
+
+    base = resolve_config(config)
+    cfg = base.replace(plant=ident.plant)
+    result = tune(algorithm, config=cfg, seed=seed, **tune_args)
+    plants: List[Tuple[str, Plant]] = [("identified", ident.plant)]
+    if truth is not None:
+        plants.append(("truth", truth))
+    plants += [(f"sample {i}", p) for i, p in enumerate(ident.sample_plants(samples, seed))]
+    rows = []
+    for name, plant in plants:
+        f = (
+            result.fitness
+            if name == "identified"
+            else fitness(result.best, config=base.replace(plant=plant))
+        )
+        rows.append({"plant": name, "fitness": float(f), "ratio": float(f) / result.fitness})
+    return result, pl.DataFrame(rows)
