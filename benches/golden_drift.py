@@ -56,6 +56,7 @@ def main() -> None:
     new = {k: v for k, v in new.items() if k not in skip}
     new_leaves = dict(leaves(new))
     rel, hashes_changed, hashes = [], 0, 0
+    worst = []
     for path, v in leaves(old):
         if path not in new_leaves:
             continue
@@ -79,8 +80,6 @@ def main() -> None:
     for r, p in worst[:5]:
         print(f"  {r:.2e}  {p}")
 
-
-worst: list = []
 
 if __name__ == "__main__":
     main()

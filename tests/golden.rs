@@ -8,7 +8,7 @@
 //! every value and compares bits. A change that is meant to alter numerics
 //! must re-record the file in the same commit and say why.
 //!
-//! Issue 14 changed the rounding of every simulation, not its mathematics:
+//! Three changes altered the rounding of every simulation, not its mathematics:
 //! the plant's modal realisation and the fractional operators' parallel form
 //! (the defaults since), and multiplications by `1 / ts`, `ke / e_scale` and
 //! `kde / de_scale` where the loop divided. The file was re-recorded then:

@@ -90,10 +90,11 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from .identify import IdentificationError, demo, identify
+    from .identify import IdentificationError, demo, demo_identifications, identify
 
     if args.demo:
-        table, wall = demo(noise=args.noise, seed=args.seed, figure=args.figure)
+        fits = demo_identifications(noise=args.noise, seed=args.seed)
+        table, wall = demo(noise=args.noise, seed=args.seed, figure=args.figure, fits=fits)
         with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=6, tbl_width_chars=200):
             print(
                 "The paper's plant (eq. 8-12) identified from PRBS experiments: noise-free, "
@@ -105,10 +106,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
             print(f"wrote the Bode plots and step responses to {args.figure}", file=sys.stderr)
         if args.tune:
             from .config import Plant
-            from .identify import demo_identifications, tune_identified
+            from .identify import tune_identified
 
-            _, noisy, _ = demo_identifications(noise=args.noise, seed=args.seed)
-            result, check = tune_identified(noisy, Plant(), args.tune, seed=args.seed)
+            result, check = tune_identified(fits[1], Plant(), args.tune, seed=args.seed)
             print(
                 f"\n{args.tune.upper()} tuned on the noisy identification "
                 f"({result.evaluations} evaluations, {result.elapsed:.1f} s), checked on the "

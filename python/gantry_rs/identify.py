@@ -742,7 +742,13 @@ def demo_identifications(
     return clean, noisy, time.perf_counter() - t0
 
 
-def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -> Tuple[Any, float]:
+def demo(
+    n: int = 4000,
+    noise: float = 0.5,
+    seed: int = 0,
+    figure: Any = None,
+    fits: Optional[Tuple[GantryIdentification, GantryIdentification, float]] = None,
+) -> Tuple[Any, float]:
     """The worked example: the paper's plant (eq. 8-12) driven by PRBS
     experiments (X; master excited, slave free; slave excited, master free),
     simulated exactly, measured noise-free and then with ``noise`` um of
@@ -754,11 +760,13 @@ def demo(n: int = 4000, noise: float = 0.5, seed: int = 0, figure: Any = None) -
     deviations) and the wall time of the noisy identification (s). With
     ``figure`` (a path), also draws the noisy fit's Bode plots and step
     responses against the paper's models, with 20 plants drawn from its
-    uncertainty (:func:`fig_identification`)."""
+    uncertainty (:func:`fig_identification`). ``fits``: the result of
+    :func:`demo_identifications` with the same arguments, to reuse (the
+    command line goes on to tune on the noisy one)."""
     import polars as pl
 
     truth = Plant()
-    clean, noisy, wall = demo_identifications(n, noise, seed)
+    clean, noisy, wall = fits if fits is not None else demo_identifications(n, noise, seed)
     if figure is not None:
         fig_identification(
             truth,

@@ -410,23 +410,25 @@ impl FracOp {
     pub fn response(&self, w: f64) -> Complex<f64> {
         let zinv = Complex::new(0.0, -w * self.ts).exp();
         let one = Complex::new(1.0, 0.0);
-        let mut h = Complex::new(self.gain, 0.0);
-        if let Some(par) = &self.parallel {
+        let mut h = if let Some(par) = &self.parallel {
             // 1 - pi z^-1 with pi = 1 - delta, without cancellation at low
             // frequencies: (1 - cos th) + delta cos th + j (1 - delta) sin th.
             let th = w * self.ts;
             let (sin, cos) = th.sin_cos();
             let vers = 2.0 * (0.5 * th).sin().powi(2);
-            h = Complex::new(par.direct, 0.0);
-            for (d, wk) in par.delta.iter().zip(&par.weight) {
-                let den = Complex::new(vers + d * cos, (1.0 - d) * sin);
-                h += zinv * *wk / den;
-            }
+            par.delta
+                .iter()
+                .zip(&par.weight)
+                .fold(Complex::new(par.direct, 0.0), |h, (d, wk)| {
+                    h + zinv * *wk / Complex::new(vers + d * cos, (1.0 - d) * sin)
+                })
         } else {
-            for s in &self.sections {
-                h *= s.response(w, self.ts);
-            }
-        }
+            self.sections
+                .iter()
+                .fold(Complex::new(self.gain, 0.0), |h, s| {
+                    h * s.response(w, self.ts)
+                })
+        };
         let d = (one - zinv) / self.ts; // backward difference
         let i = (one + zinv) / (one - zinv) * (self.ts / 2.0); // trapezoid
         for _ in 0..self.int_order.max(0) {

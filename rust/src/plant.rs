@@ -369,19 +369,20 @@ impl DiscreteSiso {
     /// [`MAX_MODAL_AMPLIFICATION`] (the finest such split), else the
     /// companion form ([`Self::zoh`]).
     pub fn realise(tf: &TransferFunction, ts: f64, choice: RealisationChoice) -> DiscreteSiso {
+        let companion = Self::zoh(tf, ts);
         if choice == RealisationChoice::Modal {
-            if let Some(d) = Self::modal(tf, ts) {
+            if let Some(d) = Self::modal(tf, ts, &companion) {
                 return d;
             }
         }
-        Self::zoh(tf, ts)
+        companion
     }
 
     /// The finest modal split of `tf` whose rounding amplification is within
-    /// [`MAX_MODAL_AMPLIFICATION`] and whose response agrees with the
-    /// companion form's ([`MODAL_AGREEMENT`]), or `None`.
-    pub fn modal(tf: &TransferFunction, ts: f64) -> Option<DiscreteSiso> {
-        let companion = Self::zoh(tf, ts);
+    /// [`MAX_MODAL_AMPLIFICATION`] and whose response agrees with
+    /// `companion`'s, the model's companion form ([`MODAL_AGREEMENT`]), or
+    /// `None` (also when the companion form is not finite).
+    fn modal(tf: &TransferFunction, ts: f64, companion: &DiscreteSiso) -> Option<DiscreteSiso> {
         if !companion.is_finite() {
             return None;
         }
@@ -395,7 +396,7 @@ impl DiscreteSiso {
             let d = Self::assemble(&modes, block.as_ref());
             if d.is_finite()
                 && modal_amplification(&d) <= MAX_MODAL_AMPLIFICATION
-                && agrees(&d, &companion)
+                && agrees(&d, companion)
             {
                 return Some(d);
             }
