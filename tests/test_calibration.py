@@ -254,7 +254,6 @@ def test_the_paper_presets_stated_fit_quality_holds():
 
 
 def test_presets_under_the_paper_conventions_read_table4_its_way(tmp_path):
-    from gantry_rs.__main__ import main
     from gantry_rs.report import presets_table
 
     t = presets_table(SimConfig.preset("paper"))
@@ -264,12 +263,34 @@ def test_presets_under_the_paper_conventions_read_table4_its_way(tmp_path):
     row = t.filter((t["algorithm"] == "GWO") & (t["contour"] == "star")).row(0, named=True)
     assert row["itae"] == m["itae"] and row["contour_error_std"] == m["contour_error_std"]
     assert set(presets_table(SimConfig())["reading"]) == {"literal"}
-    out = tmp_path / "t.csv"
-    assert main(["presets", "--conventions", "paper", "--out", str(out)]) == 0
-    assert out.is_file()
+    assert set(presets_table(SimConfig.preset("paper").replace(tune_scales=True))["reading"]) == {
+        "mu-lambda"
+    }
+
+
+def test_the_commands_default_to_the_paper_conventions(tmp_path):
+    import polars as pl
+    from gantry_rs.__main__ import main
+    from gantry_rs.report.render import _intro
+
+    def reading(*args):
+        out = tmp_path / "t.csv"
+        assert main(["presets", *args, "--out", str(out)]) == 0
+        return set(pl.read_csv(out)["reading"])
+
+    assert reading() == {"mu-lambda"}
+    assert reading("--conventions", "paper") == {"mu-lambda"}
+    assert reading("--conventions", "spec") == {"literal"}
     cfg = tmp_path / "c.toml"
     cfg.write_text("ts = 0.001\n")
-    assert main(["presets", "--conventions", "paper", "--config", str(cfg)]) == 2
+    assert reading("--config", str(cfg)) == {"literal"}
+    cfg.write_text('preset = "paper"\n')
+    assert reading("--config", str(cfg)) == {"mu-lambda"}
+    for conv in ("paper", "spec"):
+        assert main(["presets", "--conventions", conv, "--config", str(cfg)]) == 2
+    # The report says which conventions it ran under.
+    assert "recovered from the paper's Tables 4 and 5" in _intro(SimConfig.preset("paper"))
+    assert "specification's conventions" in _intro(SimConfig())
 
 
 def test_a_toml_file_can_start_from_the_paper_conventions(tmp_path):
@@ -290,3 +311,112 @@ def test_a_toml_file_can_start_from_the_paper_conventions(tmp_path):
     run.write_text('preset = "paper"\n[optimizer]\nalgorithm = "gwo"\n')
     sim_json, _ = g._core.run_config_from_toml(run.read_text())
     assert SimConfig.from_dict(json.loads(sim_json)) == cfg
+
+
+EXACT = "exact-integrator"
+
+
+def _with_method(c: SimConfig) -> SimConfig:
+    return c.replace(oustaloup=dataclasses.replace(c.oustaloup, method="zoh"))
+
+
+def _with_fuzzy(c: SimConfig) -> SimConfig:
+    return c.replace(fuzzy={"t_norm": "product", "aggregation": "sum"})
+
+
+@pytest.mark.parametrize(
+    "field, value, change",
+    [
+        ("duration", 2.5, lambda c: c.replace(duration=2.5)),
+        ("time_law", "uniform-u", lambda c: c.replace(time_law="uniform-u")),
+        (
+            "integral_mode",
+            "exact-integrator",
+            lambda c: c.replace(integral_mode="exact-integrator"),
+        ),
+        ("method", "zoh", _with_method),
+        ("contour_variant", "published", lambda c: c.replace(contour_variant="published")),
+        ("fuzzy", "product-sum", _with_fuzzy),
+    ],
+)
+def test_each_setting_is_the_config_change_it_names(field, value, change):
+    # A hypothesis's setting is the same as that change made to the base
+    # config, and it changes the cells (each setting is a real dimension).
+    z = np.log10([411, 2.75e4, 7.28, 52.9, 65.9, 3.05])
+    h = Hypothesis(reading="mu-lambda", coupling="omitted", **{field: value})
+    plain = dataclasses.replace(h, **{field: None})
+    assert h.config(SHORT, z) == plain.config(change(SHORT), z)
+    got = simulate_cells(GAINS, h, z, ["star"], SHORT)
+    np.testing.assert_array_equal(got, simulate_cells(GAINS, plain, z, ["star"], change(SHORT)))
+    assert not np.array_equal(got, simulate_cells(GAINS, plain, z, ["star"], SHORT))
+    shown = f"{value:g}" if field == "duration" else value
+    assert h.name == f"{plain.name}/{field.replace('_', '-')}-{shown}"
+    assert plain.name == "mu-lambda/omitted/itae-mean/y-shared"
+    assert h.setting_values(SHORT)[field] == value
+    # Nothing else moves: every other setting keeps the base's value.
+    others = {k: v for k, v in h.setting_values(SHORT).items() if k != field}
+    assert others == {k: v for k, v in plain.setting_values(SHORT).items() if k != field}
+
+
+def test_variations_change_one_setting_at_a_time():
+    from gantry_rs.calibration import SETTINGS, hypotheses, variations
+
+    h = Hypothesis(reading="mu-lambda", coupling="omitted", ate="contour")
+    v = variations(h)
+    assert v[0] == h
+    assert len(v) == 1 + sum(len(vals) for vals in SETTINGS.values())
+    for c in v[1:]:
+        diff = [f.name for f in dataclasses.fields(h) if getattr(c, f.name) != getattr(h, f.name)]
+        assert len(diff) == 1 and diff[0] in SETTINGS
+    assert len(set(c.name for c in v)) == len(v)
+    # A setting as a product dimension, and unknown names refused.
+    assert len(hypotheses(("literal",), ("omitted",), ("mean",), (True,), duration=(None, 20))) == 2
+    with pytest.raises(g.ConfigError, match="^settings: unknown 'horizon'"):
+        hypotheses(horizon=(20,))
+    with pytest.raises(g.ConfigError, match="^settings: unknown 'horizon'"):
+        variations(h, {"horizon": (20,)})
+    for bad, match in (
+        ({"method": "euler"}, "^oustaloup.method"),
+        ({"fuzzy": "product"}, "^fuzzy: expected"),
+        ({"fuzzy": "min-mean"}, "^fuzzy.aggregation"),
+        ({"duration": "long"}, "^duration"),
+        ({"duration": -1.0}, "^duration"),
+        ({"time_law": "cubic"}, "^time_law"),
+    ):
+        with pytest.raises(g.ConfigError, match=match):
+            Hypothesis(**bad)
+
+
+def test_calibration_ranks_the_true_duration_first():
+    # Targets simulated with a 3 s contour (the base config's is 2 s): the
+    # fit under the true duration beats the one under the base's, whose
+    # scales cannot make a slower contour's errors and a longer ITAE
+    # horizon. Measured over seeds 0 to 2: the true duration's training
+    # error 0.087 to 0.14, the base's 0.40 to 0.61 (3.0 to 7.0 times).
+    true = Hypothesis(reading="mu-lambda", coupling="omitted", duration=3.0)
+    z_true = np.array([2.03, 2.44, 0.72, 1.28, 4.44, 0.49])
+    contours = ["circle", "star"]
+    sim = simulate_cells(GAINS, true, z_true, contours, SHORT)
+    targets = {
+        c: {a: tuple(sim[i, j]) for i, a in enumerate(GAINS)} for j, c in enumerate(contours)
+    }
+    res = calibrate(
+        GAINS,
+        targets,
+        candidates=[dataclasses.replace(true, duration=None), true],
+        train=("circle", "star"),
+        held_out=(),
+        log10_bounds=(0.0, 6.0),
+        config=SHORT,
+        algorithm="cmaes",
+        iterations=60,
+        population=24,
+        restarts=1,
+        progress=False,
+    )
+    assert res.best.hypothesis == true, res.ranking()
+    assert res.best.train_error < 0.2, res.ranking()
+    assert res.fits[1].train_error > 2.5 * res.best.train_error, res.ranking()
+    r = res.ranking()
+    assert r["duration"].to_list() == [3.0, 2.0]
+    assert "/duration-3" in r["hypothesis"][0]

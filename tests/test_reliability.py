@@ -129,6 +129,8 @@ def run_cli(*args, timeout=60):
         (["reproduce", "--seeds", "0"], "--seeds"),
         (["reproduce", "--workers", "0"], "--workers"),
         (["presets", "--config", "/nonexistent/gantry.toml"], "--config"),
+        (["calibrate-paper", "--restarts", "0"], "--restarts"),
+        (["calibrate-paper", "--settings", "--quick"], "--settings"),
     ],
 )
 def test_cli_usage_errors_exit_2_with_one_line(args, option):

@@ -134,6 +134,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "report.md",
         "study.json",
         "figures/fig08_contours.png",
+        "figures/published_gains.png",
         "figures/fig09_learning_curves.png",
         "tables/table4_gains.csv",
         "tables/table5_metrics.csv",
@@ -168,6 +169,11 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     for text in (md, html):
         assert "ATE (um)" in text and "paper TESD (um)" in text and "max sync (um)" in text
     assert "| ate |" not in md and "<th>max_sync</th>" not in html
+    # The default conventions are the paper's recovered ones, and the first
+    # table is the paper's own gains under them.
+    assert "recovered from the paper's Tables 4 and 5" in md
+    sections = [line for line in md.splitlines() if line.startswith("## ")]
+    assert sections[0].startswith("## The paper's own Table 4 gains")
     assert set(t5["algorithm"]) == {"PSO", "IWO", "GWO", "BBO"}
     t4 = pl.read_csv(out / "tables/table4_gains.csv")
     assert t4.columns == [
@@ -190,7 +196,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert runs["evaluations"].to_list() == [110] * 8, "equal budgets, IWO included"
     parser = _Images()
     parser.feed((out / "report.html").read_text())
-    assert len(parser.srcs) == 2 + 16
+    assert len(parser.srcs) == 3 + 16
     assert all(s.startswith("data:image/png;base64,") for s in parser.srcs)
     meta = json.loads((out / "study.json").read_text())
     assert meta["evaluation budget per run"] == 110

@@ -29,13 +29,16 @@ class UsageError(Exception):
     """A command-line input the command cannot run with: one line, exit 2."""
 
 
-def _config(path: Optional[str], conventions: str = "spec") -> SimConfig:
+def _config(path: Optional[str], conventions: Optional[str], default: str = "spec") -> SimConfig:
+    """The config of a command: ``--config``'s file, or the named
+    conventions (``default`` when neither is given)."""
     if not path:
-        return SimConfig.preset(conventions)
-    if conventions != "spec":
+        return SimConfig.preset(conventions or default)
+    if conventions is not None:
         raise UsageError(
             f"--conventions {conventions}: give either a preset or --config, not both "
-            "(a config file holds every setting)"
+            "(a config file holds every setting; it may start from one with "
+            'preset = "paper")'
         )
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -79,7 +82,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
     from .report import presets_table
 
     t0 = time.perf_counter()
-    table = presets_table(_config(args.config, args.conventions))
+    table = presets_table(_config(args.config, args.conventions, "paper"))
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
         print("Paper Table 4 gains simulated here (ate, tesd, itae) beside Table 5 (paper_*)")
         print(table)
@@ -144,7 +147,16 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_calibrate_paper(args: argparse.Namespace) -> int:
-    from .calibration import COUPLINGS, ITAE_MODES, READINGS, calibrate, fig_ratios, hypotheses
+    from .calibration import (
+        COUPLINGS,
+        ITAE_MODES,
+        PAPER_HYPOTHESIS,
+        READINGS,
+        calibrate,
+        fig_ratios,
+        hypotheses,
+        variations,
+    )
     from .paper import TABLE5
     from .params import Params
 
@@ -152,7 +164,11 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
         raise UsageError(f"--iterations: must be >= 1, got {args.iterations}")
     if args.population < 4:
         raise UsageError(f"--population: must be >= 4, got {args.population}")
-    config = _config(args.config)
+    if args.restarts < 1:
+        raise UsageError(f"--restarts: must be >= 1, got {args.restarts}")
+    if args.settings and args.quick:
+        raise UsageError("--settings and --quick: choose one")
+    config = _config(args.config, None)
     ate = {"tracking": ("tracking",), "contour": ("contour",), "both": ("tracking", "contour")}[
         args.ate
     ]
@@ -163,6 +179,10 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
             ("literal", "mu-lambda"), ("superposition", "omitted"), ("mean",), (True,), ate
         )
         iterations, population, zoom = min(args.iterations, 12), min(args.population, 12), (0.5,)
+    elif args.settings:
+        # The recorded preset's hypothesis and each one-setting change of it.
+        cands = variations(PAPER_HYPOTHESIS)
+        iterations, population, zoom = args.iterations, args.population, (0.5, 0.1)
     else:
         cands = hypotheses(READINGS, COUPLINGS, ITAE_MODES, (True, False), ate)
         iterations, population, zoom = args.iterations, args.population, (0.5, 0.1)
@@ -182,7 +202,7 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         iterations=iterations,
         population=population,
-        restarts=1,
+        restarts=args.restarts,
         zoom=zoom,
         seed=args.seed,
         progress=True,
@@ -202,8 +222,7 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
         print(cells.pivot(on="metric", index=["algorithm", "contour", "split"], values="ratio"))
     print(
         f"done in {time.perf_counter() - t0:.1f} s: {out / 'ranking.csv'}, {out / 'cells.csv'}"
-        f"{', ' + str(figure) if figure else ' (no figure: matplotlib missing)'} "
-        f"({', '.join(READINGS)} x {', '.join(COUPLINGS)} x {', '.join(ITAE_MODES)} in full)",
+        f"{', ' + str(figure) if figure else ' (no figure: matplotlib missing)'}",
         file=sys.stderr,
     )
     return 0
@@ -274,7 +293,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise UsageError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
-    config = _config(args.config, args.conventions)
+    config = _config(args.config, args.conventions, "paper")
     if args.tune_scales:
         config = config.replace(tune_scales=True)
     try:
@@ -370,10 +389,10 @@ def main(argv: Optional[List[str]] = None) -> int:
     )
     conventions = dict(
         choices=("spec", "paper"),
-        default="spec",
-        help="simulation conventions: the specification's (default) or those recovered "
-        "from the paper's Tables 4 and 5 by calibrate-paper (SimConfig.preset('paper'); "
-        "not yet a reproduction, see docs/reproduction.md)",
+        default=None,
+        help="simulation conventions: those recovered from the paper's Tables 4 and 5 by "
+        "calibrate-paper (default; SimConfig.preset('paper'), a fit, not a reproduction: "
+        "see docs/reproduction.md) or the specification's (SimConfig())",
     )
     r.add_argument("--config", help="TOML SimConfig file")
     r.add_argument("--conventions", **conventions)  # type: ignore[arg-type]
@@ -403,6 +422,19 @@ def main(argv: Optional[List[str]] = None) -> int:
     c.add_argument("--iterations", type=int, default=30, help="iterations per search (30)")
     c.add_argument("--population", type=int, default=20, help="population per search (20)")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument(
+        "--restarts",
+        type=int,
+        default=1,
+        help="global searches per hypothesis, seeds seed, seed+1, ... (1)",
+    )
+    c.add_argument(
+        "--settings",
+        action="store_true",
+        help="fit the recorded preset's hypothesis and each hypothesis that changes one "
+        "simulation setting the paper does not state (duration, time law, integral mode, "
+        "Oustaloup discretisation, contour variant, fuzzy inference); --ate is ignored",
+    )
     c.add_argument(
         "--ate",
         choices=("tracking", "contour", "both"),

@@ -5,8 +5,9 @@ The paper gives four tuned gain sets (Table 4) and the 48 numbers they gave
 on one simulator (Table 5: ATE, TESD and ITAE on four contours for four
 algorithms). What it leaves out (the normalisation of each axis, how Table
 4's columns are read, how the Y motors are wired, how eq. 20 combines the
-four ITAE terms) is fitted here: for each *hypothesis* (one choice of every
-discrete convention) the nine normalisation scales are searched in log space
+four ITAE terms, and simulation settings such as the contour's duration) is
+fitted here: for each *hypothesis* (one choice of every discrete
+convention) the nine normalisation scales are searched in log space
 so that the published gains, simulated, give the published numbers; the
 hypotheses are then ranked by how well they fit, on training contours and on
 held-out ones the fit never saw.
@@ -43,12 +44,14 @@ __all__ = [
     "COUPLINGS",
     "ITAE_MODES",
     "ATE_MODES",
+    "SETTINGS",
     "Hypothesis",
     "Fit",
     "CalibrationResult",
     "read_table4",
     "coupled_plant",
     "hypotheses",
+    "variations",
     "calibrate",
     "simulate_cells",
     "PAPER_HYPOTHESIS",
@@ -72,6 +75,20 @@ ITAE_MODES: Tuple[str, ...] = ("mean", "sum")
 #: them) or the contour error (the distance to the curve, without the lag
 #: along it; about 4 times the cost to simulate).
 ATE_MODES: Tuple[str, ...] = ("tracking", "contour")
+#: Simulation settings the paper does not state, each a hypothesis
+#: dimension of its own: the alternatives to ``SimConfig()``'s choice that
+#: :func:`variations` tries. ``duration`` is the time the contour takes and
+#: the ITAE horizon (a longer one tracks more slowly and weighs the error by
+#: a longer time); ``method`` the Oustaloup discretisation; ``fuzzy`` the
+#: inference as ``"<t_norm>-<aggregation>"``.
+SETTINGS: Dict[str, Tuple[Any, ...]] = {
+    "duration": (15.0, 20.0, 30.0),
+    "time_law": ("uniform-u", "constant-feed"),
+    "integral_mode": ("exact-integrator",),
+    "method": ("matched", "zoh"),
+    "contour_variant": ("published",),
+    "fuzzy": ("product-max", "min-sum", "product-sum"),
+}
 #: The three metrics of a published cell, in order.
 CELL_METRICS: Tuple[str, ...] = ("ate", "tesd", "itae")
 
@@ -122,7 +139,10 @@ class Hypothesis:
 
     ``shared_y``: the two Y axes share one normalisation (6 scales fitted)
     or have their own (9). ``ate``: what the published ATE and TESD measure
-    (:data:`ATE_MODES`).
+    (:data:`ATE_MODES`). ``time_law``, ``duration``, ``integral_mode``,
+    ``method`` (the Oustaloup discretisation), ``contour_variant`` and
+    ``fuzzy`` (``"<t_norm>-<aggregation>"``, e.g. ``"product-sum"``) set that
+    simulation setting; ``None`` (the default) keeps the base config's.
     """
 
     reading: str = "literal"
@@ -130,6 +150,12 @@ class Hypothesis:
     itae: str = "mean"
     shared_y: bool = True
     ate: str = "tracking"
+    time_law: Optional[str] = None
+    duration: Optional[float] = None
+    integral_mode: Optional[str] = None
+    method: Optional[str] = None
+    contour_variant: Optional[str] = None
+    fuzzy: Optional[str] = None
 
     def __post_init__(self) -> None:
         for name, valid in (
@@ -144,12 +170,64 @@ class Hypothesis:
                 )
         if not isinstance(self.shared_y, bool):
             raise ConfigError(f"shared_y: expected True or False, got {self.shared_y!r}")
+        if self.fuzzy is not None and (
+            not isinstance(self.fuzzy, str) or len(self.fuzzy.split("-")) != 2
+        ):
+            raise ConfigError(
+                f"fuzzy: expected '<t_norm>-<aggregation>' (e.g. 'product-sum'), got {self.fuzzy!r}"
+            )
+        if self.duration is not None:
+            if isinstance(self.duration, bool) or not isinstance(self.duration, (int, float)):
+                raise ConfigError(f"duration: expected a number of seconds, got {self.duration!r}")
+            object.__setattr__(self, "duration", float(self.duration))
+        # The config's own validation names any bad setting.
+        self.settings(SimConfig())
+
+    def _changes(self) -> Dict[str, Any]:
+        """The SimConfig fields this hypothesis sets (``fuzzy`` and
+        ``method`` as their nested dicts)."""
+        out: Dict[str, Any] = {}
+        for k in ("time_law", "duration", "integral_mode", "contour_variant"):
+            v = getattr(self, k)
+            if v is not None:
+                out[k] = v
+        return out
+
+    def settings(self, base: SimConfig) -> SimConfig:
+        """``base`` with this hypothesis's simulation settings (not its
+        scales or wiring)."""
+        changes = self._changes()
+        if self.method is not None:
+            changes["oustaloup"] = dataclasses.replace(base.oustaloup, method=self.method)
+        if self.fuzzy is not None:
+            t, a = self.fuzzy.split("-")
+            changes["fuzzy"] = dataclasses.replace(base.fuzzy, t_norm=t, aggregation=a)
+        return base.replace(**changes) if changes else base
+
+    def setting_values(self, base: SimConfig) -> Dict[str, Any]:
+        """Every :data:`SETTINGS` dimension's value under this hypothesis
+        with ``base``'s where it keeps the base's."""
+        c = self.settings(base)
+        return {
+            "time_law": c.time_law,
+            "duration": c.duration,
+            "integral_mode": c.integral_mode,
+            "method": c.oustaloup.method,
+            "contour_variant": c.contour_variant,
+            "fuzzy": f"{c.fuzzy.t_norm}-{c.fuzzy.aggregation}",
+        }
 
     @property
     def name(self) -> str:
         y = "y-shared" if self.shared_y else "y-separate"
         ate = "" if self.ate == "tracking" else f"/ate-{self.ate}"
-        return f"{self.reading}/{self.coupling}/itae-{self.itae}/{y}{ate}"
+        extra = ""
+        for k in SETTINGS:
+            v = getattr(self, k)
+            if v is not None:
+                shown = f"{v:g}" if k == "duration" else v
+                extra += f"/{k.replace('_', '-')}-{shown}"
+        return f"{self.reading}/{self.coupling}/itae-{self.itae}/{y}{ate}{extra}"
 
     @property
     def scale_names(self) -> Tuple[str, ...]:
@@ -167,7 +245,9 @@ class Hypothesis:
 
     def config(self, base: SimConfig, z: np.ndarray) -> SimConfig:
         """``base`` under this hypothesis with the scales of ``z``."""
-        return base.replace(axes=self.scales(z), plant=coupled_plant(base.plant, self.coupling))
+        return self.settings(base).replace(
+            axes=self.scales(z), plant=coupled_plant(base.plant, self.coupling)
+        )
 
 
 def hypotheses(
@@ -176,15 +256,43 @@ def hypotheses(
     itae: Sequence[str] = ITAE_MODES,
     shared_y: Sequence[bool] = (True, False),
     ate: Sequence[str] = ("tracking",),
+    **settings: Sequence[Any],
 ) -> List[Hypothesis]:
-    """Every combination of the given conventions."""
-    combos = itertools.product(readings, couplings, itae, shared_y, ate)
-    return [Hypothesis(*h) for h in combos]
+    """Every combination of the given conventions; ``settings`` adds
+    simulation settings as dimensions (e.g. ``duration=(10.0, 20.0)``, the
+    names of :data:`SETTINGS`; ``None`` keeps the base config's)."""
+    for k in settings:
+        if k not in SETTINGS:
+            raise ConfigError(f"settings: unknown {k!r}; valid: {', '.join(SETTINGS)}")
+    keys = list(settings)
+    combos = itertools.product(
+        readings, couplings, itae, shared_y, ate, *(settings[k] for k in keys)
+    )
+    return [Hypothesis(*c[:5], **dict(zip(keys, c[5:]))) for c in combos]
+
+
+def variations(
+    h: Hypothesis, settings: Optional[Mapping[str, Sequence[Any]]] = None
+) -> List[Hypothesis]:
+    """``h`` and every hypothesis that differs from it in one simulation
+    setting (default: the alternatives of :data:`SETTINGS`), one dimension at
+    a time: the neighbourhood in which to test settings the paper does not
+    state without fitting their whole product."""
+    dims = SETTINGS if settings is None else settings
+    out = [h]
+    for k, values in dims.items():
+        if k not in SETTINGS:
+            raise ConfigError(f"settings: unknown {k!r}; valid: {', '.join(SETTINGS)}")
+        for v in values:
+            c = dataclasses.replace(h, **{k: v})
+            if c not in out:
+                out.append(c)
+    return out
 
 
 def _unit(base: SimConfig, h: Hypothesis) -> SimConfig:
     one = AxisScale(1.0, 1.0, 1.0)
-    return base.replace(
+    return h.settings(base).replace(
         axes={"x": one, "ym": one, "ys": one}, plant=coupled_plant(base.plant, h.coupling)
     )
 
@@ -307,6 +415,7 @@ class CalibrationResult:
                 "itae": h.itae,
                 "shared_y": h.shared_y,
                 "ate": h.ate,
+                **h.setting_values(self.config),
                 "train_error": f.train_error,
                 "held_out_error": f.held_out_error,
                 "train_factor": math.exp(f.train_error),
@@ -399,6 +508,45 @@ def _targets_array(
     return out
 
 
+class _Bar:
+    """Progress on stderr: on a terminal one line redrawn per iteration of
+    each search (the share of the whole calibration's evaluations done, the
+    hypothesis, its best loss so far, the time left at the rate so far);
+    otherwise, and at the end of each hypothesis, one line per hypothesis."""
+
+    def __init__(self, n: int, per_fit: int, enabled: bool) -> None:
+        self.n, self.per_fit, self.enabled = n, max(per_fit, 1), enabled
+        self.tty = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.done = 0  # evaluations of finished searches
+        self.i = 0
+        self.name = ""
+
+    def start(self, i: int, name: str) -> None:
+        self.i, self.name = i, name
+
+    def update(self, evaluations: int, best: float) -> None:
+        if not self.tty:
+            return
+        total = self.n * self.per_fit
+        frac = min((self.done + evaluations) / total, 1.0)
+        el = time.perf_counter() - self.t0
+        left = el * (1 - frac) / frac if frac > 0 else math.nan
+        eta = f"{left:.0f} s left" if left < 120 else f"{left / 60:.0f} min left"
+        line = f"calibrate {100 * frac:5.1f}% [{self.i + 1}/{self.n}] {self.name}: "
+        line += f"loss {best:.3g}, {eta}"
+        sys.stderr.write("\r" + line[:160].ljust(160))
+        sys.stderr.flush()
+
+    def searched(self, evaluations: int) -> None:
+        self.done += evaluations
+
+    def finished(self, line: str) -> None:
+        if self.enabled:
+            sys.stderr.write(("\r" + " " * 160 + "\r" if self.tty else "") + line + "\n")
+            sys.stderr.flush()
+
+
 def calibrate(
     gains: Mapping[str, Params],
     targets: Mapping[str, Mapping[str, Sequence[float]]],
@@ -459,8 +607,14 @@ def calibrate(
     if not cands:
         raise ConfigError("candidates: need at least one hypothesis")
     fits = []
+    bar = _Bar(len(cands), (restarts + len(zoom)) * population * (iterations + 1), progress)
     for n, h in enumerate(cands):
         t0 = time.perf_counter()
+        bar.start(n, h.name)
+
+        def shown(p: Any, bar: _Bar = bar) -> None:
+            bar.update(p.evaluations, p.best)
+
         base = _unit(cfg, h)
         vecs = _read_all(gains, h)
         handles = _handles(train, base)
@@ -481,8 +635,10 @@ def calibrate(
                 iterations=iterations,
                 population=population,
                 seed=seed + r,
+                callback=shown,
             )
             evaluations += res.evaluations
+            bar.searched(res.evaluations)
             if best is None or res.fitness < best.fitness:
                 best = res
         assert best is not None
@@ -503,8 +659,10 @@ def calibrate(
                 population=population,
                 seed=seed,
                 initial=init,
+                callback=shown,
             )
             evaluations += res.evaluations
+            bar.searched(res.evaluations)
             if res.fitness <= best.fitness:
                 best = res
         sim = simulate_cells(gains, h, best.x, train, cfg)
@@ -516,12 +674,10 @@ def calibrate(
             held_err = math.nan
         fit = Fit(h, np.asarray(best.x), train_err, held_err, evaluations, time.perf_counter() - t0)
         fits.append(fit)
-        if progress:
-            print(
-                f"[{n + 1}/{len(cands)}] {h.name}: train x{math.exp(train_err):.3g}, "
-                f"held-out x{math.exp(held_err):.3g} ({fit.wall_time_s:.1f} s)",
-                file=sys.stderr,
-            )
+        bar.finished(
+            f"[{n + 1}/{len(cands)}] {h.name}: train x{math.exp(train_err):.3g}, "
+            f"held-out x{math.exp(held_err):.3g} ({fit.wall_time_s:.1f} s)"
+        )
     fits.sort(key=lambda f: (f.train_error, f.held_out_error))
     return CalibrationResult(
         fits, gains, {c: dict(v) for c, v in targets.items()}, train, held_out, cfg
@@ -561,6 +717,7 @@ def paper_case(algorithm: str) -> Tuple[Params, SimConfig]:
 
 def table4_reading(config: SimConfig) -> str:
     """How the paper's Table 4 is read under ``config``: as
-    :data:`PAPER_HYPOTHESIS` reads it under ``SimConfig.preset("paper")``,
-    literally otherwise."""
-    return PAPER_HYPOTHESIS.reading if config == paper_conventions() else "literal"
+    :data:`PAPER_HYPOTHESIS` reads it under ``SimConfig.preset("paper")``
+    (with or without ``tune_scales``), literally otherwise."""
+    paper = config.replace(tune_scales=False) == paper_conventions()
+    return PAPER_HYPOTHESIS.reading if paper else "literal"

@@ -416,6 +416,8 @@ class SimConfig:
         typical factor of 2.45 on its training contours and 3.05 on the
         held-out ones, so it is not a reproduction; see docs/reproduction.md.
         Use it with the gains read the same way: ``gantry_rs.paper_case``.
+        The study (``python -m gantry_rs reproduce``) and ``presets`` run
+        under it by default; ``SimConfig()`` stays the specification's.
 
         Both are defined in the Rust core, so a TOML file (or a run file for
         the binary) can start from one: ``preset = "paper"``, its other keys

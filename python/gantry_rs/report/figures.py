@@ -170,3 +170,51 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
         f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um"
     )
     cv.fig.savefig(path, dpi=80)
+
+
+def fig_published(path: Path, runs: Dict[str, Dict[str, SimResult]], published: Dict) -> None:
+    """The paper's own gains under the study's conventions: for each gain
+    set (rows) and contour (columns), the tracking error sqrt(e_x^2 + e_y^2)
+    and the contour error over time, titled with their means beside the
+    paper's ATE for that cell. ``runs``: algorithm -> contour -> run;
+    ``published``: contour -> algorithm -> (ATE, TESD, ITAE)."""
+    plt = _plt()
+    algs = list(runs)
+    contours = list(next(iter(runs.values())))
+    fig, axs = plt.subplots(
+        len(algs), len(contours), figsize=(3.2 * len(contours), 2.3 * len(algs)), squeeze=False
+    )
+    for i, a in enumerate(algs):
+        for j, name in enumerate(contours):
+            res, ax = runs[a][name], axs[i, j]
+            t = res.trace
+            tt = t["t"].to_numpy()
+            ey = 0.5 * (t["eym"].to_numpy() + t["eys"].to_numpy())
+            track = np.hypot(t["ex"].to_numpy(), ey)
+            step = max(1, len(tt) // 1000)
+            xs = t["x"].to_numpy()[::step]
+            ys = 0.5 * (t["ym"].to_numpy() + t["ys"].to_numpy())[::step]
+            dist, _ = res.contour.project(np.column_stack([xs, ys]))
+            ax.plot(tt[::step], track[::step], lw=0.7, label="tracking error")
+            ax.plot(tt[::step], dist, lw=0.7, label="contour error")
+            pub = published.get(name, {}).get(a)
+            if pub:
+                ax.axhline(pub[0], color="k", ls="--", lw=0.8, label="paper ATE")
+            m = res.metrics
+            head = f"{display_name(a)}, {name}: {m['ate']:.3g} / {m['contour_error_mean']:.3g}"
+            ax.set_title(head + (f" (paper {pub[0]:.3g})" if pub else ""), fontsize=8)
+            ax.set_yscale("log")
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+            if j == 0:
+                ax.set_ylabel("error (um)", fontsize=8)
+            if i == len(algs) - 1:
+                ax.set_xlabel("t (s)", fontsize=8)
+    axs[0, 0].legend(fontsize=7)
+    fig.suptitle(
+        "The paper's Table 4 gains under the study's conventions: mean tracking / contour "
+        "error (um) beside the paper's ATE (dashed)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -43,8 +43,22 @@ def _tracking(path: Path, alg: str, name: str, params: Params, cfg: SimConfig) -
     figures.fig_tracking(path, alg, name, simulate(params, name, cfg))
 
 
+def _published(path: Path, contours: List[str], cfg: SimConfig) -> None:
+    from .. import paper
+    from ..calibration import read_table4, table4_reading
+    from ..params import PRESETS
+
+    reading = table4_reading(cfg)
+    runs = {
+        a: {c: simulate(read_table4(p, reading), c, cfg) for c in contours}
+        for a, p in PRESETS.items()
+    }
+    figures.fig_published(path, runs, paper.TABLE5)
+
+
 _FIGURES: Dict[str, Callable[..., None]] = {
     "contours": figures.fig_contours,
+    "published": _published,
     "learning": figures.fig_learning,
     "tracking": _tracking,
 }
@@ -111,10 +125,15 @@ def write_report(
 
     # The figures first: with a ClusterMap they are drawn on its workers
     # while this process computes the tables.
-    fig_paths = [figs / "fig08_contours.png", figs / "fig09_learning_curves.png"]
+    fig_paths = [
+        figs / "published_gains.png",
+        figs / "fig08_contours.png",
+        figs / "fig09_learning_curves.png",
+    ]
     jobs: List[tuple] = [
-        ("contours", fig_paths[0], cfg.contour_variant),
-        ("learning", fig_paths[1], results, spec.evaluations),
+        ("published", fig_paths[0], list(spec.contours), cfg.replace(tune_scales=False)),
+        ("contours", fig_paths[1], cfg.contour_variant),
+        ("learning", fig_paths[2], results, spec.evaluations),
     ]
     for a, p in best.items():
         for name in spec.contours:
@@ -181,16 +200,34 @@ _TITLES = {
     "ranksum_pvalues": "Pairwise Wilcoxon rank-sum p-values (two-sided)",
 }
 
-_INTRO = (
-    "Each algorithm had the same evaluation budget and, within a seed, the same initial "
-    "population. The paper gives neither its normalisation, time law nor fuzzy universes, so its "
-    "published gains are not expected to reproduce its numbers here; the tuned gains are this "
-    "simulator's own (see docs/reproduction.md)."
-)
+
+def _intro(cfg: Any) -> str:
+    """The report's opening paragraph: what was run, under which conventions."""
+    from ..calibration import table4_reading
+
+    common = (
+        "Each algorithm had the same evaluation budget and, within a seed, the same initial "
+        "population. "
+    )
+    if table4_reading(cfg) != "literal":
+        return common + (
+            "The study runs under the conventions recovered from the paper's Tables 4 and 5 "
+            '(SimConfig.preset("paper"): the normalisation fitted to Table 5, Table 4\'s mu and '
+            "lambda exchanged, the Y coupling models left out). The first table is the paper's "
+            "own gains under them beside its Table 5: a fit within a factor of about 3, not a "
+            "reproduction (docs/reproduction.md). The tuned rows then say how this package's "
+            "optimisers do under the same conventions."
+        )
+    return common + (
+        "The study runs under the specification's conventions (SimConfig()). The paper gives "
+        "neither its normalisation, time law nor fuzzy universes, so its published gains are not "
+        "expected to reproduce its numbers here (the first table); the tuned gains are this "
+        "simulator's own (see docs/reproduction.md)."
+    )
 
 
 def _markdown(spec, tables, figs, meta, out: Path) -> str:
-    lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", "", _INTRO, ""]
+    lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", "", _intro(spec.config), ""]
     for name, df in tables.items():
         lines += [f"## {_TITLES[name]}", "", to_markdown(df), ""]
     lines += ["## Figures", ""]
@@ -222,7 +259,7 @@ def _html(spec, tables, figs, meta) -> str:
         "<title>gantry_rs reproduction report</title>",
         f"<style>{css}</style></head><body>",
         "<h1>gantry_rs: reproduction of Mao, Chen and Kao (2024)</h1>",
-        f"<p>{html.escape(_INTRO)}</p>",
+        f"<p>{html.escape(_intro(spec.config))}</p>",
     ]
     for name, df in tables.items():
         parts += [f"<h2>{html.escape(_TITLES[name])}</h2>", to_html_table(df)]

@@ -210,10 +210,11 @@ def study_tables(
     cfg = spec.config
     configs = configs or {a: cfg for a in best}
     per_contour = {a: evaluate(p, list(spec.contours), configs[a]) for a, p in best.items()}
+    # The paper's own gains first: what its conventions (or these) make of them.
     tables: Dict[str, pl.DataFrame] = {
+        "published_gains": presets_table(cfg.replace(tune_scales=False)),
         "table4_gains": table4(best),
         "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
-        "published_gains": presets_table(cfg),
         "runs": pl.DataFrame(
             {
                 "algorithm": [r.algorithm for r in results],
