@@ -176,6 +176,7 @@ def test_calibrate_paper_quick_writes_its_tables(tmp_path):
     assert set(cells["split"]) == {"train", "held-out"}
     assert (cells["ratio"] > 0).all()
     assert (tmp_path / "ratios.png").stat().st_size > 10_000
+    assert (tmp_path / "tracking.png").stat().st_size > 10_000
 
 
 def test_calibrate_paper_reads_ate_both_ways_on_request(tmp_path):

@@ -154,6 +154,7 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
         READINGS,
         calibrate,
         fig_ratios,
+        fig_tracking,
         hypotheses,
         variations,
     )
@@ -211,9 +212,10 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
     cells = res.cells()
     ranking.write_csv(out / "ranking.csv")
     cells.write_csv(out / "cells.csv")
-    figure = out / "ratios.png"
+    figure: Optional[Path] = out / "ratios.png"
     try:
         fig_ratios(cells, figure, f"best: {res.best.hypothesis.name}")
+        fig_tracking(res, out / "tracking.png")
     except ImportError:
         figure = None
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=3, tbl_width_chars=200):
@@ -222,7 +224,8 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
         print(cells.pivot(on="metric", index=["algorithm", "contour", "split"], values="ratio"))
     print(
         f"done in {time.perf_counter() - t0:.1f} s: {out / 'ranking.csv'}, {out / 'cells.csv'}"
-        f"{', ' + str(figure) if figure else ' (no figure: matplotlib missing)'}",
+        f"{', ' + str(figure) + ', ' + str(out / 'tracking.png') if figure else ''}"
+        f"{'' if figure else ' (no figures: matplotlib missing)'}",
         file=sys.stderr,
     )
     return 0

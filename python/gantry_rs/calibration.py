@@ -58,6 +58,7 @@ __all__ = [
     "PAPER_SCALES_LOG10",
     "paper_case",
     "fig_ratios",
+    "fig_tracking",
     "table4_reading",
 ]
 
@@ -484,6 +485,24 @@ def fig_ratios(cells: pl.DataFrame, path: Any, title: str = "") -> None:
         fig.suptitle(title)
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def fig_tracking(result: CalibrationResult, path: Any, fit: Optional[Fit] = None) -> None:
+    """The published gains under a fit's conventions (default the best):
+    for each gain set and contour, the tracking and contour errors over time,
+    titled with their means beside the published ATE (dashed). Needs
+    matplotlib (``pip install 'gantry_rs[report]'``)."""
+    from .report.figures import fig_published
+    from .results import simulate
+
+    f = fit or result.best
+    h = f.hypothesis
+    cfg = h.config(result.config, f.z)
+    runs = {
+        a: {c: simulate(read_table4(p, h.reading), c, cfg) for c in result.train + result.held_out}
+        for a, p in result.gains.items()
+    }
+    fig_published(path, runs, result.targets, f"the conventions of {h.name}")
 
 
 def _targets_array(

@@ -172,7 +172,12 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     cv.fig.savefig(path, dpi=80)
 
 
-def fig_published(path: Path, runs: Dict[str, Dict[str, SimResult]], published: Dict) -> None:
+def fig_published(
+    path: Path,
+    runs: Dict[str, Dict[str, SimResult]],
+    published: Dict,
+    conventions: str = "the study's conventions",
+) -> None:
     """The paper's own gains under the study's conventions: for each gain
     set (rows) and contour (columns), the tracking error sqrt(e_x^2 + e_y^2)
     and the contour error over time, titled with their means beside the
@@ -212,7 +217,7 @@ def fig_published(path: Path, runs: Dict[str, Dict[str, SimResult]], published: 
                 ax.set_xlabel("t (s)", fontsize=8)
     axs[0, 0].legend(fontsize=7)
     fig.suptitle(
-        "The paper's Table 4 gains under the study's conventions: mean tracking / contour "
+        f"The paper's Table 4 gains under {conventions}: mean tracking / contour "
         "error (um) beside the paper's ATE (dashed)"
     )
     fig.tight_layout()
