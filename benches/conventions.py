@@ -15,19 +15,14 @@ tuning has switched off shows as a few mV).
 from __future__ import annotations
 
 import argparse
-import glob
-import json
 
 import gantry_rs as g
 import numpy as np
 import polars as pl
 from scipy.stats import mannwhitneyu
+from tune_scales import runs  # the sibling script: a study's run files
 
 METRICS = ("itae", "ate", "tesd", "contour_error_mean", "max_sync")
-
-
-def runs(d: str):
-    return [json.load(open(f)) for f in sorted(glob.glob(f"{d}/runs/*.json"))]
 
 
 def per_contour(d: str, cfg: g.SimConfig) -> pl.DataFrame:

@@ -248,3 +248,62 @@ def test_a_controller_tuned_on_the_identified_plant_transfers():
         noisy, PLANT, "gwo", samples=3, config=cfg, iterations=4, population=6
     )
     assert (spread["fitness"] > 0).all() and spread["ratio"][0] == 1.0
+
+
+@pytest.mark.parametrize("key", KEYS)
+def test_the_binary_fits_what_the_python_fit_finds(binary, tmp_path, key):
+    """`gantry-tune identify` (the Rust fit) on a CSV of noisy, quantised,
+    offset data against `identify` (scipy's Levenberg-Marquardt) on the
+    same data: the same optimum to a small fraction of the reported
+    uncertainty (measured: at most 1.4e-5 of it over the five models), and
+    a [plant.<model>] table that loads as a config."""
+    import subprocess
+
+    tf = getattr(PLANT, key)
+    t, u, y = experiment(tf, seed=3, start=350.0)
+    csv = tmp_path / "exp.csv"
+    pl.DataFrame({"time": t, "volts": u, "counts": y}).write_csv(csv)
+    out = tmp_path / "plant.toml"
+    r = subprocess.run(
+        [binary, "identify", str(csv), "--columns", "time,volts,counts", "--model", key]
+        + ["--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    py = identify(t, u, y)
+    cfg = g.SimConfig.from_toml(out.read_text())
+    got = getattr(cfg.plant, key)
+    rust = np.array(list(got.num) + list(got.den[1:3]))
+    assert got.den[0] == 1.0 and got.den[-1] == 0.0
+    assert np.all(np.abs(rust - py.values) <= 0.01 * py.std), (rust, py.values, py.std)
+    # The truth lies within the uncertainty the binary prints.
+    stds = [float(line.split("+-")[1]) for line in r.stdout.splitlines() if "+-" in line]
+    np.testing.assert_allclose(stds, py.std, rtol=0.05)
+    assert np.all(np.abs(rust - truth(tf)) <= 4 * np.array(stds))
+    assert f"wrote [plant.{key}]" in r.stderr
+
+
+def test_the_binary_refuses_bad_data_naming_the_problem(binary, tmp_path):
+    import subprocess
+
+    tf = PLANT.x
+    t, u, y = experiment(tf, seed=1)
+    good = tmp_path / "exp.csv"
+    pl.DataFrame({"t": t, "u": u, "y": y}).write_csv(good)
+    const = tmp_path / "const.csv"
+    pl.DataFrame({"t": t, "u": np.ones_like(u), "y": y}).write_csv(const)
+    text = tmp_path / "text.csv"
+    text.write_text("t,u,y\n0,1,0\n0.001,x,1\n")
+    for args, needle in [
+        ([str(const)], "u: the input is constant"),
+        ([str(text)], 'line 3: column "u"'),
+        ([str(good), "--columns", "t,u,pos"], 'no column "pos"'),
+        ([str(good), "--structure", "integrator+9"], "structure"),
+        ([str(good), "--model", "zz"], "--model"),
+        ([str(tmp_path / "none.csv")], "cannot read"),
+    ]:
+        r = subprocess.run([binary, "identify", *args], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (args, r.stderr)
+        assert needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)

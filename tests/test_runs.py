@@ -1,7 +1,6 @@
 """load_run() on directories written by the gantry-tune binary."""
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -11,22 +10,6 @@ import polars as pl
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def binary():
-    """The gantry-tune binary (built here if a cargo build did not already)."""
-    env = os.environ.get("GANTRY_TUNE")
-    if env:
-        return env
-    for profile in ("debug", "release"):
-        b = ROOT / "target" / profile / "gantry-tune"
-        if b.is_file():
-            return str(b)
-    subprocess.run(
-        ["cargo", "build", "--features", "cli", "--bin", "gantry-tune"], cwd=ROOT, check=True
-    )
-    return str(ROOT / "target" / "debug" / "gantry-tune")
 
 
 def test_load_finished_run(binary, tmp_path):

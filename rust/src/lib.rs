@@ -12,6 +12,7 @@ pub mod controller;
 pub mod error;
 pub mod fractional;
 pub mod fuzzy;
+pub mod identify;
 pub mod metrics;
 pub mod nurbs;
 pub mod optim;

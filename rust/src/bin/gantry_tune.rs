@@ -89,6 +89,34 @@ enum Cmd {
     },
     /// Continue an interrupted run from its checkpoint.
     Resume { dir: PathBuf },
+    /// Fit a transfer function to a measured experiment (a CSV of time in
+    /// s, input in V, output) by output error; prints the model with its
+    /// uncertainty and writes the run file's [plant.<model>] table.
+    Identify {
+        /// CSV file with a header line.
+        data: PathBuf,
+        /// The time, input and output columns.
+        #[arg(long, default_value = "t,u,y")]
+        columns: String,
+        /// integrator+1, integrator+2 (the paper's K / (s (s^2 + a1 s + a0))) or integrator+3.
+        #[arg(long, default_value = "integrator+2")]
+        structure: String,
+        /// Output units (um) per count.
+        #[arg(long, default_value_t = 1.0)]
+        resolution: f64,
+        /// fit (a constant output offset fitted with the model), initial or none.
+        #[arg(long, default_value = "fit")]
+        offset: String,
+        /// Fit a constant input bias too.
+        #[arg(long)]
+        input_bias: bool,
+        /// Which of the plant's models this is: x, mm, ms, ss or sm.
+        #[arg(long, default_value = "x")]
+        model: String,
+        /// Write [plant.<model>] to this TOML file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Config helpers.
     Config {
         /// Write the default run file, every field commented, to stdout.
@@ -186,6 +214,25 @@ fn main() -> ExitCode {
             contours,
         } => evaluate(config.as_deref(), &source, contours),
         Cmd::Resume { dir } => resume(&ui, &dir),
+        Cmd::Identify {
+            data,
+            columns,
+            structure,
+            resolution,
+            offset,
+            input_bias,
+            model,
+            out,
+        } => identify(
+            &data,
+            &columns,
+            &structure,
+            resolution,
+            &offset,
+            input_bias,
+            &model,
+            out.as_deref(),
+        ),
         Cmd::Config { print_default } => {
             if print_default {
                 say!("{}", DEFAULT_RUN_FILE.trim_end());
@@ -402,6 +449,109 @@ fn simulate(
     let mpath = dir.file(&format!("metrics_{contour}.json"));
     gantry_rs::rundir::write_atomic(&mpath, mj.as_bytes()).map_err(|e| io(e, &mpath))?;
     say!("{mj}");
+    Ok(())
+}
+
+/// The named columns of a CSV file with a header line, as numbers.
+fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, Fail> {
+    let text = read_text(path, "data")?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else {
+        return Err(Fail::Usage(format!("data: {} is empty", path.display())));
+    };
+    let head: Vec<String> = header
+        .split(',')
+        .map(|h| h.trim().trim_matches('"').to_string())
+        .collect();
+    let mut idx = Vec::new();
+    for (key, n) in ["t", "u", "y"].iter().zip(names) {
+        match head.iter().position(|h| h == n) {
+            Some(i) => idx.push(i),
+            None => {
+                return Err(Fail::Usage(format!(
+                    "--columns: {key}: no column {n:?} in {}; the data has {head:?}",
+                    path.display()
+                )))
+            }
+        }
+    }
+    let mut cols = vec![Vec::new(); names.len()];
+    for (k, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        for (c, &i) in idx.iter().enumerate() {
+            let cell = cells.get(i).copied().unwrap_or("");
+            let v: f64 = cell.trim_matches('"').parse().map_err(|_| {
+                Fail::Usage(format!(
+                    "data: {} line {}: column {:?}: cannot read {cell:?} as a number",
+                    path.display(),
+                    k + 1,
+                    names[c]
+                ))
+            })?;
+            cols[c].push(v);
+        }
+    }
+    Ok(cols)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn identify(
+    data: &Path,
+    columns: &str,
+    structure: &str,
+    resolution: f64,
+    offset: &str,
+    input_bias: bool,
+    model: &str,
+    out: Option<&Path>,
+) -> Result<(), Fail> {
+    use gantry_rs::identify::{identify, Offset, Options, Structure};
+    const MODELS: [&str; 5] = ["x", "mm", "ms", "ss", "sm"];
+    if !MODELS.contains(&model) {
+        return Err(Fail::Usage(format!(
+            "--model: must be one of {}, got {model:?}",
+            MODELS.join(", ")
+        )));
+    }
+    let names: Vec<&str> = columns.split(',').map(str::trim).collect();
+    if names.len() != 3 {
+        return Err(Fail::Usage(format!(
+            "--columns: need three names (t,u,y), got {columns:?}"
+        )));
+    }
+    let opts = Options {
+        structure: Structure::named(structure)?,
+        offset: Offset::parse(offset)?,
+        input_bias,
+        resolution,
+    };
+    let c = read_columns(data, &names)?;
+    let t0 = std::time::Instant::now();
+    let r = identify(&c[0], &c[1], &c[2], &opts)?;
+    say!("num = {:?}", r.tf.num);
+    say!("den = {:?}", r.tf.den);
+    for ((n, v), s) in r.names.iter().zip(&r.values).zip(&r.std) {
+        say!("  {n} = {v:.6e} +- {s:.2e}");
+    }
+    say!(
+        "fit {:.4} % over {} samples at ts = {:.6e} s ({} model simulations, {:.2} s)",
+        r.nrmse,
+        c[0].len(),
+        r.ts,
+        r.evaluations,
+        t0.elapsed().as_secs_f64()
+    );
+    if let Some(path) = out {
+        let text = format!(
+            "[plant.{model}]\nnum = {:?}\nden = {:?}\n",
+            r.tf.num, r.tf.den
+        );
+        std::fs::write(path, text).map_err(|e| io(e, path))?;
+        eprintln!("wrote [plant.{model}] to {}", path.display());
+    }
     Ok(())
 }
 
