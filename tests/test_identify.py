@@ -307,3 +307,53 @@ def test_the_binary_refuses_bad_data_naming_the_problem(binary, tmp_path):
         r = subprocess.run([binary, "identify", *args], capture_output=True, text=True, timeout=60)
         assert r.returncode == 2, (args, r.stderr)
         assert needle in r.stderr and r.stderr.count("\n") == 1, (args, r.stderr)
+
+
+SHORT = g.SimConfig(duration=2.0)
+
+
+def _perturbed(scale):
+    """The paper's plant with every model's gain scaled."""
+    p = g.Plant()
+    return g.Plant(
+        **{
+            k: g.TransferFunction(tuple(v * scale for v in getattr(p, k).num), getattr(p, k).den)
+            for k in KEYS
+        }
+    )
+
+
+def test_robust_tuning_on_one_plant_is_tune():
+    kw = dict(iterations=4, population=8, seed=3)
+    a = g.tune("gwo", config=SHORT, early_abandoning=False, **kw)
+    b = g.tune_robust("gwo", [SHORT.plant], config=SHORT, **kw)
+    assert b.fitness == a.fitness and b.evaluations == a.evaluations
+    np.testing.assert_array_equal(b.best.to_vector(), a.best.to_vector())
+    assert b.per_plant.tolist() == [a.fitness]
+
+
+@pytest.mark.parametrize("aggregate, reduce", [("mean", np.mean), ("worst", np.max)])
+def test_robust_tuning_minimises_the_aggregate_over_the_plants(aggregate, reduce):
+    plants = [_perturbed(s) for s in (0.8, 1.0, 1.25)]
+    r = g.tune_robust("pso", plants, aggregate, config=SHORT, iterations=3, population=6, seed=1)
+    # The reported fitness is the aggregate of the best's fitness on each
+    # plant, each computed independently by gantry_rs.fitness.
+    each = [g.fitness(r.best, config=SHORT.replace(plant=p)) for p in plants]
+    np.testing.assert_allclose(r.per_plant, each, rtol=1e-12)
+    assert r.fitness == pytest.approx(float(reduce(each)), rel=1e-12)
+    assert r.aggregate == aggregate and len(set(each)) == 3
+    # The history's best is the run's, and it never rises.
+    best = r.history["best"].to_numpy()
+    assert best[-1] == pytest.approx(r.fitness, rel=1e-12) and np.all(np.diff(best) <= 0)
+
+
+def test_robust_tuning_refuses_what_it_cannot_do():
+    for kw, match in (
+        (dict(plants=[]), "^plants"),
+        (dict(plants=g.Plant()), "^plants"),
+        (dict(plants=[g.Plant(), "x"]), r"^plants\[1\]"),
+        (dict(plants=[g.Plant()], aggregate="median"), "^aggregate"),
+        (dict(plants=[g.Plant()], config=SHORT.replace(tune_kc=True)), "tune_kc"),
+    ):
+        with pytest.raises(g.ConfigError, match=match):
+            g.tune_robust("gwo", **kw)

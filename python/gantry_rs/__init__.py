@@ -45,12 +45,14 @@ from .optim import (
     ALGORITHMS,
     OptimizeResult,
     Progress,
+    RobustResult,
     TuneResult,
     algorithms,
     optimize,
     resume,
     split_vector,
     tune,
+    tune_robust,
 )
 from .params import AxisGains, Params
 from .results import METRIC_KEYS, TRACE_COLUMNS, SimResult, evaluate, fitness, simulate
@@ -91,6 +93,8 @@ __all__ = [
     "ALGORITHMS",
     "algorithms",
     "tune",
+    "tune_robust",
+    "RobustResult",
     "resume",
     "optimize",
     "split_vector",

@@ -24,12 +24,14 @@ from . import _core
 from ._core import ConfigError, ParamsError
 from .config import SimConfig, _check_finite, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
-from .params import _DIM, _SCALE_ENTRIES, Params
+from .params import _DIM, _SCALE_ENTRIES, BOUNDS, Params
 from .results import _contours, evaluate
 
 __all__ = [
     "Progress",
     "TuneResult",
+    "RobustResult",
+    "tune_robust",
     "OptimizeResult",
     "tune",
     "resume",
@@ -610,3 +612,108 @@ def _bounds(bounds: Any) -> tuple[np.ndarray, np.ndarray]:
             f"bounds: dimension {i}: need finite lower < upper, got [{lower[i]}, {upper[i]}]"
         )
     return lower, upper
+
+
+#: How :func:`tune_robust` combines one candidate's fitness on several plants.
+AGGREGATES = ("mean", "worst")
+
+
+@dataclass(frozen=True)
+class RobustResult:
+    """Result of :func:`tune_robust`.
+
+    ``best``: the gains; ``fitness``: their aggregate fitness over the tuning
+    plants (``aggregate``: their mean or their worst); ``per_plant``: their
+    fitness (eq. 29) on each of those plants, in order; ``evaluations``:
+    candidates evaluated, each on every plant; ``history``, ``stop`` and
+    ``elapsed`` as in :class:`OptimizeResult`; ``config``: the settings every
+    plant ran under (its own ``plant`` aside)."""
+
+    best: Params
+    fitness: float
+    per_plant: np.ndarray
+    aggregate: str
+    evaluations: int
+    iterations: int
+    history: pl.DataFrame
+    stop: str
+    elapsed: float
+    config: SimConfig
+
+
+def tune_robust(
+    algorithm: str,
+    plants: Sequence[Any],
+    aggregate: str = "mean",
+    contours: Union[str, Nurbs, Sequence[Union[str, Nurbs]]] = CONTOUR_NAMES,
+    config: Union[SimConfig, Mapping[str, Any], None] = None,
+    iterations: Optional[int] = None,
+    population: Optional[int] = None,
+    seed: int = 0,
+    max_evaluations: Optional[int] = None,
+    callback: Optional[Callable[[Progress], Any]] = None,
+    initial: Optional[np.ndarray] = None,
+    **settings: Any,
+) -> RobustResult:
+    """Tune the 18 gains for several plants at once: each candidate's fitness
+    (eq. 29, the mean ITAE over ``contours``) is computed on every plant and
+    the optimiser minimises their mean (``aggregate="mean"``) or their worst
+    (``"worst"``). ``plants``: :class:`Plant` objects (or dicts), e.g. the
+    identified plant and some of ``GantryIdentification.sample_plants``; the
+    other settings are ``config``'s. The budget, ``seed``, ``callback`` and
+    ``settings`` are :func:`tune`'s, and a budget counts candidates (each
+    costs one run per plant and contour). With one plant the run is the same
+    as ``tune(..., early_abandoning=False)`` (tested). ``tune_kc`` and
+    ``tune_scales`` are not supported here yet.
+    """
+    from .config import Plant
+
+    cfg = resolve_config(config)
+    if aggregate not in AGGREGATES:
+        raise ConfigError(f"aggregate: must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
+    if cfg.tune_kc or cfg.tune_scales:
+        raise ConfigError(
+            "config.tune_kc, config.tune_scales: tune_robust tunes the 18 gains only; turn them off"
+        )
+    if isinstance(plants, (Plant, Mapping)) or not isinstance(plants, Sequence) or not plants:
+        raise ConfigError(f"plants: need a non-empty list of Plant, got {plants!r}")
+    configs = []
+    for i, p in enumerate(plants):
+        if isinstance(p, Mapping):
+            p = Plant(**p)
+        if not isinstance(p, Plant):
+            raise ConfigError(f"plants[{i}]: expected a Plant or a dict, got {type(p).__name__}")
+        configs.append(cfg.replace(plant=p))
+    reduce = np.mean if aggregate == "mean" else np.max
+
+    def objective(pop: np.ndarray) -> np.ndarray:
+        per = np.stack([evaluate(pop, contours, c) for c in configs])  # type: ignore[arg-type]
+        return reduce(per, axis=0)  # type: ignore[no-any-return]
+
+    lo, hi = BOUNDS
+    res = optimize(
+        objective,
+        [(lo, hi)] * _DIM,
+        algorithm,
+        iterations=iterations,
+        population=population,
+        seed=seed,
+        max_evaluations=max_evaluations,
+        callback=callback,
+        initial=initial,
+        **settings,
+    )
+    best = Params.from_vector(res.x)
+    per_plant = np.array([float(evaluate(res.x[None, :], contours, c)[0]) for c in configs])
+    return RobustResult(
+        best=best,
+        fitness=res.fitness,
+        per_plant=per_plant,
+        aggregate=aggregate,
+        evaluations=res.evaluations,
+        iterations=res.iterations,
+        history=res.history,
+        stop=res.stop,
+        elapsed=res.elapsed,
+        config=cfg,
+    )
