@@ -208,7 +208,7 @@ def fig_published(
             m = res.metrics
             head = f"{display_name(a)}, {name}: {m['ate']:.3g} / {m['contour_error_mean']:.3g}"
             ax.set_title(head + (f" (paper {pub[0]:.3g})" if pub else ""), fontsize=8)
-            ax.set_yscale("log")
+            ax.set_ylim(bottom=0.0)
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
             if j == 0:
@@ -220,6 +220,7 @@ def fig_published(
         f"The paper's Table 4 gains under {conventions}: mean tracking / contour "
         "error (um) beside the paper's ATE (dashed)"
     )
-    fig.tight_layout()
+    # Fixed margins: tight_layout would draw the 16 panels an extra time.
+    fig.subplots_adjust(left=0.06, right=0.99, bottom=0.06, top=0.92, wspace=0.25, hspace=0.45)
     fig.savefig(path, dpi=80)
     plt.close(fig)
