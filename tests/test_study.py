@@ -188,6 +188,15 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "alpha",
     ]
     assert t4.height == 4 * 2 * 3
+    # Under the default (recovered) conventions the paper's rows are read
+    # as those conventions read them: mu and lambda exchanged.
+    paper_rows = t4.filter(pl.col("source") == "paper (mu-lambda)")
+    assert paper_rows.height == 4 * 3
+    iwo_x = paper_rows.filter((pl.col("algorithm") == "IWO") & (pl.col("axis") == "x")).row(
+        0, named=True
+    )
+    assert iwo_x["mu"] == g.Params.paper("IWO")["x.lambda"]
+    assert iwo_x["lambda"] == g.Params.paper("IWO")["x.mu"]
     pub = pl.read_csv(out / "tables/published_gains.csv")
     assert pub.height == 4 * 5 and "paper_itae" in pub.columns
     st = pl.read_csv(out / "tables/statistics.csv")

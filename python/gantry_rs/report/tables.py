@@ -59,11 +59,20 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
     return ours.join(paper.table5(), on=["algorithm", "contour"], how="left")
 
 
-def table4(best: Dict[str, Params]) -> pl.DataFrame:
-    """Best gains per algorithm in Table 4's column order, ours beside the paper's."""
+def table4(best: Dict[str, Params], reading: str = "literal") -> pl.DataFrame:
+    """Best gains per algorithm in Table 4's column order, ours beside the
+    paper's; the paper's read as ``reading`` says (under the recovered
+    conventions its mu and lambda exchanged, the source then
+    ``paper (mu-lambda)``), so that the two rows mean the same."""
+    from ..calibration import read_table4
+
     rows = []
+    label = "paper" if reading == "literal" else f"paper ({reading})"
     for alg, p in best.items():
-        for source, params in (("gantry_rs", p), ("paper", PRESETS.get(alg.upper()))):
+        paper = PRESETS.get(alg.upper())
+        if paper is not None:
+            paper = read_table4(paper, reading)
+        for source, params in (("gantry_rs", p), (label, paper)):
             if params is None:
                 continue
             for axis in AXES:
@@ -207,13 +216,15 @@ def study_tables(
     """Every table of the report, written to ``tables/`` by the caller.
     ``configs``: the config each algorithm's best runs under (with tuned
     scales, its own); by default the study's."""
+    from ..calibration import table4_reading
+
     cfg = spec.config
     configs = configs or {a: cfg for a in best}
     per_contour = {a: evaluate(p, list(spec.contours), configs[a]) for a, p in best.items()}
     # The paper's own gains first: what its conventions (or these) make of them.
     tables: Dict[str, pl.DataFrame] = {
         "published_gains": presets_table(cfg.replace(tune_scales=False)),
-        "table4_gains": table4(best),
+        "table4_gains": table4(best, table4_reading(cfg)),
         "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
         "runs": pl.DataFrame(
             {
