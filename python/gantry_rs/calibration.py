@@ -185,8 +185,8 @@ class Hypothesis:
         self.settings(SimConfig())
 
     def _changes(self) -> Dict[str, Any]:
-        """The SimConfig fields this hypothesis sets (``fuzzy`` and
-        ``method`` as their nested dicts)."""
+        """The top-level SimConfig fields this hypothesis sets (``method``
+        and ``fuzzy`` are nested; :meth:`settings` sets them)."""
         out: Dict[str, Any] = {}
         for k in ("time_law", "duration", "integral_mode", "contour_variant"):
             v = getattr(self, k)
