@@ -3,6 +3,8 @@ data simulated independently (scipy's exact ZOH), uncertainty that covers
 the truth, wrong structures flagged, bad data refused by name, and the
 coupled Y procedure."""
 
+import json
+
 import gantry_rs as g
 import numpy as np
 import polars as pl
@@ -357,3 +359,49 @@ def test_robust_tuning_refuses_what_it_cannot_do():
     ):
         with pytest.raises(g.ConfigError, match=match):
             g.tune_robust("gwo", **kw)
+
+
+def test_the_binary_updates_a_run_file_in_place(binary, tmp_path):
+    """`--out` on an existing run file replaces or adds the model's table and
+    keeps everything else, comments included; a file that would not be a
+    valid run file is left unchanged."""
+    import subprocess
+
+    run = tmp_path / "run.toml"
+    run.write_text(
+        "# my run\nts = 0.001\n\n[plant.x]\nnum = [1.0]\nden = [1.0, 1.0, 0.0]\n\n"
+        '# the optimiser\n[optimizer]\nalgorithm = "gwo"\n'
+    )
+    for key in ("x", "mm"):
+        t, u, y = experiment(getattr(PLANT, key), seed=3, start=350.0)
+        csv = tmp_path / f"{key}.csv"
+        pl.DataFrame({"t": t, "u": u, "y": y}).write_csv(csv)
+        r = subprocess.run(
+            [binary, "identify", str(csv), "--model", key, "--out", str(run)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 0, r.stderr
+    text = run.read_text()
+    assert text.startswith("# my run\nts = 0.001\n")
+    assert '# the optimiser\n[optimizer]\nalgorithm = "gwo"' in text
+    assert text.count("[plant.x]") == 1 and text.count("[plant.mm]") == 1
+    sim_json, opt_json = g._core.run_config_from_toml(text)
+    assert json.loads(opt_json)["algorithm"] == "gwo"
+    cfg = g.SimConfig.from_dict(json.loads(sim_json))
+    for key in ("x", "mm"):
+        fit = identify(*experiment(getattr(PLANT, key), seed=3, start=350.0))
+        got = getattr(cfg.plant, key)
+        np.testing.assert_allclose(list(got.num) + list(got.den[1:3]), fit.values, rtol=1e-6)
+    assert cfg.plant.ss == PLANT.ss  # untouched models keep the default
+    bad = tmp_path / "bad.toml"
+    bad.write_text('ts = "fast"\n')
+    r = subprocess.run(
+        [binary, "identify", str(tmp_path / "x.csv"), "--out", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "left unchanged" in r.stderr
+    assert bad.read_text() == 'ts = "fast"\n'

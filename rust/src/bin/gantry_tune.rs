@@ -8,7 +8,8 @@ use gantry_rs::optim::{
     Algorithm, Flow, Horizon, Observer, Outcome, Problem, Record, Run, Settings,
 };
 use gantry_rs::rundir::{
-    metrics_json, params_from_json, read_text, DiskRun, RunConfig, RunDir, DEFAULT_RUN_FILE,
+    metrics_json, params_from_json, read_text, write_atomic, DiskRun, RunConfig, RunDir,
+    DEFAULT_RUN_FILE,
 };
 use gantry_rs::tuning::GantryProblem;
 use gantry_rs::{Config, ErrorKind, Params, Scenario, Simulator, Trace};
@@ -113,7 +114,9 @@ enum Cmd {
         /// Which of the plant's models this is: x, mm, ms, ss or sm.
         #[arg(long, default_value = "x")]
         model: String,
-        /// Write [plant.<model>] to this TOML file.
+        /// Write [plant.<model>] to this TOML file; an existing run file keeps
+        /// everything else (comments included) and gets the table replaced or
+        /// added.
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -545,14 +548,73 @@ fn identify(
         t0.elapsed().as_secs_f64()
     );
     if let Some(path) = out {
-        let text = format!(
+        let table = format!(
             "[plant.{model}]\nnum = {:?}\nden = {:?}\n",
             r.tf.num, r.tf.den
         );
-        std::fs::write(path, text).map_err(|e| io(e, path))?;
+        let text = match std::fs::read_to_string(path) {
+            Ok(old) => with_table(&old, &format!("[plant.{model}]"), &table),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => table,
+            Err(e) => {
+                return Err(Fail::Usage(format!(
+                    "--out: cannot read {}: {e}",
+                    path.display()
+                )))
+            }
+        };
+        // The file must still be a run file: nothing is written otherwise.
+        RunConfig::from_toml(&text).map_err(|e| {
+            Fail::Usage(format!(
+                "--out: {} would not be a valid run file with [plant.{model}] in it ({e}); \
+                 left unchanged",
+                path.display()
+            ))
+        })?;
+        write_atomic(path, text.as_bytes()).map_err(|e| io(e, path))?;
         eprintln!("wrote [plant.{model}] to {}", path.display());
     }
     Ok(())
+}
+
+/// `text` with the TOML table that starts at the line `header` replaced by
+/// `table` (up to the next table header), or with `table` appended when
+/// there is none; every other line, comments included, is kept.
+fn with_table(text: &str, header: &str, table: &str) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    let Some(start) = lines.iter().position(|l| l.trim() == header) else {
+        let sep = if text.is_empty() || text.ends_with("\n\n") {
+            ""
+        } else if text.ends_with('\n') {
+            "\n"
+        } else {
+            "\n\n"
+        };
+        return format!("{text}{sep}{table}");
+    };
+    let mut end = lines[start + 1..]
+        .iter()
+        .position(|l| l.trim_start().starts_with('['))
+        .map_or(lines.len(), |i| start + 1 + i);
+    // Blank lines and comments before the next table belong to it.
+    while end > start + 1 && {
+        let l = lines[end - 1].trim();
+        l.is_empty() || l.starts_with('#')
+    } {
+        end -= 1;
+    }
+    let mut out = String::new();
+    for l in &lines[..start] {
+        out.push_str(l);
+        out.push('\n');
+    }
+    out.push_str(table);
+    if end < lines.len() {
+        for l in &lines[end..] {
+            out.push_str(l);
+            out.push('\n');
+        }
+    }
+    out
 }
 
 fn evaluate(
