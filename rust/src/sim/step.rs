@@ -76,6 +76,13 @@ pub fn sample(sync: Sync, kc: f64, r: [f64; 2], start: [f64; 2], dev: [f64; 3]) 
 /// that is not finite. The run stops at this sample without recording it.
 #[inline(always)]
 pub fn diverged(abort: f64, s: &Sample, u: [f64; 3]) -> bool {
-    !(s.ex.abs() <= abort && s.em.abs() <= abort && s.es.abs() <= abort && s.esync.abs() <= abort)
-        || !(u[0].is_finite() && u[1].is_finite() && u[2].is_finite())
+    // `&`, not `&&`: every test is cheap, and without short circuits the
+    // lane loop's check needs no branch per lane.
+    !((s.ex.abs() <= abort)
+        & (s.em.abs() <= abort)
+        & (s.es.abs() <= abort)
+        & (s.esync.abs() <= abort)
+        & u[0].is_finite()
+        & u[1].is_finite()
+        & u[2].is_finite())
 }
