@@ -176,7 +176,10 @@ fn active_lanes<const L: usize>(x: &[f64; L]) -> ([f64; L], [f64; L], [f64; L]) 
         let t = (x + 1.0) * 2.0;
         let up = |c: f64| if t >= c { 1.0 } else { 0.0 };
         let i = up(1.0) + up(2.0) + up(3.0);
-        let i = if i > 0.0 && mu(x, i - 1.0) > 0.0 {
+        // `&`, not `&&`: at i = 0 the set below has no support on [-1, 1]
+        // (its membership is 0, and 0 for a NaN too), so both tests can run
+        // and the lanes need no branch.
+        let i = if (i > 0.0) & (mu(x, i - 1.0) > 0.0) {
             i - 1.0
         } else {
             i
