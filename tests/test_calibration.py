@@ -93,16 +93,19 @@ def test_itae_sum_is_the_sum_of_the_four_terms_and_nothing_else_changes():
     assert math.isclose(mean[0, 0, 2], parts / 4, rel_tol=1e-12)
 
 
+def _targets(h, z, contours):
+    """Table 5-like targets simulated from a known hypothesis and scales."""
+    sim = simulate_cells(GAINS, h, z, contours, SHORT)
+    return {c: {a: tuple(sim[i, j]) for i, a in enumerate(GAINS)} for j, c in enumerate(contours)}
+
+
 def test_calibration_recovers_known_conventions():
     # Truth: the exchanged orders without Y coupling, at scales near the best
     # fit of the paper's Table 5 under that hypothesis.
     true = Hypothesis(reading="mu-lambda", coupling="omitted", itae="mean", shared_y=True)
     z_true = np.array([2.03, 2.44, 0.72, 1.28, 4.44, 0.49])
     contours = ["circle", "star", "heart"]
-    sim = simulate_cells(GAINS, true, z_true, contours, SHORT)
-    targets = {
-        c: {a: tuple(sim[i, j]) for i, a in enumerate(GAINS)} for j, c in enumerate(contours)
-    }
+    targets = _targets(true, z_true, contours)
     wrong = dataclasses.replace(true, reading="literal")
     res = calibrate(
         GAINS,
@@ -397,10 +400,7 @@ def test_calibration_ranks_the_true_duration_first():
     true = Hypothesis(reading="mu-lambda", coupling="omitted", duration=3.0)
     z_true = np.array([2.03, 2.44, 0.72, 1.28, 4.44, 0.49])
     contours = ["circle", "star"]
-    sim = simulate_cells(GAINS, true, z_true, contours, SHORT)
-    targets = {
-        c: {a: tuple(sim[i, j]) for i, a in enumerate(GAINS)} for j, c in enumerate(contours)
-    }
+    targets = _targets(true, z_true, contours)
     res = calibrate(
         GAINS,
         targets,

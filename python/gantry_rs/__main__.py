@@ -212,20 +212,20 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
     cells = res.cells()
     ranking.write_csv(out / "ranking.csv")
     cells.write_csv(out / "cells.csv")
-    figure: Optional[Path] = out / "ratios.png"
+    figures = [out / "ratios.png", out / "tracking.png"]
     try:
-        fig_ratios(cells, figure, f"best: {res.best.hypothesis.name}")
-        fig_tracking(res, out / "tracking.png")
+        fig_ratios(cells, figures[0], f"best: {res.best.hypothesis.name}")
+        fig_tracking(res, figures[1])
     except ImportError:
-        figure = None
+        figures = []
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=3, tbl_width_chars=200):
         print(ranking.select("hypothesis", "train_factor", "held_out_factor").head(10))
         print(f"best: {res.best.hypothesis.name}; simulated / published per cell:")
         print(cells.pivot(on="metric", index=["algorithm", "contour", "split"], values="ratio"))
     print(
-        f"done in {time.perf_counter() - t0:.1f} s: {out / 'ranking.csv'}, {out / 'cells.csv'}"
-        f"{', ' + str(figure) + ', ' + str(out / 'tracking.png') if figure else ''}"
-        f"{'' if figure else ' (no figures: matplotlib missing)'}",
+        f"done in {time.perf_counter() - t0:.1f} s: "
+        + ", ".join(str(p) for p in [out / "ranking.csv", out / "cells.csv", *figures])
+        + ("" if figures else " (no figures: matplotlib missing)"),
         file=sys.stderr,
     )
     return 0

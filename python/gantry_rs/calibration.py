@@ -182,22 +182,14 @@ class Hypothesis:
                 raise ConfigError(f"duration: expected a number of seconds, got {self.duration!r}")
             object.__setattr__(self, "duration", float(self.duration))
         # The config's own validation names any bad setting.
-        self.settings(SimConfig())
-
-    def _changes(self) -> Dict[str, Any]:
-        """The top-level SimConfig fields this hypothesis sets (``method``
-        and ``fuzzy`` are nested; :meth:`settings` sets them)."""
-        out: Dict[str, Any] = {}
-        for k in ("time_law", "duration", "integral_mode", "contour_variant"):
-            v = getattr(self, k)
-            if v is not None:
-                out[k] = v
-        return out
+        if any(getattr(self, k) is not None for k in SETTINGS):
+            self.settings(SimConfig())
 
     def settings(self, base: SimConfig) -> SimConfig:
         """``base`` with this hypothesis's simulation settings (not its
         scales or wiring)."""
-        changes = self._changes()
+        top = ("time_law", "duration", "integral_mode", "contour_variant")
+        changes: Dict[str, Any] = {k: getattr(self, k) for k in top if getattr(self, k) is not None}
         if self.method is not None:
             changes["oustaloup"] = dataclasses.replace(base.oustaloup, method=self.method)
         if self.fuzzy is not None:
@@ -493,16 +485,26 @@ def fig_tracking(result: CalibrationResult, path: Any, fit: Optional[Fit] = None
     titled with their means beside the published ATE (dashed). Needs
     matplotlib (``pip install 'gantry_rs[report]'``)."""
     from .report.figures import fig_published
-    from .results import simulate
 
     f = fit or result.best
     h = f.hypothesis
-    cfg = h.config(result.config, f.z)
-    runs = {
-        a: {c: simulate(read_table4(p, h.reading), c, cfg) for c in result.train + result.held_out}
-        for a, p in result.gains.items()
-    }
+    runs = gain_runs(
+        result.gains, h.reading, result.train + result.held_out, h.config(result.config, f.z)
+    )
     fig_published(path, runs, result.targets, f"the conventions of {h.name}")
+
+
+def gain_runs(
+    gains: Mapping[str, Params], reading: str, contours: Sequence[str], config: SimConfig
+) -> Dict[str, Dict[str, Any]]:
+    """Each gain set, its table read as ``reading`` says, simulated on each
+    contour under ``config``: algorithm -> contour -> :class:`SimResult`."""
+    from .results import simulate
+
+    return {
+        a: {c: simulate(read_table4(p, reading), c, config) for c in contours}
+        for a, p in gains.items()
+    }
 
 
 def _targets_array(

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import Dict, Sequence
+from typing import Dict, Sequence, Tuple
 
 import numpy as np
 
@@ -131,6 +131,18 @@ class _TrackingCanvas:
 _CANVASES: Dict[int, _TrackingCanvas] = {}
 
 
+def _path_error(res: SimResult, points: int) -> Tuple[int, np.ndarray, np.ndarray]:
+    """The run's XY path (x, (y_M + y_S)/2) at about ``points`` samples and
+    each one's contour error: (the sample step, the points, the distances)."""
+    t = res.trace
+    xs = t["x"].to_numpy()
+    ys = 0.5 * (t["ym"].to_numpy() + t["ys"].to_numpy())
+    step = max(1, len(xs) // points)
+    pts = np.column_stack([xs[::step], ys[::step]])
+    dist, _ = res.contour.project(pts)
+    return step, pts, dist
+
+
 def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     """Figures 10-17 analog of one run: X error, Y errors, sync error, and the
     XY path coloured by its contour error."""
@@ -147,11 +159,7 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
         ax.relim()
         ax.autoscale_view()
     c = res.contour
-    xs = t["x"].to_numpy()
-    ys = 0.5 * (t["ym"].to_numpy() + t["ys"].to_numpy())
-    step = max(1, len(xs) // 2000)
-    pts = np.column_stack([xs[::step], ys[::step]])
-    dist, _ = c.project(pts)
+    _, pts, dist = _path_error(res, 2000)
     ref = c.evaluate(np.linspace(0, 1, 2001))
     cv.ref.set_data(ref[:, 0], ref[:, 1])
     cv.actual.set_offsets(pts)
@@ -196,10 +204,7 @@ def fig_published(
             tt = t["t"].to_numpy()
             ey = 0.5 * (t["eym"].to_numpy() + t["eys"].to_numpy())
             track = np.hypot(t["ex"].to_numpy(), ey)
-            step = max(1, len(tt) // 1000)
-            xs = t["x"].to_numpy()[::step]
-            ys = 0.5 * (t["ym"].to_numpy() + t["ys"].to_numpy())[::step]
-            dist, _ = res.contour.project(np.column_stack([xs, ys]))
+            step, _, dist = _path_error(res, 1000)
             ax.plot(tt[::step], track[::step], lw=0.7, label="tracking error")
             ax.plot(tt[::step], dist, lw=0.7, label="contour error")
             pub = published.get(name, {}).get(a)

@@ -45,14 +45,10 @@ def _tracking(path: Path, alg: str, name: str, params: Params, cfg: SimConfig) -
 
 def _published(path: Path, contours: List[str], cfg: SimConfig) -> None:
     from .. import paper
-    from ..calibration import read_table4, table4_reading
+    from ..calibration import gain_runs, table4_reading
     from ..params import PRESETS
 
-    reading = table4_reading(cfg)
-    runs = {
-        a: {c: simulate(read_table4(p, reading), c, cfg) for c in contours}
-        for a, p in PRESETS.items()
-    }
+    runs = gain_runs(PRESETS, table4_reading(cfg), contours, cfg)
     figures.fig_published(path, runs, paper.TABLE5)
 
 
