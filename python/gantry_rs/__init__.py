@@ -34,6 +34,7 @@ from .config import (
     fractional_form,
 )
 from .contours import Nurbs
+from .export import ControllerExport, export_controller
 from .identify import (
     GantryIdentification,
     Identification,
@@ -107,4 +108,6 @@ __all__ = [
     "Hypothesis",
     "CalibrationResult",
     "paper_case",
+    "export_controller",
+    "ControllerExport",
 ]

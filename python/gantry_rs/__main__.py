@@ -92,6 +92,22 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from .export import export_controller
+    from .runs import load_run
+
+    try:
+        run = load_run(args.run)
+        if run.best is None:
+            raise UsageError(f"{args.run}: the run has no best.json yet (resume it first)")
+        e = export_controller(run, _output_dir(args.out), name=args.name)
+    except GantryError as e:
+        raise UsageError(str(e)) from None
+    for path in (e.header, e.source, e.description):
+        print(path)
+    return 0
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     from .identify import IdentificationError, demo, demo_identifications, identify
 
@@ -476,12 +492,22 @@ def main(argv: Optional[List[str]] = None) -> int:
         help="--demo: draw the fit's Bode plots and step responses against the paper's "
         "models to this PNG (needs matplotlib)",
     )
+    x = sub.add_parser(
+        "export",
+        help="write a tuning run's best controller as C99 (<name>.h, <name>.c) and JSON",
+    )
+    x.add_argument("run", help="a run directory (gantry-tune tune, or tune(checkpoint=...))")
+    x.add_argument("--out", default="controller", help="output directory (default: controller)")
+    x.add_argument(
+        "--name", default="gantry_fofpid", help="C symbol prefix and file stem (gantry_fofpid)"
+    )
     args = ap.parse_args(argv)
     commands = {
         "reproduce": cmd_reproduce,
         "presets": cmd_presets,
         "calibrate-paper": cmd_calibrate_paper,
         "identify": cmd_identify,
+        "export": cmd_export,
     }
     if args.command not in commands:
         ap.print_help()

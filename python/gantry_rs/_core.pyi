@@ -39,6 +39,7 @@ __all__ = [
     "contour_definition",
     "default_config_json",
     "evaluate_contours",
+    "export_controller",
     "fitness_batch",
     "metrics_batch",
     "frac_filter",
@@ -115,6 +116,7 @@ def reference(
 def simulate(
     params: _F64, curve: Curve, sim: Simulator
 ) -> Tuple[Dict[str, _F64], Dict[str, object]]: ...
+def export_controller(params: _F64, sim: Simulator, name: str) -> Tuple[str, str, str]: ...
 def evaluate_contours(
     params: _F64,
     curves: List[Curve],

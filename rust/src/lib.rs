@@ -10,6 +10,7 @@ pub mod config;
 pub mod contours;
 pub mod controller;
 pub mod error;
+pub mod export;
 pub mod fractional;
 pub mod fuzzy;
 pub mod identify;

@@ -374,6 +374,19 @@ fn reference<'py>(
     ))
 }
 
+/// The controller of `params` under `sim`'s config as (C header, C source,
+/// JSON description), symbols prefixed `name`.
+#[pyfunction]
+fn export_controller(
+    params: PyReadonlyArray1<'_, f64>,
+    sim: PyRef<'_, PySimulator>,
+    name: &str,
+) -> Res<(String, String, String)> {
+    let p = params_from(&sim.sim, slice1(&params, "params")?)?;
+    let e = crate::export::export(&sim.sim, &p, name).map_err(to_py)?;
+    Ok((e.header, e.source, e.json))
+}
+
 /// One closed-loop run: (trace columns dict, metrics dict).
 #[pyfunction]
 fn simulate<'py>(
@@ -1226,6 +1239,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyCurve>()?;
     m.add_function(wrap_pyfunction!(reference, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(export_controller, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
     m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;

@@ -120,6 +120,20 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Write the controller of a parameter set as C99 (<name>.h, <name>.c)
+    /// and a JSON description of every coefficient (<name>.json).
+    Export {
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[command(flatten)]
+        source: ParamsSource,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        /// The C symbols' prefix and the files' stem.
+        #[arg(long, default_value = "gantry_fofpid")]
+        name: String,
+    },
     /// Config helpers.
     Config {
         /// Write the default run file, every field commented, to stdout.
@@ -236,6 +250,12 @@ fn main() -> ExitCode {
             &model,
             out.as_deref(),
         ),
+        Cmd::Export {
+            config,
+            source,
+            out,
+            name,
+        } => export(config.as_deref(), &source, &out, &name),
         Cmd::Config { print_default } => {
             if print_default {
                 say!("{}", DEFAULT_RUN_FILE.trim_end());
@@ -452,6 +472,20 @@ fn simulate(
     let mpath = dir.file(&format!("metrics_{contour}.json"));
     gantry_rs::rundir::write_atomic(&mpath, mj.as_bytes()).map_err(|e| io(e, &mpath))?;
     say!("{mj}");
+    Ok(())
+}
+
+fn export(config: Option<&Path>, src: &ParamsSource, out: &Path, name: &str) -> Result<(), Fail> {
+    let rc = load_run_config(config)?;
+    let p = load_params(src)?;
+    let sim = Simulator::new(&rc.sim)?;
+    let e = gantry_rs::export::export(&sim, &p, name)?;
+    std::fs::create_dir_all(out).map_err(|e| io(e, out))?;
+    for (ext, text) in [("h", &e.header), ("c", &e.source), ("json", &e.json)] {
+        let path = out.join(format!("{name}.{ext}"));
+        write_atomic(&path, text.as_bytes()).map_err(|e| io(e, &path))?;
+        say!("{}", path.display());
+    }
     Ok(())
 }
 

@@ -1,0 +1,126 @@
+"""The tuned controller for a real servo loop: C99 source and a JSON description.
+
+:func:`export_controller` writes three files for one parameter vector under
+one config: ``<name>.h`` and ``<name>.c``, a self-contained C99 controller
+(one call per sample: measured positions in, three voltages out), and
+``<name>.json``, every coefficient of the same controller for an
+implementation in another language. Both are the simulator's controller
+exactly: compiled without floating-point contraction (``-ffp-contract=off``)
+the C step returns the simulator's voltages to the bit. docs/export.md
+describes the files and how to check them on a recorded run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Dict, Mapping, Union
+
+from . import _core
+from .config import SimConfig, resolve_config
+from .results import ParamsLike, _params_vector
+from .runs import TuningRun
+
+__all__ = ["ControllerExport", "export_controller"]
+
+
+@dataclass(frozen=True)
+class ControllerExport:
+    """The files :func:`export_controller` wrote.
+
+    Attributes
+    ----------
+    header, source : Path
+        ``<name>.h`` and ``<name>.c``.
+    description : Path
+        ``<name>.json``: format, version, sample time, sync architecture and
+        ``kc``, divergence limit, fuzzy inference, the parameter vector by
+        name, per axis the normalised gains and both fractional operators'
+        coefficients in the form they run, and the whole config.
+    name : str
+        The C symbols' prefix (``<name>_init``, ``<name>_step``).
+    """
+
+    header: Path
+    source: Path
+    description: Path
+    name: str
+
+    def coefficients(self) -> Dict[str, Any]:
+        """The JSON description, parsed (floats exactly as the simulator's)."""
+        out: Dict[str, Any] = json.loads(self.description.read_text())
+        return out
+
+
+def _write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all (a temporary file in the
+    same directory, then a rename)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def export_controller(
+    params: Union[ParamsLike, TuningRun],
+    out_dir: Union[str, Path],
+    config: Union[SimConfig, Mapping[str, Any], None] = None,
+    name: str = "gantry_fofpid",
+) -> ControllerExport:
+    """Write the controller of ``params`` under ``config`` as C99 and JSON.
+
+    Parameters
+    ----------
+    params : Params, a parameter vector (as :func:`gantry_rs.simulate` takes:
+        18 or 19 values, or a tuned vector with its nine log10 scales), or a
+        finished :class:`TuningRun` (its best parameters under the config
+        they were tuned with; ``config`` must then be None).
+    out_dir : directory for the files (created if missing); files of the
+        same name are replaced.
+    config : SimConfig, a dict of fields, or None for the defaults. The
+        controller depends on the sample time, the Oustaloup settings and
+        realisation, the integral mode, the fuzzy inference, the sync
+        architecture and ``kc``, the scales and the saturation.
+    name : the C symbols' prefix and the files' stem; a C identifier.
+
+    Returns
+    -------
+    ControllerExport
+
+    Raises
+    ------
+    ConfigError
+        ``name`` is not a C identifier, or the config is invalid.
+    ParamsError
+        The parameters do not fit the config's layout.
+    """
+    if isinstance(params, TuningRun):
+        if config is not None:
+            raise TypeError("config: a TuningRun brings its own config; pass config=None")
+        if params.best is None:
+            raise _core.ParamsError(f"params: the run {params.path} has no best.json yet")
+        cfg = params.best_config or params.config
+        vector = _params_vector(params.best)
+    else:
+        cfg = resolve_config(config)
+        vector = _params_vector(params)
+    header, source, description = _core.export_controller(vector, cfg._sim, name)  # type: ignore[attr-defined]
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = ControllerExport(
+        header=out / f"{name}.h",
+        source=out / f"{name}.c",
+        description=out / f"{name}.json",
+        name=name,
+    )
+    _write(paths.header, header)
+    _write(paths.source, source)
+    _write(paths.description, description)
+    return paths

@@ -1,0 +1,371 @@
+"""The exported controller: the C99 files, compiled with the system's C
+compiler, and an implementation written here from the JSON description
+alone, each replayed on the simulator's recorded runs, must give the
+simulator's voltages to the bit."""
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import gantry_rs as g
+import numpy as np
+import pytest
+
+HARNESS = r"""
+#include <stdio.h>
+#include "NAME.h"
+
+/* Replay: one line of rx ry x ym ys (C99 hexadecimal) per sample in, one
+ * line of the three voltages and the divergence flag out. */
+int main(void)
+{
+    NAME_state st;
+    double rx, ry, x, ym, ys, u[3];
+    NAME_init(&st);
+    while (scanf("%la %la %la %la %la", &rx, &ry, &x, &ym, &ys) == 5) {
+        int fault = NAME_step(&st, rx, ry, x, ym, ys, u);
+        printf("%a %a %a %d\n", u[0], u[1], u[2], fault);
+    }
+    return 0;
+}
+"""
+
+CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+
+INPUTS = ("rx", "ry", "x", "ym", "ys")
+OUTPUTS = ("ux", "uym", "uys")
+
+
+def _compile(export: g.ControllerExport) -> Path:
+    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    # The Rust toolchain links with the system's C compiler, so one is here.
+    assert cc, "no C compiler (cc, gcc or clang) on PATH"
+    d = export.source.parent
+    main = d / "replay.c"
+    main.write_text(HARNESS.replace("NAME", export.name))
+    exe = d / "replay"
+    r = subprocess.run(
+        [cc, *CFLAGS, "-I", str(d), str(main), str(export.source), "-lm", "-o", str(exe)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    return exe
+
+
+def _replay(exe: Path, rows) -> list:
+    text = "".join(" ".join(float(v).hex() for v in r) + "\n" for r in rows)
+    out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
+    return [
+        (*(float.fromhex(v) for v in line.split()[:3]), int(line.split()[3]))
+        for line in out.stdout.splitlines()
+    ]
+
+
+def _bits(v: float) -> int:
+    return int(np.float64(v).view(np.int64))
+
+
+CASES = {
+    # The specification's conventions with cross-coupled Y (kc = -5).
+    "cross-coupled": (
+        lambda: g.Params.paper("GWO"),
+        lambda: g.SimConfig(sync="cross-coupled"),
+        "star",
+    ),
+    # The paper's recovered conventions: parallel Y.
+    "paper": (lambda: g.Params.paper("IWO"), lambda: g.SimConfig.preset("paper"), "heart"),
+    # Every other branch: cascade sections, exact integrators (two for lambda
+    # in (1, 2)), product-sum inference, master-slave, a tuned kc.
+    "branches": (
+        lambda: np.r_[g.Params.paper("PSO").to_vector(), -3.0],
+        lambda: g.SimConfig(
+            oustaloup=g.Oustaloup(realisation="cascade"),
+            integral_mode="exact-integrator",
+            fuzzy=g.Fuzzy(t_norm="product", aggregation="sum"),
+            sync="master-slave",
+            tune_kc=True,
+        ),
+        "circle",
+    ),
+    # Integer orders (no fractional part) and the tuned scales in the vector.
+    "integer-orders-and-scales": (
+        lambda: np.r_[
+            [
+                1.2,
+                0.8,
+                1.1,
+                0.6,
+                1.0,
+                1.0,
+                0.4,
+                1.7,
+                1.9,
+                1.2,
+                1.6,
+                1.5,
+                1.9,
+                0.1,
+                0.3,
+                1.8,
+                1.0,
+                0.5,
+            ],
+            [1.3, 2.5, 0.4, 1.2, 2.3, 0.3, 1.1, 2.4, 0.5],
+        ],
+        lambda: g.SimConfig(tune_scales=True),
+        "bow",
+    ),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def case(request, tmp_path_factory):
+    params, config, contour = CASES[request.param]
+    p, cfg = params(), config()
+    out = tmp_path_factory.mktemp(request.param)
+    export = g.export_controller(p, out, config=cfg, name=f"ctl_{request.param.replace('-', '_')}")
+    run = g.simulate(p, contour, cfg)
+    assert not run.metrics["diverged"]
+    return export, run
+
+
+def test_the_c_controller_gives_the_simulators_voltages_to_the_bit(case):
+    export, run = case
+    exe = _compile(export)
+    tr = run.trace
+    got = _replay(exe, tr.select(INPUTS).iter_rows())
+    assert len(got) == tr.height > 1000
+    for name, col in zip(OUTPUTS, range(3)):
+        want = tr[name].to_numpy()
+        diff = [k for k in range(tr.height) if _bits(got[k][col]) != _bits(want[k])]
+        assert not diff, (
+            f"{name}: first differs at sample {diff[0]}: {got[diff[0]][col]} vs {want[diff[0]]}"
+        )
+    assert all(r[3] == 0 for r in got)
+    # The voltages move: this is a live controller, not zeros.
+    assert np.abs(tr["ux"].to_numpy()).max() > 0.1
+
+
+def test_the_divergence_flag_trips_as_the_simulator_stops(case):
+    export, run = case
+    exe = _compile(export)
+    tr = run.trace.head(50)
+    cfg = export.coefficients()
+    abort = cfg["abort_error"]
+    rows = list(tr.select(INPUTS).iter_rows())
+    last = rows[-1]
+    far = (last[0], last[1], last[2] - 1.01 * abort, last[3], last[4])
+    nan = (last[0], last[1], last[2], math.nan, last[4])
+    out = _replay(exe, [*rows, far])
+    assert [r[3] for r in out] == [0] * 50 + [1]
+    assert _replay(exe, [*rows, nan])[-1][3] == 1
+
+
+class JsonController:
+    """The controller built from the JSON description alone, following its
+    documented semantics (docs/export.md), one Python float operation per
+    operation of the description."""
+
+    def __init__(self, doc):
+        self.doc = doc
+        self.ts, self.inv_ts = doc["ts"], doc["inv_ts"]
+        self.axes = doc["axes"]
+        self.state = [
+            {
+                op: {"in": [0.0, 0.0], "out": [0.0, 0.0], "s": [0.0] * 41, "started": False}
+                for op in ("d_mu", "i_lambda")
+            }
+            for _ in range(3)
+        ]
+
+    @staticmethod
+    def _max(a, b):
+        return b if a != a else a if b != b else (a if a > b else b)
+
+    @staticmethod
+    def _min(a, b):
+        return b if a != a else a if b != b else (a if a < b else b)
+
+    def _op(self, op, st, x):
+        v = x
+        n = op["int_order"]
+        for i in range(abs(n)):
+            if n > 0:
+                prev = st["in"][i] if st["started"] else v
+                st["in"][i] = v
+                v = (v - prev) * self.inv_ts
+            else:
+                y = st["out"][i] + 0.5 * self.ts * (v + st["in"][i])
+                st["in"][i] = v
+                st["out"][i] = y
+                v = y
+        st["started"] = True
+        s = st["s"]
+        if op["form"] == "parallel":
+            y = op["direct"] * v
+            for k, (p, w) in enumerate(zip(op["pole"], op["weight"])):
+                y += s[k]
+                s[k] = p * s[k] + w * v
+            v = y
+        elif op["form"] == "cascade":
+            v *= op["gain"]
+            for k, (b0, b1, a1) in enumerate(zip(op["b0"], op["b1"], op["a1"])):
+                y = b0 * v + s[k]
+                s[k] = b1 * v - a1 * y
+                v = y
+        return v
+
+    def _flc(self, e, de):
+        fz = self.doc["fuzzy"]
+        peaks, hw, out = fz["input_peaks"], fz["half_width"], fz["output_singletons"]
+        product, add = fz["t_norm"] == "product", fz["aggregation"] == "sum"
+        e, de = min(max(e, -1.0), 1.0), min(max(de, -1.0), 1.0)
+        mu = [0.0] * 9
+        for i in range(5):
+            a = self._max(1.0 - abs(e - peaks[i]) / hw, 0.0)
+            for j in range(5):
+                b = self._max(1.0 - abs(de - peaks[j]) / hw, 0.0)
+                w = a * b if product else self._min(a, b)
+                mu[i + j] = mu[i + j] + w if add else self._max(mu[i + j], w)
+        num = den = 0.0
+        for k in range(9):
+            num += out[k] * mu[k]
+            den += mu[k]
+        return num / den
+
+    def _axis(self, a, st, e):
+        ax = self.axes[a]
+        de = self._op(ax["d_mu"], st["d_mu"], e)
+        c = self._flc(ax["ke_n"] * e, ax["kde_n"] * de)
+        ic = self._op(ax["i_lambda"], st["i_lambda"], c)
+        u = ax["u_scale"] * (ax["alpha"] * c + ax["beta"] * ic)
+        return min(max(u, -ax["u_max"]), ax["u_max"])
+
+    def step(self, rx, ry, x, ym, ys):
+        ex, em, es, esync = rx - x, ry - ym, ry - ys, ym - ys
+        kc = self.doc["kc"]
+        in_m, in_s = {
+            "parallel": (em, es),
+            "master-slave": (em, esync),
+            "cross-coupled": (em - kc * esync, es + kc * esync),
+        }[self.doc["sync"]]
+        return [self._axis(a, self.state[a], e) for a, e in enumerate((ex, in_m, in_s))]
+
+
+def test_the_json_description_is_the_whole_controller(case):
+    export, run = case
+    doc = export.coefficients()
+    assert doc["format"] == "gantry_rs controller" and doc["version"] == 1
+    ctl = JsonController(doc)
+    tr = run.trace.head(1500)
+    for k, row in enumerate(tr.select(INPUTS).iter_rows()):
+        got = ctl.step(*row)
+        want = [tr[c][k] for c in OUTPUTS]
+        assert [_bits(v) for v in got] == [_bits(v) for v in want], f"sample {k}"
+
+
+def test_the_description_names_the_parameters_and_config(tmp_path):
+    cfg = g.SimConfig.preset("paper")
+    p = g.Params.paper("BBO")
+    with_cfg = g.export_controller(p, tmp_path, cfg)
+    doc = with_cfg.coefficients()
+    names = [n for n, _ in doc["parameters"]]
+    assert names == list(cfg.parameter_names)
+    assert [v for _, v in doc["parameters"]] == list(p.to_vector())
+    assert g.SimConfig.from_dict(doc["config"]) == cfg
+    assert doc["ts"] == cfg.ts and doc["sync"] == cfg.sync
+
+
+def test_bad_names_and_params_are_refused_naming_the_field(tmp_path):
+    p = g.Params.paper("GWO")
+    for bad in ("", "1ctl", "my-ctl", "a b"):
+        with pytest.raises(g.ConfigError, match="name"):
+            g.export_controller(p, tmp_path, name=bad)
+    with pytest.raises(g.ParamsError, match="params"):
+        g.export_controller(np.ones(5), tmp_path)
+    with pytest.raises(g.ParamsError, match="x.ke"):
+        g.export_controller(np.full(18, np.nan), tmp_path)
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_tuning_run_exports_its_best_under_its_own_config(tmp_path, binary):
+    toml = tmp_path / "run.toml"
+    toml.write_text(
+        'sync = "cross-coupled"\n[optimizer]\nalgorithm = "gwo"\niterations = 2\n'
+        'contours = ["circle"]\n[optimizer.settings]\npopulation = 6\n'
+    )
+    run_dir = tmp_path / "run"
+    subprocess.run(
+        [binary, "--quiet", "tune", "--config", str(toml), "--out", str(run_dir)],
+        check=True,
+        capture_output=True,
+    )
+    run = g.load_run(run_dir)
+    py = g.export_controller(run, tmp_path / "py")
+    with pytest.raises(TypeError, match="config"):
+        g.export_controller(run, tmp_path / "py", config=g.SimConfig())
+    # The binary writes the same three files from the run's config and best.json.
+    subprocess.run(
+        [
+            binary,
+            "export",
+            "--config",
+            str(run_dir / "config.toml"),
+            "--params",
+            str(run_dir / "best.json"),
+            "--out",
+            str(tmp_path / "bin"),
+        ],
+        check=True,
+        capture_output=True,
+    )
+    for f in (py.header, py.source, py.description):
+        assert (tmp_path / "bin" / f.name).read_text() == f.read_text(), f.name
+    assert json.loads(py.description.read_text())["sync"] == run.config.sync
+    # And so does `python -m gantry_rs export RUN_DIR`.
+    cli = tmp_path / "cli"
+    r = subprocess.run(
+        [sys.executable, "-m", "gantry_rs", "export", str(run_dir), "--out", str(cli)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == [str(cli / f.name) for f in (py.header, py.source, py.description)]
+    for f in (py.header, py.source, py.description):
+        assert (cli / f.name).read_text() == f.read_text(), f.name
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gantry_rs",
+            "export",
+            str(run_dir),
+            "--out",
+            str(cli),
+            "--name",
+            "a-b",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "name" in r.stderr and "a-b" in r.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "gantry_rs", "export", str(tmp_path / "none"), "--out", str(cli)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "none" in r.stderr
+
+
+def test_the_binary_refuses_a_bad_name(tmp_path, binary):
+    r = subprocess.run(
+        [binary, "export", "--preset", "paper:GWO", "--out", str(tmp_path), "--name", "9x"],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2
+    assert "name" in r.stderr and "9x" in r.stderr
