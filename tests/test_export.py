@@ -1,7 +1,7 @@
-"""The exported controller: the C99 files, compiled with the system's C
-compiler, and an implementation written here from the JSON description
-alone, each replayed on the simulator's recorded runs, must give the
-simulator's voltages to the bit."""
+"""The exported controller: the C99 files (built with the exported replay
+program by the system's C compiler), and an implementation written here from
+the JSON description alone, each replayed on the simulator's recorded runs,
+must give the simulator's voltages to the bit."""
 
 import json
 import math
@@ -14,25 +14,6 @@ import gantry_rs as g
 import numpy as np
 import pytest
 
-HARNESS = r"""
-#include <stdio.h>
-#include "NAME.h"
-
-/* Replay: one line of rx ry x ym ys (C99 hexadecimal) per sample in, one
- * line of the three voltages and the divergence flag out. */
-int main(void)
-{
-    NAME_state st;
-    double rx, ry, x, ym, ys, u[3];
-    NAME_init(&st);
-    while (scanf("%la %la %la %la %la", &rx, &ry, &x, &ym, &ys) == 5) {
-        int fault = NAME_step(&st, rx, ry, x, ym, ys, u);
-        printf("%a %a %a %d\n", u[0], u[1], u[2], fault);
-    }
-    return 0;
-}
-"""
-
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror"]
 
 INPUTS = ("rx", "ry", "x", "ym", "ys")
@@ -40,15 +21,13 @@ OUTPUTS = ("ux", "uym", "uys")
 
 
 def _compile(export: g.ControllerExport) -> Path:
+    """The exported replay program, built with the exported controller."""
     cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     # The Rust toolchain links with the system's C compiler, so one is here.
     assert cc, "no C compiler (cc, gcc or clang) on PATH"
-    d = export.source.parent
-    main = d / "replay.c"
-    main.write_text(HARNESS.replace("NAME", export.name))
-    exe = d / "replay"
+    exe = export.source.parent / "replay"
     r = subprocess.run(
-        [cc, *CFLAGS, "-I", str(d), str(main), str(export.source), "-lm", "-o", str(exe)],
+        [cc, *CFLAGS, str(export.source), str(export.replay), "-lm", "-o", str(exe)],
         capture_output=True,
         text=True,
     )
@@ -56,13 +35,20 @@ def _compile(export: g.ControllerExport) -> Path:
     return exe
 
 
-def _replay(exe: Path, rows) -> list:
-    text = "".join(" ".join(float(v).hex() for v in r) + "\n" for r in rows)
-    out = subprocess.run([str(exe)], input=text, capture_output=True, text=True, check=True)
-    return [
-        (*(float.fromhex(v) for v in line.split()[:3]), int(line.split()[3]))
-        for line in out.stdout.splitlines()
-    ]
+def _run(exe: Path, text: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(exe)], input=text, capture_output=True, text=True)
+
+
+def _replay(exe: Path, rows, header: bool = True) -> list:
+    """Rows of (rx, ry, x, ym, ys) through the replay program, as CSV with
+    Python's shortest round-trip decimals; its output parsed back exactly."""
+    text = "rx,ry,x,ym,ys\n" if header else ""
+    text += "".join(",".join(repr(float(v)) for v in r) + "\n" for r in rows)
+    out = _run(exe, text)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "ux,uym,uys,fault"
+    return [(*(float(v) for v in ln.split(",")[:3]), int(ln.split(",")[3])) for ln in lines[1:]]
 
 
 def _bits(v: float) -> int:
@@ -163,6 +149,25 @@ def test_the_divergence_flag_trips_as_the_simulator_stops(case):
     out = _replay(exe, [*rows, far])
     assert [r[3] for r in out] == [0] * 50 + [1]
     assert _replay(exe, [*rows, nan])[-1][3] == 1
+
+
+def test_the_replay_program_reads_the_traces_csv_and_refuses_bad_lines(case, tmp_path):
+    export, run = case
+    exe = _compile(export)
+    tr = run.trace.head(200)
+    want = _replay(exe, tr.select(INPUTS).iter_rows())
+    # The documented way: the trace's own CSV, as Polars writes it.
+    csv = tmp_path / "samples.csv"
+    tr.select(INPUTS).write_csv(csv)
+    out = _run(exe, csv.read_text())
+    assert out.returncode == 0, out.stderr
+    got = [tuple(float(v) for v in ln.split(",")) for ln in out.stdout.splitlines()[1:]]
+    assert [[_bits(v) for v in r] for r in got] == [[_bits(v) for v in r] for r in want]
+    # C99 hexadecimal input, no header.
+    hexed = [(*(float.fromhex(float(v).hex()) for v in r),) for r in tr.select(INPUTS).iter_rows()]
+    assert _replay(exe, hexed, header=False) == want
+    bad = _run(exe, "rx,ry,x,ym,ys\n1,2,3,4,5\n1,2,oops,4,5\n")
+    assert bad.returncode == 2 and "line 3" in bad.stderr
 
 
 class JsonController:
@@ -323,7 +328,8 @@ def test_a_tuning_run_exports_its_best_under_its_own_config(tmp_path, binary):
         check=True,
         capture_output=True,
     )
-    for f in (py.header, py.source, py.description):
+    files = (py.header, py.source, py.description, py.replay)
+    for f in files:
         assert (tmp_path / "bin" / f.name).read_text() == f.read_text(), f.name
     assert json.loads(py.description.read_text())["sync"] == run.config.sync
     # And so does `python -m gantry_rs export RUN_DIR`.
@@ -334,8 +340,8 @@ def test_a_tuning_run_exports_its_best_under_its_own_config(tmp_path, binary):
         text=True,
     )
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == [str(cli / f.name) for f in (py.header, py.source, py.description)]
-    for f in (py.header, py.source, py.description):
+    assert r.stdout.split() == [str(cli / f.name) for f in files]
+    for f in files:
         assert (cli / f.name).read_text() == f.read_text(), f.name
     r = subprocess.run(
         [

@@ -103,7 +103,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         e = export_controller(run, _output_dir(args.out), name=args.name)
     except GantryError as e:
         raise UsageError(str(e)) from None
-    for path in (e.header, e.source, e.description):
+    for path in (e.header, e.source, e.description, e.replay):
         print(path)
     return 0
 
@@ -494,7 +494,8 @@ def main(argv: Optional[List[str]] = None) -> int:
     )
     x = sub.add_parser(
         "export",
-        help="write a tuning run's best controller as C99 (<name>.h, <name>.c) and JSON",
+        help="write a tuning run's best controller as C99 (<name>.h, <name>.c), JSON and a "
+        "replay program",
     )
     x.add_argument("run", help="a run directory (gantry-tune tune, or tune(checkpoint=...))")
     x.add_argument("--out", default="controller", help="output directory (default: controller)")

@@ -1,13 +1,15 @@
 """The tuned controller for a real servo loop: C99 source and a JSON description.
 
-:func:`export_controller` writes three files for one parameter vector under
+:func:`export_controller` writes four files for one parameter vector under
 one config: ``<name>.h`` and ``<name>.c``, a self-contained C99 controller
-(one call per sample: measured positions in, three voltages out), and
-``<name>.json``, every coefficient of the same controller for an
-implementation in another language. Both are the simulator's controller
-exactly: compiled without floating-point contraction (``-ffp-contract=off``)
-the C step returns the simulator's voltages to the bit. docs/export.md
-describes the files and how to check them on a recorded run.
+(one call per sample: measured positions in, three voltages out);
+``<name>.json``, every coefficient of the same controller, for an
+implementation in another language; and ``<name>_replay.c``, a program that
+replays recorded samples through the C controller. The C and the JSON are
+the simulator's controller exactly: compiled without floating-point
+contraction (``-ffp-contract=off``) the C step returns the simulator's
+voltages to the bit. docs/export.md describes the files and how to check
+them on a recorded run.
 """
 
 from __future__ import annotations
@@ -35,6 +37,10 @@ class ControllerExport:
     ----------
     header, source : Path
         ``<name>.h`` and ``<name>.c``.
+    replay : Path
+        ``<name>_replay.c``: a program that replays recorded samples (CSV
+        lines ``rx,ry,x,ym,ys`` on stdin) through the controller and prints
+        ``ux,uym,uys,fault``, to check the controller on a machine's compiler.
     description : Path
         ``<name>.json``: format, version, sample time, sync architecture and
         ``kc``, divergence limit, fuzzy inference, the parameter vector by
@@ -47,6 +53,7 @@ class ControllerExport:
     header: Path
     source: Path
     description: Path
+    replay: Path
     name: str
 
     def coefficients(self) -> Dict[str, Any]:
@@ -111,16 +118,16 @@ def export_controller(
     else:
         cfg = resolve_config(config)
         vector = _params_vector(params)
-    header, source, description = _core.export_controller(vector, cfg._sim, name)  # type: ignore[attr-defined]
+    texts = _core.export_controller(vector, cfg._sim, name)  # type: ignore[attr-defined]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = ControllerExport(
         header=out / f"{name}.h",
         source=out / f"{name}.c",
         description=out / f"{name}.json",
+        replay=out / f"{name}_replay.c",
         name=name,
     )
-    _write(paths.header, header)
-    _write(paths.source, source)
-    _write(paths.description, description)
+    for path, text in zip((paths.header, paths.source, paths.description, paths.replay), texts):
+        _write(path, text)
     return paths

@@ -35,6 +35,9 @@ pub struct Export {
     pub source: String,
     /// `<name>.json`
     pub json: String,
+    /// `<name>_replay.c`: a program that replays recorded samples (CSV on
+    /// stdin) through the controller, for checking it on a machine's compiler.
+    pub replay: String,
 }
 
 /// Axis names in the step's order, and what each controller acts on.
@@ -151,6 +154,7 @@ pub fn export(sim: &Simulator, p: &Params, name: &str) -> Result<Export> {
         header,
         source,
         json,
+        replay: replay(name),
     })
 }
 
@@ -588,6 +592,55 @@ int {name}_step({name}_state *st, double rx, double ry, double x, double ym, dou
     )
 }
 
+fn replay(name: &str) -> String {
+    format!(
+        r#"/* {name}_replay.c: replay recorded samples through the exported controller.
+ *
+ *   cc -std=c99 -O2 -ffp-contract=off {name}.c {name}_replay.c -lm -o replay
+ *   ./replay < samples.csv > voltages.csv
+ *
+ * Input: one line per sample, rx,ry,x,ym,ys (um; any of strtod's number
+ * forms: decimal, hexadecimal, nan); a first line that is not five numbers
+ * (a header) is skipped. Output: a header, then ux,uym,uys,fault per sample,
+ * the voltages with 17 significant digits (they read back exactly). The
+ * controller starts from a zeroed state at the first sample. */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "{name}.h"
+
+int main(void)
+{{
+    char line[4096];
+    long n = 0;
+    {name}_state st;
+    {name}_init(&st);
+    printf("ux,uym,uys,fault\n");
+    while (fgets(line, sizeof line, stdin)) {{
+        double v[5], u[3];
+        char *p = line, *end;
+        int k, fault;
+        for (k = 0; k < 5; k++) {{
+            v[k] = strtod(p, &end);
+            if (end == p) break;
+            p = end;
+            while (*p == ',' || *p == ' ' || *p == '\t') p++;
+        }}
+        n++;
+        if (k < 5) {{
+            if (n == 1) continue;
+            fprintf(stderr, "line %ld: need five numbers rx,ry,x,ym,ys\n", n);
+            return 2;
+        }}
+        fault = {name}_step(&st, v[0], v[1], v[2], v[3], v[4], u);
+        printf("%.17g,%.17g,%.17g,%d\n", u[0], u[1], u[2], fault);
+    }}
+    return 0;
+}}
+"#
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -634,5 +687,6 @@ mod tests {
         }
         assert!(ex.header.contains("int ctl_step(ctl_state *st"));
         assert!(ex.source.contains("#include \"ctl.h\""));
+        assert!(ex.replay.contains("ctl_step(&st, v[0]"));
     }
 }

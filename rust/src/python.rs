@@ -375,16 +375,16 @@ fn reference<'py>(
 }
 
 /// The controller of `params` under `sim`'s config as (C header, C source,
-/// JSON description), symbols prefixed `name`.
+/// JSON description, C replay program), symbols prefixed `name`.
 #[pyfunction]
 fn export_controller(
     params: PyReadonlyArray1<'_, f64>,
     sim: PyRef<'_, PySimulator>,
     name: &str,
-) -> Res<(String, String, String)> {
+) -> Res<(String, String, String, String)> {
     let p = params_from(&sim.sim, slice1(&params, "params")?)?;
     let e = crate::export::export(&sim.sim, &p, name).map_err(to_py)?;
-    Ok((e.header, e.source, e.json))
+    Ok((e.header, e.source, e.json, e.replay))
 }
 
 /// One closed-loop run: (trace columns dict, metrics dict).

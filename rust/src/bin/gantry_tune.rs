@@ -120,8 +120,9 @@ enum Cmd {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Write the controller of a parameter set as C99 (<name>.h, <name>.c)
-    /// and a JSON description of every coefficient (<name>.json).
+    /// Write the controller of a parameter set as C99 (<name>.h, <name>.c),
+    /// a JSON description of every coefficient (<name>.json) and a program
+    /// that replays recorded samples through it (<name>_replay.c).
     Export {
         #[arg(long)]
         config: Option<PathBuf>,
@@ -481,8 +482,13 @@ fn export(config: Option<&Path>, src: &ParamsSource, out: &Path, name: &str) -> 
     let sim = Simulator::new(&rc.sim)?;
     let e = gantry_rs::export::export(&sim, &p, name)?;
     std::fs::create_dir_all(out).map_err(|e| io(e, out))?;
-    for (ext, text) in [("h", &e.header), ("c", &e.source), ("json", &e.json)] {
-        let path = out.join(format!("{name}.{ext}"));
+    for (file, text) in [
+        (format!("{name}.h"), &e.header),
+        (format!("{name}.c"), &e.source),
+        (format!("{name}.json"), &e.json),
+        (format!("{name}_replay.c"), &e.replay),
+    ] {
+        let path = out.join(file);
         write_atomic(&path, text.as_bytes()).map_err(|e| io(e, &path))?;
         say!("{}", path.display());
     }
