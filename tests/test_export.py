@@ -285,6 +285,18 @@ def test_the_description_names_the_parameters_and_config(tmp_path):
     assert doc["ts"] == cfg.ts and doc["sync"] == cfg.sync
 
 
+@pytest.mark.parametrize("name", ["op", "axis", "frac", "INV", "X_D", "TS", "main", "flc"])
+def test_any_identifier_is_a_name_that_builds(name, tmp_path):
+    """Names whose symbols or macros could meet the source's own identifiers
+    (an internal `op_step`, `INV_TS`, ...) build with -Werror and give the
+    same voltages as the default name."""
+    p, cfg = g.Params.paper("GWO"), g.SimConfig(sync="cross-coupled")
+    rows = list(g.simulate(p, "circle", cfg).trace.head(100).select(INPUTS).iter_rows())
+    default = _replay(_compile(g.export_controller(p, tmp_path / "default", cfg)), rows)
+    named = _replay(_compile(g.export_controller(p, tmp_path / "named", cfg, name=name)), rows)
+    assert named == default
+
+
 def test_bad_names_and_params_are_refused_naming_the_field(tmp_path):
     p = g.Params.paper("GWO")
     for bad in ("", "1ctl", "my-ctl", "a b"):

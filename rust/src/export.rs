@@ -342,6 +342,9 @@ fn op_c(prefix: &str, op: &FracOp) -> (String, String) {
     (tables, init)
 }
 
+/// The C source. Its file-local identifiers never end as the public ones
+/// do (`_init`, `_step`, `_state`, `_H`, `_TS`, `_U_MAX`, `_MAX_SECTIONS`), so
+/// no `name` makes a public symbol or macro collide with them.
 fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
     let mut tables = String::new();
     let mut laws = Vec::new();
@@ -436,7 +439,7 @@ typedef struct {{
 }} axis_law;
 
 static const double TS = {ts} /* {ts_d:?} */;
-static const double INV_TS = {inv_ts} /* {inv_ts_d:?} */;
+static const double TS_INV = {inv_ts} /* {inv_ts_d:?} */;
 static const double KC = {kc} /* {kc_d:?} */;
 static const double ABORT = {abort} /* {abort_d:?} */;
 static const double PEAK[5] = {{ {peaks} }};
@@ -456,7 +459,7 @@ static double max_(double a, double b)
 }}
 
 {min_fn}
-static double op_step(const frac_op *op, {name}_op_state *st, double x)
+static double frac_update(const frac_op *op, {name}_op_state *st, double x)
 {{
     double v = x;
     int i;
@@ -465,7 +468,7 @@ static double op_step(const frac_op *op, {name}_op_state *st, double x)
             /* x_{{-1}} = x_0: no derivative kick at the first sample. */
             double prev = st->started ? st->stage_in[i] : v;
             st->stage_in[i] = v;
-            v = (v - prev) * INV_TS;
+            v = (v - prev) * TS_INV;
         }}
     }} else if (op->int_order < 0) {{
         for (i = 0; i < -op->int_order; i++) {{
@@ -525,11 +528,11 @@ static double flc(double e, double de)
     return num / den;
 }}
 
-static double axis_step(const axis_law *a, {name}_axis_state *st, double e)
+static double axis_update(const axis_law *a, {name}_axis_state *st, double e)
 {{
-    double de = op_step(&a->d_mu, &st->d_mu, e);
+    double de = frac_update(&a->d_mu, &st->d_mu, e);
     double c = flc(a->ke_n * e, a->kde_n * de);
-    double ic = op_step(&a->i_lambda, &st->i_lambda, c);
+    double ic = frac_update(&a->i_lambda, &st->i_lambda, c);
     double u = a->u_scale * (a->alpha * c + a->beta * ic);
     /* A NaN passes unclamped, for the divergence rule to see. */
     if (u < -a->u_max) u = -a->u_max;
@@ -566,9 +569,9 @@ int {name}_step({name}_state *st, double rx, double ry, double x, double ym, dou
     double in_m, in_s;
     (void)KC;
     {inputs}
-    u[0] = axis_step(&LAW[0], &st->axis[0], ex);
-    u[1] = axis_step(&LAW[1], &st->axis[1], in_m);
-    u[2] = axis_step(&LAW[2], &st->axis[2], in_s);
+    u[0] = axis_update(&LAW[0], &st->axis[0], ex);
+    u[1] = axis_update(&LAW[1], &st->axis[1], in_m);
+    u[2] = axis_update(&LAW[2], &st->axis[2], in_s);
     return !(fabs(ex) <= ABORT && fabs(em) <= ABORT && fabs(es) <= ABORT
              && fabs(esync) <= ABORT && isfinite(u[0]) && isfinite(u[1])
              && isfinite(u[2]));
