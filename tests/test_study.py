@@ -209,6 +209,20 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert all(s.startswith("data:image/png;base64,") for s in parser.srcs)
     meta = json.loads((out / "study.json").read_text())
     assert meta["evaluation budget per run"] == 110
+    # Each algorithm's best run, exported as a controller under the study's
+    # conventions, and listed in the report.
+    runs_df = pl.read_csv(out / "tables/runs.csv")
+    for a in ("pso", "iwo", "gwo", "bbo"):
+        d = out / "controllers" / a
+        for f in ("gantry_fofpid.h", "gantry_fofpid.c", "gantry_fofpid_replay.c"):
+            assert (d / f).is_file(), f
+        doc = json.loads((d / "gantry_fofpid.json").read_text())
+        seed = runs_df.filter(pl.col("algorithm") == a).sort("fitness")["seed"][0]
+        best = json.loads((out / "runs" / f"{a}-seed{seed}.json").read_text())["best"]
+        assert [v for _, v in doc["parameters"]] == best
+        assert g.SimConfig.from_dict(doc["config"]) == g.SimConfig.preset("paper")
+        assert f"controllers/{a}/gantry_fofpid.c" in md
+        assert f"controllers/{a}/gantry_fofpid.c" in html
     # The tuned ITAE in the table is the run's fitness on those contours.
     best_gwo = (
         pl.read_csv(out / "tables/runs.csv").filter(pl.col("algorithm") == "gwo")["fitness"].min()

@@ -17,12 +17,13 @@ import polars as pl
 
 from .. import _core
 from ..config import SimConfig
+from ..export import export_controller
 from ..optim import split_vector
 from ..params import Params
 from ..results import simulate
 from ..study import RunResult, StudyOutcome, StudySpec, friedman
 from . import figures
-from .tables import study_tables, to_html_table, to_markdown
+from .tables import display_name, study_tables, to_html_table, to_markdown
 
 
 def require_report_extra() -> None:
@@ -72,6 +73,8 @@ class Report:
     figures: List[Path]
     html: Path
     markdown: Path
+    #: Each algorithm's best controller, exported (controllers/<algorithm>/).
+    controllers: Dict[str, Path]
 
 
 def _versions() -> Dict[str, str]:
@@ -158,6 +161,12 @@ def write_report(
         df.write_csv(tabs / f"{name}.csv")
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
 
+    # Each algorithm's best controller, ready for a servo loop.
+    controllers = {
+        a: export_controller(p, out / "controllers" / a, config=configs[a]).source
+        for a, p in best.items()
+    }
+
     meta = {
         "algorithms": list(spec.algorithms),
         "seeds": list(spec.seeds),
@@ -173,12 +182,13 @@ def write_report(
         "versions": _versions(),
     }
     (out / "study.json").write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
-    md = _markdown(spec, tables, fig_paths, meta, out)
+    ctl = {a: c.relative_to(out).as_posix() for a, c in controllers.items()}
+    md = _markdown(spec, tables, fig_paths, meta, out, ctl)
     md_path = out / "report.md"
     md_path.write_text(md, encoding="utf-8")
     html_path = out / "report.html"
-    html_path.write_text(_html(spec, tables, fig_paths, meta), encoding="utf-8")
-    return Report(tables, fig_paths, html_path, md_path)
+    html_path.write_text(_html(spec, tables, fig_paths, meta, ctl), encoding="utf-8")
+    return Report(tables, fig_paths, html_path, md_path, controllers)
 
 
 _TITLES = {
@@ -222,13 +232,22 @@ def _intro(cfg: Any) -> str:
     )
 
 
-def _markdown(spec, tables, figs, meta, out: Path) -> str:
+_CONTROLLERS = (
+    "Each algorithm's best gains as a C99 controller (one call per 1 kHz sample; the "
+    "simulator's voltages to the bit when compiled with -ffp-contract=off), with a JSON "
+    "description of every coefficient and a replay program (docs/export.md):"
+)
+
+
+def _markdown(spec, tables, figs, meta, out: Path, controllers: Dict[str, str]) -> str:
     lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", "", _intro(spec.config), ""]
     for name, df in tables.items():
         lines += [f"## {_TITLES[name]}", "", to_markdown(df), ""]
     lines += ["## Figures", ""]
     for f in figs:
         lines += [f"![{f.stem}]({f.relative_to(out).as_posix()})", ""]
+    lines += ["## Tuned controllers", "", _CONTROLLERS, ""]
+    lines += [f"- {display_name(a)}: `{c}`" for a, c in controllers.items()] + [""]
     lines += ["## Study", "", "```json", json.dumps(meta, indent=2, default=str), "```", ""]
     lines += ["## Configuration", "", "```toml", spec.config.to_toml(), "```", ""]
     return "\n".join(lines)
@@ -243,7 +262,7 @@ def _img(path: Path) -> str:
     )
 
 
-def _html(spec, tables, figs, meta) -> str:
+def _html(spec, tables, figs, meta, controllers: Dict[str, str]) -> str:
     css = (
         "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
         "table{border-collapse:collapse;font-size:13px;margin-bottom:1.5em}"
@@ -261,6 +280,12 @@ def _html(spec, tables, figs, meta) -> str:
         parts += [f"<h2>{html.escape(_TITLES[name])}</h2>", to_html_table(df)]
     parts.append("<h2>Figures</h2>")
     parts += [_img(f) for f in figs]
+    parts += ["<h2>Tuned controllers</h2>", f"<p>{html.escape(_CONTROLLERS)}</p>", "<ul>"]
+    parts += [
+        f"<li>{html.escape(display_name(a))}: <code>{html.escape(c)}</code></li>"
+        for a, c in controllers.items()
+    ]
+    parts += ["</ul>"]
     parts += [
         "<h2>Study, versions and run times</h2>",
         f"<pre>{html.escape(json.dumps(meta, indent=2, default=str))}</pre>",
