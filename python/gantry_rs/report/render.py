@@ -233,7 +233,7 @@ def _intro(cfg: Any) -> str:
 
 
 _CONTROLLERS = (
-    "Each algorithm's best gains as a C99 controller (one call per 1 kHz sample; the "
+    "Each algorithm's best gains as a C99 controller (one call per sample; the "
     "simulator's voltages to the bit when compiled with -ffp-contract=off), with a JSON "
     "description of every coefficient and a replay program (docs/export.md):"
 )
