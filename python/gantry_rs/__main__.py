@@ -97,10 +97,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     from .runs import load_run
 
     try:
-        run = load_run(args.run)
-        if run.best is None:
-            raise UsageError(f"{args.run}: the run has no best.json yet (resume it first)")
-        e = export_controller(run, _output_dir(args.out), name=args.name)
+        e = export_controller(load_run(args.run), _output_dir(args.out), name=args.name)
     except GantryError as e:
         raise UsageError(str(e)) from None
     for path in (e.header, e.source, e.description, e.replay):

@@ -112,7 +112,9 @@ def export_controller(
         if config is not None:
             raise TypeError("config: a TuningRun brings its own config; pass config=None")
         if params.best is None:
-            raise _core.ParamsError(f"params: the run {params.path} has no best.json yet")
+            raise _core.ParamsError(
+                f"params: the run {params.path} has no best.json yet (resume it first)"
+            )
         cfg = params.best_config or params.config
         vector = _params_vector(params.best)
     else:

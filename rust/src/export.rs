@@ -14,12 +14,13 @@
 //! decimals), so nothing is lost in the text.
 
 use crate::config::Config;
-use crate::controller::{AxisController, Layout, Params};
+use crate::controller::{AxisController, Fofpid, Layout, Params};
 use crate::error::{Error, Result};
 use crate::fractional::FracOp;
 use crate::fuzzy::{Aggregation, TNorm, INPUT_PEAKS, OUTPUT_SINGLETONS};
 use crate::sim::{Candidate, Simulator};
 use crate::sync::Sync;
+use serde::Serialize;
 use serde_json::{json, Value};
 use std::fmt::Write;
 
@@ -80,15 +81,19 @@ pub fn c_double(v: f64) -> String {
     }
 }
 
-/// The form an operator runs (as [`FracOp::step`] decides it).
-fn form(op: &FracOp) -> &'static str {
-    if op.parallel.is_some() {
-        "parallel"
-    } else if !op.sections.is_empty() {
-        "cascade"
-    } else {
-        "none"
+/// A config enum's name as the config files spell it (its serde name).
+fn label<T: Serialize>(v: &T) -> String {
+    match serde_json::to_value(v) {
+        Ok(Value::String(s)) => s,
+        other => format!("{other:?}"),
     }
+}
+
+/// The three axes' FOFPIDs (x, master, slave).
+fn fofpids(cand: &Candidate) -> [&Fofpid; 3] {
+    cand.axes.each_ref().map(|a| match a {
+        AxisController::Fofpid(f) => f,
+    })
 }
 
 /// An operator's JSON: its order, integer stages and the coefficients of the
@@ -97,7 +102,7 @@ fn op_json(op: &FracOp) -> Value {
     let mut v = json!({
         "q": op.q,
         "int_order": op.int_order,
-        "form": form(op),
+        "form": op.running_form(),
     });
     if let Some(par) = &op.parallel {
         v["direct"] = json!(par.direct);
@@ -112,40 +117,15 @@ fn op_json(op: &FracOp) -> Value {
     v
 }
 
-fn sync_name(s: Sync) -> &'static str {
-    match s {
-        Sync::Parallel => "parallel",
-        Sync::MasterSlave => "master-slave",
-        Sync::CrossCoupled => "cross-coupled",
-    }
-}
-
 /// Export the controller of `p` under `sim`'s config with symbols prefixed
 /// `name` (a C identifier).
 pub fn export(sim: &Simulator, p: &Params, name: &str) -> Result<Export> {
     check_name(name)?;
     let (cand, cfg) = (sim.candidate(p)?, &sim.cfg);
-    let ops: Vec<[&FracOp; 2]> = cand
-        .axes
-        .iter()
-        .map(|a| match a {
-            AxisController::Fofpid(f) => [&f.d_mu, &f.i_lambda],
-        })
-        .collect();
-    // Every operator is discretised at the config's sample time.
-    for op in ops.iter().flatten() {
-        if op.ts.to_bits() != cfg.ts.to_bits() {
-            return Err(Error::config(
-                "ts",
-                "an operator was discretised at another sample time",
-            ));
-        }
-    }
     let json = description(&cand, cfg, p)?;
-    let max_n = ops
+    let max_n = fofpids(&cand)
         .iter()
-        .flatten()
-        .map(|op| op.sections.len())
+        .flat_map(|f| [f.d_mu.sections.len(), f.i_lambda.sections.len()])
         .max()
         .unwrap_or(0);
     let header = header(name, cfg, max_n, p);
@@ -162,12 +142,12 @@ fn description(cand: &Candidate, cfg: &Config, p: &Params) -> Result<String> {
     let layout = p.layout();
     let names = layout.names();
     let vector = p.to_vector();
-    let axes: Vec<Value> = cand
-        .axes
+    let fs = fofpids(cand);
+    let axes: Vec<Value> = fs
         .iter()
         .zip(AXES)
-        .map(|(a, axis)| match a {
-            AxisController::Fofpid(f) => json!({
+        .map(|(f, axis)| {
+            json!({
                 "axis": axis,
                 "ke_n": f.ke_n,
                 "kde_n": f.kde_n,
@@ -177,12 +157,10 @@ fn description(cand: &Candidate, cfg: &Config, p: &Params) -> Result<String> {
                 "u_max": f.u_max,
                 "d_mu": op_json(&f.d_mu),
                 "i_lambda": op_json(&f.i_lambda),
-            }),
+            })
         })
         .collect();
-    let fuzzy = match cand.axes[0] {
-        AxisController::Fofpid(ref f) => f.flc.cfg,
-    };
+    let fuzzy = fs[0].flc.cfg;
     let doc = json!({
         "format": "gantry_rs controller",
         "version": FORMAT_VERSION,
@@ -191,12 +169,12 @@ fn description(cand: &Candidate, cfg: &Config, p: &Params) -> Result<String> {
         "units": {"position": "um", "voltage": "V", "time": "s"},
         "ts": cfg.ts,
         "inv_ts": 1.0 / cfg.ts,
-        "sync": sync_name(cfg.sync),
+        "sync": label(&cfg.sync),
         "kc": cand.kc,
         "abort_error": cfg.abort_error,
         "fuzzy": {
-            "t_norm": match fuzzy.t_norm { TNorm::Min => "min", TNorm::Product => "product" },
-            "aggregation": match fuzzy.aggregation { Aggregation::Max => "max", Aggregation::Sum => "sum" },
+            "t_norm": label(&fuzzy.t_norm),
+            "aggregation": label(&fuzzy.aggregation),
             "input_peaks": INPUT_PEAKS,
             "half_width": 0.5,
             "output_singletons": OUTPUT_SINGLETONS,
@@ -348,8 +326,8 @@ fn op_c(prefix: &str, op: &FracOp) -> (String, String) {
 fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
     let mut tables = String::new();
     let mut laws = Vec::new();
-    for (a, axis) in cand.axes.iter().zip(AXES) {
-        let AxisController::Fofpid(f) = a;
+    let fs = fofpids(cand);
+    for (f, axis) in fs.iter().zip(AXES) {
         let up = axis.to_ascii_uppercase();
         let (td, d) = op_c(&format!("{up}_D"), &f.d_mu);
         let (ti, i) = op_c(&format!("{up}_I"), &f.i_lambda);
@@ -373,9 +351,7 @@ fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
             u_max_d = f.u_max,
         ));
     }
-    let fuzzy = match cand.axes[0] {
-        AxisController::Fofpid(ref f) => f.flc.cfg,
-    };
+    let fuzzy = fs[0].flc.cfg;
     let and = match fuzzy.t_norm {
         TNorm::Min => "min_(a, b)",
         TNorm::Product => "a * b",
@@ -578,7 +554,7 @@ int {name}_step({name}_state *st, double rx, double ry, double x, double ym, dou
 }}
 "#,
         version = env!("CARGO_PKG_VERSION"),
-        sync = sync_name(cfg.sync),
+        sync = label(&cfg.sync),
         ts = c_double(cfg.ts),
         ts_d = cfg.ts,
         inv_ts = c_double(1.0 / cfg.ts),
@@ -680,8 +656,10 @@ mod tests {
         let ex = export(&sim, &p, "ctl").unwrap();
         let doc: Value = serde_json::from_str(&ex.json).unwrap();
         let cand = sim.candidate(&p).unwrap();
-        for (a, axis) in cand.axes.iter().zip(&doc["axes"].as_array().unwrap()[..]) {
-            let AxisController::Fofpid(f) = a;
+        for (f, axis) in fofpids(&cand)
+            .iter()
+            .zip(&doc["axes"].as_array().unwrap()[..])
+        {
             let par = f.d_mu.parallel.as_ref().unwrap();
             assert_eq!(axis["d_mu"]["form"], "parallel");
             let poles: Vec<f64> = serde_json::from_value(axis["d_mu"]["pole"].clone()).unwrap();

@@ -440,6 +440,16 @@ impl FracOp {
         h
     }
 
+    /// The form [`FracOp::step`] runs: "parallel", "cascade", or "none" for
+    /// an integer order (no sections).
+    pub fn running_form(&self) -> &'static str {
+        if self.sections.is_empty() {
+            "none"
+        } else {
+            self.form.name()
+        }
+    }
+
     pub fn state(&self) -> FracState {
         FracState {
             started: false,

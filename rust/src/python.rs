@@ -709,12 +709,7 @@ fn frac_filter<'py>(
 #[pyo3(signature = (q, sim=None, integral=false))]
 fn frac_form(q: f64, sim: Option<PyRef<'_, PySimulator>>, integral: bool) -> Res<&'static str> {
     let sim = sim_or_default(sim.as_deref())?;
-    let op = frac_op(q, integral, &sim.cfg)?;
-    Ok(if op.sections.is_empty() {
-        "none"
-    } else {
-        op.form.name()
-    })
+    Ok(frac_op(q, integral, &sim.cfg)?.running_form())
 }
 
 /// Continuous Oustaloup zeros, poles and gain for `s^f`, |f| < 1.
