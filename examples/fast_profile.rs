@@ -3,8 +3,10 @@
 //! (with `lanes`, four candidates per run through the lane-batched loop;
 //! with `population`, each rep is one 30 x 4-contour population evaluation
 //! on `threads` threads (default 1), as `benches/kernels.rs` times it).
+//! `CONVENTIONS=paper` in the environment runs under the recovered paper
+//! conventions (`presets::conventions`) instead of the specification's.
 use gantry_rs::sim::lanes::{LaneGroup, SingleLoop, LANES};
-use gantry_rs::{Config, Simulator};
+use gantry_rs::Simulator;
 
 fn main() {
     let reps: usize = std::env::args()
@@ -12,7 +14,9 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
     let mode = std::env::args().nth(2).unwrap_or_default();
-    let sim = Simulator::new(&Config::default()).unwrap();
+    let conventions = std::env::var("CONVENTIONS").unwrap_or_else(|_| "spec".into());
+    let cfg = gantry_rs::presets::conventions(&conventions).unwrap_or_else(|e| panic!("{e}"));
+    let sim = Simulator::new(&cfg).unwrap();
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
     let cand = sim.candidate(&p).unwrap();

@@ -281,15 +281,19 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             };
             let t = k as f64 * ts;
             let [dx, dm, ds] = self.plant.outputs(&x);
-            let s: [step::Sample; C] = std::array::from_fn(|l| {
-                step::sample(
+            // A plain loop, not `std::array::from_fn`: LLVM kept that call
+            // out of line, compiled for the baseline target (scalar SSE2)
+            // inside the AVX2 copy, and it took 13 % of a lane group's time.
+            let mut s = [step::Sample::default(); C];
+            for l in 0..C {
+                s[l] = step::sample(
                     self.sync,
                     self.kc[l],
                     [rx[l], ry[l]],
                     start[l],
                     [dx[l], dm[l], ds[l]],
-                )
-            });
+                );
+            }
             let mut e = [s[0].ex; B];
             for l in 0..C {
                 e[l] = s[l].ex;

@@ -34,7 +34,7 @@ impl Candidate {
 }
 
 /// Positions, errors and controller inputs at one sample.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct Sample {
     pub x: f64,
     pub ym: f64,
