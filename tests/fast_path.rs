@@ -5,7 +5,7 @@ use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
 use gantry_rs::fractional::{IntegralMode, Method};
 use gantry_rs::fuzzy::{Aggregation, TNorm};
-use gantry_rs::plant::TransferFunction;
+use gantry_rs::plant::{DiscreteSiso, Realisation, TransferFunction};
 use gantry_rs::sim::lanes::{Isa, LaneGroup, SingleLoop, LANES};
 use gantry_rs::sim::Candidate;
 use gantry_rs::trajectory::TimeLaw;
@@ -59,6 +59,11 @@ fn random_config(r: &mut Lcg) -> Config {
     c.fuzzy.aggregation = r.pick(&[Aggregation::Max, Aggregation::Sum]);
     c.axes.x.e_scale *= r.pick(&[0.5, 1.0, 2.0]);
     c.axes.ym.de_scale *= r.pick(&[0.5, 1.0, 2.0]);
+    if r.next() < 0.3 {
+        // The paper conventions' Y coupling: zero models.
+        c.plant.ms.num = vec![0.0];
+        c.plant.sm.num = vec![0.0];
+    }
     c
 }
 
@@ -90,6 +95,48 @@ fn fast_equals_reference_bitwise() {
             sim.fitness_reference(&v, &sc).unwrap().to_bits()
         );
     }
+}
+
+/// The paper conventions leave the Y coupling models out (zero numerators),
+/// which the plant realises as `zero` models whose updates the loops skip.
+/// Their companion form, which every loop ran before, gives the same bits:
+/// the reference run, one vector's fitness, a population's.
+#[test]
+fn zero_models_give_the_bits_of_their_companion_form() {
+    let cfg = Config {
+        duration: 2.0,
+        ..gantry_rs::presets::conventions("paper").unwrap()
+    };
+    let sim = Simulator::new(&cfg).unwrap();
+    assert_eq!(
+        (sim.plant.ms.realisation, sim.plant.sm.realisation),
+        (Realisation::Zero, Realisation::Zero)
+    );
+    let mut old = sim.clone();
+    old.plant.ms = DiscreteSiso::zoh(&cfg.plant.ms, cfg.ts);
+    old.plant.sm = DiscreteSiso::zoh(&cfg.plant.sm, cfg.ts);
+    assert_eq!(old.plant.ms.realisation, Realisation::Companion);
+    let sc = sim.scenarios(&CONTOUR_NAMES).unwrap();
+    let mut r = Lcg(5);
+    let pop: Vec<f64> = (0..7 * 18).map(|_| 0.1 + 1.8 * r.next()).collect();
+    for v in pop.chunks(18) {
+        let p = Params::from_vector(v).unwrap();
+        for s in &sc {
+            let a = sim.run(&p, s, None).unwrap();
+            let b = old.run(&p, s, None).unwrap();
+            assert_eq!(bits(&a), bits(&b), "{v:?}");
+        }
+        assert_eq!(
+            sim.fitness(v, &sc).unwrap().to_bits(),
+            old.fitness(v, &sc).unwrap().to_bits()
+        );
+    }
+    let a = sim.fitness_batch(&pop, 18, &sc);
+    let b = old.fitness_batch(&pop, 18, &sc);
+    let key = |f: &[gantry_rs::Result<f64>]| -> Vec<u64> {
+        f.iter().map(|x| x.as_ref().unwrap().to_bits()).collect()
+    };
+    assert_eq!(key(&a), key(&b));
 }
 
 #[test]

@@ -40,9 +40,13 @@ TEN_SECOND_CASES = [(k, n, d, "modal") for k, n, d in TEN_SECOND_CASES] + [
     ("near-repeated", [1.0e9], [1.0, 300.0 * (2 + 1e-9), 9.0e4 * (1 + 1e-9), 0.0], "modal-block"),
     ("no integrator", [2.0, 3.0], [1.0, 3.0, 2.0], "modal"),
     ("double integrator", [3.0e4], [1.0, 20.0, 0.0, 0.0], "companion"),
+    # A model left out (the paper conventions' Y coupling): no states.
+    ("zero numerator", [0.0], PLANT.ms.den, "zero"),
 ]
 
 
+# scipy warns of the zero numerator's "badly conditioned" coefficients.
+@pytest.mark.filterwarnings("ignore::scipy.signal.BadCoefficients")
 @pytest.mark.parametrize(
     "name, num, den, kind", TEN_SECOND_CASES, ids=[c[0] for c in TEN_SECOND_CASES]
 )
@@ -56,7 +60,9 @@ def test_ten_seconds_match_scipy_in_either_realisation(name, num, den, kind, rea
     y = _scipy_response(num, den, 1e-3, u)
     np.testing.assert_allclose(ours, y, rtol=0, atol=1e-10 * np.abs(y).max())
     cfg = g.SimConfig(plant={"x": (list(num), list(den))}, plant_realisation=realisation)
-    assert cfg.plant_realisations["x"] == (kind if realisation == "modal" else "companion")
+    # A zero model is one under either choice.
+    want = kind if realisation == "modal" or kind == "zero" else "companion"
+    assert cfg.plant_realisations["x"] == want
 
 
 def test_paper_plant_realisations_are_reported():
@@ -69,6 +75,14 @@ def test_paper_plant_realisations_are_reported():
     }
     assert set(g.SimConfig(plant_realisation="companion").plant_realisations.values()) == {
         "companion"
+    }
+    # The paper conventions leave the Y coupling models out: zero models.
+    assert g.SimConfig.preset("paper").plant_realisations == {
+        "x": "modal",
+        "mm": "modal",
+        "ms": "zero",
+        "ss": "modal-block",
+        "sm": "zero",
     }
     with pytest.raises(g.ConfigError, match="plant_realisation"):
         g.SimConfig(plant_realisation="diagonal")

@@ -363,7 +363,9 @@ class SimConfig:
         repeated poles, one block in companion form) or ``"companion"`` (the
         whole model in companion form: two poles at the origin, a split that
         would amplify rounding more than 1e3 times, or
-        ``plant_realisation="companion"``). Every form is the same exact
+        ``plant_realisation="companion"``) or ``"zero"`` (a zero numerator,
+        such as the Y coupling the paper conventions leave out: no states,
+        the output 0, under either choice). Every form is the same exact
         zero-order-hold discretisation; only rounding differs."""
         return dict(self._sim.plant_realisations())  # type: ignore[attr-defined]
 

@@ -18,6 +18,12 @@
 //!   split would amplify rounding ([`modal_amplification`]), and the whole
 //!   model under `plant_realisation = "companion"`.
 //!
+//! A model whose numerator is zero (the paper's conventions leave the Y
+//! coupling models out this way) has no output to realise: it is `zero`, no
+//! states, output `+0` (under either choice). Its companion form gave `+0`
+//! at every sample too (`0 x` summed from `+0`, with the states finite), so
+//! the results are the same bits; the loops just skip its updates.
+//!
 //! The discrete systems model *deviations* from the start point: the
 //! carriages begin at rest with zero state, and the simulator adds the
 //! reference's start point to each output.
@@ -160,6 +166,8 @@ pub enum Realisation {
     ModalBlock,
     /// The whole model in companion form.
     Companion,
+    /// A zero numerator: no states, the output `+0`.
+    Zero,
 }
 
 impl Realisation {
@@ -169,6 +177,7 @@ impl Realisation {
             Realisation::Modal => "modal",
             Realisation::ModalBlock => "modal-block",
             Realisation::Companion => "companion",
+            Realisation::Zero => "zero",
         }
     }
 }
@@ -369,6 +378,9 @@ impl DiscreteSiso {
     /// [`MAX_MODAL_AMPLIFICATION`] (the finest such split), else the
     /// companion form ([`Self::zoh`]).
     pub fn realise(tf: &TransferFunction, ts: f64, choice: RealisationChoice) -> DiscreteSiso {
+        if tf.num.iter().all(|&v| v == 0.0) {
+            return Self::zero();
+        }
         let companion = Self::zoh(tf, ts);
         if choice == RealisationChoice::Modal {
             if let Some(d) = Self::modal(tf, ts, &companion) {
@@ -446,6 +458,19 @@ impl DiscreteSiso {
     }
 
     /// The companion form, exactly discretised.
+    /// The model of a zero numerator: no states, output `+0` (the empty
+    /// sum [`Self::output`] starts from).
+    pub fn zero() -> DiscreteSiso {
+        DiscreteSiso {
+            n: 0,
+            ad: Vec::new(),
+            bd: Vec::new(),
+            c: Vec::new(),
+            diag: 0,
+            realisation: Realisation::Zero,
+        }
+    }
+
     pub fn zoh(tf: &TransferFunction, ts: f64) -> DiscreteSiso {
         let (a, b, c) = tf.state_space();
         let n = a.nrows();
@@ -813,6 +838,8 @@ pub struct SisoLanes<const N: usize, const L: usize> {
     c: [[f64; L]; N],
     /// The leading states with diagonal dynamics (the padding included).
     diag: usize,
+    /// A zero model ([`Realisation::Zero`]): output `+0`, no update.
+    zero: bool,
 }
 
 impl<const N: usize, const L: usize> SisoLanes<N, L> {
@@ -827,6 +854,7 @@ impl<const N: usize, const L: usize> SisoLanes<N, L> {
             bd: [[0.0; L]; N],
             c: [[0.0; L]; N],
             diag: pad + d.diag,
+            zero: d.realisation == Realisation::Zero,
         };
         for i in 0..d.n {
             for j in 0..d.n {
@@ -841,6 +869,9 @@ impl<const N: usize, const L: usize> SisoLanes<N, L> {
     #[inline(always)]
     pub fn output(&self, x: &[[f64; L]; N]) -> [f64; L] {
         let mut y = [0.0; L];
+        if self.zero {
+            return y;
+        }
         for i in 0..N {
             for l in 0..L {
                 y[l] += self.c[i][l] * x[i][l];
@@ -871,13 +902,15 @@ impl<const N: usize, const L: usize> SisoLanes<N, L> {
         acc
     }
 
-    /// One period. The layouts the gantry's models take (all diagonal, or a
-    /// trailing 2 x 2 block) have their own unrolled copies; the branch is
-    /// the same for every sample.
+    /// One period (nothing for a zero model). The layouts the gantry's
+    /// models take (all diagonal, or a trailing 2 x 2 block) have their own
+    /// unrolled copies; the branch is the same for every sample.
     #[inline(always)]
     pub fn advance(&self, x: &mut [[f64; L]; N], u: &[f64; L]) {
         let mut t = [[0.0; L]; N];
-        if self.diag == N {
+        if self.zero {
+            return;
+        } else if self.diag == N {
             for i in 0..N {
                 t[i] = self.mode(i, &x[i], u);
             }
@@ -1158,6 +1191,41 @@ mod realisation_tests {
             .realisations()
             .iter()
             .all(|(_, r)| *r == Realisation::Companion));
+    }
+
+    #[test]
+    fn a_zero_numerator_is_a_zero_model_whose_companion_form_gave_plus_zero() {
+        let den = PlantConfig::default().ms.den;
+        for num in [vec![0.0], vec![0.0, -0.0, 0.0]] {
+            for choice in [RealisationChoice::Modal, RealisationChoice::Companion] {
+                let d = DiscreteSiso::realise(&tf(&num, &den), 1e-3, choice);
+                assert_eq!(
+                    (d.realisation, d.n, d.realisation.name()),
+                    (Realisation::Zero, 0, "zero")
+                );
+                assert_eq!(SisoState::new(0).output(&d).to_bits(), 0.0f64.to_bits());
+            }
+            // The form the loops ran before: its output is +0 at every
+            // sample of a 10 s run under a random +-10 V input.
+            let c = DiscreteSiso::zoh(&tf(&num, &den), 1e-3);
+            assert_eq!(c.n, 3);
+            let mut st = SisoState::new(3);
+            let mut seed = 12345u64;
+            for _ in 0..10_001 {
+                assert_eq!(st.output(&c).to_bits(), 0.0f64.to_bits());
+                seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+                st.advance(
+                    &c,
+                    20.0 * ((seed >> 11) as f64 / (1u64 << 53) as f64) - 10.0,
+                );
+            }
+            assert!(st.x.iter().any(|&x| x != 0.0), "the states move");
+        }
+        // The lane form skips the model: its output is +0 too.
+        let lanes = SisoLanes::<3, 4>::new(&DiscreteSiso::zero()).unwrap();
+        let mut x = [[1.0; 4]; 3];
+        lanes.advance(&mut x, &[1.0; 4]);
+        assert_eq!(lanes.output(&x).map(f64::to_bits), [0.0f64.to_bits(); 4]);
     }
 
     #[test]
