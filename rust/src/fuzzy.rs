@@ -176,10 +176,12 @@ fn active_lanes<const L: usize>(x: &[f64; L]) -> ([f64; L], [f64; L], [f64; L]) 
         let t = (x + 1.0) * 2.0;
         let up = |c: f64| if t >= c { 1.0 } else { 0.0 };
         let i = up(1.0) + up(2.0) + up(3.0);
-        // `&`, not `&&`: at i = 0 the set below has no support on [-1, 1]
-        // (its membership is 0, and 0 for a NaN too), so both tests can run
-        // and the lanes need no branch.
-        let i = if (i > 0.0) & (mu(x, i - 1.0) > 0.0) {
+        // `mu(x, i - 1) > 0`, as `|x - p| < 0.5` for the set's peak p: `1 -
+        // 2 y` is positive exactly when `y < 0.5` (`2 y` is exact, and `1 -
+        // 2 y` for `2 y` below 1 is positive after rounding), false for a NaN
+        // either way. At i = 0 the peak is -1.5 and `x + 1.5 >= 0.5` on
+        // [-1, 1], so the test is false there without a test of i.
+        let i = if (x - (-1.0 + 0.5 * (i - 1.0))).abs() < 0.5 {
             i - 1.0
         } else {
             i
@@ -204,9 +206,12 @@ fn eval_lanes_k<const L: usize, const PRODUCT: bool, const SUM: bool>(
     let (j0, b0, b1) = active_lanes(de);
     let mut out = [0.0; L];
     for l in 0..L {
-        let m0 = agg(0.0, and(a0[l], b0[l]));
-        let m1 = agg(agg(0.0, and(a0[l], b1[l])), and(a1[l], b0[l]));
-        let m2 = agg(0.0, and(a1[l], b1[l]));
+        // `agg(0, w)` is `w`: rule strengths are +0 or positive (memberships
+        // are clamped at +0, and a NaN input's are 0), and both `max(0, w)`
+        // and `0 + w` return such a `w` unchanged.
+        let m0 = and(a0[l], b0[l]);
+        let m1 = agg(and(a0[l], b1[l]), and(a1[l], b0[l]));
+        let m2 = and(a1[l], b1[l]);
         let s0 = -1.0 + 0.25 * (i0[l] + j0[l]);
         let num = s0 * m0 + (s0 + 0.25) * m1 + (s0 + 0.5) * m2;
         let den = m0 + m1 + m2;
