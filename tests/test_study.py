@@ -79,6 +79,53 @@ def test_statistics_on_synthetic_results():
     assert study.pairwise_ranksums(same).filter(pl.col("algorithm") == "a")["b"][0] > 0.01
 
 
+def test_average_ranks_match_scipy_rankdata():
+    from gantry_rs.study.statistics import average_ranks
+    from scipy import stats
+
+    rng = np.random.default_rng(3)
+    cases = [
+        [5.0],
+        [2.0, 2.0, 2.0, 2.0],
+        [3.0, 1.0, 2.0],
+        [1.0, np.inf, -np.inf, 1.0, 0.0, -0.0],
+        [1e9, 1e9, 3.5, 1e9, 3.5],
+    ]
+    cases += [list(rng.integers(0, 4, size=n).astype(float)) for n in (2, 5, 9, 30)]
+    cases += [list(rng.normal(size=n)) for n in (4, 17)]
+    for c in cases:
+        np.testing.assert_array_equal(average_ranks(c), stats.rankdata(c), err_msg=str(c))
+    assert np.isnan(average_ranks([1.0, np.nan, 2.0])).all()
+    assert np.isnan(stats.rankdata([1.0, np.nan, 2.0])).all()
+
+
+def test_one_seed_statistics_do_not_import_scipy_stats():
+    # scipy.stats takes about a second to import; one seed needs only ranks.
+    code = (
+        "import sys\n"
+        "from gantry_rs import study\n"
+        "from gantry_rs.study import RunResult\n"
+        "rs = [RunResult(algorithm=a, seed=0, fitness=f, best=[], evaluations=1,"
+        " iterations=0, history={}, elapsed=0.0, key=a)"
+        " for a, f in (('x', 2.0), ('y', 1.0), ('z', 2.0))]\n"
+        "fr = study.friedman(rs)\n"
+        "study.summary_statistics(rs, fr)\n"
+        "assert fr['mean_rank'] == {'x': 2.5, 'y': 1.0, 'z': 2.5}, fr\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False", out
+
+
+def test_report_extra_missing_is_named(monkeypatch):
+    from gantry_rs.report import require_report_extra
+
+    require_report_extra()  # installed here
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # an import would fail
+    with pytest.raises(ImportError, match=r"matplotlib not installed.*gantry_rs\[report\]"):
+        require_report_extra()
+
+
 def spec(**kw):
     base = dict(
         algorithms=("gwo", "pso"),

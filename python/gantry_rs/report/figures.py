@@ -15,6 +15,12 @@ from ..results import SimResult
 from ..study import RunResult
 from .tables import display_name
 
+#: Titles at the axes' top edge (plus the usual pad), where matplotlib puts
+#: them anyway when no tick labels sit on top: given explicitly, the title
+#: is not re-positioned on every draw, which measures every tick label
+#: (about a tenth of a tracking figure's time).
+_TOP = {"y": 1.0}
+
 
 def _plt():
     import matplotlib
@@ -36,14 +42,17 @@ def fig_contours(path: Path, variant: str) -> None:
         ax.plot(
             c.points[:, 0], c.points[:, 1], "o--", color="0.5", ms=4, lw=0.8, label="control points"
         )
-        ax.set_title(name)
+        ax.set_title(name, **_TOP)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x (um)")
         ax.set_ylabel("y (um)")
         ax.grid(alpha=0.3)
     axs[0, 0].legend(fontsize=8)
     fig.suptitle(f"Reference contours ({variant} Table 2)")
-    fig.tight_layout()
+    # Fixed margins (about what tight_layout chose for either variant):
+    # tight_layout draws the figure an extra time to measure it, half the
+    # figure's time.
+    fig.subplots_adjust(left=0.11, right=0.975, bottom=0.075, top=0.915, wspace=0.33, hspace=0.27)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -71,10 +80,11 @@ def fig_learning(path: Path, results: Sequence[RunResult], budget: int) -> None:
     ax.set_yscale("log")
     ax.set_xlabel("fitness evaluations")
     ax.set_ylabel("best fitness (mean ITAE, eq. 29)")
-    ax.set_title("Learning curves (median; band: inter-quartile range over seeds)")
+    ax.set_title("Learning curves (median; band: inter-quartile range over seeds)", **_TOP)
     ax.grid(alpha=0.3, which="both")
     ax.legend()
-    fig.tight_layout()
+    # Fixed margins, with room for a log axis's minor labels ("2x10^3").
+    fig.subplots_adjust(left=0.13, right=0.98, bottom=0.11, top=0.93)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -93,15 +103,15 @@ class _TrackingCanvas:
         axs = fig.subplots(2, 2)
         self.fig, self.axs = fig, axs
         (self.ex,) = axs[0, 0].plot([], [], lw=0.8)
-        axs[0, 0].set_title("(a) X tracking error")
+        axs[0, 0].set_title("(a) X tracking error", **_TOP)
         axs[0, 0].set_ylabel("e_x (um)")
         (self.eym,) = axs[0, 1].plot([], [], lw=0.8, label="master")
         (self.eys,) = axs[0, 1].plot([], [], lw=0.8, label="slave")
-        axs[0, 1].set_title("(b) Y tracking errors")
+        axs[0, 1].set_title("(b) Y tracking errors", **_TOP)
         axs[0, 1].set_ylabel("e_y (um)")
         axs[0, 1].legend(fontsize=8)
         (self.esync,) = axs[1, 0].plot([], [], lw=0.8, color="C3")
-        axs[1, 0].set_title("(c) synchronisation error y_M - y_S")
+        axs[1, 0].set_title("(c) synchronisation error y_M - y_S", **_TOP)
         axs[1, 0].set_ylabel("e_sync (um)")
         for ax in (axs[0, 0], axs[0, 1], axs[1, 0]):
             ax.set_xlabel("t (s)")
@@ -111,7 +121,7 @@ class _TrackingCanvas:
         self.actual = ax.scatter([0.0], [0.0], c=[0.0], s=3, cmap="viridis", label="actual")
         self.colorbar = fig.colorbar(self.actual, ax=ax, label="contour error (um)")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title("(d) X-Y: reference and actual")
+        ax.set_title("(d) X-Y: reference and actual", **_TOP)
         ax.set_xlabel("x (um)")
         ax.set_ylabel("(y_M + y_S)/2 (um)")
         # The scatter's legend marker in the colour of zero error (a legend
@@ -212,7 +222,7 @@ def fig_published(
                 ax.axhline(pub[0], color="k", ls="--", lw=0.8, label="paper ATE")
             m = res.metrics
             head = f"{display_name(a)}, {name}: {m['ate']:.3g} / {m['contour_error_mean']:.3g}"
-            ax.set_title(head + (f" (paper {pub[0]:.3g})" if pub else ""), fontsize=8)
+            ax.set_title(head + (f" (paper {pub[0]:.3g})" if pub else ""), fontsize=8, **_TOP)
             ax.set_ylim(bottom=0.0)
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)

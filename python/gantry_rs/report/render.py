@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib.metadata
+import importlib.util
 import json
 import platform
 import sys
@@ -26,13 +28,19 @@ from . import figures
 from .tables import display_name, study_tables, to_html_table, to_markdown
 
 
+def _installed(module: str) -> bool:
+    """Whether ``module`` can be imported, found without importing it (this
+    process may never draw: with a cluster its workers do)."""
+    if module in sys.modules:
+        return sys.modules[module] is not None  # None: imports blocked
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 def require_report_extra() -> None:
-    missing = []
-    for mod in ("matplotlib", "scipy"):
-        try:
-            __import__(mod)
-        except ImportError:
-            missing.append(mod)
+    missing = [m for m in ("matplotlib", "scipy") if not _installed(m)]
     if missing:
         raise ImportError(
             f"{', '.join(missing)} not installed: the report needs the extra, "
@@ -85,9 +93,14 @@ def _versions() -> Dict[str, str]:
         "platform": platform.platform(),
     }
     for mod in ("numpy", "polars", "scipy", "matplotlib", "dask", "distributed"):
+        # An imported module's own version, else the installed
+        # distribution's, read without importing it.
+        if mod in sys.modules:
+            v[mod] = sys.modules[mod].__version__
+            continue
         try:
-            v[mod] = __import__(mod).__version__
-        except ImportError:
+            v[mod] = importlib.metadata.version(mod)
+        except importlib.metadata.PackageNotFoundError:
             pass
     return v
 

@@ -71,22 +71,43 @@ def pairwise_ranksums(results: Sequence[RunResult]) -> pl.DataFrame:
     return pl.DataFrame(cols)
 
 
+def average_ranks(values: Sequence[float]) -> np.ndarray:
+    """Ranks 1..n of ``values`` (1 = smallest), ties given the mean of the
+    ranks they span: ``scipy.stats.rankdata``'s default, without importing
+    scipy.stats (about a second), which the one-seed study does not need.
+    A NaN makes every rank NaN, as there."""
+    v = np.asarray(values, dtype=float)
+    if v.ndim != 1:
+        raise ValueError(f"values: need a 1-D sequence, got shape {v.shape}")
+    if np.isnan(v).any():
+        return np.full(len(v), np.nan)  # as rankdata: a NaN makes every rank NaN
+    order = np.argsort(v, kind="stable")
+    s = v[order]
+    # Each run of equal values gets the mean of its positions' ranks.
+    starts = np.flatnonzero(np.r_[True, s[1:] != s[:-1]])
+    ends = np.r_[starts[1:], len(s)]
+    mean = (starts + 1 + ends) / 2.0  # the mean of ranks starts+1 .. ends
+    out = np.empty(len(v))
+    out[order] = np.repeat(mean, ends - starts)
+    return out
+
+
 def friedman(results: Sequence[RunResult]) -> Dict[str, Any]:
     """Friedman test over the seeds that every algorithm finished: mean rank
     per algorithm (1 = best), the statistic and p-value (None with fewer than
     three algorithms or two seeds)."""
-    from scipy import stats
-
     by = _by_algorithm(results)
     algs = list(by)
     common = sorted(set.intersection(*(set(v) for v in by.values()))) if by else []
     if not common:
         return {"mean_rank": {}, "statistic": None, "pvalue": None, "seeds": 0}
     table = np.array([[by[a][s] for a in algs] for s in common])
-    ranks = np.apply_along_axis(stats.rankdata, 1, table)
+    ranks = np.array([average_ranks(row) for row in table])
     mean_rank = {a: float(ranks[:, i].mean()) for i, a in enumerate(algs)}
     stat = p = None
     if len(algs) >= 3 and len(common) >= 2:
+        from scipy import stats
+
         res = stats.friedmanchisquare(*[table[:, i] for i in range(len(algs))])
         stat, p = float(res.statistic), float(res.pvalue)
     return {"mean_rank": mean_rank, "statistic": stat, "pvalue": p, "seeds": len(common)}
