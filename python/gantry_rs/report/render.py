@@ -95,8 +95,9 @@ def _versions() -> Dict[str, str]:
     for mod in ("numpy", "polars", "scipy", "matplotlib", "dask", "distributed"):
         # An imported module's own version, else the installed
         # distribution's, read without importing it.
-        if mod in sys.modules:
-            v[mod] = sys.modules[mod].__version__
+        loaded = sys.modules.get(mod)
+        if loaded is not None:
+            v[mod] = loaded.__version__
             continue
         try:
             v[mod] = importlib.metadata.version(mod)

@@ -80,7 +80,7 @@ def average_ranks(values: Sequence[float]) -> np.ndarray:
     if v.ndim != 1:
         raise ValueError(f"values: need a 1-D sequence, got shape {v.shape}")
     if np.isnan(v).any():
-        return np.full(len(v), np.nan)  # as rankdata: a NaN makes every rank NaN
+        return np.full(len(v), np.nan)
     order = np.argsort(v, kind="stable")
     s = v[order]
     # Each run of equal values gets the mean of its positions' ranks.
