@@ -96,6 +96,20 @@ def test_frozen_and_replace():
     assert issubclass(ConfigError, g.GantryError) and issubclass(ConfigError, ValueError)
 
 
+@pytest.mark.parametrize(
+    "name", ["GantryError", "ConfigError", "ContourError", "ParamsError", "PlantError"]
+)
+def test_errors_survive_pickling(name):
+    """A run's error crosses from a worker process to the study's by pickle:
+    the class must be importable by its module path and keep its message."""
+    import pickle
+
+    cls = getattr(g, name)
+    assert cls.__module__ == "gantry_rs._core"
+    e = pickle.loads(pickle.dumps(cls("duration: must be > 0, got 0.0")))
+    assert type(e) is cls and str(e) == "duration: must be > 0, got 0.0"
+
+
 def test_controller_law_is_a_config_field():
     c = SimConfig()
     assert c.controller == "fofpid"

@@ -165,6 +165,21 @@ def test_cli_unreachable_scheduler_fails_fast_naming_it(tmp_path):
     assert address in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
+def test_cli_scheduler_address_without_dask_says_what_to_install(tmp_path):
+    """Only an address needs Dask: without it the command stops at once,
+    naming the option and the extra to install."""
+    code = (
+        "import sys; sys.modules['distributed'] = None\n"
+        "from gantry_rs.__main__ import main\n"
+        f"sys.exit(main(['reproduce', '--quick', '--scheduler', 'tcp://127.0.0.1:9', "
+        f"'--out', {str(tmp_path / 'o')!r}]))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r
+    assert "--scheduler tcp://127.0.0.1:9" in r.stderr and "gantry_rs[dask]" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr, r.stderr
+
+
 # ---------------------------------------------------------------------------
 # Damaged run files (defect 17): the error names the file.
 

@@ -1,4 +1,5 @@
-"""The paper's study: budgets, statistics, the Dask path and the report."""
+"""The paper's study: budgets, statistics, the local pool, the Dask path and
+the report."""
 
 import json
 import signal
@@ -7,6 +8,7 @@ import sys
 import threading
 import time
 from html.parser import HTMLParser
+from pathlib import Path
 
 import gantry_rs as g
 import numpy as np
@@ -14,7 +16,7 @@ import polars as pl
 import pytest
 from gantry_rs import study
 from gantry_rs.__main__ import main
-from gantry_rs.study import RunResult, StudySpec
+from gantry_rs.study import RunResult, StudySpec, execution
 
 FAST = g.SimConfig(duration=1.0)
 
@@ -139,25 +141,84 @@ def spec(**kw):
     return StudySpec(**base)
 
 
-def test_dask_path_matches_inline_and_rerun_skips(tmp_path):
-    pytest.importorskip("distributed")
+def test_local_pool_matches_inline_and_rerun_skips(tmp_path):
     logs = []
     inline = study.run_study(spec(), tmp_path / "inline", scheduler="inline", log=logs.append)
-    dask = study.run_study(spec(), tmp_path / "dask", scheduler=None, n_workers=2, log=logs.append)
-    assert not dask.failed and len(dask.results) == 4
-    for a, b in zip(inline.results, dask.results):
+    pooled = study.run_study(
+        spec(), tmp_path / "pool", scheduler=None, n_workers=2, log=logs.append
+    )
+    assert not pooled.failed and len(pooled.results) == 4
+    for a, b in zip(inline.results, pooled.results):
         assert (a.algorithm, a.seed) == (b.algorithm, b.seed)
         assert a.fitness == b.fitness and a.best == b.best
         assert a.history["best"] == b.history["best"]
-    again = study.run_study(spec(), tmp_path / "dask", scheduler="inline", log=logs.append)
+    again = study.run_study(spec(), tmp_path / "pool", scheduler="inline", log=logs.append)
     assert again.skipped == 4 and [r.fitness for r in again.results] == [
-        r.fitness for r in dask.results
+        r.fitness for r in pooled.results
     ]
     # Changing a setting invalidates the stored runs.
     changed = study.run_study(
-        spec(iterations=2), tmp_path / "dask", scheduler="inline", log=logs.append
+        spec(iterations=2), tmp_path / "pool", scheduler="inline", log=logs.append
     )
     assert changed.skipped == 0
+
+
+def test_dask_address_matches_inline(tmp_path):
+    """An existing Dask cluster, given by its scheduler's address."""
+    distributed = pytest.importorskip("distributed")
+    one = spec(algorithms=("gwo",), seeds=(0,))
+    inline = study.run_study(one, tmp_path / "inline", scheduler="inline", log=lambda s: None)
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        on_dask = study.run_study(
+            one, tmp_path / "dask", scheduler=cluster.scheduler_address, log=lambda s: None
+        )
+    assert not on_dask.failed
+    assert [r.best for r in on_dask.results] == [r.best for r in inline.results]
+
+
+def test_a_failing_task_is_retried_once_then_reported_and_the_rest_kept(tmp_path, monkeypatch):
+    tasks = spec(seeds=(0,)).tasks()
+    assert [t["algorithm"] for t in tasks] == ["gwo", "pso"]
+    tasks[0] = dict(tasks[0], algorithm="no-such-algorithm")
+    submitted, reported, failed, logs = [], [], [], []
+    with study.local_pool(2) as pool:
+        submit = pool.submit_one
+
+        def counting(fn, *args):
+            submitted.append(args[0]["algorithm"])
+            return submit(fn, *args)
+
+        monkeypatch.setattr(pool, "submit_one", counting)
+        execution._run_pool(tasks, pool, lambda t, r: reported.append(r), failed, logs.append)
+    assert sorted(submitted) == ["no-such-algorithm", "no-such-algorithm", "pso"]
+    assert [r["algorithm"] for r in reported] == ["pso"]
+    assert [name for name, _ in failed] == ["no-such-algorithm-seed0"]
+    assert "no-such-algorithm" in failed[0][1]
+    assert any("FAILED no-such-algorithm seed 0 (after one retry)" in line for line in logs)
+
+
+def test_local_pool_replaces_a_worker_that_died_and_sends_progress():
+    import os
+    from concurrent.futures.process import BrokenProcessPool
+
+    with study.local_pool(1) as pool:
+        with pytest.raises(BrokenProcessPool):
+            pool.submit_one(os._exit, 3).result(timeout=60)
+        assert pool(abs, [-2, 3]) == [2, 3]
+        # Progress from a run on a worker arrives on the pool's queue.
+        t = spec(algorithms=("gwo",), seeds=(0,)).tasks()[0]
+        r = pool.submit_one(study.run_task, t, None, "pool").result(timeout=120)
+        events = []
+        while not pool.events.empty():
+            events.append(pool.events.get())
+    assert events and events[-1]["run"] == "gwo s0"
+    assert events[-1]["evaluations"] == r["evaluations"] == t["budget"]
+    with pytest.raises(ValueError, match="n_workers"):
+        study.LocalPool(0)
+    with pytest.raises(ValueError, match="events"):
+        study.run_task(t, None, "carrier pigeon")
 
 
 class _Images(HTMLParser):
@@ -278,8 +339,8 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert avg == pytest.approx(best_gwo, rel=1e-12)
 
 
-def test_reproduce_on_the_default_local_cluster(tmp_path):
-    """The default scheduler: one LocalCluster runs the study and draws the
+def test_reproduce_on_the_default_local_pool(tmp_path):
+    """The default scheduler: one local pool runs the study and draws the
     tracking figures on its workers."""
     out = tmp_path / "rep"
     args = ["reproduce", "--out", str(out), "--algorithms", "gwo,pso"]
@@ -292,7 +353,7 @@ def test_reproduce_on_the_default_local_cluster(tmp_path):
 
 def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
     """SIGINT while the report's figures are being drawn on the default
-    cluster: the process stops within seconds (the figures not yet drawn are
+    pool: the process stops within seconds (the figures not yet drawn are
     dropped) and the runs written before are intact."""
     out = tmp_path / "rep"
     args = ["reproduce", "--out", str(out), "--algorithms", "gwo,pso"]
@@ -306,7 +367,7 @@ def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    # The runs are reused (logged once the cluster is up); the report follows.
+    # The runs are reused (logged); the report follows.
     for line in p.stderr:
         if "skipping them" in line:
             break
@@ -321,6 +382,62 @@ def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
     assert after == before
     for blob in after.values():
         assert json.loads(blob)["evaluations"] == 12
+
+
+def _children(pid):
+    """The live processes whose parent is ``pid`` (from /proc)."""
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_ctrl_c_during_the_runs_stops_the_workers_at_once(tmp_path):
+    """SIGINT while the pool's workers run: the command stops within a few
+    seconds and leaves none of its worker processes behind."""
+    out = tmp_path / "rep"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gantry_rs", "reproduce", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    for line in p.stderr:
+        if line.startswith("reproduce:"):
+            break
+    # The workers start with the first runs; wait until both run.
+    workers = []
+    deadline = time.monotonic() + 60
+    while len(workers) < 3 and time.monotonic() < deadline:
+        time.sleep(0.2)
+        workers = _children(p.pid)  # two workers and the resource tracker
+    assert len(workers) >= 3, workers
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    elapsed = time.perf_counter() - t0
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
+    assert elapsed < 5.0, elapsed
+    deadline = time.monotonic() + 5
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [w for w in workers if _alive(w)]
+    assert not list((out / "runs").glob("*.json"))  # none had finished
 
 
 def test_tracking_figure_reused_draws_what_a_fresh_one_draws(tmp_path):

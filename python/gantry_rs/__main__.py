@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import os
 import signal
 import socket
@@ -70,6 +71,11 @@ def _check_scheduler(address: str, timeout: float = 5.0) -> None:
     host, _, port = address[len("tcp://") :].rpartition(":")
     if not host or not port.isdigit():
         raise UsageError(f"--scheduler: expected tcp://host:port, got {address!r}")
+    if importlib.util.find_spec("distributed") is None:
+        raise UsageError(
+            f"--scheduler {address}: a Dask scheduler needs Dask, which is not installed: "
+            "pip install 'gantry_rs[dask]'"
+        )
     try:
         socket.create_connection((host.strip("[]"), int(port)), timeout=timeout).close()
     except OSError as e:
@@ -246,16 +252,16 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
 
 @contextlib.contextmanager
 def _scheduler(args: argparse.Namespace) -> Iterator[Tuple[Optional[str], Any]]:
-    """With the default scheduler, one Dask LocalCluster for the study and the
-    report's tracking figures (drawn on its workers, which already hold the
-    package); otherwise the given scheduler and no parallel map."""
+    """With the default scheduler, one pool of local worker processes for the
+    study and the report's figures (drawn on its workers, which already hold
+    the package); otherwise the given scheduler and no parallel map."""
     if args.scheduler is not None:
         yield args.scheduler, None
         return
-    from .study import local_cluster
+    from .study import local_pool
 
-    with local_cluster(args.workers) as (address, pmap):
-        yield address, pmap
+    with local_pool(args.workers) as pool:
+        yield pool, pool
 
 
 @contextlib.contextmanager
@@ -330,7 +336,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         f"reproduce: {len(spec.algorithms)} algorithms x {len(spec.seeds)} seed(s), "
         f"{spec.evaluations} evaluations each (population {population} x {iterations} "
         "iterations + 1), "
-        f"scheduler {args.scheduler or 'LocalCluster'} -> {out}",
+        f"scheduler {args.scheduler or f'local pool of {args.workers}'} -> {out}",
         file=sys.stderr,
     )
     t0 = time.perf_counter()
@@ -398,10 +404,13 @@ def main(argv: Optional[List[str]] = None) -> int:
     r.add_argument(
         "--scheduler",
         help="Dask scheduler address (tcp://host:8786); 'inline' runs in this process; "
-        "default: a LocalCluster on this machine",
+        "default: a pool of --workers processes on this machine",
     )
     r.add_argument(
-        "--workers", type=int, default=2, help="LocalCluster worker processes (default 2)"
+        "--workers",
+        type=int,
+        default=2,
+        help="worker processes of the default local pool (default 2)",
     )
     conventions = dict(
         choices=("spec", "paper"),

@@ -24,30 +24,35 @@ use pyo3::types::PyDict;
 use std::sync::Arc;
 
 create_exception!(
-    _core,
+    gantry_rs._core,
     GantryError,
     PyValueError,
     "Base class of gantry_rs input errors (a ValueError)."
 );
 create_exception!(
-    _core,
+    gantry_rs._core,
     ConfigError,
     GantryError,
     "Invalid configuration field."
 );
 create_exception!(
-    _core,
+    gantry_rs._core,
     ContourError,
     GantryError,
     "Invalid NURBS contour or unknown contour name."
 );
 create_exception!(
-    _core,
+    gantry_rs._core,
     ParamsError,
     GantryError,
     "Invalid controller parameters."
 );
-create_exception!(_core, PlantError, GantryError, "Invalid plant model.");
+create_exception!(
+    gantry_rs._core,
+    PlantError,
+    GantryError,
+    "Invalid plant model."
+);
 
 fn to_py(e: Error) -> PyErr {
     let msg = e.to_string();

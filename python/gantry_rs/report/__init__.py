@@ -3,7 +3,7 @@
 Its parts: :mod:`.tables` (every table, computed from the runs),
 :mod:`.figures` (drawing only, from data handed in) and :mod:`.render`
 (the figure jobs, and writing the report). Needs the ``report`` extra
-(matplotlib, scipy, dask[distributed]): ``pip install 'gantry_rs[report]'``.
+(matplotlib, scipy): ``pip install 'gantry_rs[report]'``.
 """
 
 from .figures import _CANVASES, fig_contours, fig_learning, fig_tracking

@@ -115,7 +115,7 @@ def write_report(
     """Write every table (CSV and Markdown), figure (PNG) and the reports.
 
     ``pmap(fn, *iterables)``, a parallel ``map``, renders the figures side by
-    side; one with a ``submit`` method (:class:`gantry_rs.study.ClusterMap`)
+    side; one with a ``submit`` method (:class:`gantry_rs.study.LocalPool`)
     draws them on its workers while this process computes the tables, and
     drops the ones not yet drawn if that fails or is interrupted. Without
     ``pmap`` they are drawn here one after another.
@@ -136,7 +136,7 @@ def write_report(
     best = {a: p for a, (p, _) in split.items()}
     configs = {a: c for a, (_, c) in split.items()}
 
-    # The figures first: with a ClusterMap they are drawn on its workers
+    # The figures first: with a LocalPool they are drawn on its workers
     # while this process computes the tables.
     fig_paths = [
         figs / "published_gains.png",

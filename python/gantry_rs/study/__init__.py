@@ -16,19 +16,20 @@ gantry on eq. 29's fitness with
   (:func:`initial_population`; IWO starts from its first 10 rows, CMA-ES
   from its first lambda, whose best mu set its initial mean).
 
-Runs execute in-process (``scheduler="inline"``) or as Dask tasks (a
-``LocalCluster`` by default, or an existing cluster's address). Each finished
+Runs execute in-process (``scheduler="inline"``), on a pool of worker
+processes on this machine (:class:`LocalPool`, the default) or as tasks on an
+existing Dask cluster (its scheduler's address). Each finished
 run is written to ``<out>/runs/<algorithm>-seed<seed>.json`` as it arrives; a
 rerun with the same settings skips the runs already there.
 """
 
 from .execution import (
     PROGRESS_TOPIC,
-    ClusterMap,
+    LocalPool,
     Pending,
     RunResult,
     StudyOutcome,
-    local_cluster,
+    local_pool,
     run_study,
     run_task,
 )
@@ -50,8 +51,8 @@ __all__ = [
     "summary_statistics",
     "pairwise_ranksums",
     "friedman",
-    "local_cluster",
-    "ClusterMap",
+    "local_pool",
+    "LocalPool",
     "Pending",
     "sigint_is_ours",
     "_sigint_deferred",

@@ -1,17 +1,22 @@
-"""Running a study: each task in-process or on Dask, each finished run
-written to ``<out>/runs/`` as it arrives and reused by a rerun with the same
-settings, progress on a terminal, and the local cluster the study and the
-report share."""
+"""Running a study: each task in-process, on a pool of local worker
+processes or on Dask, each finished run written to ``<out>/runs/`` as it
+arrives and reused by a rerun with the same settings, progress on a
+terminal, and the local pool the study and the report share."""
 
 from __future__ import annotations
 
 import contextlib
 import json
+import multiprocessing
+import signal
 import sys
+import threading
 import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple
+from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple, Union
 
 from ..config import SimConfig
 from ..params import _DIM
@@ -38,27 +43,36 @@ class RunResult:
 
 PROGRESS_TOPIC = "gantry-rs-progress"
 
+#: In a :class:`LocalPool` worker, the queue its runs' progress goes to.
+_EVENTS: Any = None
 
-def _dask_progress(task: Dict[str, Any]) -> Callable[[Any], bool]:
-    """A tune callback that reports progress to the Dask client as worker
-    events (at most about four a second)."""
-    from distributed import get_worker
 
-    worker = get_worker()
+def _pool_worker_init(events: Any) -> None:
+    """A :class:`LocalPool` worker's start: Ctrl-C is the parent's to handle
+    (it stops the workers), and progress goes to ``events``."""
+    global _EVENTS
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _EVENTS = events
+
+
+def _event_progress(
+    task: Dict[str, Any], send: Callable[[Dict[str, Any]], Any]
+) -> Callable[[Any], bool]:
+    """A tune callback that sends progress events to the study's process (at
+    most about four a second)."""
     last = [0.0]
 
     def cb(p: Any) -> bool:
         now = time.monotonic()
         if now - last[0] > 0.25 or p.evaluations >= task["budget"]:
             last[0] = now
-            worker.log_event(
-                PROGRESS_TOPIC,
+            send(
                 {
                     "run": f"{task['algorithm']} s{task['seed']}",
                     "evaluations": p.evaluations,
                     "budget": task["budget"],
                     "best": p.best,
-                },
+                }
             )
         return True
 
@@ -68,15 +82,23 @@ def _dask_progress(task: Dict[str, Any]) -> Callable[[Any], bool]:
 def run_task(
     task: Dict[str, Any],
     progress: Optional[Callable[[Any], Any]] = None,
-    dask_progress: bool = False,
+    events: Optional[str] = None,
 ) -> Dict[str, Any]:
-    """Run one (algorithm, seed) task; a pure function of the task (Dask-safe).
-    With ``dask_progress`` (on a Dask worker) it reports per-iteration
-    progress to the client as worker events."""
+    """Run one (algorithm, seed) task; a pure function of the task (safe to
+    run on any worker). ``events`` sends per-iteration progress to the
+    study's process: ``"pool"`` on a :class:`LocalPool` worker, ``"dask"``
+    on a Dask worker (as worker events under :data:`PROGRESS_TOPIC`)."""
     from ..optim import tune
 
-    if dask_progress:
-        progress = _dask_progress(task)
+    if events == "dask":
+        from distributed import get_worker
+
+        worker = get_worker()
+        progress = _event_progress(task, lambda m: worker.log_event(PROGRESS_TOPIC, m))
+    elif events == "pool" and _EVENTS is not None:
+        progress = _event_progress(task, _EVENTS.put)
+    elif events is not None:
+        raise ValueError(f"events: expected 'pool', 'dask' or None, got {events!r}")
 
     cfg = SimConfig.from_toml(task["config"])
     dim = cfg.dim
@@ -181,15 +203,16 @@ class _Bar:
 def run_study(
     spec: StudySpec,
     out: Path,
-    scheduler: Optional[str] = None,
+    scheduler: Union[None, str, LocalPool] = None,
     log: Callable[[str], None] = lambda s: print(s, file=sys.stderr, flush=True),
     n_workers: int = 2,
 ) -> StudyOutcome:
     """Run every task not already in ``out/runs``; return all results.
 
-    ``scheduler``: None for a Dask ``LocalCluster`` with ``n_workers``
-    processes, ``"inline"`` to run in this process, or a Dask scheduler
-    address such as ``tcp://host:8786``.
+    ``scheduler``: None for a :class:`LocalPool` of ``n_workers`` processes
+    (started here and closed on return), a :class:`LocalPool` to run on,
+    ``"inline"`` to run in this process, or a Dask scheduler address such as
+    ``tcp://host:8786``.
     """
     out = Path(out)
     t0 = time.perf_counter()
@@ -227,8 +250,13 @@ def run_study(
             finally:
                 bar.close()
             report(t, r)
+    elif todo and isinstance(scheduler, LocalPool):
+        _run_pool(todo, scheduler, report, failed, log)
+    elif todo and scheduler is None:
+        with local_pool(n_workers) as pool:
+            _run_pool(todo, pool, report, failed, log)
     elif todo:
-        _run_dask(todo, scheduler, n_workers, report, failed, log)
+        _run_dask(todo, scheduler, report, failed, log)
     ordered = [results[t["key"]] for t in tasks if t["key"] in results]
     return StudyOutcome(ordered, skipped, failed, time.perf_counter() - t0)
 
@@ -238,66 +266,160 @@ def _dask() -> Any:
         import dask.distributed
     except ImportError:  # pragma: no cover - exercised by users without the extra
         raise ImportError(
-            "the study runs on Dask by default; install the extra with "
-            "pip install 'gantry_rs[report]' (or pass --scheduler inline)"
+            "--scheduler with an address runs on Dask; install it with "
+            "pip install 'gantry_rs[dask]' (or use the default local pool, "
+            "or --scheduler inline)"
         ) from None
     return dask.distributed
 
 
-class ClusterMap:
-    """A parallel ``map`` on a Dask client: ``cmap(fn, *iterables)`` returns
-    ``[fn(*args), ...]`` in order; ``cmap.submit(fn, *iterables)`` starts the
-    same work and returns at once, with a :class:`Pending` to wait on."""
-
-    def __init__(self, client: Any) -> None:
-        self._client = client
-
-    def __call__(self, fn: Callable[..., Any], *iterables: Any) -> List[Any]:
-        return self.submit(fn, *iterables).result()
-
-    def submit(self, fn: Callable[..., Any], *iterables: Any) -> Pending:
-        return Pending(self._client, self._client.map(fn, *iterables, pure=False))
-
-
 class Pending:
-    """Work started by :meth:`ClusterMap.submit`."""
+    """Work started by :meth:`LocalPool.submit`: futures to wait on, in order."""
 
-    def __init__(self, client: Any, futures: List[Any]) -> None:
-        self._client = client
+    def __init__(self, futures: List[Any]) -> None:
         self._futures = futures
 
     def result(self) -> List[Any]:
         """Wait for every result (in order); re-raises a task's exception."""
-        return self._client.gather(self._futures)
+        return [f.result() for f in self._futures]
 
     def cancel(self) -> None:
-        """Drop the tasks that have not finished."""
-        self._client.cancel(self._futures)
+        """Drop the tasks that have not started."""
+        for f in self._futures:
+            f.cancel()
+
+
+class LocalPool:
+    """``n_workers`` worker processes on this machine (fresh interpreters,
+    started on demand) for a study's runs and its report's figures.
+
+    A parallel ``map``: ``pool(fn, *iterables)`` returns ``[fn(*args), ...]``
+    in order; ``pool.submit(fn, *iterables)`` starts the same work and
+    returns at once, with a :class:`Pending` to wait on. The workers ignore
+    Ctrl-C; :meth:`close` (the exit of :func:`local_pool`) stops them, at
+    once if work is still running."""
+
+    def __init__(self, n_workers: int) -> None:
+        if not isinstance(n_workers, int) or isinstance(n_workers, bool) or n_workers < 1:
+            raise ValueError(f"n_workers: must be an integer >= 1, got {n_workers!r}")
+        self.n_workers = n_workers
+        self._ctx = multiprocessing.get_context("spawn")
+        self.events = self._ctx.SimpleQueue()
+        self._executor = self._new_executor()
+
+    def _new_executor(self) -> Any:
+        return ProcessPoolExecutor(
+            self.n_workers,
+            mp_context=self._ctx,
+            initializer=_pool_worker_init,
+            initargs=(self.events,),
+        )
+
+    def submit_one(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """One call ``fn(*args)`` on a worker: its ``concurrent.futures``
+        future. A pool broken by a worker's death is replaced first."""
+        try:
+            return self._executor.submit(fn, *args)
+        except BrokenProcessPool:
+            self._stop(self._executor)
+            self._executor = self._new_executor()
+            return self._executor.submit(fn, *args)
+
+    def submit(self, fn: Callable[..., Any], *iterables: Any) -> Pending:
+        return Pending([self.submit_one(fn, *args) for args in zip(*iterables)])
+
+    def __call__(self, fn: Callable[..., Any], *iterables: Any) -> List[Any]:
+        return self.submit(fn, *iterables).result()
+
+    @staticmethod
+    def _stop(executor: Any) -> None:
+        # The workers are terminated rather than waited for: a run in hand
+        # would otherwise go on to its end (Python 3.14 has
+        # terminate_workers() for this; earlier ones keep them here).
+        procs = list((getattr(executor, "_processes", None) or {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+        for p in procs:
+            p.join(5.0)
+
+    def close(self, wait: bool = True) -> None:
+        """Shut the pool down: with ``wait``, after the work submitted ends;
+        without, at once (the workers are terminated)."""
+        if wait:
+            self._executor.shutdown(wait=True)
+        else:
+            self._stop(self._executor)
+        self.events.close()
 
 
 @contextlib.contextmanager
-def local_cluster(n_workers: int) -> Iterator[Tuple[str, ClusterMap]]:
-    """A Dask ``LocalCluster`` of ``n_workers`` single-threaded processes (each
-    run's population evaluation is parallel itself): yields its scheduler
-    address and a :class:`ClusterMap` on it; closed on exit."""
-    dd = _dask()
-    cluster = dd.LocalCluster(
-        n_workers=n_workers, threads_per_worker=1, processes=True, dashboard_address=None
-    )
-    client = dd.Client(cluster)
+def local_pool(n_workers: int) -> Iterator[LocalPool]:
+    """A :class:`LocalPool` of ``n_workers`` processes, closed on exit: at
+    once (its workers terminated) if the block raised, Ctrl-C included."""
+    pool = LocalPool(n_workers)
     try:
-        yield cluster.scheduler_address, ClusterMap(client)
-    finally:
+        yield pool
+    except BaseException:
         with _sigint_deferred():
-            client.close()
-            cluster.close()
+            pool.close(wait=False)
+        raise
+    with _sigint_deferred():
+        pool.close(wait=True)
 
 
-def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
-    if scheduler is None:
-        with local_cluster(n_workers) as (address, _):
-            _run_dask(todo, address, n_workers, report, failed, log)
-        return
+def _show_progress(status: Dict[str, str], msg: Dict[str, Any]) -> None:
+    status[msg["run"]] = f"{msg['run']} {msg['evaluations']}/{msg['budget']}"
+    sys.stderr.write("\r  " + " | ".join(status.values())[:150].ljust(150))
+    sys.stderr.flush()
+
+
+def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
+    """The tasks on a :class:`LocalPool`, each retried once if it fails
+    (a worker's death included: the pool is replaced)."""
+    tty = sys.stderr.isatty()
+    status: Dict[str, str] = {}
+    lock = threading.Lock()
+
+    def listen() -> None:
+        while True:
+            msg = pool.events.get()
+            if msg is None:
+                return
+            if tty:
+                with lock:
+                    _show_progress(status, msg)
+
+    listener = threading.Thread(target=listen, name="gantry-progress", daemon=True)
+    listener.start()
+    events = "pool" if tty else None
+    futures = {pool.submit_one(run_task, t, None, events): (t, 1) for t in todo}
+    try:
+        while futures:
+            done, _ = wait(list(futures), return_when=FIRST_COMPLETED)
+            for f in done:
+                t, attempt = futures.pop(f)
+                with lock:
+                    status.pop(f"{t['algorithm']} s{t['seed']}", None)
+                    if tty:
+                        sys.stderr.write("\r" + " " * 152 + "\r")
+                try:
+                    r = f.result()
+                except Exception as e:
+                    if attempt < 2:
+                        futures[pool.submit_one(run_task, t, None, events)] = (t, attempt + 1)
+                        continue
+                    failed.append((f"{t['algorithm']}-seed{t['seed']}", repr(e)))
+                    log(f"FAILED {t['algorithm']} seed {t['seed']} (after one retry): {e!r}")
+                    continue
+                report(t, r)
+    finally:
+        pool.events.put(None)
+        listener.join(1.0)
+
+
+def _run_dask(todo, scheduler, report, failed, log) -> None:
     dd = _dask()
     Client, as_completed = dd.Client, dd.as_completed
     client = Client(scheduler)
@@ -305,10 +427,7 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
     status: Dict[str, str] = {}
 
     def show(event: Any) -> None:
-        _, msg = event
-        status[msg["run"]] = f"{msg['run']} {msg['evaluations']}/{msg['budget']}"
-        sys.stderr.write("\r  " + " | ".join(status.values())[:150].ljust(150))
-        sys.stderr.flush()
+        _show_progress(status, event[1])
 
     try:
         if tty:
@@ -316,7 +435,13 @@ def _run_dask(todo, scheduler, n_workers, report, failed, log) -> None:
         futures = {}
         for t in todo:
             f = client.submit(
-                run_task, t, None, tty, key=f"gantry-{t['key']}", retries=1, pure=False
+                run_task,
+                t,
+                None,
+                "dask" if tty else None,
+                key=f"gantry-{t['key']}",
+                retries=1,
+                pure=False,
             )
             futures[f] = t
         for f in as_completed(list(futures)):
