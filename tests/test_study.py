@@ -199,6 +199,17 @@ def test_a_failing_task_is_retried_once_then_reported_and_the_rest_kept(tmp_path
     assert any("FAILED no-such-algorithm seed 0 (after one retry)" in line for line in logs)
 
 
+def test_local_pool_exit_waits_for_work_submitted_then_stops_the_workers(tmp_path):
+    """Leaving the block normally waits for the work submitted (not waited
+    on inside) to end, then no worker is left."""
+    target = tmp_path / "written.txt"
+    with study.local_pool(2) as pool:
+        pool.submit(Path.write_text, [target], ["done"])
+        procs = list(pool._executor._processes.values())
+    assert target.read_text() == "done"
+    assert procs and not any(p.is_alive() for p in procs)
+
+
 def test_local_pool_replaces_a_worker_that_died_and_sends_progress():
     import os
     from concurrent.futures.process import BrokenProcessPool

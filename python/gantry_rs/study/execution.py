@@ -5,6 +5,7 @@ terminal, and the local pool the study and the report share."""
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import json
 import multiprocessing
@@ -306,6 +307,7 @@ class LocalPool:
         self._ctx = multiprocessing.get_context("spawn")
         self.events = self._ctx.SimpleQueue()
         self._executor = self._new_executor()
+        self._futures: List[Any] = []
 
     def _new_executor(self) -> Any:
         return ProcessPoolExecutor(
@@ -319,11 +321,14 @@ class LocalPool:
         """One call ``fn(*args)`` on a worker: its ``concurrent.futures``
         future. A pool broken by a worker's death is replaced first."""
         try:
-            return self._executor.submit(fn, *args)
+            f = self._executor.submit(fn, *args)
         except BrokenProcessPool:
             self._stop(self._executor)
             self._executor = self._new_executor()
-            return self._executor.submit(fn, *args)
+            f = self._executor.submit(fn, *args)
+        self._futures = [g for g in self._futures if not g.done()]
+        self._futures.append(f)
+        return f
 
     def submit(self, fn: Callable[..., Any], *iterables: Any) -> Pending:
         return Pending([self.submit_one(fn, *args) for args in zip(*iterables)])
@@ -345,12 +350,14 @@ class LocalPool:
             p.join(5.0)
 
     def close(self, wait: bool = True) -> None:
-        """Shut the pool down: with ``wait``, after the work submitted ends;
-        without, at once (the workers are terminated)."""
+        """Shut the pool down: with ``wait``, once the work submitted has
+        ended; without, at once. Either way the workers are then terminated:
+        idle, they have nothing to lose, and their interpreters' own
+        shutdown took about 0.5 s."""
         if wait:
-            self._executor.shutdown(wait=True)
-        else:
-            self._stop(self._executor)
+            concurrent.futures.wait(self._futures)
+        self._stop(self._executor)
+        self._futures = []
         self.events.close()
 
 
