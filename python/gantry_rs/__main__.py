@@ -251,7 +251,7 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def _scheduler(args: argparse.Namespace) -> Iterator[Tuple[Optional[str], Any]]:
+def _scheduler(args: argparse.Namespace) -> Iterator[Tuple[Any, Any]]:
     """With the default scheduler, one pool of local worker processes for the
     study and the report's figures (drawn on its workers, which already hold
     the package); otherwise the given scheduler and no parallel map."""

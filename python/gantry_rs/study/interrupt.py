@@ -1,4 +1,4 @@
-"""Ctrl-C around a study's Dask cluster: who may handle SIGINT, and a block
+"""Ctrl-C around a study's worker pool: who may handle SIGINT, and a block
 in which it is held until the block ends."""
 
 from __future__ import annotations
@@ -19,8 +19,9 @@ def sigint_is_ours() -> bool:
 
 @contextlib.contextmanager
 def _sigint_deferred() -> Iterator[None]:
-    """Ctrl-C inside is held until the block ends, then raised: interrupted,
-    Dask's shutdown waits out its timeouts (seconds) instead of stopping."""
+    """Ctrl-C inside is held until the block ends, then raised: a shutdown
+    (of the local pool, or a Dask client's) interrupted half-way can leave
+    worker processes behind or wait out timeouts (seconds)."""
     if not sigint_is_ours():
         yield
         return
