@@ -213,7 +213,10 @@ def run_study(
     ``scheduler``: None for a :class:`LocalPool` of ``n_workers`` processes
     (started here and closed on return), a :class:`LocalPool` to run on,
     ``"inline"`` to run in this process, or a Dask scheduler address such as
-    ``tcp://host:8786``.
+    ``tcp://host:8786``. The pool's workers are spawned, fresh interpreters
+    that import the calling script's main module: a script that runs a
+    study on it keeps its top-level work under
+    ``if __name__ == "__main__":``.
     """
     out = Path(out)
     t0 = time.perf_counter()
