@@ -2,6 +2,7 @@
 the report."""
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -197,6 +198,32 @@ def test_a_failing_task_is_retried_once_then_reported_and_the_rest_kept(tmp_path
     assert [name for name, _ in failed] == ["no-such-algorithm-seed0"]
     assert "no-such-algorithm" in failed[0][1]
     assert any("FAILED no-such-algorithm seed 0 (after one retry)" in line for line in logs)
+
+
+def test_progress_of_pool_runs_reaches_a_terminal(tmp_path, monkeypatch):
+    """On a terminal each running run's evaluations are shown on one line,
+    from the workers' events; a finished run leaves the line."""
+    import io
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    term = Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    # Runs long enough (10 s contours) that their events arrive while they
+    # run: one that arrives after its run has finished is not shown.
+    tasks = spec(seeds=(0,), iterations=10, config=g.SimConfig()).tasks()
+    reported = []
+    with study.local_pool(2) as pool:
+        execution._run_pool(tasks, pool, lambda t, r: reported.append(r), [], lambda s: None)
+    assert len(reported) == 2
+    lines = [seg.strip() for seg in term.getvalue().split("\r") if seg.strip()]
+    budget = tasks[0]["budget"]
+    for run in ("gwo s0", "pso s0"):
+        assert any(re.search(rf"{run} \d+/{budget}\b", line) for line in lines), lines
+    # The last thing written was the erasure after the last run.
+    assert term.getvalue().rstrip(" ").endswith("\r")
 
 
 def test_local_pool_exit_waits_for_work_submitted_then_stops_the_workers(tmp_path):

@@ -390,6 +390,7 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
     (a worker's death included: the pool is replaced)."""
     tty = sys.stderr.isatty()
     status: Dict[str, str] = {}
+    finished: set = set()  # runs whose late events must not return to the line
     lock = threading.Lock()
 
     def listen() -> None:
@@ -399,7 +400,8 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
                 return
             if tty:
                 with lock:
-                    _show_progress(status, msg)
+                    if msg["run"] not in finished:
+                        _show_progress(status, msg)
 
     listener = threading.Thread(target=listen, name="gantry-progress", daemon=True)
     listener.start()
@@ -411,13 +413,17 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
             for f in done:
                 t, attempt = futures.pop(f)
                 with lock:
-                    status.pop(f"{t['algorithm']} s{t['seed']}", None)
+                    run = f"{t['algorithm']} s{t['seed']}"
+                    finished.add(run)
+                    status.pop(run, None)
                     if tty:
                         sys.stderr.write("\r" + " " * 152 + "\r")
                 try:
                     r = f.result()
                 except Exception as e:
                     if attempt < 2:
+                        with lock:
+                            finished.discard(run)
                         futures[pool.submit_one(run_task, t, None, events)] = (t, attempt + 1)
                         continue
                     failed.append((f"{t['algorithm']}-seed{t['seed']}", repr(e)))
