@@ -409,17 +409,23 @@ def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
     for line in p.stderr:
         if "skipping them" in line:
             break
+    assert _interrupt(p) < 10.0
+    after = {q.name: q.read_bytes() for q in (out / "runs").glob("*.json")}
+    assert after == before
+    for blob in after.values():
+        assert json.loads(blob)["evaluations"] == 12
+
+
+def _interrupt(p):
+    """A second after the caller's cue, SIGINT to ``p``; checks that it
+    ended with a KeyboardInterrupt and returns the seconds it took to end."""
     time.sleep(1.0)
     t0 = time.perf_counter()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     elapsed = time.perf_counter() - t0
     assert p.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
-    assert elapsed < 10.0, elapsed
-    after = {q.name: q.read_bytes() for q in (out / "runs").glob("*.json")}
-    assert after == before
-    for blob in after.values():
-        assert json.loads(blob)["evaluations"] == 12
+    return elapsed
 
 
 def _children(pid):
@@ -464,13 +470,7 @@ def test_ctrl_c_during_the_runs_stops_the_workers_at_once(tmp_path):
         time.sleep(0.2)
         workers = _children(p.pid)  # two workers and the resource tracker
     assert len(workers) >= 3, workers
-    time.sleep(1.0)
-    t0 = time.perf_counter()
-    p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=60)
-    elapsed = time.perf_counter() - t0
-    assert p.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
-    assert elapsed < 5.0, elapsed
+    assert _interrupt(p) < 5.0
     deadline = time.monotonic() + 5
     while any(_alive(w) for w in workers) and time.monotonic() < deadline:
         time.sleep(0.1)
