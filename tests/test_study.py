@@ -235,6 +235,11 @@ def test_local_pool_exit_waits_for_work_submitted_then_stops_the_workers(tmp_pat
         procs = list(pool._executor._processes.values())
     assert target.read_text() == "done"
     assert procs and not any(p.is_alive() for p in procs)
+    # Closed, it says so instead of concurrent.futures' "after shutdown";
+    # closing again does nothing.
+    with pytest.raises(RuntimeError, match="LocalPool: closed.*local_pool"):
+        pool(abs, [-1])
+    pool.close()
 
 
 def test_local_pool_replaces_a_worker_that_died_and_sends_progress():

@@ -311,6 +311,7 @@ class LocalPool:
         self.events = self._ctx.SimpleQueue()
         self._executor = self._new_executor()
         self._futures: List[Any] = []
+        self._closed = False
 
     def _new_executor(self) -> Any:
         return ProcessPoolExecutor(
@@ -322,7 +323,13 @@ class LocalPool:
 
     def submit_one(self, fn: Callable[..., Any], *args: Any) -> Any:
         """One call ``fn(*args)`` on a worker: its ``concurrent.futures``
-        future. A pool broken by a worker's death is replaced first."""
+        future. A pool broken by a worker's death is replaced first; a
+        closed pool raises :class:`RuntimeError`."""
+        if self._closed:
+            raise RuntimeError(
+                "LocalPool: closed (its local_pool block has ended or close() was "
+                "called); start another with gantry_rs.study.local_pool(n_workers)"
+            )
         try:
             f = self._executor.submit(fn, *args)
         except BrokenProcessPool:
@@ -357,6 +364,9 @@ class LocalPool:
         ended; without, at once. Either way the workers are then terminated:
         idle, they have nothing to lose, and their interpreters' own
         shutdown took about 0.5 s."""
+        if self._closed:
+            return
+        self._closed = True
         if wait:
             concurrent.futures.wait(self._futures)
         self._stop(self._executor)
