@@ -1,7 +1,7 @@
 """What bounds the lane loop, from a machine model instead of the clock.
 
     cargo build --release --example fast_profile
-    python benches/loop_mca.py [BINARY] [--mcpu znver3] [--spec]
+    python benches/loop_mca.py [BINARY] [--mcpu znver3] [--spec] [--bottlenecks]
 
 Runs `fast_profile 1 lanes` (one lane group of four candidates on the star,
 10 001 samples; the paper conventions unless --spec) under
@@ -11,7 +11,9 @@ as many times per sample as it ran, and gives that one sample's instruction
 stream to `llvm-mca` (Debian's `llvm` package) for the CPU model `--mcpu`.
 Prints the instructions per sample, their memory operands (loads, stores,
 and how many of each address the stack), the model's cycles per sample and
-the resource pressure of its busiest units. The stream drops the branches
+the resource pressure of its busiest units; with --bottlenecks also
+llvm-mca's bottleneck analysis (how much of the time register
+dependencies and each unit's pressure account for). The stream drops the branches
 and keeps the program order of addresses, so the model's cycles are an
 estimate; the counts are exact. Needs valgrind, objdump and llvm-mca, and a
 CPU with AVX2 (the loop copy it reads).
@@ -131,13 +133,14 @@ def memory_operands(stream: list) -> dict:
     }
 
 
-def mca(stream: list, mcpu: str) -> tuple:
+def mca(stream: list, mcpu: str, bottlenecks: bool = False) -> tuple:
     with tempfile.NamedTemporaryFile("w", suffix=".s", delete=False) as f:
         f.write("\n".join(stream) + "\n")
         path = f.name
     try:
         out = subprocess.run(
-            ["llvm-mca", f"-mcpu={mcpu}", "-iterations=200", path],
+            ["llvm-mca", f"-mcpu={mcpu}", "-iterations=200", path]
+            + (["-bottleneck-analysis"] if bottlenecks else []),
             capture_output=True,
             text=True,
             check=True,
@@ -150,7 +153,11 @@ def mca(stream: list, mcpu: str) -> tuple:
     block = out.split("Resource pressure per iteration:")[1].splitlines()
     values = [float(v) if v != "-" else 0.0 for v in block[2].split()]
     pressure = sorted(zip((u for _, u in units), values), key=lambda p: -p[1])
-    return cycles, rthroughput, pressure
+    analysis = ""
+    if bottlenecks and "Cycles with backend pressure" in out:
+        block = out.split("Cycles with backend pressure")[1].split("\n\n")[0]
+        analysis = "Cycles with backend pressure" + block
+    return cycles, rthroughput, pressure, analysis
 
 
 def main() -> None:
@@ -158,6 +165,9 @@ def main() -> None:
     ap.add_argument("binary", nargs="?", default="target/release/examples/fast_profile")
     ap.add_argument("--mcpu", default="znver3", help="llvm-mca's CPU model (default znver3)")
     ap.add_argument("--spec", action="store_true", help="the specification's conventions")
+    ap.add_argument(
+        "--bottlenecks", action="store_true", help="also llvm-mca's bottleneck analysis"
+    )
     args = ap.parse_args()
     for tool in ("valgrind", "objdump", "llvm-mca"):
         if shutil.which(tool) is None:
@@ -188,11 +198,13 @@ def main() -> None:
     print(f"  instructions executed: {total:.0f} ({len(stream)} without branches)")
     for k, v in memory_operands(stream).items():
         print(f"  memory operands, {k}: {v}")
-    cycles, rthroughput, pressure = mca(stream, args.mcpu)
+    cycles, rthroughput, pressure, analysis = mca(stream, args.mcpu, args.bottlenecks)
     print(f"  llvm-mca -mcpu={args.mcpu}: {cycles:.0f} cycles per sample, ", end="")
     print(f"resource bound {rthroughput:.0f} (block reciprocal throughput)")
     print("  busiest units (cycles per sample): ", end="")
     print(", ".join(f"{u} {v:.0f}" for u, v in pressure[:6]))
+    if analysis:
+        print("  " + analysis.replace("\n", "\n  "))
 
 
 if __name__ == "__main__":
