@@ -397,6 +397,11 @@ def test_arbitrary_optimize_calls_give_a_named_error_or_a_valid_result(algorithm
         kw["iterations"] = 5
     if isinstance(kw.get("population"), int) and kw["population"] > 50:
         kw["max_evaluations"] = 100
+    # A budget alone ends a run: a drawn budget of 10**9 with an unreachable
+    # target ran for hours. (Non-integers stay, to be refused by name.)
+    budget = kw.get("max_evaluations")
+    if isinstance(budget, int) and not isinstance(budget, bool) and budget > 500:
+        kw["max_evaluations"] = 500
     try:
         with np.errstate(over="ignore"):  # huge boxes overflow the objective to inf
             r = g.optimize(lambda xs: np.sum(np.square(xs), axis=1), bounds, algorithm, **kw)
