@@ -102,12 +102,13 @@ def sample_stream(binary: str, counts: collections.Counter) -> list:
     stream = []
     for line in dis.splitlines():
         m = re.match(r"^\s*([0-9a-f]+):\s+(.*)$", line)
-        if not m or int(m.group(1), 16) not in hot:
+        addr = int(m.group(1), 16) if m else None
+        if addr not in hot:
             continue
         ins = m.group(2).split("#")[0].strip()
         if ins.startswith(("j", "call", "ret")):
             continue
-        stream += [ins] * max(1, round(hot[int(m.group(1), 16)] / SAMPLES))
+        stream += [ins] * max(1, round(hot[addr] / SAMPLES))
     return stream
 
 
@@ -150,13 +151,13 @@ def mca(stream: list, mcpu: str, bottlenecks: bool = False) -> tuple:
     cycles = int(re.search(r"Total Cycles:\s+(\d+)", out).group(1)) / 200
     rthroughput = float(re.search(r"Block RThroughput:\s+([\d.]+)", out).group(1))
     units = re.findall(r"^\[([\d.]+)\]\s+-\s+(\S+)", out, re.M)
-    block = out.split("Resource pressure per iteration:")[1].splitlines()
-    values = [float(v) if v != "-" else 0.0 for v in block[2].split()]
+    row = out.split("Resource pressure per iteration:")[1].splitlines()[2]
+    values = [float(v) if v != "-" else 0.0 for v in row.split()]
     pressure = sorted(zip((u for _, u in units), values), key=lambda p: -p[1])
     analysis = ""
     if bottlenecks and "Cycles with backend pressure" in out:
-        block = out.split("Cycles with backend pressure")[1].split("\n\n")[0]
-        analysis = "Cycles with backend pressure" + block
+        head = "Cycles with backend pressure"
+        analysis = head + out.split(head)[1].split("\n\n")[0]
     return cycles, rthroughput, pressure, analysis
 
 

@@ -56,6 +56,12 @@ def _pool_worker_init(events: Any) -> None:
     _EVENTS = events
 
 
+def _run_label(task: Dict[str, Any]) -> str:
+    """A run's name on the progress line and in its progress events ("gwo s0"):
+    the events and the line's bookkeeping must name a run alike."""
+    return f"{task['algorithm']} s{task['seed']}"
+
+
 def _event_progress(
     task: Dict[str, Any], send: Callable[[Dict[str, Any]], Any]
 ) -> Callable[[Any], bool]:
@@ -69,7 +75,7 @@ def _event_progress(
             last[0] = now
             send(
                 {
-                    "run": f"{task['algorithm']} s{task['seed']}",
+                    "run": _run_label(task),
                     "evaluations": p.evaluations,
                     "budget": task["budget"],
                     "best": p.best,
@@ -423,7 +429,7 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
             for f in done:
                 t, attempt = futures.pop(f)
                 with lock:
-                    run = f"{t['algorithm']} s{t['seed']}"
+                    run = _run_label(t)
                     finished.add(run)
                     status.pop(run, None)
                     if tty:
@@ -472,7 +478,7 @@ def _run_dask(todo, scheduler, report, failed, log) -> None:
             futures[f] = t
         for f in as_completed(list(futures)):
             t = futures[f]
-            status.pop(f"{t['algorithm']} s{t['seed']}", None)
+            status.pop(_run_label(t), None)
             if tty:
                 sys.stderr.write("\r" + " " * 152 + "\r")
             try:
