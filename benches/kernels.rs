@@ -26,7 +26,7 @@ fn closed_loop(c: &mut Criterion) {
         b.iter(|| black_box(lanes.run(black_box(&sc[0]))))
     });
     c.bench_function("closed_loop_lanes4_itae_star_10s_1kHz", |b| {
-        b.iter(|| black_box(lanes.run_itae(black_box(&sc[0]))))
+        b.iter(|| black_box(lanes.run_fitness(black_box(&sc[0]))))
     });
     let all = sim.scenarios(&["circle", "heart", "bow", "star"]).unwrap();
     c.bench_function("fitness_four_contours", |b| {

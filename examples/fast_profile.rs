@@ -4,7 +4,9 @@
 //! with `population`, each rep is one 30 x 4-contour population evaluation
 //! on `threads` threads (default 1), as `benches/kernels.rs` times it).
 //! `CONVENTIONS=paper` in the environment runs under the recovered paper
-//! conventions (`presets::conventions`) instead of the specification's.
+//! conventions (`presets::conventions`) instead of the specification's;
+//! `OBJECTIVE=effort` (or `constrained`) runs the fitness under that
+//! objective instead of the paper's ITAE.
 use gantry_rs::sim::lanes::{LaneGroup, SingleLoop, LANES};
 use gantry_rs::Simulator;
 
@@ -15,7 +17,11 @@ fn main() {
         .unwrap_or(200);
     let mode = std::env::args().nth(2).unwrap_or_default();
     let conventions = std::env::var("CONVENTIONS").unwrap_or_else(|_| "spec".into());
-    let cfg = gantry_rs::presets::conventions(&conventions).unwrap_or_else(|e| panic!("{e}"));
+    let mut cfg = gantry_rs::presets::conventions(&conventions).unwrap_or_else(|e| panic!("{e}"));
+    if let Ok(kind) = std::env::var("OBJECTIVE") {
+        cfg.objective.kind =
+            gantry_rs::objective::ObjectiveKind::parse(&kind).unwrap_or_else(|e| panic!("{e}"));
+    }
     let sim = Simulator::new(&cfg).unwrap();
     let sc = sim.scenarios(&["star"]).unwrap();
     let p = gantry_rs::presets::paper("GWO").unwrap();
@@ -39,7 +45,7 @@ fn main() {
     let t0 = std::time::Instant::now();
     for _ in 0..reps {
         match mode.as_str() {
-            "lanes" => acc += lanes.run_itae(&sc[0])[0],
+            "lanes" => acc += lanes.run_fitness(&sc[0])[0],
             "population" => {
                 acc += pool.install(|| sim.fitness_batch(&pop, 18, &all))[0]
                     .as_ref()

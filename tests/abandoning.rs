@@ -4,7 +4,8 @@
 
 use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
-use gantry_rs::metrics::{contour_itae, contour_itae_bound, divergence_penalty, PENALTY_FLOOR};
+use gantry_rs::metrics::{divergence_penalty, Sums, PENALTY_FLOOR};
+use gantry_rs::objective::{Objective, ObjectiveKind};
 use gantry_rs::optim::functions::{Function, Shifted};
 use gantry_rs::optim::{build, Algorithm, Bounds, Budget, Optimizer, Problem, Run, Settings};
 use gantry_rs::sim::lanes::CUT_EVERY;
@@ -30,23 +31,50 @@ fn population(r: &mut Lcg, rows: usize) -> Vec<f64> {
     (0..rows * 18).map(|_| 0.1 + 1.8 * r.next()).collect()
 }
 
+/// Every objective, the constrained one with every limit set.
+fn objectives() -> [Objective; 3] {
+    [
+        Objective::itae(),
+        Objective {
+            kind: ObjectiveKind::Effort,
+            u_weight: 3.0,
+            ..Objective::default()
+        },
+        Objective {
+            kind: ObjectiveKind::Constrained,
+            max_sync: 5.0,
+            ..Objective::default()
+        },
+    ]
+}
+
 #[test]
 fn the_bound_never_exceeds_the_final_value() {
     // Prefix sums of non-negative terms, as a run accumulates them.
     let mut r = Lcg(3);
     let ts = 1e-3;
-    for _ in 0..200 {
-        let mut sums = [0.0f64; 4];
-        let mut bounds = Vec::new();
-        for k in 0..500 {
-            for s in sums.iter_mut() {
-                *s += (k as f64 * ts) * (r.next() * 10f64.powf(6.0 * r.next() - 3.0));
+    let n = 500;
+    for o in objectives() {
+        for _ in 0..100 {
+            let mut sums = Sums::default();
+            let mut bounds = Vec::new();
+            let term = |r: &mut Lcg| r.next() * 10f64.powf(6.0 * r.next() - 3.0);
+            for k in 0..n {
+                for s in sums.itae.iter_mut() {
+                    *s += (k as f64 * ts) * term(&mut r);
+                }
+                for a in 0..3 {
+                    sums.u2[a] += term(&mut r);
+                    sums.du2[a] += term(&mut r) * 1e-4;
+                    sums.sat[a] += f64::from(u8::from(r.next() < 0.02));
+                }
+                sums.max_sync = sums.max_sync.max(term(&mut r));
+                bounds.push(o.bound(&sums, n, ts));
             }
-            bounds.push(contour_itae_bound(sums, ts));
+            let last = o.contour(&sums, n, ts, None);
+            assert!(bounds.windows(2).all(|w| w[0] <= w[1]), "{o:?}");
+            assert!(bounds.iter().all(|&b| b <= last), "{o:?}");
         }
-        let last = contour_itae(sums, ts);
-        assert!(bounds.windows(2).all(|w| w[0] <= w[1]));
-        assert!(bounds.iter().all(|&b| b <= last));
     }
     // A run that diverges later pays at least the floor.
     for n in [1usize, 2, 3, 10, 10_001, 1 << 20] {
@@ -71,12 +99,18 @@ fn spread_limits(plain: &[f64], r: &mut Lcg) -> Vec<f64> {
 fn rows_within_their_limits_keep_their_bits_and_stopped_rows_reach_them() {
     let mut r = Lcg(11);
     let mut seen = [0usize; 3]; // full below the limit, full at or above, stopped
-    for (sync, abort) in [
+    for ((sync, abort), objective) in [
         (Sync::Parallel, 225_000.0),
         (Sync::CrossCoupled, 300.0),
         (Sync::MasterSlave, 2_000.0),
-    ] {
-        let cfg = short(sync, abort);
+    ]
+    .into_iter()
+    .zip(objectives())
+    {
+        let cfg = Config {
+            objective,
+            ..short(sync, abort)
+        };
         let sim = Simulator::new(&cfg).unwrap();
         let scs = sim.scenarios(&CONTOUR_NAMES).unwrap();
         let rows = 23; // not a multiple of the lane count
@@ -198,18 +232,30 @@ fn tune_run(p: &GantryProblem, a: Algorithm, on: bool, budget: Budget) -> Run {
 
 #[test]
 fn tuning_with_and_without_abandoning_is_the_same_search() {
-    let cfg = short(Sync::CrossCoupled, 225_000.0);
-    let p = GantryProblem::named(&cfg, &CONTOUR_NAMES).unwrap();
-    for a in [
+    let algorithms = [
         Algorithm::Pso,
         Algorithm::Gwo,
         Algorithm::De,
         Algorithm::Iwo,
-    ] {
+    ];
+    // The paper's objective for every algorithm; the others for two each.
+    let [itae, effort, constrained] = objectives();
+    let cases = algorithms
+        .iter()
+        .map(|&a| (a, itae))
+        .chain([Algorithm::Pso, Algorithm::Iwo].map(|a| (a, effort)))
+        .chain([Algorithm::Gwo, Algorithm::De].map(|a| (a, constrained)));
+    for (a, objective) in cases {
+        let cfg = Config {
+            objective,
+            ..short(Sync::CrossCoupled, 225_000.0)
+        };
+        let p = GantryProblem::named(&cfg, &CONTOUR_NAMES).unwrap();
         // An evaluation cap that cuts a batch short, as a user's budget may.
         let budget = Budget::evaluations(190);
         let off = tune_run(&p, a, false, budget.clone());
         let on = tune_run(&p, a, true, budget);
+        let a = (a, objective.kind);
         assert_eq!(off.best(), on.best(), "{a:?}");
         assert_eq!(off.evaluations, on.evaluations, "{a:?}");
         assert_eq!(

@@ -649,3 +649,56 @@ fn tuned_scales_travel_with_the_best_parameters() {
     // The table prints the ITAE to four decimals.
     assert!(table.contains(&format!("{itae:.4}")), "{table}\n{itae}");
 }
+
+#[test]
+fn export_warns_for_a_chattering_controller_and_strict_refuses_it() {
+    let d = tmp("export-strict");
+    let cfg = write(&d, "paper.toml", "preset = \"paper\"\n");
+    // The paper's GWO gains chatter under the paper conventions.
+    let loud = d.join("loud");
+    let args = |out: &Path, params: &[&str], strict: bool| {
+        let mut a = vec!["export", "--config", &cfg];
+        a.extend_from_slice(params);
+        a.extend(["--out", out.to_str().unwrap()]);
+        if strict {
+            a.push("--strict");
+        }
+        a.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let gwo = ["--preset", "paper:GWO"];
+    let o = Command::new(BIN)
+        .args(args(&loud, &gwo, false))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("warning: exporting a chattering controller"),
+        "{err}"
+    );
+    let desc = std::fs::read_to_string(loud.join("gantry_fofpid.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&desc).unwrap();
+    assert_eq!(v["effort"]["chatter"], true);
+    let strict = d.join("strict");
+    let o = Command::new(BIN)
+        .args(args(&strict, &gwo, true))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--strict"));
+    assert!(!strict.join("gantry_fofpid.h").exists(), "nothing written");
+    // Small gains track slowly and smoothly: no warning, and --strict passes.
+    let names = gantry_rs::controller::Layout::of(&gantry_rs::Config::default()).names();
+    let body: Vec<String> = names.iter().map(|n| format!("\"{n}\": 0.1")).collect();
+    let params = write(&d, "slow.json", &format!("{{{}}}", body.join(", ")));
+    let smooth = d.join("smooth");
+    let o = Command::new(BIN)
+        .args(args(&smooth, &["--params", &params], true))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("warning"), "{err}");
+    let h = std::fs::read_to_string(smooth.join("gantry_fofpid.h")).unwrap();
+    assert!(h.contains("No chatter"), "{h}");
+}

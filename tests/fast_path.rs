@@ -5,6 +5,7 @@ use gantry_rs::config::Sync;
 use gantry_rs::contours::CONTOUR_NAMES;
 use gantry_rs::fractional::{IntegralMode, Method};
 use gantry_rs::fuzzy::{Aggregation, TNorm};
+use gantry_rs::objective::ObjectiveKind;
 use gantry_rs::plant::{DiscreteSiso, Realisation, TransferFunction};
 use gantry_rs::sim::lanes::{Isa, LaneGroup, SingleLoop, LANES};
 use gantry_rs::sim::Candidate;
@@ -32,6 +33,21 @@ fn bits(m: &Metrics) -> Vec<u64> {
     v.push(m.diverged as u64);
     v.push(m.diverged_at.map(|t| t.to_bits()).unwrap_or(u64::MAX));
     v.push(m.samples as u64);
+    let e = &m.effort;
+    let effort = [e.u_rms, e.du_rms, e.u_peak, e.saturation].concat();
+    v.extend(
+        effort
+            .into_iter()
+            .chain([
+                m.objective,
+                e.u_rms_all,
+                e.du_rms_all,
+                e.u_peak_all,
+                e.saturation_any,
+                e.effort_share,
+            ])
+            .map(f64::to_bits),
+    );
     v
 }
 
@@ -59,6 +75,14 @@ fn random_config(r: &mut Lcg) -> Config {
     c.fuzzy.aggregation = r.pick(&[Aggregation::Max, Aggregation::Sum]);
     c.axes.x.e_scale *= r.pick(&[0.5, 1.0, 2.0]);
     c.axes.ym.de_scale *= r.pick(&[0.5, 1.0, 2.0]);
+    c.objective.kind = r.pick(&[
+        ObjectiveKind::Itae,
+        ObjectiveKind::Effort,
+        ObjectiveKind::Constrained,
+    ]);
+    c.objective.u_weight = r.pick(&[0.0, 2.0]);
+    c.objective.max_sync = r.pick(&[0.0, 20.0]);
+    c.u_max = r.pick(&[10.0, 2.0]);
     if r.next() < 0.3 {
         // The paper conventions' Y coupling: zero models.
         c.plant.ms.num = vec![0.0];
@@ -253,6 +277,10 @@ fn lanes_on_different_contours_equal_scalar() {
     for case in 0..8 {
         let mut cfg = random_config(&mut r);
         cfg.abort_error = 3000.0;
+        if case == 0 {
+            // Constant feed gives the contours different lengths.
+            cfg.time_law = TimeLaw::ConstantFeed;
+        }
         let sim = Simulator::new(&cfg).unwrap();
         let names: [&str; LANES] = std::array::from_fn(|_| r.pick(&CONTOUR_NAMES));
         let sc = sim.scenarios(&names).unwrap();
@@ -260,7 +288,7 @@ fn lanes_on_different_contours_equal_scalar() {
         uneven += (len.iter().min() != len.iter().max()) as usize;
         let (loops, lanes) = random_lanes(&sim, &mut r);
         let m = lanes.run_each(std::array::from_fn(|l| &sc[l]));
-        let itae = lanes.run_itae_each(std::array::from_fn(|l| &sc[l]));
+        let itae = lanes.run_fitness_each(std::array::from_fn(|l| &sc[l]));
         for l in 0..LANES {
             let [scalar] = loops[l].run(&sc[l]);
             assert_eq!(
@@ -270,7 +298,7 @@ fn lanes_on_different_contours_equal_scalar() {
             );
             assert_eq!(
                 itae[l].to_bits(),
-                scalar.itae.to_bits(),
+                scalar.objective.to_bits(),
                 "case {case} lane {l}"
             );
         }
@@ -279,7 +307,7 @@ fn lanes_on_different_contours_equal_scalar() {
 }
 
 #[test]
-fn itae_only_lanes_equal_full_metrics() {
+fn fitness_only_lanes_equal_full_metrics() {
     let mut r = Lcg(11);
     for _ in 0..6 {
         let cfg = random_config(&mut r);
@@ -287,9 +315,9 @@ fn itae_only_lanes_equal_full_metrics() {
         let sc = sim.scenarios(&[r.pick(&CONTOUR_NAMES)]).unwrap();
         let (_, lanes) = random_lanes(&sim, &mut r);
         let full = lanes.run(&sc[0]);
-        let itae = lanes.run_itae(&sc[0]);
+        let fitness = lanes.run_fitness(&sc[0]);
         for l in 0..LANES {
-            assert_eq!(full[l].itae.to_bits(), itae[l].to_bits());
+            assert_eq!(full[l].objective.to_bits(), fitness[l].to_bits());
         }
     }
 }

@@ -76,5 +76,6 @@ def test_config_parameter_layout_comes_from_the_core():
     lo, hi = with_kc._sim.parameter_bounds()
     assert (lo[18], hi[18]) == tuple(with_kc.kc_bounds)
     assert g.ALGORITHMS == ("pso", "iwo", "gwo", "bbo", "de", "cmaes")
-    assert g.METRIC_KEYS[0] == "itae" and len(g.METRIC_KEYS) == 14
+    assert g.METRIC_KEYS[0] == "itae" and len(g.METRIC_KEYS) == 33
+    assert {"du_rms_ym", "saturation_fraction", "chatter", "objective"} <= set(g.METRIC_KEYS)
     assert "contour_error_std" in g.METRIC_KEYS

@@ -26,6 +26,7 @@ from .config import (
     Axes,
     AxisScale,
     Fuzzy,
+    Objective,
     Oustaloup,
     Plant,
     ScaleBounds,
@@ -56,13 +57,25 @@ from .optim import (
     tune_robust,
 )
 from .params import AxisGains, Params
-from .results import METRIC_KEYS, TRACE_COLUMNS, SimResult, evaluate, fitness, simulate
+from .results import (
+    CHATTER_DU_RMS,
+    CHATTER_SATURATION,
+    METRIC_KEYS,
+    TRACE_COLUMNS,
+    SimResult,
+    deployable,
+    evaluate,
+    fitness,
+    simulate,
+)
 from .runs import TuningRun, load_run
 
 __all__ = [
     "__version__",
     "CONTOUR_NAMES",
     "METRIC_KEYS",
+    "CHATTER_DU_RMS",
+    "CHATTER_SATURATION",
     "TRACE_COLUMNS",
     "GantryError",
     "ConfigError",
@@ -76,6 +89,7 @@ __all__ = [
     "AxisScale",
     "Axes",
     "ScaleBounds",
+    "Objective",
     "Plant",
     "TransferFunction",
     "Params",
@@ -91,6 +105,7 @@ __all__ = [
     "simulate",
     "evaluate",
     "fitness",
+    "deployable",
     "ALGORITHMS",
     "algorithms",
     "tune",

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import importlib.util
 import os
 import signal
@@ -22,6 +23,7 @@ from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 import polars as pl
 
+from . import _core
 from ._core import GantryError
 from .config import SimConfig
 
@@ -99,13 +101,21 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from .export import export_controller
+    import warnings
+
+    from .export import ChatterWarning, export_controller
     from .runs import load_run
 
     try:
-        e = export_controller(load_run(args.run), _output_dir(args.out), name=args.name)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ChatterWarning)
+            e = export_controller(
+                load_run(args.run), _output_dir(args.out), name=args.name, strict=args.strict
+            )
     except GantryError as e:
         raise UsageError(str(e)) from None
+    if e.not_deployable:
+        print(f"warning: exporting a {e.not_deployable}", file=sys.stderr)
     for path in (e.header, e.source, e.description, e.replay):
         print(path)
     return 0
@@ -318,6 +328,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     config = _config(args.config, args.conventions, "paper")
     if args.tune_scales:
         config = config.replace(tune_scales=True)
+    if args.objective is not None:
+        config = config.replace(
+            objective=dataclasses.replace(config.objective, kind=args.objective)
+        )
     try:
         spec = StudySpec(
             algorithms=tuple(a.strip().lower() for a in args.algorithms.split(",")),
@@ -428,6 +442,13 @@ def main(argv: Optional[List[str]] = None) -> int:
         "for timing the saving)",
     )
     r.add_argument(
+        "--objective",
+        choices=tuple(_core.OBJECTIVE_KINDS),
+        help="what the optimisers minimise: itae (the paper's, default), effort (ITAE + "
+        "du_weight x summed RMS du) or constrained (effort + penalties past the config's "
+        "limits); weights and limits from the config's [objective] (docs/objectives.md)",
+    )
+    r.add_argument(
         "--tune-scales",
         action="store_true",
         help="tune the nine normalisation scales (log10, over the config's scale_bounds) "
@@ -507,6 +528,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     x.add_argument("--out", default="controller", help="output directory (default: controller)")
     x.add_argument(
         "--name", default="gantry_fofpid", help="C symbol prefix and file stem (gantry_fofpid)"
+    )
+    x.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse (exit 2, nothing written) a controller that chatters or diverges on the "
+        "paper's contours; without it, a warning",
     )
     args = ap.parse_args(argv)
     commands = {

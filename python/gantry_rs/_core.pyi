@@ -13,7 +13,10 @@ __all__ = [
     "ALGORITHMS",
     "PAPER_ALGORITHMS",
     "AXIS_NAMES",
+    "CHATTER_DU_RMS",
+    "CHATTER_SATURATION",
     "CONTOUR_NAMES",
+    "OBJECTIVE_KINDS",
     "ConfigError",
     "ContourError",
     "Curve",
@@ -33,6 +36,7 @@ __all__ = [
     "__version__",
     "algorithm_defaults",
     "algorithm_settings",
+    "chatter_reason",
     "config_from_toml",
     "config_to_toml",
     "conventions_json",
@@ -65,6 +69,9 @@ __version__: str
 ALGORITHMS: List[str]
 PAPER_ALGORITHMS: List[str]
 METRIC_NAMES: List[str]
+CHATTER_DU_RMS: float
+CHATTER_SATURATION: float
+OBJECTIVE_KINDS: List[str]
 TRACE_COLUMNS: List[str]
 GAIN_NAMES: List[str]
 AXIS_NAMES: List[str]
@@ -116,7 +123,9 @@ def reference(
 def simulate(
     params: _F64, curve: Curve, sim: Simulator
 ) -> Tuple[Dict[str, _F64], Dict[str, object]]: ...
-def export_controller(params: _F64, sim: Simulator, name: str) -> Tuple[str, str, str, str]: ...
+def export_controller(
+    params: _F64, sim: Simulator, name: str
+) -> Tuple[str, str, str, str, Optional[str]]: ...
 def evaluate_contours(
     params: _F64,
     curves: List[Curve],
@@ -136,6 +145,7 @@ def metrics_batch(
     threads: Optional[int] = None,
     contour: bool = False,
 ) -> _F64: ...
+def chatter_reason(du_rms: List[float], saturation: float) -> Optional[str]: ...
 def open_loop(
     num: List[float], den: List[float], ts: float, u: _F64, realisation: str = "modal"
 ) -> _F64: ...

@@ -304,7 +304,7 @@ def _scaled_rows(vectors: np.ndarray, h: Hypothesis, z: np.ndarray) -> np.ndarra
 
 
 def _cells(m: np.ndarray, h: Hypothesis) -> np.ndarray:
-    """(..., 3) ATE, TESD, ITAE under ``h`` from metric arrays (..., 14)."""
+    """(..., 3) ATE, TESD, ITAE under ``h`` from metric arrays (..., len(METRIC_NAMES))."""
     it = m[..., _IDX["itae"]]
     if h.itae == "sum":
         parts = m[..., _ITAE_PARTS].sum(axis=-1)

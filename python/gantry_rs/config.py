@@ -28,6 +28,7 @@ __all__ = [
     "AxisScale",
     "Axes",
     "ScaleBounds",
+    "Objective",
     "Plant",
     "TransferFunction",
 ]
@@ -260,12 +261,44 @@ class ScaleBounds:
             object.__setattr__(self, f.name, (v[0], v[1]))
 
 
+_OBJ = _DEFAULTS["objective"]
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What the fitness minimises per contour; the fitness is its mean over
+    the contours (eq. 29), see docs/objectives.md.
+
+    ``kind``:
+
+    - ``"itae"`` (default): the paper's contour ITAE (eq. 20), nothing else;
+    - ``"effort"``: ITAE + ``du_weight`` x (sum over x, ym, ys of RMS du, V
+      per sample) + ``u_weight`` x (sum of RMS u, V);
+    - ``"constrained"``: ``"effort"`` + ``penalty`` x the summed relative
+      violations ``max(0, g / g_max - 1)`` of ``max_du_rms`` (V per sample,
+      each axis), ``max_saturation`` (fraction of samples, each axis) and
+      ``max_sync`` (um); a limit of 0 is no limit.
+
+    Every term only grows as a run goes on, so early abandoning stays exact
+    under each kind.
+    """
+
+    kind: str = _OBJ["kind"]
+    du_weight: float = _OBJ["du_weight"]
+    u_weight: float = _OBJ["u_weight"]
+    max_du_rms: float = _OBJ["max_du_rms"]
+    max_saturation: float = _OBJ["max_saturation"]
+    max_sync: float = _OBJ["max_sync"]
+    penalty: float = _OBJ["penalty"]
+
+
 _NESTED = {
     "oustaloup": Oustaloup,
     "fuzzy": Fuzzy,
     "axes": Axes,
     "scale_bounds": ScaleBounds,
     "plant": Plant,
+    "objective": Objective,
 }
 
 
@@ -301,6 +334,7 @@ class SimConfig:
     fuzzy: Fuzzy = field(default_factory=Fuzzy)
     axes: Axes = field(default_factory=Axes)
     plant: Plant = field(default_factory=Plant)
+    objective: Objective = field(default_factory=Objective)
 
     def __post_init__(self) -> None:
         for name, cls in _NESTED.items():
@@ -320,7 +354,7 @@ class SimConfig:
             elif not isinstance(v, cls):
                 raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {v!r}")
         _check_kinds(self)
-        for name in ("oustaloup", "fuzzy"):
+        for name in ("oustaloup", "fuzzy", "objective"):
             _check_kinds(getattr(self, name), f"{name}.")
         kb = self.kc_bounds
         if not isinstance(kb, (tuple, list)) or len(kb) != 2:

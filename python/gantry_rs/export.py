@@ -5,7 +5,11 @@ one config: ``<name>.h`` and ``<name>.c``, a self-contained C99 controller
 (one call per sample: measured positions in, three voltages out);
 ``<name>.json``, every coefficient of the same controller, for an
 implementation in another language; and ``<name>_replay.c``, a program that
-replays recorded samples through the C controller. The C and the JSON are
+replays recorded samples through the C controller. The header's comment
+block and the JSON's ``effort`` give the controller's control effort,
+simulated on the paper's four contours; a controller that chatters (or
+diverges) there is exported with a :class:`ChatterWarning`, or refused with
+``strict=True``. The C and the JSON are
 the simulator's controller exactly: compiled without floating-point
 contraction (``-ffp-contract=off``) the C step returns the simulator's
 voltages to the bit. docs/export.md describes the files and how to check
@@ -17,16 +21,23 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Mapping, Union
+from typing import Any, Dict, Mapping, Optional, Union
 
 from . import _core
 from .config import SimConfig, resolve_config
 from .results import ParamsLike, _params_vector
 from .runs import TuningRun
 
-__all__ = ["ControllerExport", "export_controller"]
+__all__ = ["ControllerExport", "export_controller", "ChatterWarning"]
+
+
+class ChatterWarning(UserWarning):
+    """An exported controller chatters (or diverges) on the paper's
+    contours: RMS du above ``CHATTER_DU_RMS`` V per sample on some axis, or
+    some axis saturated at more than ``CHATTER_SATURATION`` of the samples."""
 
 
 @dataclass(frozen=True)
@@ -45,9 +56,13 @@ class ControllerExport:
         ``<name>.json``: format, version, sample time, sync architecture and
         ``kc``, divergence limit, fuzzy inference, the parameter vector by
         name, per axis the normalised gains and both fractional operators'
-        coefficients in the form they run, and the whole config.
+        coefficients in the form they run, the control effort on the
+        paper's contours (``effort``) and the whole config.
     name : str
         The C symbols' prefix (``<name>_init``, ``<name>_step``).
+    not_deployable : str or None
+        Why the controller should not go to a drive (it chatters or diverges
+        on some paper contour; the worst case), or None.
     """
 
     header: Path
@@ -55,6 +70,7 @@ class ControllerExport:
     description: Path
     replay: Path
     name: str
+    not_deployable: Optional[str] = None
 
     def coefficients(self) -> Dict[str, Any]:
         """The JSON description, parsed (floats exactly as the simulator's)."""
@@ -80,6 +96,7 @@ def export_controller(
     out_dir: Union[str, Path],
     config: Union[SimConfig, Mapping[str, Any], None] = None,
     name: str = "gantry_fofpid",
+    strict: bool = False,
 ) -> ControllerExport:
     """Write the controller of ``params`` under ``config`` as C99 and JSON.
 
@@ -96,6 +113,9 @@ def export_controller(
         realisation, the integral mode, the fuzzy inference, the sync
         architecture and ``kc``, the scales and the saturation.
     name : the C symbols' prefix and the files' stem; a C identifier.
+    strict : refuse (raise :class:`ParamsError`, write nothing) a controller
+        that chatters or diverges on the paper's contours; by default it is
+        written with a :class:`ChatterWarning`.
 
     Returns
     -------
@@ -106,8 +126,11 @@ def export_controller(
     ConfigError
         ``name`` is not a C identifier, or the config is invalid.
     ParamsError
-        The parameters do not fit the config's layout.
+        The parameters do not fit the config's layout, or ``strict`` and the
+        controller chatters.
     """
+    if not isinstance(strict, bool):
+        raise TypeError(f"strict: expected True or False, got {strict!r}")
     if isinstance(params, TuningRun):
         if config is not None:
             raise TypeError("config: a TuningRun brings its own config; pass config=None")
@@ -120,7 +143,11 @@ def export_controller(
     else:
         cfg = resolve_config(config)
         vector = _params_vector(params)
-    texts = _core.export_controller(vector, cfg._sim, name)  # type: ignore[attr-defined]
+    *texts, why = _core.export_controller(vector, cfg._sim, name)  # type: ignore[attr-defined]
+    if why is not None:
+        if strict:
+            raise _core.ParamsError(f"params: strict export refuses a {why}; nothing written")
+        warnings.warn(f"exporting a {why}", ChatterWarning, stacklevel=2)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = ControllerExport(
@@ -129,6 +156,7 @@ def export_controller(
         description=out / f"{name}.json",
         replay=out / f"{name}_replay.c",
         name=name,
+        not_deployable=why,
     )
     for path, text in zip((paths.header, paths.source, paths.description, paths.replay), texts):
         _write(path, text)

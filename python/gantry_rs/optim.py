@@ -22,7 +22,7 @@ import polars as pl
 
 from . import _core
 from ._core import ConfigError, ParamsError
-from .config import SimConfig, _check_finite, resolve_config
+from .config import Objective, SimConfig, _check_finite, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
 from .params import _DIM, _SCALE_ENTRIES, BOUNDS, Params
 from .results import _contours, evaluate
@@ -348,6 +348,7 @@ def tune(
     checkpoint: Union[str, os.PathLike, None] = None,
     checkpoint_every: int = 10,
     early_abandoning: bool = True,
+    objective: Union[str, Objective, Mapping[str, Any], None] = None,
     **settings: Any,
 ) -> TuneResult:
     """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo' (the
@@ -356,8 +357,9 @@ def tune(
     Parameters
     ----------
     algorithm : str
-    contours : contour names or Nurbs curves; the fitness is the mean ITAE
-        over them (eq. 29).
+    contours : contour names or Nurbs curves; the fitness is the mean of the
+        contour objective over them (eq. 29; the ITAE under the paper's
+        objective).
     config : SimConfig or dict; with ``tune_kc=True`` the cross-coupling gain
         is a 19th parameter in ``kc_bounds``; with ``tune_scales=True`` the
         nine normalisation scales follow, in log10 over ``scale_bounds``
@@ -400,12 +402,17 @@ def tune(
         without it; only the history's ``mean`` and ``std`` change (they
         leave the abandoned evaluations out). BBO and CMA-ES rank every
         candidate and are evaluated whole.
+    objective : what to minimise, replacing ``config.objective``: a kind
+        (``"itae"``, ``"effort"``, ``"constrained"``, with the config's
+        weights and limits), an :class:`Objective` or a dict of its fields
+        (docs/objectives.md). None: the config's (the paper's ITAE unless
+        it says otherwise).
     **settings : the algorithm's own settings (see :func:`algorithms`).
 
     Ctrl-C raises KeyboardInterrupt between iterations (after writing the
     checkpoint, when there is one).
     """
-    cfg = resolve_config(config)
+    cfg = with_objective(resolve_config(config), objective)
     _check_budget(iterations, seed, max_evaluations, target, time_limit)
     sj = _settings_json(algorithm, population, settings)
     curves = _contours(contours, cfg)
@@ -446,6 +453,26 @@ def tune(
         _flag(early_abandoning, "early_abandoning"),
     )
     return _tune_result(d, algorithm.lower(), int(seed), cfg, curves)
+
+
+def with_objective(
+    cfg: SimConfig, objective: Union[str, Objective, Mapping[str, Any], None]
+) -> SimConfig:
+    """``cfg`` with its objective replaced by ``objective``: a kind name (the
+    config's weights and limits kept), an :class:`Objective`, a dict of its
+    fields (the rest from the config's) or None (``cfg`` unchanged)."""
+    if objective is None:
+        return cfg
+    if isinstance(objective, str):
+        return cfg.replace(objective=dataclasses.replace(cfg.objective, kind=objective))
+    if isinstance(objective, Objective):
+        return cfg.replace(objective=objective)
+    if isinstance(objective, Mapping):
+        return cfg.replace(objective={**dataclasses.asdict(cfg.objective), **objective})
+    raise ConfigError(
+        f"objective: expected a kind ({', '.join(_core.OBJECTIVE_KINDS)}), an Objective or a "
+        f"dict, got {objective!r}"
+    )
 
 
 def _flag(v: Any, name: str) -> bool:

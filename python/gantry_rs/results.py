@@ -14,10 +14,25 @@ from .config import SimConfig, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
 from .params import _DIM, _SCALE_ENTRIES, Params
 
-__all__ = ["SimResult", "simulate", "evaluate", "fitness", "METRIC_KEYS", "TRACE_COLUMNS"]
+__all__ = [
+    "SimResult",
+    "simulate",
+    "evaluate",
+    "fitness",
+    "deployable",
+    "METRIC_KEYS",
+    "TRACE_COLUMNS",
+    "CHATTER_DU_RMS",
+    "CHATTER_SATURATION",
+]
 
 METRIC_KEYS = tuple(_core.METRIC_NAMES)
 TRACE_COLUMNS = tuple(_core.TRACE_COLUMNS)
+#: RMS du (V per sample) above which a run chatters, on any axis.
+CHATTER_DU_RMS: float = _core.CHATTER_DU_RMS
+#: Fraction of samples with some axis saturated above which a run chatters.
+CHATTER_SATURATION: float = _core.CHATTER_SATURATION
+_FLAGS = ("diverged", "chatter")
 
 ParamsLike = Union[Params, Sequence[float], np.ndarray]
 ContourLike = Union[str, Nurbs]
@@ -39,7 +54,17 @@ class SimResult:
         itae_sync, ate, tesd, max_sync, max_error, contour_error_mean,
         contour_error_max, contour_error_std (um; the contour error is the
         distance from the carriage to the curve), diverged (bool),
-        diverged_at (s or None).
+        diverged_at (s or None); objective (the contour's term of the
+        fitness under ``config.objective``: ``itae`` under the paper's); the
+        control effort (docs/objectives.md) per axis and overall:
+        ``u_rms_<axis>``, ``u_rms`` (V), ``du_rms_<axis>``, ``du_rms`` (V per
+        sample, ``du_k = u_k - u_{k-1}`` from rest), ``u_peak_<axis>``,
+        ``u_peak`` (V), ``saturation_fraction_<axis>`` and
+        ``saturation_fraction`` (of samples with some axis at ``u_max``),
+        ``effort_share`` (the master's share of the Y effort, sum u_M^2 over
+        sum u_M^2 + u_S^2) and ``chatter`` (bool: RMS du above
+        :data:`CHATTER_DU_RMS` on some axis, or saturation above
+        :data:`CHATTER_SATURATION` of the samples); see :func:`deployable`.
     contour : Nurbs
     config : SimConfig
     params : numpy.ndarray
@@ -149,8 +174,10 @@ def evaluate(
 
     With one parameter set (Params or a 1-D vector) returns a DataFrame with
     one row per contour (column ``contour`` plus every metric) and a last row
-    ``contour == "average"`` holding the mean over the contours; its ``itae``
-    is the fitness of eq. 29.
+    ``contour == "average"`` holding the mean over the contours (``diverged``
+    and ``chatter``: whether any contour did); its ``objective`` is the
+    fitness of eq. 29 under ``config.objective`` (the mean ``itae`` under
+    the paper's).
 
     With a 2-D array (population, 18|19) returns the fitness of each row as a
     numpy array, computed in parallel with rayon (``threads`` sets the pool
@@ -171,7 +198,7 @@ def evaluate(
     )
     avg = {"contour": "average"}
     for k in METRIC_KEYS:
-        if k == "diverged":
+        if k in _FLAGS:
             avg[k] = bool(df[k].any())
         elif k == "diverged_at":
             avg[k] = df[k].min()
@@ -181,7 +208,28 @@ def evaluate(
 
 
 def _dtype(k: str) -> Any:
-    return pl.Boolean if k == "diverged" else pl.Float64
+    return pl.Boolean if k in _FLAGS else pl.Float64
+
+
+def deployable(metrics: Mapping[str, Any]) -> Tuple[bool, str]:
+    """Whether a run's controller could go to a drive, and why not: ``(True,
+    "")``, or ``(False, reason)`` when the run diverged or chatters (RMS du
+    above :data:`CHATTER_DU_RMS` V per sample on some axis, or some axis
+    saturated at more than :data:`CHATTER_SATURATION` of the samples).
+
+    ``metrics`` is :attr:`SimResult.metrics` or a row of :func:`evaluate`
+    (a dict with the effort keys).
+    """
+    missing = [k for k in ("diverged", "du_rms_x", "saturation_fraction") if k not in metrics]
+    if missing:
+        raise TypeError(
+            f"metrics: missing {missing[0]!r}; pass SimResult.metrics or a row of evaluate()"
+        )
+    if metrics["diverged"]:
+        return False, "diverged"
+    du = [float(metrics[f"du_rms_{a}"]) for a in ("x", "ym", "ys")]
+    reason = _core.chatter_reason(du, float(metrics["saturation_fraction"]))
+    return (reason is None, reason or "")
 
 
 def fitness(
@@ -189,7 +237,8 @@ def fitness(
     contours: Union[ContourLike, Sequence[ContourLike]] = CONTOUR_NAMES,
     config: Union[SimConfig, Mapping[str, Any], None] = None,
 ) -> float:
-    """The fitness of eq. 29: mean contour ITAE (no contour errors computed)."""
+    """The fitness of eq. 29: the mean contour objective (``config.objective``;
+    the contour ITAE under the paper's), no contour errors computed."""
     cfg = resolve_config(config)
     v = _params_vector(params)
     return float(evaluate(v[None, :], contours, cfg)[0])

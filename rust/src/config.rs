@@ -6,6 +6,7 @@ use crate::contours::Variant;
 use crate::error::{check_positive, Error, ErrorKind, Result};
 use crate::fractional::{IntegralMode, OustaloupConfig};
 use crate::fuzzy::FuzzyConfig;
+use crate::objective::Objective;
 use crate::plant::{PlantConfig, RealisationChoice};
 use crate::trajectory::TimeLaw;
 use serde::{Deserialize, Serialize};
@@ -198,6 +199,8 @@ pub struct Config {
     pub fuzzy: FuzzyConfig,
     pub axes: Axes,
     pub plant: PlantConfig,
+    /// What the fitness minimises per contour (the paper's ITAE by default).
+    pub objective: Objective,
 }
 
 impl Default for Config {
@@ -224,6 +227,7 @@ impl Default for Config {
             fuzzy: FuzzyConfig::default(),
             axes: Axes::default(),
             plant: PlantConfig::default(),
+            objective: Objective::default(),
         }
     }
 }
@@ -279,6 +283,7 @@ impl Config {
             check_positive(c, &format!("axes.{name}.u_scale"), a.u_scale)?;
         }
         self.plant.validate()?;
+        self.objective.validate()?;
         Ok(())
     }
 

@@ -14,6 +14,7 @@
 //! decimals), so nothing is lost in the text.
 
 use crate::config::Config;
+use crate::contours::CONTOUR_NAMES;
 use crate::controller::{AxisController, Fofpid, Layout, Params};
 use crate::error::{Error, Result};
 use crate::fractional::FracOp;
@@ -39,6 +40,141 @@ pub struct Export {
     /// `<name>_replay.c`: a program that replays recorded samples (CSV on
     /// stdin) through the controller, for checking it on a machine's compiler.
     pub replay: String,
+    /// The controller's control effort, simulated on the paper's four
+    /// contours under the config (written into the JSON and the header).
+    pub effort: EffortCheck,
+}
+
+/// The effort of an exported controller on the paper's contours, and
+/// whether it is fit for a drive.
+#[derive(Debug, Clone)]
+pub struct EffortCheck {
+    /// Each contour's metrics (reference loop), in [`CONTOUR_NAMES`] order.
+    pub contours: Vec<(&'static str, crate::Metrics)>,
+    /// Why the controller should not go to a drive (it chatters or
+    /// diverges on some contour, the worst case over the contours), or
+    /// `None`.
+    pub not_deployable: Option<String>,
+}
+
+impl EffortCheck {
+    /// Simulate `p` under `sim`'s config on the paper's contours.
+    pub fn of(sim: &Simulator, p: &Params) -> Result<EffortCheck> {
+        let mut contours = Vec::new();
+        for name in CONTOUR_NAMES {
+            let sc = crate::sim::Scenario::named(name, &sim.cfg)?;
+            contours.push((name, sim.run(p, &sc, None)?));
+        }
+        let diverged: Vec<&str> = contours
+            .iter()
+            .filter(|(_, m)| m.diverged)
+            .map(|(n, _)| *n)
+            .collect();
+        let worst = |f: &dyn Fn(&crate::Metrics) -> f64| {
+            contours.iter().map(|(_, m)| f(m)).fold(0.0, f64::max)
+        };
+        let du = [0, 1, 2].map(|a| worst(&|m| m.effort.du_rms[a]));
+        let sat = worst(&|m| m.effort.saturation_any);
+        let mut why: Vec<String> = Vec::new();
+        if !diverged.is_empty() {
+            why.push(format!("diverges on {}", diverged.join(", ")));
+        }
+        why.extend(crate::metrics::chatter_reason(du, sat));
+        Ok(EffortCheck {
+            contours,
+            not_deployable: (!why.is_empty()).then(|| {
+                format!(
+                    "chattering controller (worst over the paper's contours): {}",
+                    why.join("; ")
+                )
+            }),
+        })
+    }
+
+    fn json(&self) -> Value {
+        let per: serde_json::Map<String, Value> = self
+            .contours
+            .iter()
+            .map(|(n, m)| {
+                let e = &m.effort;
+                let axes = |v: [f64; 3]| json!({"x": v[0], "ym": v[1], "ys": v[2]});
+                (
+                    n.to_string(),
+                    json!({
+                        "ate": m.ate,
+                        "max_sync": m.max_sync,
+                        "diverged": m.diverged,
+                        "u_rms": axes(e.u_rms),
+                        "du_rms": axes(e.du_rms),
+                        "u_peak": axes(e.u_peak),
+                        "saturation_fraction": axes(e.saturation),
+                        "saturation_fraction_any": e.saturation_any,
+                        "effort_share": e.effort_share,
+                        "chatter": e.chatter(),
+                    }),
+                )
+            })
+            .collect();
+        json!({
+            "contours": per,
+            "chatter": self.not_deployable.is_some(),
+            "reason": self.not_deployable,
+            "thresholds": {
+                "du_rms": crate::metrics::CHATTER_DU_RMS,
+                "saturation_fraction": crate::metrics::CHATTER_SATURATION,
+            },
+            "units": {"u": "V", "du": "V per sample", "sync": "um", "ate": "um"},
+        })
+    }
+
+    /// The header's comment lines: a table of the effort per contour and
+    /// the verdict.
+    fn comment(&self) -> String {
+        let mut s = String::from(
+            " * Control effort, simulated on the paper's contours under the export's config
+              * (RMS du in V per sample; u in V; ATE and max sync in um):
+              *   contour  RMS du x/ym/ys          RMS u x/ym/ys         sat %   ATE     max sync
+",
+        );
+        for (n, m) in &self.contours {
+            let e = &m.effort;
+            let _ = writeln!(
+                s,
+                " *   {n:<7}  {:.3}/{:.3}/{:.3}  {:>6.2}/{:.2}/{:.2}  {:>6.2}  {:>6.2}  {:>7.2}{}",
+                e.du_rms[0],
+                e.du_rms[1],
+                e.du_rms[2],
+                e.u_rms[0],
+                e.u_rms[1],
+                e.u_rms[2],
+                100.0 * e.saturation_any,
+                m.ate,
+                m.max_sync,
+                if m.diverged { "  diverged" } else { "" },
+            );
+        }
+        match &self.not_deployable {
+            Some(why) => {
+                let _ = writeln!(
+                    s,
+                    " *
+ * WARNING: {why}.
+ * Do not run it on a machine."
+                );
+            }
+            None => {
+                let _ = writeln!(
+                    s,
+                    " *
+ * No chatter: RMS du <= {} V per sample on every axis and saturation at
+                      * <= {} % of samples, on every contour.",
+                    crate::metrics::CHATTER_DU_RMS,
+                    100.0 * crate::metrics::CHATTER_SATURATION
+                );
+            }
+        }
+        s
+    }
 }
 
 /// Axis names in the step's order, and what each controller acts on.
@@ -122,23 +258,25 @@ fn op_json(op: &FracOp) -> Value {
 pub fn export(sim: &Simulator, p: &Params, name: &str) -> Result<Export> {
     check_name(name)?;
     let (cand, cfg) = (sim.candidate(p)?, &sim.cfg);
-    let json = description(&cand, cfg, p)?;
+    let effort = EffortCheck::of(sim, p)?;
+    let json = description(&cand, cfg, p, &effort)?;
     let max_n = fofpids(&cand)
         .iter()
         .flat_map(|f| [f.d_mu.sections.len(), f.i_lambda.sections.len()])
         .max()
         .unwrap_or(0);
-    let header = header(name, cfg, max_n, p);
+    let header = header(name, cfg, max_n, p, &effort);
     let source = source(name, &cand, cfg);
     Ok(Export {
         header,
         source,
         json,
         replay: replay(name),
+        effort,
     })
 }
 
-fn description(cand: &Candidate, cfg: &Config, p: &Params) -> Result<String> {
+fn description(cand: &Candidate, cfg: &Config, p: &Params, effort: &EffortCheck) -> Result<String> {
     let layout = p.layout();
     let names = layout.names();
     let vector = p.to_vector();
@@ -181,12 +319,13 @@ fn description(cand: &Candidate, cfg: &Config, p: &Params) -> Result<String> {
         },
         "parameters": names.iter().zip(&vector).map(|(n, v)| json!([n, v])).collect::<Vec<_>>(),
         "axes": axes,
+        "effort": effort.json(),
         "config": serde_json::to_value(cfg).map_err(|e| Error::config("config", e.to_string()))?,
     });
     serde_json::to_string_pretty(&doc).map_err(|e| Error::config("config", e.to_string()))
 }
 
-fn header(name: &str, cfg: &Config, max_n: usize, p: &Params) -> String {
+fn header(name: &str, cfg: &Config, max_n: usize, p: &Params, effort: &EffortCheck) -> String {
     let up = name.to_ascii_uppercase();
     let layout: Layout = p.layout();
     let mut gains = String::new();
@@ -204,7 +343,8 @@ fn header(name: &str, cfg: &Config, max_n: usize, p: &Params) -> String {
  * rounding level.
  *
  * Parameters:
-{gains} */
+{gains} *
+{effort} */
 #ifndef {up}_H
 #define {up}_H
 
@@ -265,6 +405,7 @@ int {name}_step({name}_state *st, double rx, double ry, double x, double ym, dou
         max_n = max_n.max(1),
         abort = cfg.abort_error,
         pad = " ".repeat(name.len() + 10),
+        effort = effort.comment(),
     )
 }
 

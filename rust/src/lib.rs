@@ -16,6 +16,7 @@ pub mod fuzzy;
 pub mod identify;
 pub mod metrics;
 pub mod nurbs;
+pub mod objective;
 pub mod optim;
 pub mod plant;
 pub mod presets;

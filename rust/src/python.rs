@@ -380,16 +380,28 @@ fn reference<'py>(
 }
 
 /// The controller of `params` under `sim`'s config as (C header, C source,
-/// JSON description, C replay program), symbols prefixed `name`.
+/// JSON description, C replay program, why it should not go to a drive or
+/// None), symbols prefixed `name`.
 #[pyfunction]
+#[allow(clippy::type_complexity)]
 fn export_controller(
+    py: Python<'_>,
     params: PyReadonlyArray1<'_, f64>,
     sim: PyRef<'_, PySimulator>,
     name: &str,
-) -> Res<(String, String, String, String)> {
+) -> Res<(String, String, String, String, Option<String>)> {
     let p = params_from(&sim.sim, slice1(&params, "params")?)?;
-    let e = crate::export::export(&sim.sim, &p, name).map_err(to_py)?;
-    Ok((e.header, e.source, e.json, e.replay))
+    let s: &PySimulator = &sim;
+    let e = py
+        .detach(|| crate::export::export(&s.sim, &p, name))
+        .map_err(to_py)?;
+    Ok((
+        e.header,
+        e.source,
+        e.json,
+        e.replay,
+        e.effort.not_deployable,
+    ))
 }
 
 /// One closed-loop run: (trace columns dict, metrics dict).
@@ -538,7 +550,7 @@ fn population_rows(
 }
 
 /// Every metric of each row of `population` on each contour, as an array
-/// (rows, contours, 14) in `METRIC_NAMES` order (`diverged` as 0 or 1,
+/// (rows, contours, len(METRIC_NAMES)) in `METRIC_NAMES` order (`diverged` as 0 or 1,
 /// `diverged_at` NaN when the run did not diverge). The contour errors need
 /// a trace and a projection per sample (about 4 times the run's cost):
 /// computed with `contour=True`, NaN otherwise. Runs in parallel over rows
@@ -598,6 +610,13 @@ fn metrics_batch<'py>(
     let arr = numpy::PyArray1::from_vec(py, out);
     arr.reshape([rows, scs.len(), nm])
         .map_err(|e| ConfigError::new_err(format!("metrics: {e}")))
+}
+
+/// Why a run with per-axis RMS du `du_rms` (x, ym, ys; V per sample) and
+/// saturation fraction `saturation` chatters, or None.
+#[pyfunction]
+fn chatter_reason(du_rms: [f64; 3], saturation: f64) -> Option<String> {
+    crate::metrics::chatter_reason(du_rms, saturation)
 }
 
 /// Open-loop ZOH response of `num/den` to the voltage sequence `u`, the
@@ -1221,6 +1240,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PlantError", py.get_type::<PlantError>())?;
     m.add("TRACE_COLUMNS", TRACE_COLUMNS.to_vec())?;
     m.add("METRIC_NAMES", crate::metrics::METRIC_NAMES.to_vec())?;
+    m.add("CHATTER_DU_RMS", crate::metrics::CHATTER_DU_RMS)?;
+    m.add(
+        "OBJECTIVE_KINDS",
+        crate::objective::ObjectiveKind::NAMES.to_vec(),
+    )?;
+    m.add("CHATTER_SATURATION", crate::metrics::CHATTER_SATURATION)?;
     m.add("ALGORITHMS", ALGORITHMS.to_vec())?;
     m.add("PAPER_ALGORITHMS", PAPER_ALGORITHMS.to_vec())?;
     m.add("GAIN_NAMES", controller::GAIN_NAMES.to_vec())?;
@@ -1243,6 +1268,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
     m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(chatter_reason, m)?)?;
     m.add_function(wrap_pyfunction!(open_loop, m)?)?;
     m.add_function(wrap_pyfunction!(frac_form, m)?)?;
     m.add_function(wrap_pyfunction!(velocity_gain, m)?)?;

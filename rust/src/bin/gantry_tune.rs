@@ -134,6 +134,10 @@ enum Cmd {
         /// The C symbols' prefix and the files' stem.
         #[arg(long, default_value = "gantry_fofpid")]
         name: String,
+        /// Refuse (exit 2, nothing written) a controller that chatters or
+        /// diverges on the paper's contours; without it, a warning.
+        #[arg(long)]
+        strict: bool,
     },
     /// Config helpers.
     Config {
@@ -256,7 +260,8 @@ fn main() -> ExitCode {
             source,
             out,
             name,
-        } => export(config.as_deref(), &source, &out, &name),
+            strict,
+        } => export(config.as_deref(), &source, &out, &name, strict),
         Cmd::Config { print_default } => {
             if print_default {
                 say!("{}", DEFAULT_RUN_FILE.trim_end());
@@ -476,11 +481,25 @@ fn simulate(
     Ok(())
 }
 
-fn export(config: Option<&Path>, src: &ParamsSource, out: &Path, name: &str) -> Result<(), Fail> {
+fn export(
+    config: Option<&Path>,
+    src: &ParamsSource,
+    out: &Path,
+    name: &str,
+    strict: bool,
+) -> Result<(), Fail> {
     let rc = load_run_config(config)?;
     let p = load_params(src)?;
     let sim = Simulator::new(&rc.sim)?;
     let e = gantry_rs::export::export(&sim, &p, name)?;
+    if let Some(why) = &e.effort.not_deployable {
+        if strict {
+            return Err(Fail::Usage(format!(
+                "export --strict: refusing a {why}; nothing written"
+            )));
+        }
+        eprintln!("warning: exporting a {why}");
+    }
     std::fs::create_dir_all(out).map_err(|e| io(e, out))?;
     for (file, text) in [
         (format!("{name}.h"), &e.header),

@@ -17,7 +17,8 @@ use super::scenario::Scenario;
 use super::step::{self, Candidate};
 use crate::config::{Config, Sync};
 use crate::controller::{ControllerLanes, ControllerLanesState};
-use crate::metrics::{Accumulator, Metrics};
+use crate::metrics::{saturated, Accumulator, Metrics, Sums};
+use crate::objective::Objective;
 use crate::plant::{DiscretePlant, PlantLanes};
 use crate::select::select;
 
@@ -88,6 +89,8 @@ pub struct Lanes<const N: usize, const C: usize, const B: usize> {
     kc: [f64; C],
     ts: f64,
     abort: f64,
+    u_max: f64,
+    objective: Objective,
     isa: Isa,
 }
 
@@ -111,6 +114,8 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             kc: cands.map(|c| c.kc),
             ts: cfg.ts,
             abort: cfg.abort_error,
+            u_max: cfg.u_max,
+            objective: cfg.objective,
             isa: Isa::detect(),
         })
     }
@@ -134,30 +139,33 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         self.dispatch::<true, false>(scs, None).0
     }
 
-    /// Only each candidate's contour ITAE (the fitness's term), the same bits
-    /// as `run(sc)[c].itae`; skips the other accumulators.
-    pub fn run_itae(&self, sc: &Scenario) -> [f64; C] {
-        self.run_itae_each([sc; C])
+    /// Only each candidate's contour term of the fitness (its contour ITAE
+    /// under the paper's objective), the same bits as `run(sc)[c].objective`;
+    /// skips the accumulators the objective does not read.
+    pub fn run_fitness(&self, sc: &Scenario) -> [f64; C] {
+        self.run_fitness_each([sc; C])
     }
 
-    /// [`Lanes::run_itae`] with candidate `c` on `scs[c]`.
-    pub fn run_itae_each(&self, scs: [&Scenario; C]) -> [f64; C] {
-        self.dispatch::<false, false>(scs, None).0.map(|m| m.itae)
+    /// [`Lanes::run_fitness`] with candidate `c` on `scs[c]`.
+    pub fn run_fitness_each(&self, scs: [&Scenario; C]) -> [f64; C] {
+        self.dispatch::<false, false>(scs, None)
+            .0
+            .map(|m| m.objective)
     }
 
-    /// Each candidate's contour ITAE, candidate `c` on `scs[c]`, as
-    /// [`Lanes::run_itae_each`], or `None` for a candidate stopped early by
+    /// Each candidate's contour term, candidate `c` on `scs[c]`, as
+    /// [`Lanes::run_fitness_each`], or `None` for a candidate stopped early by
     /// `cut` (see [`Cut`]): every [`CUT_EVERY`] samples, once its bound
     /// reaches its limit. The second array holds the samples each stopped
     /// candidate had run.
-    pub fn run_itae_cut(
+    pub fn run_fitness_cut(
         &self,
         scs: [&Scenario; C],
         cut: &Cut<C>,
     ) -> ([Option<f64>; C], [usize; C]) {
         let (m, cut_at) = self.dispatch::<false, true>(scs, Some(cut));
         (
-            std::array::from_fn(|l| cut_at[l].is_none().then_some(m[l].itae)),
+            std::array::from_fn(|l| cut_at[l].is_none().then_some(m[l].objective)),
             cut_at.map(|k| k.unwrap_or(0)),
         )
     }
@@ -239,9 +247,30 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         let start = scs.map(|sc| sc.start());
         let ts = self.ts;
         let abort = self.abort;
-        let mut acc: [Accumulator; C] = std::array::from_fn(|_| Accumulator::new());
-        // ITAE sums of the fitness-only run, per error and lane.
+        let u_max = self.u_max;
+        let objective = self.objective;
+        let effort = objective.needs_effort();
+        let mut acc: [Accumulator; C] = std::array::from_fn(|_| Accumulator::new(u_max));
+        // The fitness-only run's sums, per lane (as [`Sums`] holds them):
+        // ITAE per error, and where the objective reads them the effort's.
         let mut itae = [[0.0f64; C]; 4];
+        let mut u2 = [[0.0f64; C]; 3];
+        let mut du2 = [[0.0f64; C]; 3];
+        let mut sat = [[0.0f64; C]; 3];
+        let mut max_sync = [0.0f64; C];
+        let mut u_prev = [[0.0f64; C]; 3];
+        let sums = |l: usize,
+                    itae: &[[f64; C]; 4],
+                    u2: &[[f64; C]; 3],
+                    du2: &[[f64; C]; 3],
+                    sat: &[[f64; C]; 3],
+                    max_sync: &[f64; C]| Sums {
+            itae: [0, 1, 2, 3].map(|j| itae[j][l]),
+            u2: [0, 1, 2].map(|a| u2[a][l]),
+            du2: [0, 1, 2].map(|a| du2[a][l]),
+            sat: [0, 1, 2].map(|a| sat[a][l]),
+            max_sync: max_sync[l],
+        };
         // Select masks: all ones while the lane runs (it has neither stopped
         // nor reached the end of its reference).
         let mut live = [u64::MAX; C];
@@ -325,7 +354,8 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             if ALL_METRICS {
                 for l in 0..C {
                     if live[l] != 0 {
-                        acc[l].add(t, s[l].ex, s[l].em, s[l].es, s[l].esync);
+                        let u = [ux[l], um[l], us[l]];
+                        acc[l].add(t, s[l].ex, s[l].em, s[l].es, s[l].esync, u);
                     }
                 }
             } else {
@@ -342,10 +372,31 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                         sum[l] += select(live[l], t * e[l].abs(), 0.0);
                     }
                 }
+                if effort {
+                    // [`Sums::add_effort`], lane-wise.
+                    let uu = [ux, um, us];
+                    for a in 0..3 {
+                        for l in 0..C {
+                            let u = uu[a][l];
+                            let du = u - u_prev[a][l];
+                            u2[a][l] += select(live[l], u * u, 0.0);
+                            du2[a][l] += select(live[l], du * du, 0.0);
+                            sat[a][l] += select(live[l], saturated(u, u_max), 0.0);
+                        }
+                    }
+                    u_prev = uu;
+                    for l in 0..C {
+                        max_sync[l] = max_sync[l].max(select(live[l], s[l].esync.abs(), 0.0));
+                    }
+                }
                 if CUT && (k + 1) % CUT_EVERY == 0 {
                     if let Some(c) = cut {
                         for l in 0..C {
-                            if live[l] != 0 && c.reached(l, [0, 1, 2, 3].map(|j| itae[j][l]), ts) {
+                            if live[l] == 0 {
+                                continue;
+                            }
+                            let partial = sums(l, &itae, &u2, &du2, &sat, &max_sync);
+                            if c.reached(l, objective.bound(&partial, len[l], ts)) {
                                 live[l] = 0;
                                 cut_at[l] = Some(k + 1);
                                 alive -= 1;
@@ -365,9 +416,10 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                 // cut or ended, so a lane that did none of these recorded all
                 // its samples.
                 let samples = stopped[l].unwrap_or(len[l]);
-                acc[l] = Accumulator::from_itae([0, 1, 2, 3].map(|j| itae[j][l]), samples);
+                let all = sums(l, &itae, &u2, &du2, &sat, &max_sync);
+                acc[l] = Accumulator::from_sums(all, samples, u_max);
             }
-            acc[l].finish(ts, len[l], stopped[l])
+            acc[l].finish(ts, len[l], stopped[l], &objective)
         });
         (metrics, cut_at)
     }
@@ -378,10 +430,10 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
 pub const CUT_EVERY: usize = 128;
 
 /// Early abandoning of a fitness run on one of several contours: candidate
-/// `l`'s fitness will be `(prior[l] + itae + later contours' ITAE) / count`,
-/// summed in that order, and its search only needs it if it is below
-/// `limit[l]`. From a contour ITAE's lower bound
-/// ([`contour_itae_bound`](crate::metrics::contour_itae_bound)) the same
+/// `l`'s fitness will be `(prior[l] + J + later contours' J) / count`, `J`
+/// the contour term of the objective, summed in that order, and its search
+/// only needs it if it is below `limit[l]`. From a contour term's lower
+/// bound ([`Objective::bound`]) the same
 /// expression, with the later contours at 0, bounds the fitness from below
 /// (IEEE addition and division by a positive number are monotone), so a
 /// candidate whose bound reaches its limit can stop: its fitness is at least
@@ -394,14 +446,11 @@ pub struct Cut<const C: usize> {
 }
 
 impl<const C: usize> Cut<C> {
-    /// Whether lane `l`, with `partial` ITAE sums, can be stopped.
+    /// Whether lane `l`, whose contour term is at least `contour`, can be
+    /// stopped.
     #[inline]
-    pub fn reached(&self, l: usize, partial: [f64; 4], ts: f64) -> bool {
-        Self::bound(
-            self.prior[l],
-            crate::metrics::contour_itae_bound(partial, ts),
-            self.count,
-        ) >= self.limit[l]
+    pub fn reached(&self, l: usize, contour: f64) -> bool {
+        Self::bound(self.prior[l], contour, self.count) >= self.limit[l]
     }
 
     /// The fitness bound from the contours done (`prior`) and this one's

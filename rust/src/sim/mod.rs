@@ -76,7 +76,8 @@ impl Simulator {
         reference::run(&self.cfg, &self.plant, p, sc, trace)
     }
 
-    /// Fitness of eq. 29: mean contour ITAE over `scenarios`, the contours
+    /// Fitness of eq. 29: mean contour objective (the paper's ITAE unless
+    /// the config's `objective` says otherwise) over `scenarios`, the contours
     /// run side by side on the fast loop where the config allows; the same
     /// bits as [`Simulator::fitness_reference`].
     pub fn fitness(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
@@ -94,12 +95,13 @@ impl Simulator {
         Params::from_layout(&Layout::of(&self.cfg), v)
     }
 
-    /// Fitness of eq. 29 by the reference loop.
+    /// Fitness of eq. 29 (under the config's objective) by the reference
+    /// loop.
     pub fn fitness_reference(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
         let p = self.params(v)?;
         let mut sum = 0.0;
         for sc in scenarios {
-            sum += self.run(&p, sc, None)?.itae;
+            sum += self.run(&p, sc, None)?.objective;
         }
         Ok(sum / scenarios.len() as f64)
     }
@@ -184,7 +186,7 @@ impl Simulator {
             };
             let scs = std::array::from_fn(|l| &scenarios[pick(l).contour]);
             match LaneGroup::<N>::new(&self.cfg, &self.plant, std::array::from_fn(cand)) {
-                Some(lanes) => lanes.run_itae_cut(scs, &cut),
+                Some(lanes) => lanes.run_fitness_cut(scs, &cut),
                 // Every candidate here fits; a group that did not would be a
                 // bug, and is ranked last rather than aborting.
                 None => ([Some(f64::INFINITY); LANES], [0; LANES]),
@@ -225,7 +227,7 @@ impl Simulator {
             .unwrap_or(0)
     }
 
-    /// Eq. 29's fitness of each row, on the lane loop of the smallest plant
+    /// Eq. 29's fitness (under the config's objective) of each row, on the lane loop of the smallest plant
     /// order that holds the models (fewer operations per sample).
     fn batch(
         &self,
@@ -247,7 +249,7 @@ impl Simulator {
     /// (row, contour) pairs, contour by contour, run [`LANES`] at a time (a
     /// group needs no padding unless rows x contours is not a multiple of
     /// `LANES`; the last group repeats its last pair, whose result is
-    /// dropped). Each row's contour ITAEs are then summed in contour order
+    /// dropped). Each row's contour terms are then summed in contour order
     /// and divided by their number, as [`Simulator::fitness_reference`]
     /// does. A row whose filters do not fit the lane form runs on the
     /// reference loop; a row with invalid parameters gives its error.
@@ -275,7 +277,7 @@ impl Simulator {
         let pairs: Vec<(usize, usize)> = (0..scenarios.len())
             .flat_map(|j| (0..m).map(move |i| (i, j)))
             .collect();
-        let itae: Vec<[f64; LANES]> = map_chunks(&pairs, LANES, par, |g| {
+        let terms: Vec<[f64; LANES]> = map_chunks(&pairs, LANES, par, |g| {
             let pick = |l: usize| g[l.min(g.len() - 1)];
             let group = LaneGroup::<N>::new(
                 &self.cfg,
@@ -283,7 +285,9 @@ impl Simulator {
                 std::array::from_fn(|l| fast[pick(l).0]),
             );
             match group {
-                Some(lanes) => lanes.run_itae_each(std::array::from_fn(|l| &scenarios[pick(l).1])),
+                Some(lanes) => {
+                    lanes.run_fitness_each(std::array::from_fn(|l| &scenarios[pick(l).1]))
+                }
                 // Every candidate here fits; a group that did not would be
                 // a bug, and is ranked last rather than aborting.
                 None => [f64::INFINITY; LANES],
@@ -293,7 +297,7 @@ impl Simulator {
         for j in 0..scenarios.len() {
             for (i, sum) in sums.iter_mut().enumerate() {
                 let p = j * m + i;
-                *sum += itae[p / LANES][p % LANES];
+                *sum += terms[p / LANES][p % LANES];
             }
         }
         let count = scenarios.len() as f64;

@@ -115,7 +115,7 @@ pub fn run(
     if let Some(tr) = trace.as_deref_mut() {
         *tr = Trace::with_capacity(n);
     }
-    let mut acc = Accumulator::new();
+    let mut acc = Accumulator::new(cfg.u_max);
     let mut stopped = None;
     for k in 0..n {
         let t = k as f64 * cfg.ts;
@@ -131,7 +131,7 @@ pub fn run(
             stopped = Some(k);
             break;
         }
-        acc.add(t, s.ex, s.em, s.es, s.esync);
+        acc.add(t, s.ex, s.em, s.es, s.esync, u);
         if let Some(tr) = trace.as_deref_mut() {
             tr.push(t, rk, &s, u);
         }
@@ -143,5 +143,5 @@ pub fn run(
             acc.add_contour_error(d);
         }
     }
-    Ok(acc.finish(cfg.ts, n, stopped))
+    Ok(acc.finish(cfg.ts, n, stopped, &cfg.objective))
 }
