@@ -314,11 +314,20 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "contour_error_mean",
     } <= set(t5.columns)
     assert t5.height == 4 * 5  # four contours and the average, per algorithm
+    assert {"du_rms", "deployable"} <= set(t5.columns)
+    assert set(t5["deployable"]) <= {"yes", "no"}
+    effort = pl.read_csv(out / "tables/effort.csv")
+    assert {"du_rms_ym", "saturation_fraction", "deployable", "reason"} <= set(effort.columns)
+    assert effort.height == 4 * 5
+    no = effort.filter(pl.col("deployable") == "no")
+    assert all(r for r in no["reason"].to_list()), "every 'no' says why"
+
     # People read labels with units; the CSV keeps the column names.
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
     for text in (md, html):
         assert "ATE (um)" in text and "paper TESD (um)" in text and "max sync (um)" in text
+        assert "RMS du ym (V/sample)" in text
     assert "| ate |" not in md and "<th>max_sync</th>" not in html
     # The default conventions are the paper's recovered ones, and the first
     # table is the paper's own gains under them.
@@ -372,6 +381,8 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         best = json.loads((out / "runs" / f"{a}-seed{seed}.json").read_text())["best"]
         assert [v for _, v in doc["parameters"]] == best
         assert g.SimConfig.from_dict(doc["config"]) == g.SimConfig.preset("paper")
+        verdict = "NOT deployable" if doc["effort"]["chatter"] else "no chatter"
+        assert f"controllers/{a}/gantry_fofpid.c` ({verdict}" in md
         assert f"controllers/{a}/gantry_fofpid.c" in md
         assert f"controllers/{a}/gantry_fofpid.c" in html
     # The tuned ITAE in the table is the run's fitness on those contours.

@@ -1,6 +1,7 @@
 """The report's figures, drawn from data handed in (no simulation here):
 the contours (Figure 8 analog), learning curves (Figure 9), and one run's
-tracking errors and path (Figures 10-17)."""
+tracking errors, path and motor voltages (Figures 10-17, with the voltages
+the paper does not show)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Dict, Sequence, Tuple
 import numpy as np
 
 from ..contours import contour
-from ..results import SimResult
+from ..results import SimResult, deployable
 from ..study import RunResult
 from .tables import display_name
 
@@ -20,6 +21,9 @@ from .tables import display_name
 #: is not re-positioned on every draw, which measures every tick label
 #: (about a tenth of a tracking figure's time).
 _TOP = {"y": 1.0}
+
+#: The three motors' colours in the voltage panels: X, master, slave.
+COLOURS = ("C2", "C0", "C1")
 
 
 def _plt():
@@ -44,6 +48,10 @@ def fig_contours(path: Path, variant: str) -> None:
         )
         ax.set_title(name, **_TOP)
         ax.set_aspect("equal", adjustable="datalim")
+        from matplotlib.ticker import MaxNLocator
+
+        # Five-digit um labels overlap at the default tick density.
+        ax.xaxis.set_major_locator(MaxNLocator(4))
         ax.set_xlabel("x (um)")
         ax.set_ylabel("y (um)")
         ax.grid(alpha=0.3)
@@ -99,8 +107,8 @@ class _TrackingCanvas:
         # caller's open figures.
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(11, 8))
-        axs = fig.subplots(2, 2)
+        fig = Figure(figsize=(11, 11.5))
+        axs = fig.subplots(3, 2)
         self.fig, self.axs = fig, axs
         (self.ex,) = axs[0, 0].plot([], [], lw=0.8)
         axs[0, 0].set_title("(a) X tracking error", **_TOP)
@@ -113,7 +121,26 @@ class _TrackingCanvas:
         (self.esync,) = axs[1, 0].plot([], [], lw=0.8, color="C3")
         axs[1, 0].set_title("(c) synchronisation error y_M - y_S", **_TOP)
         axs[1, 0].set_ylabel("e_sync (um)")
-        for ax in (axs[0, 0], axs[0, 1], axs[1, 0]):
+        # (e), (f): the voltages, whole run and a 60 ms window, with the
+        # saturation limit: a chattering controller shows as a solid band.
+        self.u = []
+        self.u_zoom = []
+        for lbl, col in zip(("u_X", "u_M (master)", "u_S (slave)"), COLOURS):
+            (line,) = axs[2, 0].plot([], [], lw=0.6, color=col, label=lbl, alpha=0.85)
+            (zoom,) = axs[2, 1].plot([], [], lw=0.8, color=col, marker=".", ms=2.5, label=lbl)
+            self.u.append(line)
+            self.u_zoom.append(zoom)
+        self.limits = [
+            ax.axhline(v, color="k", ls="--", lw=0.8)
+            for ax in (axs[2, 0], axs[2, 1])
+            for v in (-1.0, 1.0)
+        ]
+        axs[2, 0].set_title("(e) motor voltages and the saturation limit (dashed)", **_TOP)
+        axs[2, 0].set_ylabel("u (V)")
+        axs[2, 0].legend(fontsize=8, loc="lower right", ncol=3)
+        axs[2, 1].set_title("(f) the voltages over 60 ms, sample by sample", **_TOP)
+        axs[2, 1].set_ylabel("u (V)")
+        for ax in (axs[0, 0], axs[0, 1], axs[1, 0], axs[2, 0], axs[2, 1]):
             ax.set_xlabel("t (s)")
             ax.grid(alpha=0.3)
         ax = axs[1, 1]
@@ -132,10 +159,10 @@ class _TrackingCanvas:
             [], [], ls="", marker="o", ms=2, color=self.actual.cmap(0.0), label="actual"
         )
         ax.legend(handles=[self.ref, marker], fontsize=8, loc="upper right")
-        self.title = fig.suptitle("")
+        self.title = fig.suptitle("", fontsize=11)
         # Fixed margins: tight_layout would draw each figure an extra time
         # to measure it.
-        fig.subplots_adjust(left=0.08, right=0.97, bottom=0.07, top=0.92, wspace=0.28, hspace=0.3)
+        fig.subplots_adjust(left=0.08, right=0.97, bottom=0.05, top=0.915, wspace=0.28, hspace=0.32)
 
 
 _CANVASES: Dict[int, _TrackingCanvas] = {}
@@ -154,8 +181,10 @@ def _path_error(res: SimResult, points: int) -> Tuple[int, np.ndarray, np.ndarra
 
 
 def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
-    """Figures 10-17 analog of one run: X error, Y errors, sync error, and the
-    XY path coloured by its contour error."""
+    """Figures 10-17 analog of one run: X error, Y errors, sync error, the
+    XY path coloured by its contour error, and the motor voltages (whole run
+    and a 60 ms window) with the saturation limit; the title says whether
+    the controller could go to a drive."""
     t = res.trace
     tt = t["t"].to_numpy()
     cv = _CANVASES.get(threading.get_ident())
@@ -165,9 +194,22 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     cv.eym.set_data(tt, t["eym"].to_numpy())
     cv.eys.set_data(tt, t["eys"].to_numpy())
     cv.esync.set_data(tt, t["esync"].to_numpy())
-    for ax in (cv.axs[0, 0], cv.axs[0, 1], cv.axs[1, 0]):
+    u_max = res.config.u_max
+    us = [t[c].to_numpy() for c in ("ux", "uym", "uys")]
+    # The 60 ms window in the middle of the run (where the contour is
+    # tracked at speed, not at rest).
+    mid = len(tt) // 2
+    w = slice(max(0, mid - 30), min(len(tt), mid + 30))
+    for line, zoom, u in zip(cv.u, cv.u_zoom, us):
+        line.set_data(tt, u)
+        zoom.set_data(tt[w], u[w])
+    for k, line in enumerate(cv.limits):
+        line.set_ydata([u_max if k % 2 else -u_max] * 2)
+    for ax in (cv.axs[0, 0], cv.axs[0, 1], cv.axs[1, 0], cv.axs[2, 0], cv.axs[2, 1]):
         ax.relim()
         ax.autoscale_view()
+    for ax in (cv.axs[2, 0], cv.axs[2, 1]):
+        ax.set_ylim(-1.08 * u_max, 1.08 * u_max)
     c = res.contour
     _, pts, dist = _path_error(res, 2000)
     ref = c.evaluate(np.linspace(0, 1, 2001))
@@ -183,9 +225,19 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     ax.update_datalim(pts)
     ax.autoscale_view()
     m = res.metrics
+    ok, why = deployable(m)
+    verdict = (
+        "deployable"
+        if ok
+        else (
+            "NOT deployable: diverged" if m["diverged"] else "NOT deployable: the voltages chatter"
+        )
+    )
     cv.title.set_text(
         f"{display_name(alg)} on the {name}: ITAE {m['itae']:.1f}, ATE {m['ate']:.2f} um, "
-        f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um"
+        f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um\n"
+        f"RMS du x/ym/ys {m['du_rms_x']:.3f}/{m['du_rms_ym']:.3f}/{m['du_rms_ys']:.3f} V/sample, "
+        f"saturated {100 * m['saturation_fraction']:.1f} %: {verdict}"
     )
     cv.fig.savefig(path, dpi=80)
 

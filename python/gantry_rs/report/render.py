@@ -11,15 +11,16 @@ import importlib.util
 import json
 import platform
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterable, List, Optional
+from typing import Any, Callable, Dict, Iterable, List, Optional, Tuple
 
 import polars as pl
 
 from .. import _core
 from ..config import SimConfig
-from ..export import export_controller
+from ..export import ChatterWarning, export_controller
 from ..optim import split_vector
 from ..params import Params
 from ..results import simulate
@@ -175,11 +176,15 @@ def write_report(
         df.write_csv(tabs / f"{name}.csv")
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
 
-    # Each algorithm's best controller, ready for a servo loop.
-    controllers = {
-        a: export_controller(p, out / "controllers" / a, config=configs[a]).source
-        for a, p in best.items()
-    }
+    # Each algorithm's best controller, for a servo loop; the report says
+    # which chatter (the export's warning would repeat it on stderr).
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ChatterWarning)
+        exports = {
+            a: export_controller(p, out / "controllers" / a, config=configs[a])
+            for a, p in best.items()
+        }
+    controllers = {a: e.source for a, e in exports.items()}
 
     meta = {
         "algorithms": list(spec.algorithms),
@@ -196,7 +201,7 @@ def write_report(
         "versions": _versions(),
     }
     (out / "study.json").write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
-    ctl = {a: c.relative_to(out).as_posix() for a, c in controllers.items()}
+    ctl = {a: (e.source.relative_to(out).as_posix(), e.not_deployable) for a, e in exports.items()}
     md = _markdown(spec, tables, fig_paths, meta, out, ctl)
     md_path = out / "report.md"
     md_path.write_text(md, encoding="utf-8")
@@ -212,6 +217,10 @@ _TITLES = {
     "table5_metrics": (
         "Table 5 analog: the best gains of each algorithm on each contour, "
         "beside the paper's Table 5"
+    ),
+    "effort": (
+        "Control effort of each algorithm's best gains (RMS du in V per sample, u in V) and "
+        "whether the controller could go to a drive (docs/objectives.md)"
     ),
     "published_gains": "The paper's own Table 4 gains run in this simulator, beside its Table 5",
     "tuned_scales": "The normalisation scales tuned with the gains (tune_scales), per algorithm",
@@ -253,7 +262,14 @@ _CONTROLLERS = (
 )
 
 
-def _markdown(spec, tables, figs, meta, out: Path, controllers: Dict[str, str]) -> str:
+def _verdict(why: Optional[str]) -> str:
+    """A controller's line in the report: fit for a drive, or why not."""
+    return "no chatter on the paper's contours" if why is None else f"NOT deployable: {why}"
+
+
+def _markdown(
+    spec, tables, figs, meta, out: Path, controllers: Dict[str, Tuple[str, Optional[str]]]
+) -> str:
     lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", "", _intro(spec.config), ""]
     for name, df in tables.items():
         lines += [f"## {_TITLES[name]}", "", to_markdown(df), ""]
@@ -261,7 +277,9 @@ def _markdown(spec, tables, figs, meta, out: Path, controllers: Dict[str, str]) 
     for f in figs:
         lines += [f"![{f.stem}]({f.relative_to(out).as_posix()})", ""]
     lines += ["## Tuned controllers", "", _CONTROLLERS, ""]
-    lines += [f"- {display_name(a)}: `{c}`" for a, c in controllers.items()] + [""]
+    lines += [
+        f"- {display_name(a)}: `{c}` ({_verdict(why)})" for a, (c, why) in controllers.items()
+    ] + [""]
     lines += ["## Study", "", "```json", json.dumps(meta, indent=2, default=str), "```", ""]
     lines += ["## Configuration", "", "```toml", spec.config.to_toml(), "```", ""]
     return "\n".join(lines)
@@ -276,7 +294,7 @@ def _img(path: Path) -> str:
     )
 
 
-def _html(spec, tables, figs, meta, controllers: Dict[str, str]) -> str:
+def _html(spec, tables, figs, meta, controllers: Dict[str, Tuple[str, Optional[str]]]) -> str:
     css = (
         "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
         "table{border-collapse:collapse;font-size:13px;margin-bottom:1.5em}"
@@ -296,8 +314,9 @@ def _html(spec, tables, figs, meta, controllers: Dict[str, str]) -> str:
     parts += [_img(f) for f in figs]
     parts += ["<h2>Tuned controllers</h2>", f"<p>{html.escape(_CONTROLLERS)}</p>", "<ul>"]
     parts += [
-        f"<li>{html.escape(display_name(a))}: <code>{html.escape(c)}</code></li>"
-        for a, c in controllers.items()
+        f"<li>{html.escape(display_name(a))}: <code>{html.escape(c)}</code> "
+        f"({html.escape(_verdict(why))})</li>"
+        for a, (c, why) in controllers.items()
     ]
     parts += ["</ul>"]
     parts += [

@@ -13,7 +13,7 @@ import polars as pl
 from .. import paper
 from ..config import SimConfig
 from ..params import PRESETS, Params
-from ..results import evaluate
+from ..results import deployable, evaluate
 from ..study import RunResult, StudySpec, pairwise_ranksums, summary_statistics
 
 NAMES_T4 = ("ke", "mu", "kde", "lambda", "beta", "alpha")  # Table 4's column order
@@ -26,6 +26,30 @@ def display_name(algorithm: str) -> str:
 
 
 AXES = ("x", "ym", "ys")
+
+#: The effort columns of the effort table, per contour.
+EFFORT_COLUMNS = (
+    "du_rms_x",
+    "du_rms_ym",
+    "du_rms_ys",
+    "u_rms_x",
+    "u_rms_ym",
+    "u_rms_ys",
+    "u_peak",
+    "saturation_fraction",
+    "effort_share",
+)
+
+
+def with_deployability(df: pl.DataFrame) -> pl.DataFrame:
+    """``df`` (rows of :func:`gantry_rs.evaluate`) with ``deployable``
+    ("yes" or "no") and ``reason`` (why not: divergence, or each chatter
+    threshold crossed; docs/objectives.md)."""
+    verdicts = [deployable(row) for row in df.iter_rows(named=True)]
+    return df.with_columns(
+        pl.Series("deployable", ["yes" if ok else "no" for ok, _ in verdicts]),
+        pl.Series("reason", [why for _, why in verdicts]),
+    )
 
 
 def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
@@ -44,7 +68,7 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
         )
         for name, p in PRESETS.items()
     ]
-    ours = pl.concat(frames).select(
+    ours = with_deployability(pl.concat(frames)).select(
         "algorithm",
         "reading",
         "contour",
@@ -55,6 +79,8 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
         "contour_error_mean",
         "contour_error_std",
         "diverged",
+        "du_rms",
+        "deployable",
     )
     return ours.join(paper.table5(), on=["algorithm", "contour"], how="left")
 
@@ -89,11 +115,12 @@ def table4(best: Dict[str, Params], reading: str = "literal") -> pl.DataFrame:
 
 def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
     """ATE, TESD, ITAE per contour and average, per algorithm, beside Table 5;
-    sync and contour errors as extra columns."""
+    sync and contour errors, the overall RMS du and whether the controller
+    could go to a drive as extra columns."""
     frames = []
     for alg, df in per_contour.items():
         frames.append(
-            df.select(
+            with_deployability(df).select(
                 pl.lit(display_name(alg)).alias("algorithm"),
                 "contour",
                 "ate",
@@ -103,6 +130,8 @@ def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
                 "contour_error_mean",
                 "contour_error_max",
                 "diverged",
+                "du_rms",
+                "deployable",
             )
         )
     ours = pl.concat(frames)
@@ -120,7 +149,27 @@ def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
         "contour_error_mean",
         "contour_error_max",
         "diverged",
+        "du_rms",
+        "deployable",
     )
+
+
+def effort_table(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
+    """Per algorithm and contour (and the average), the control effort of
+    its best gains: RMS du and RMS u per axis, peak voltage, saturation,
+    the master's share of the Y effort, and whether the controller could
+    go to a drive, with the reason when not."""
+    frames = [
+        with_deployability(df).select(
+            pl.lit(display_name(alg)).alias("algorithm"),
+            "contour",
+            *EFFORT_COLUMNS,
+            "deployable",
+            "reason",
+        )
+        for alg, df in per_contour.items()
+    ]
+    return pl.concat(frames)
 
 
 #: Metric columns as people read them: (name, unit).
@@ -134,6 +183,11 @@ _LABELS: Dict[str, Tuple[str, str]] = {
     "contour_error_max": ("max contour error", "um"),
     "contour_error_std": ("contour error SD", "um"),
     "fitness": ("fitness", ""),
+    "du_rms": ("RMS du", "V/sample"),
+    "u_rms": ("RMS u", "V"),
+    "u_peak": ("peak u", "V"),
+    "saturation_fraction": ("saturated", "fraction of samples"),
+    "effort_share": ("master share of Y effort", ""),
 }
 
 
@@ -226,6 +280,7 @@ def study_tables(
         "published_gains": presets_table(cfg.replace(tune_scales=False)),
         "table4_gains": table4(best, table4_reading(cfg)),
         "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
+        "effort": effort_table(per_contour),  # type: ignore[arg-type]
         "runs": pl.DataFrame(
             {
                 "algorithm": [r.algorithm for r in results],
