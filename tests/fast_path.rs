@@ -83,6 +83,17 @@ fn random_config(r: &mut Lcg) -> Config {
     c.objective.u_weight = r.pick(&[0.0, 2.0]);
     c.objective.max_sync = r.pick(&[0.0, 20.0]);
     c.u_max = r.pick(&[10.0, 2.0]);
+    if r.next() < 0.4 {
+        let re = &mut c.realism;
+        re.encoder_resolution = r.pick(&[0.0, 1.0, 0.5]);
+        re.noise_std = r.pick(&[0.0, 0.3]);
+        re.noise_seed = r.pick(&[0, 7]);
+        re.delay = r.pick(&[0, 1]);
+        re.dac_bits = r.pick(&[0, 12, 6]);
+        re.disturbance = [r.pick(&[0.0, 0.2]), r.pick(&[0.0, -0.1]), 0.0];
+        re.disturbance_time = 0.3;
+        re.cogging = [0.0, r.pick(&[0.0, 0.05]), r.pick(&[0.0, 0.05])];
+    }
     if r.next() < 0.3 {
         // The paper conventions' Y coupling: zero models.
         c.plant.ms.num = vec![0.0];

@@ -29,6 +29,7 @@ __all__ = [
     "Axes",
     "ScaleBounds",
     "Objective",
+    "Realism",
     "Plant",
     "TransferFunction",
 ]
@@ -292,6 +293,49 @@ class Objective:
     penalty: float = _OBJ["penalty"]
 
 
+_R = _DEFAULTS["realism"]
+
+
+@dataclass(frozen=True)
+class Realism:
+    """What the ideal loop leaves out of a real machine, each off by default
+    (with all off, results are unchanged bit for bit); docs/realism.md.
+
+    The controllers see ``encoder_resolution * round((p + n) /
+    encoder_resolution)`` for each true position ``p`` (um; 0: exact), with
+    ``n`` Gaussian noise of ``noise_std`` um (seeded by ``noise_seed`` and
+    the contour: the same for any thread count). The plant gets
+    ``dac(u_{k - delay}) + d``: the command ``delay`` samples late (0 or 1),
+    through a DAC of ``dac_bits`` bits over +-u_max (0: exact), plus the
+    disturbance ``d`` in volts of equivalent command per motor (x, ym, ys):
+    the step ``disturbance`` from ``disturbance_time`` (s) on and the
+    cogging force ``cogging * sin(2 pi p / cogging_pitch)`` (pitch in um,
+    the paper's motors' 15 mm by default). Metrics and traces use the
+    measured positions, as a machine's encoders give them.
+    """
+
+    encoder_resolution: float = _R["encoder_resolution"]
+    noise_std: float = _R["noise_std"]
+    noise_seed: int = _R["noise_seed"]
+    delay: int = _R["delay"]
+    dac_bits: int = _R["dac_bits"]
+    disturbance: Tuple[float, float, float] = tuple(_R["disturbance"])  # type: ignore[assignment]
+    disturbance_time: float = _R["disturbance_time"]
+    cogging: Tuple[float, float, float] = tuple(_R["cogging"])  # type: ignore[assignment]
+    cogging_pitch: float = _R["cogging_pitch"]
+
+    def __post_init__(self) -> None:
+        for name in ("disturbance", "cogging"):
+            v = getattr(self, name)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 3:
+                raise ConfigError(f"realism.{name}: expected three voltages (x, ym, ys), got {v!r}")
+            object.__setattr__(self, name, tuple(v))
+        for name in ("noise_seed", "delay", "dac_bits"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise ConfigError(f"realism.{name}: expected a whole number, got {v!r}")
+
+
 _NESTED = {
     "oustaloup": Oustaloup,
     "fuzzy": Fuzzy,
@@ -299,6 +343,7 @@ _NESTED = {
     "scale_bounds": ScaleBounds,
     "plant": Plant,
     "objective": Objective,
+    "realism": Realism,
 }
 
 
@@ -335,6 +380,7 @@ class SimConfig:
     axes: Axes = field(default_factory=Axes)
     plant: Plant = field(default_factory=Plant)
     objective: Objective = field(default_factory=Objective)
+    realism: Realism = field(default_factory=Realism)
 
     def __post_init__(self) -> None:
         for name, cls in _NESTED.items():

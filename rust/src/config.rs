@@ -8,6 +8,7 @@ use crate::fractional::{IntegralMode, OustaloupConfig};
 use crate::fuzzy::FuzzyConfig;
 use crate::objective::Objective;
 use crate::plant::{PlantConfig, RealisationChoice};
+use crate::realism::Realism;
 use crate::trajectory::TimeLaw;
 use serde::{Deserialize, Serialize};
 
@@ -201,6 +202,8 @@ pub struct Config {
     pub plant: PlantConfig,
     /// What the fitness minimises per contour (the paper's ITAE by default).
     pub objective: Objective,
+    /// Encoder, noise, delay, DAC and disturbances; all off by default.
+    pub realism: Realism,
 }
 
 impl Default for Config {
@@ -228,6 +231,7 @@ impl Default for Config {
             axes: Axes::default(),
             plant: PlantConfig::default(),
             objective: Objective::default(),
+            realism: Realism::default(),
         }
     }
 }
@@ -284,6 +288,7 @@ impl Config {
         }
         self.plant.validate()?;
         self.objective.validate()?;
+        self.realism.validate()?;
         Ok(())
     }
 

@@ -20,6 +20,7 @@ pub mod objective;
 pub mod optim;
 pub mod plant;
 pub mod presets;
+pub mod realism;
 pub mod rundir;
 pub mod select;
 pub mod sim;

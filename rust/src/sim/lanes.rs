@@ -20,6 +20,7 @@ use crate::controller::{ControllerLanes, ControllerLanesState};
 use crate::metrics::{saturated, Accumulator, Metrics, Sums};
 use crate::objective::Objective;
 use crate::plant::{DiscretePlant, PlantLanes};
+use crate::realism::Realism;
 use crate::select::select;
 
 /// Candidates per lane group in the population's loop.
@@ -91,6 +92,7 @@ pub struct Lanes<const N: usize, const C: usize, const B: usize> {
     abort: f64,
     u_max: f64,
     objective: Objective,
+    realism: Realism,
     isa: Isa,
 }
 
@@ -116,6 +118,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             abort: cfg.abort_error,
             u_max: cfg.u_max,
             objective: cfg.objective,
+            realism: cfg.realism,
             isa: Isa::detect(),
         })
     }
@@ -179,22 +182,29 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
     ) -> ([Metrics; C], [Option<usize>; C]) {
         // Lanes on one contour (most groups of a population) broadcast its
         // reference; lanes on several gather theirs.
+        // Realism runs its own copy (gathering, as lanes on several contours
+        // do), so that the loop without it is not slowed by its tests.
         let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
+        let real = self.realism.is_on();
         #[cfg(target_arch = "x86_64")]
         if self.isa == Isa::Avx2 && Isa::Avx2.available() {
             // SAFETY: the CPU reports AVX2.
             return unsafe {
-                if one {
-                    self.run_avx2::<ALL_METRICS, true, CUT>(scs, cut)
+                if real {
+                    self.run_avx2::<ALL_METRICS, false, CUT, true>(scs, cut)
+                } else if one {
+                    self.run_avx2::<ALL_METRICS, true, CUT, false>(scs, cut)
                 } else {
-                    self.run_avx2::<ALL_METRICS, false, CUT>(scs, cut)
+                    self.run_avx2::<ALL_METRICS, false, CUT, false>(scs, cut)
                 }
             };
         }
-        if one {
-            self.run_baseline::<ALL_METRICS, true, CUT>(scs, cut)
+        if real {
+            self.run_baseline::<ALL_METRICS, false, CUT, true>(scs, cut)
+        } else if one {
+            self.run_baseline::<ALL_METRICS, true, CUT, false>(scs, cut)
         } else {
-            self.run_baseline::<ALL_METRICS, false, CUT>(scs, cut)
+            self.run_baseline::<ALL_METRICS, false, CUT, false>(scs, cut)
         }
     }
 
@@ -202,32 +212,48 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
     // the loop body makes release builds of the tests and benches take minutes.
     #[inline(never)]
     #[allow(clippy::type_complexity)]
-    fn run_baseline<const ALL_METRICS: bool, const ONE_CONTOUR: bool, const CUT: bool>(
+    fn run_baseline<
+        const ALL_METRICS: bool,
+        const ONE_CONTOUR: bool,
+        const CUT: bool,
+        const REAL: bool,
+    >(
         &self,
         scs: [&Scenario; C],
         cut: Option<&Cut<C>>,
     ) -> ([Metrics; C], [Option<usize>; C]) {
-        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT>(scs, cut)
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT, REAL>(scs, cut)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline(never)]
     #[allow(clippy::type_complexity)]
-    fn run_avx2<const ALL_METRICS: bool, const ONE_CONTOUR: bool, const CUT: bool>(
+    fn run_avx2<
+        const ALL_METRICS: bool,
+        const ONE_CONTOUR: bool,
+        const CUT: bool,
+        const REAL: bool,
+    >(
         &self,
         scs: [&Scenario; C],
         cut: Option<&Cut<C>>,
     ) -> ([Metrics; C], [Option<usize>; C]) {
-        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT>(scs, cut)
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT, REAL>(scs, cut)
     }
 
     /// The loop; with `ONE_CONTOUR` every lane is on `scs[0]`; with `CUT`
     /// (fitness only) a lane stops once `cut` says its candidate cannot
-    /// matter, and the second array says at which sample.
+    /// matter, and the second array says at which sample; with `REAL` the
+    /// config's realism options apply (without it they must be off).
     #[inline(always)]
     #[allow(clippy::type_complexity)]
-    fn run_loop<const ALL_METRICS: bool, const ONE_CONTOUR: bool, const CUT: bool>(
+    fn run_loop<
+        const ALL_METRICS: bool,
+        const ONE_CONTOUR: bool,
+        const CUT: bool,
+        const REAL: bool,
+    >(
         &self,
         scs: [&Scenario; C],
         cut: Option<&Cut<C>>,
@@ -250,6 +276,12 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         let u_max = self.u_max;
         let objective = self.objective;
         let effort = objective.needs_effort();
+        let real = self.realism;
+        let (measures, acts) = (REAL && real.measures(), REAL && real.acts());
+        let noise: [Option<&[Vec<f64>; 3]>; C] = scs.map(|sc| sc.noise.as_deref());
+        // The true positions (for the disturbances) and the delay's memory.
+        let mut p_true = [[0.0f64; 3]; C];
+        let mut prev = [[0.0f64; 3]; C];
         let mut acc: [Accumulator; C] = std::array::from_fn(|_| Accumulator::new(u_max));
         // The fitness-only run's sums, per lane (as [`Sums`] holds them):
         // ITAE per error, and where the objective reads them the effort's.
@@ -315,13 +347,17 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             // inside the AVX2 copy, and it took 13 % of a lane group's time.
             let mut s = [step::Sample::default(); C];
             for l in 0..C {
-                s[l] = step::sample(
-                    self.sync,
-                    self.kc[l],
-                    [rx[l], ry[l]],
-                    start[l],
-                    [dx[l], dm[l], ds[l]],
-                );
+                let p = step::positions(start[l], [dx[l], dm[l], ds[l]]);
+                if acts {
+                    p_true[l] = p;
+                }
+                let pm = if measures {
+                    // A lane past its end repeats its last sample's noise.
+                    step::measured(&real, p, noise[l], k.min(last[l]))
+                } else {
+                    p
+                };
+                s[l] = step::sample_at(self.sync, self.kc[l], [rx[l], ry[l]], pm);
             }
             let mut e = [s[0].ex; B];
             for l in 0..C {
@@ -408,7 +444,19 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                     }
                 }
             }
-            self.plant.advance(&mut x, &ux, &um, &us);
+            let v = if acts {
+                let mut v = [ux, um, us];
+                for l in 0..C {
+                    let a = real.applied([ux[l], um[l], us[l]], &mut prev[l], t, p_true[l], u_max);
+                    for j in 0..3 {
+                        v[j][l] = a[j];
+                    }
+                }
+                v
+            } else {
+                [ux, um, us]
+            };
+            self.plant.advance(&mut x, &v[0], &v[1], &v[2]);
         }
         let metrics = std::array::from_fn(|l| {
             if !ALL_METRICS {

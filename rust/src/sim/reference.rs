@@ -117,11 +117,21 @@ pub fn run(
     }
     let mut acc = Accumulator::new(cfg.u_max);
     let mut stopped = None;
+    let real = &cfg.realism;
+    let (measures, acts) = (real.measures(), real.acts());
+    let noise = sc.noise.as_deref();
+    let mut prev = [0.0; 3];
     for k in 0..n {
         let t = k as f64 * cfg.ts;
         let rk = [r.rx[k], r.ry[k]];
         let (dx, dm, ds) = plant_state.outputs(plant);
-        let s = step::sample(cfg.sync, c.kc, rk, start, [dx, dm, ds]);
+        let p = step::positions(start, [dx, dm, ds]);
+        let pm = if measures {
+            step::measured(real, p, noise, k)
+        } else {
+            p
+        };
+        let s = step::sample_at(cfg.sync, c.kc, rk, pm);
         let u = [
             cx.step(&mut st[0], s.ex),
             cm.step(&mut st[1], s.in_m),
@@ -135,7 +145,12 @@ pub fn run(
         if let Some(tr) = trace.as_deref_mut() {
             tr.push(t, rk, &s, u);
         }
-        plant_state.advance(plant, u[0], u[1], u[2]);
+        let v = if acts {
+            real.applied(u, &mut prev, t, p, cfg.u_max)
+        } else {
+            u
+        };
+        plant_state.advance(plant, v[0], v[1], v[2]);
     }
     if let Some(tr) = trace.as_deref() {
         let qs = (0..tr.t.len()).map(|i| [tr.x[i], 0.5 * (tr.ym[i] + tr.ys[i])]);

@@ -16,6 +16,9 @@ pub struct Scenario {
     pub curve: Nurbs,
     pub reference: Arc<Reference>,
     pub ts: f64,
+    /// The measurement noise of every run on this contour (x, ym, ys; um),
+    /// when the config's realism has noise.
+    pub noise: Option<Arc<[Vec<f64>; 3]>>,
     projector: Arc<Projector>,
 }
 
@@ -28,11 +31,13 @@ impl Scenario {
             ramp: cfg.ramp,
         };
         let reference = build_reference(curve, &spec, cfg.ts)?;
+        let n = reference.rx.len().min(reference.ry.len());
         Ok(Scenario {
             name: name.to_string(),
             curve: curve.clone(),
             reference: Arc::new(reference),
             ts: cfg.ts,
+            noise: cfg.realism.noise(curve, n).map(Arc::new),
             projector: Arc::new(Projector::new(curve, 128)),
         })
     }

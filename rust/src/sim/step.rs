@@ -7,6 +7,7 @@
 use crate::config::{Config, Sync};
 use crate::controller::{AxisController, Params};
 use crate::error::Result;
+use crate::realism::Realism;
 
 /// The three axis controllers of one parameter vector and its coupling gain.
 #[derive(Debug, Clone)]
@@ -48,12 +49,25 @@ pub struct Sample {
     pub in_s: f64,
 }
 
+/// The carriages' positions: the start point plus the plant's deviations
+/// `dev = (x, y_M, y_S)`.
+#[inline(always)]
+pub fn positions(start: [f64; 2], dev: [f64; 3]) -> [f64; 3] {
+    [start[0] + dev[0], start[1] + dev[1], start[1] + dev[2]]
+}
+
 /// Measure and form the errors: positions are the start point plus the
 /// plant's deviations `dev = (x, y_M, y_S)`; `e = r - y`, `e_sync = y_M - y_S`;
 /// the sync architecture mixes the Y errors into the controllers' inputs.
 #[inline(always)]
 pub fn sample(sync: Sync, kc: f64, r: [f64; 2], start: [f64; 2], dev: [f64; 3]) -> Sample {
-    let (x, ym, ys) = (start[0] + dev[0], start[1] + dev[1], start[1] + dev[2]);
+    sample_at(sync, kc, r, positions(start, dev))
+}
+
+/// [`sample`] from the measured positions `p = (x, y_M, y_S)`.
+#[inline(always)]
+pub fn sample_at(sync: Sync, kc: f64, r: [f64; 2], p: [f64; 3]) -> Sample {
+    let [x, ym, ys] = p;
     let ex = r[0] - x;
     let em = r[1] - ym;
     let es = r[1] - ys;
@@ -70,6 +84,13 @@ pub fn sample(sync: Sync, kc: f64, r: [f64; 2], start: [f64; 2], dev: [f64; 3]) 
         in_m,
         in_s,
     }
+}
+
+/// The positions the controllers see at sample `k`: the true positions
+/// `p` through the encoders, with the scenario's noise when it has some.
+#[inline(always)]
+pub fn measured(real: &Realism, p: [f64; 3], noise: Option<&[Vec<f64>; 3]>, k: usize) -> [f64; 3] {
+    std::array::from_fn(|a| real.measure(p[a], noise.map_or(0.0, |n| n[a][k])))
 }
 
 /// The divergence rule: some error beyond `abort` (or NaN), or a control
