@@ -95,6 +95,10 @@ fn random_config(r: &mut Lcg) -> Config {
         re.cogging = [0.0, r.pick(&[0.0, 0.05]), r.pick(&[0.0, 0.05])];
     }
     if r.next() < 0.3 {
+        c.anti_windup.method = gantry_rs::controller::AntiWindupMethod::BackCalculation;
+        c.anti_windup.tracking_time = r.pick(&[0.002, 0.05]);
+    }
+    if r.next() < 0.3 {
         // The paper conventions' Y coupling: zero models.
         c.plant.ms.num = vec![0.0];
         c.plant.sm.num = vec![0.0];

@@ -56,6 +56,17 @@ def _bits(v: float) -> int:
 
 
 CASES = {
+    # Anti-windup on saturating voltages, under the realism options (the
+    # controller sees, and the trace records, the encoders' positions).
+    "anti-windup": (
+        lambda: g.Params.paper("IWO"),
+        lambda: g.SimConfig.preset("paper").replace(
+            u_max=2.0,
+            anti_windup={"method": "back-calculation", "tracking_time": 0.02},
+            realism={"encoder_resolution": 1.0, "delay": 1, "noise_std": 0.4, "dac_bits": 12},
+        ),
+        "circle",
+    ),
     # The specification's conventions with cross-coupled Y (kc = -5).
     "cross-coupled": (
         lambda: g.Params.paper("GWO"),
@@ -181,8 +192,11 @@ class JsonController:
         self.axes = doc["axes"]
         self.state = [
             {
-                op: {"in": [0.0, 0.0], "out": [0.0, 0.0], "s": [0.0] * 41, "started": False}
-                for op in ("d_mu", "i_lambda")
+                **{
+                    op: {"in": [0.0, 0.0], "out": [0.0, 0.0], "s": [0.0] * 41, "started": False}
+                    for op in ("d_mu", "i_lambda")
+                },
+                "excess": 0.0,
             }
             for _ in range(3)
         ]
@@ -246,9 +260,12 @@ class JsonController:
         ax = self.axes[a]
         de = self._op(ax["d_mu"], st["d_mu"], e)
         c = self._flc(ax["ke_n"] * e, ax["kde_n"] * de)
-        ic = self._op(ax["i_lambda"], st["i_lambda"], c)
-        u = ax["u_scale"] * (ax["alpha"] * c + ax["beta"] * ic)
-        return min(max(u, -ax["u_max"]), ax["u_max"])
+        ci = c + ax["aw"] * st["excess"] if ax["aw"] != 0.0 else c
+        ic = self._op(ax["i_lambda"], st["i_lambda"], ci)
+        v = ax["u_scale"] * (ax["alpha"] * c + ax["beta"] * ic)
+        u = min(max(v, -ax["u_max"]), ax["u_max"])
+        st["excess"] = u - v
+        return u
 
     def step(self, rx, ry, x, ym, ys):
         ex, em, es, esync = rx - x, ry - ym, ry - ys, ym - ys

@@ -23,6 +23,7 @@ from ._core import (
 )
 from .calibration import CalibrationResult, Hypothesis, calibrate, paper_case
 from .config import (
+    AntiWindup,
     Axes,
     AxisScale,
     Fuzzy,
@@ -92,6 +93,7 @@ __all__ = [
     "ScaleBounds",
     "Objective",
     "Realism",
+    "AntiWindup",
     "Plant",
     "TransferFunction",
     "Params",

@@ -30,6 +30,7 @@ __all__ = [
     "ScaleBounds",
     "Objective",
     "Realism",
+    "AntiWindup",
     "Plant",
     "TransferFunction",
 ]
@@ -336,6 +337,26 @@ class Realism:
                 raise ConfigError(f"realism.{name}: expected a whole number, got {v!r}")
 
 
+_AW = _DEFAULTS["anti_windup"]
+
+
+@dataclass(frozen=True)
+class AntiWindup:
+    """Anti-windup of each axis's integral path (docs/realism.md); off by
+    default (the paper's law, the same bits).
+
+    ``method``: ``"none"`` or ``"back-calculation"``: the integral's input
+    becomes ``c + (u_{k-1} - v_{k-1}) / (tracking_time u_scale beta)``, the
+    last sample's saturation excess (saturated ``u`` minus unsaturated
+    ``v``) fed back, so the integral sheds about ``ts / tracking_time`` of
+    it per sample (``tracking_time`` in s). The exported controller
+    implements it too.
+    """
+
+    method: str = _AW["method"]
+    tracking_time: float = _AW["tracking_time"]
+
+
 _NESTED = {
     "oustaloup": Oustaloup,
     "fuzzy": Fuzzy,
@@ -344,6 +365,7 @@ _NESTED = {
     "plant": Plant,
     "objective": Objective,
     "realism": Realism,
+    "anti_windup": AntiWindup,
 }
 
 
@@ -381,6 +403,7 @@ class SimConfig:
     plant: Plant = field(default_factory=Plant)
     objective: Objective = field(default_factory=Objective)
     realism: Realism = field(default_factory=Realism)
+    anti_windup: AntiWindup = field(default_factory=AntiWindup)
 
     def __post_init__(self) -> None:
         for name, cls in _NESTED.items():
@@ -400,7 +423,7 @@ class SimConfig:
             elif not isinstance(v, cls):
                 raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {v!r}")
         _check_kinds(self)
-        for name in ("oustaloup", "fuzzy", "objective"):
+        for name in ("oustaloup", "fuzzy", "objective", "anti_windup"):
             _check_kinds(getattr(self, name), f"{name}.")
         kb = self.kc_bounds
         if not isinstance(kb, (tuple, list)) or len(kb) != 2:

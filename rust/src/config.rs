@@ -3,6 +3,7 @@
 //! defaults; an unknown key is an error naming its path.
 
 use crate::contours::Variant;
+use crate::controller::AntiWindup;
 use crate::error::{check_positive, Error, ErrorKind, Result};
 use crate::fractional::{IntegralMode, OustaloupConfig};
 use crate::fuzzy::FuzzyConfig;
@@ -204,6 +205,8 @@ pub struct Config {
     pub objective: Objective,
     /// Encoder, noise, delay, DAC and disturbances; all off by default.
     pub realism: Realism,
+    /// Anti-windup of the controllers' integral paths; off by default.
+    pub anti_windup: AntiWindup,
 }
 
 impl Default for Config {
@@ -232,6 +235,7 @@ impl Default for Config {
             plant: PlantConfig::default(),
             objective: Objective::default(),
             realism: Realism::default(),
+            anti_windup: AntiWindup::default(),
         }
     }
 }
@@ -289,6 +293,7 @@ impl Config {
         self.plant.validate()?;
         self.objective.validate()?;
         self.realism.validate()?;
+        self.anti_windup.validate()?;
         Ok(())
     }
 

@@ -293,6 +293,7 @@ fn description(cand: &Candidate, cfg: &Config, p: &Params, effort: &EffortCheck)
                 "beta": f.beta,
                 "u_scale": f.scale.u_scale,
                 "u_max": f.u_max,
+                "aw": f.aw,
                 "d_mu": op_json(&f.d_mu),
                 "i_lambda": op_json(&f.i_lambda),
             })
@@ -372,6 +373,7 @@ typedef struct {{
 typedef struct {{
     {name}_op_state d_mu;
     {name}_op_state i_lambda;
+    double excess; /* the last sample's saturation excess u - v (anti-windup) */
 }} {name}_axis_state;
 
 /* The controller's whole state: the axes x, Y master, Y slave. */
@@ -477,7 +479,8 @@ fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
         laws.push(format!(
             "    /* {axis} */\n    {{ {ke_n} /* {ke_n_d:?} */, {kde_n} /* {kde_n_d:?} */,\n      \
              {alpha} /* {alpha_d:?} */, {beta} /* {beta_d:?} */,\n      \
-             {u_scale} /* {u_scale_d:?} */, {u_max} /* {u_max_d:?} */,\n      {d},\n      {i} }}",
+             {u_scale} /* {u_scale_d:?} */, {u_max} /* {u_max_d:?} */,\n      \
+             {aw} /* {aw_d:?} */,\n      {d},\n      {i} }}",
             ke_n = c_double(f.ke_n),
             ke_n_d = f.ke_n,
             kde_n = c_double(f.kde_n),
@@ -490,6 +493,8 @@ fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
             u_scale_d = f.scale.u_scale,
             u_max = c_double(f.u_max),
             u_max_d = f.u_max,
+            aw = c_double(f.aw),
+            aw_d = f.aw,
         ));
     }
     let fuzzy = fs[0].flc.cfg;
@@ -551,6 +556,7 @@ typedef struct {{
     double beta;
     double u_scale;
     double u_max;
+    double aw; /* back-calculation: 1 / (T_t u_scale beta); 0: none */
     frac_op d_mu;
     frac_op i_lambda;
 }} axis_law;
@@ -649,11 +655,15 @@ static double axis_update(const axis_law *a, {name}_axis_state *st, double e)
 {{
     double de = frac_update(&a->d_mu, &st->d_mu, e);
     double c = flc(a->ke_n * e, a->kde_n * de);
-    double ic = frac_update(&a->i_lambda, &st->i_lambda, c);
-    double u = a->u_scale * (a->alpha * c + a->beta * ic);
+    /* Anti-windup (back-calculation): the last excess into the integral. */
+    double ci = a->aw != 0.0 ? c + a->aw * st->excess : c;
+    double ic = frac_update(&a->i_lambda, &st->i_lambda, ci);
+    double v = a->u_scale * (a->alpha * c + a->beta * ic);
+    double u = v;
     /* A NaN passes unclamped, for the divergence rule to see. */
     if (u < -a->u_max) u = -a->u_max;
     if (u > a->u_max) u = a->u_max;
+    st->excess = u - v;
     return u;
 }}
 
@@ -673,6 +683,7 @@ void {name}_init({name}_state *st)
             for (k = 0; k < {up}_MAX_SECTIONS; k++) ops[o]->s[k] = 0.0;
             ops[o]->started = 0;
         }}
+        st->axis[a].excess = 0.0;
     }}
 }}
 

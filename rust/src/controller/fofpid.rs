@@ -10,6 +10,52 @@ use crate::error::Result;
 use crate::fractional::{integral_op, FracLanes, FracLanesState, FracOp, FracState};
 use crate::fuzzy::Fuzzy;
 use crate::select::{choose, mask};
+use serde::{Deserialize, Serialize};
+
+/// Anti-windup of the integral path (the config's `[anti_windup]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum AntiWindupMethod {
+    /// None: the paper's law.
+    #[default]
+    None,
+    /// Back-calculation: the previous sample's saturation excess
+    /// `u_{k-1} - v_{k-1}` fed back into the integral's input.
+    BackCalculation,
+}
+
+/// Anti-windup settings: off by default.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AntiWindup {
+    pub method: AntiWindupMethod,
+    /// The back-calculation's tracking time `T_t` (s): the integral path
+    /// sheds the excess at about `ts / T_t` of it per sample.
+    pub tracking_time: f64,
+}
+
+impl Default for AntiWindup {
+    fn default() -> Self {
+        AntiWindup {
+            method: AntiWindupMethod::None,
+            tracking_time: 0.01,
+        }
+    }
+}
+
+impl AntiWindup {
+    pub fn is_on(&self) -> bool {
+        self.method != AntiWindupMethod::None
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        crate::error::check_positive(
+            crate::error::ErrorKind::Config,
+            "anti_windup.tracking_time",
+            self.tracking_time,
+        )
+    }
+}
 
 const fn gain(name: &'static str, order: bool) -> GainSpec {
     // Paper Table 3: every FOFPID gain in [0.1, 1.9].
@@ -71,6 +117,10 @@ pub struct Fofpid {
     pub d_mu: FracOp,
     pub i_lambda: FracOp,
     pub flc: Fuzzy,
+    /// Back-calculation's coefficient `1 / (T_t u_scale beta)`: the
+    /// integral's input is `c + aw (u_{k-1} - v_{k-1})`; 0 without
+    /// anti-windup.
+    pub aw: f64,
 }
 
 /// Running state of a [`Fofpid`].
@@ -78,6 +128,8 @@ pub struct Fofpid {
 pub struct FofpidState {
     d: FracState,
     i: FracState,
+    /// The last sample's saturation excess `u - v` (V).
+    excess: f64,
 }
 
 impl Fofpid {
@@ -100,6 +152,11 @@ impl Fofpid {
                 &format!("{axis}.lambda"),
             )?,
             flc: Fuzzy::new(cfg.fuzzy),
+            aw: if cfg.anti_windup.is_on() {
+                1.0 / (cfg.anti_windup.tracking_time * scale.u_scale * g.beta)
+            } else {
+                0.0
+            },
         })
     }
 
@@ -107,6 +164,7 @@ impl Fofpid {
         FofpidState {
             d: self.d_mu.state(),
             i: self.i_lambda.state(),
+            excess: 0.0,
         }
     }
 
@@ -117,13 +175,20 @@ impl Fofpid {
         let en = self.ke_n * e;
         let den = self.kde_n * de;
         let c = self.flc.eval(en, den);
-        let ic = self.i_lambda.step(&mut st.i, c);
-        let u = self.scale.u_scale * (self.alpha * c + self.beta * ic);
-        // NaN passes through unclamped so divergence detection sees it.
-        if u.is_nan() {
-            u
+        let ci = if self.aw != 0.0 {
+            c + self.aw * st.excess
         } else {
-            u.clamp(-self.u_max, self.u_max)
+            c
+        };
+        let ic = self.i_lambda.step(&mut st.i, ci);
+        let v = self.scale.u_scale * (self.alpha * c + self.beta * ic);
+        // NaN passes through unclamped so divergence detection sees it.
+        if v.is_nan() {
+            v
+        } else {
+            let u = v.clamp(-self.u_max, self.u_max);
+            st.excess = u - v;
+            u
         }
     }
 }
@@ -141,6 +206,7 @@ pub struct ControllerLanes<const L: usize> {
     beta: [f64; L],
     u_scale: [f64; L],
     u_max: [f64; L],
+    aw: [f64; L],
     d: FracLanes<L>,
     i: FracLanes<L>,
     flc: Fuzzy,
@@ -151,12 +217,14 @@ pub struct ControllerLanes<const L: usize> {
 pub struct ControllerLanesState<const L: usize> {
     d: FracLanesState<L>,
     i: FracLanesState<L>,
+    excess: [f64; L],
 }
 
 impl<const L: usize> ControllerLanesState<L> {
     pub const ZERO: Self = ControllerLanesState {
         d: FracLanesState::ZERO,
         i: FracLanesState::ZERO,
+        excess: [0.0; L],
     };
 }
 
@@ -190,15 +258,35 @@ impl<const L: usize> ControllerLanes<L> {
             beta: axes.map(|a| a.beta),
             u_scale: axes.map(|a| a.scale.u_scale),
             u_max: axes.map(|a| a.u_max),
+            aw: axes.map(|a| a.aw),
             d: FracLanes::new(axes.map(|a| &a.d_mu))?,
             i: FracLanes::new(axes.map(|a| &a.i_lambda))?,
             flc: axes.first()?.flc,
         })
     }
 
+    /// Whether some lane has anti-windup (its loop must then run
+    /// [`ControllerLanes::step_with`] with `AW`).
+    pub fn anti_windup(&self) -> bool {
+        self.aw.iter().any(|&a| a != 0.0)
+    }
+
     /// One sample of every lane; `branch_free` as in [`FracLanes::step`].
+    /// Without anti-windup (on no lane).
     #[inline(always)]
     pub fn step(
+        &self,
+        branch_free: bool,
+        st: &mut ControllerLanesState<L>,
+        e: [f64; L],
+    ) -> [f64; L] {
+        self.step_with::<false>(branch_free, st, e)
+    }
+
+    /// [`ControllerLanes::step`], with the back-calculation of each lane
+    /// whose coefficient is not 0 when `AW`.
+    #[inline(always)]
+    pub fn step_with<const AW: bool>(
         &self,
         branch_free: bool,
         st: &mut ControllerLanesState<L>,
@@ -212,7 +300,15 @@ impl<const L: usize> ControllerLanes<L> {
             den[l] = self.kde_n[l] * de[l];
         }
         let c = self.flc.eval_lanes(&en, &den);
-        let ic = self.i.step(branch_free, &mut st.i, c);
+        let mut ci = c;
+        if AW {
+            for l in 0..L {
+                // A lane without anti-windup keeps c itself (not c + 0 x).
+                let with = c[l] + self.aw[l] * st.excess[l];
+                ci[l] = choose(branch_free, mask(self.aw[l] != 0.0), with, c[l]);
+            }
+        }
+        let ic = self.i.step(branch_free, &mut st.i, ci);
         let mut u = [0.0; L];
         for l in 0..L {
             let v = self.u_scale[l] * (self.alpha[l] * c[l] + self.beta[l] * ic[l]);
@@ -221,6 +317,9 @@ impl<const L: usize> ControllerLanes<L> {
             let (lo, hi) = (-self.u_max[l], self.u_max[l]);
             let w = choose(branch_free, mask(v < lo), lo, v);
             u[l] = choose(branch_free, mask(w > hi), hi, w);
+            if AW {
+                st.excess[l] = u[l] - v;
+            }
         }
         u
     }
@@ -229,16 +328,26 @@ impl<const L: usize> ControllerLanes<L> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::controller::{AxisState, Law};
+    use crate::controller::{AntiWindupMethod, AxisState, Law};
     use crate::fractional::IntegralMode;
 
     #[test]
     fn lanes_equal_the_plain_controller_bitwise() {
-        let mut cfg = Config {
-            u_max: 2.0,
-            integral_mode: IntegralMode::ExactIntegrator,
-            ..Config::default()
-        };
+        for aw in [false, true] {
+            let mut cfg = Config {
+                u_max: 2.0,
+                integral_mode: IntegralMode::ExactIntegrator,
+                ..Config::default()
+            };
+            if aw {
+                cfg.anti_windup.method = AntiWindupMethod::BackCalculation;
+            }
+            lanes_equal_plain(&cfg, aw);
+        }
+    }
+
+    fn lanes_equal_plain(cfg: &Config, aw: bool) {
+        let mut cfg = cfg.clone();
         cfg.axes.x.e_scale = 30.0;
         let gains = [
             [1.2, 0.8, 1.1, 0.6, 0.55, 0.45],
@@ -262,12 +371,49 @@ mod tests {
                         80.0 * ((k * (l + 1)) as f64 * 0.02).sin()
                     }
                 });
-                let u = lanes.step(branch_free, &mut st, e);
+                let u = if aw {
+                    lanes.step_with::<true>(branch_free, &mut st, e)
+                } else {
+                    lanes.step(branch_free, &mut st, e)
+                };
                 for l in 0..3 {
                     let want = ctl[l].step(&mut plain[l], e[l]);
                     assert_eq!(u[l].to_bits(), want.to_bits(), "k={k} lane {l}");
                 }
             }
         }
+    }
+
+    /// Samples a controller spends at +u_max once its error turns negative
+    /// after `hold` samples of a large positive error (of 20 000).
+    fn recovery(cfg: &Config, hold: usize) -> usize {
+        let c = AxisController::new(Law::Fofpid, &[1.0; 6], cfg.axes.x, cfg, "x").unwrap();
+        let mut st = c.state();
+        for _ in 0..hold {
+            assert_eq!(c.step(&mut st, 500.0), cfg.u_max, "saturates");
+        }
+        (0..20_000)
+            .filter(|_| c.step(&mut st, -100.0) == cfg.u_max)
+            .count()
+    }
+
+    #[test]
+    fn back_calculation_limits_the_windup_under_saturation() {
+        let mut cfg = Config {
+            u_max: 1.0,
+            integral_mode: IntegralMode::ExactIntegrator,
+            ..Config::default()
+        };
+        let plain = [recovery(&cfg, 1000), recovery(&cfg, 4000)];
+        cfg.anti_windup.method = AntiWindupMethod::BackCalculation;
+        let aw = [recovery(&cfg, 1000), recovery(&cfg, 4000)];
+        // Without anti-windup the integral winds up with the time held (the
+        // way back takes longer the longer it was held); with it the way
+        // back is short and does not depend on the time held.
+        assert!(plain[1] > plain[0] + 1000, "{plain:?}");
+        assert!(
+            aw[0] < plain[0] / 5 && aw[1] <= aw[0] + 2,
+            "{aw:?} vs {plain:?}"
+        );
     }
 }

@@ -11,7 +11,8 @@
 mod fofpid;
 
 pub use fofpid::{
-    AxisGains, ControllerLanes, ControllerLanesState, Fofpid, FofpidState, FOFPID_GAINS,
+    AntiWindup, AntiWindupMethod, AxisGains, ControllerLanes, ControllerLanesState, Fofpid,
+    FofpidState, FOFPID_GAINS,
 };
 
 use crate::config::{Axes, AxisScale, Config, ScaleBounds, MAX_LOG_SCALE, SCALE_NAMES};

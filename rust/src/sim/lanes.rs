@@ -185,7 +185,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         // Realism runs its own copy (gathering, as lanes on several contours
         // do), so that the loop without it is not slowed by its tests.
         let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
-        let real = self.realism.is_on();
+        let real = self.realism.is_on() || self.bank.anti_windup();
         #[cfg(target_arch = "x86_64")]
         if self.isa == Isa::Avx2 && Isa::Avx2.available() {
             // SAFETY: the CPU reports AVX2.
@@ -365,7 +365,11 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                 e[C + l] = s[l].in_m;
                 e[2 * C + l] = s[l].in_s;
             }
-            let u = self.bank.step(branch_free, &mut bs, e);
+            let u = if REAL {
+                self.bank.step_with::<true>(branch_free, &mut bs, e)
+            } else {
+                self.bank.step(branch_free, &mut bs, e)
+            };
             let ux: [f64; C] = std::array::from_fn(|l| u[l]);
             let um: [f64; C] = std::array::from_fn(|l| u[C + l]);
             let us: [f64; C] = std::array::from_fn(|l| u[2 * C + l]);
