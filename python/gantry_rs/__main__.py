@@ -175,7 +175,34 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_experiments(args: argparse.Namespace) -> int:
+    """``calibrate-paper --experiments``: Table 6 as the held-out test."""
+    from .experiments import fit_experiments
+
+    if args.budget < 6:
+        raise UsageError(f"--budget: must be >= 6, got {args.budget}")
+    config = _config(args.config, None, "paper") if args.config else None
+    out = _output_dir(args.out)
+    t0 = time.perf_counter()
+    fit = fit_experiments(config, budget=args.budget, seed=args.seed, progress=sys.stderr.isatty())
+    fit.cells.write_csv(out / "experiments.csv")
+    table = fit.cells.filter(pl.col("loop") == "realism").pivot(
+        on="metric", index=["algorithm", "contour", "split"], values=["simulated", "machine"]
+    )
+    with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=2, tbl_width_chars=200):
+        print(table)
+    print(fit.summary())
+    print(
+        f"done in {time.perf_counter() - t0:.1f} s ({fit.evaluations} settings): "
+        f"{out / 'experiments.csv'}",
+        file=sys.stderr,
+    )
+    return 0
+
+
 def cmd_calibrate_paper(args: argparse.Namespace) -> int:
+    if args.experiments:
+        return cmd_experiments(args)
     from .calibration import (
         COUPLINGS,
         ITAE_MODES,
@@ -490,6 +517,19 @@ def main(argv: Optional[List[str]] = None) -> int:
         "or both readings as separate hypotheses",
     )
     c.add_argument("--config", help="TOML SimConfig file (every other setting)")
+    c.add_argument(
+        "--experiments",
+        action="store_true",
+        help="the paper's machine results (Table 6) as the held-out test: fit the realism "
+        "amplitudes (noise, cogging, delay; encoder 1 um fixed) on the circle and star, report "
+        "the heart and bow and the ranking of the four gain sets (about 15 s)",
+    )
+    c.add_argument(
+        "--budget",
+        type=int,
+        default=60,
+        help="--experiments: realism settings per delay the fit may simulate (60)",
+    )
     i = sub.add_parser(
         "identify", help="fit a transfer function to a measured experiment (or --demo)"
     )
