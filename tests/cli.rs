@@ -333,6 +333,15 @@ fn simulate_and_evaluate() {
     let table = String::from_utf8_lossy(&o.stdout);
     assert_eq!(table.lines().count(), 4, "{table}");
     assert!(table.contains("star") && table.contains("bow") && table.contains("average"));
+    // The paper's GWO gains chatter: the table says so on every row.
+    assert!(table.lines().next().unwrap().contains("chatter"), "{table}");
+    assert!(
+        table
+            .lines()
+            .skip(1)
+            .all(|l| l.trim_end().ends_with("true")),
+        "{table}"
+    );
     let o2 = run(&[
         "evaluate",
         "--config",
@@ -701,4 +710,48 @@ fn export_warns_for_a_chattering_controller_and_strict_refuses_it() {
     assert!(!err.contains("warning"), "{err}");
     let h = std::fs::read_to_string(smooth.join("gantry_fofpid.h")).unwrap();
     assert!(h.contains("No chatter"), "{h}");
+}
+
+#[test]
+fn tune_objective_flag_sets_the_run_files_objective() {
+    let d = tmp("objective");
+    let cfg = write(&d, "c.toml", SMALL);
+    let out = d.join("run");
+    let o = run(&[
+        "tune",
+        "--config",
+        &cfg,
+        "--objective",
+        "effort",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let saved = std::fs::read_to_string(out.join("config.toml")).unwrap();
+    let rc = RunConfig::from_toml(&saved).unwrap();
+    assert_eq!(
+        rc.sim.objective.kind,
+        gantry_rs::objective::ObjectiveKind::Effort
+    );
+    // best.json's fitness is the mean objective, above the mean ITAE.
+    let best: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("best.json")).unwrap()).unwrap();
+    let star = &best["metrics"]["star"];
+    assert_eq!(best["fitness"], star["objective"]);
+    assert!(star["objective"].as_f64().unwrap() > star["itae"].as_f64().unwrap());
+    assert!(
+        star["du_rms_ym"].is_f64() && star["chatter"].is_boolean(),
+        "{star}"
+    );
+    let o = run(&[
+        "tune",
+        "--config",
+        &cfg,
+        "--objective",
+        "efort",
+        "--out",
+        d.join("bad").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--objective"));
 }

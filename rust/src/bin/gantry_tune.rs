@@ -63,6 +63,10 @@ enum Cmd {
         /// Override [optimizer].seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Override [objective].kind: itae (the paper's), effort or
+        /// constrained (docs/objectives.md).
+        #[arg(long)]
+        objective: Option<String>,
         /// Run directory (default: runs/<algorithm>-seed<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
@@ -222,8 +226,9 @@ fn main() -> ExitCode {
             config,
             algorithm,
             seed,
+            objective,
             out,
-        } => tune(&ui, &config, algorithm, seed, out),
+        } => tune(&ui, &config, algorithm, seed, objective, out),
         Cmd::Simulate {
             config,
             source,
@@ -307,9 +312,14 @@ fn tune(
     config: &Path,
     algorithm: Option<String>,
     seed: Option<u64>,
+    objective: Option<String>,
     out: Option<PathBuf>,
 ) -> Result<(), Fail> {
-    let rc = RunConfig::from_toml(&read_text(config, "--config")?)?;
+    let mut rc = RunConfig::from_toml(&read_text(config, "--config")?)?;
+    if let Some(kind) = objective {
+        rc.sim.objective.kind = gantry_rs::objective::ObjectiveKind::parse(&kind)
+            .map_err(|e| Fail::Usage(format!("--objective: {}", e.message)))?;
+    }
     let mut opt = rc.optimizer.clone();
     if let Some(a) = algorithm {
         if !a.eq_ignore_ascii_case(&opt.algorithm) {
@@ -686,7 +696,7 @@ fn evaluate(
     let names = contours.unwrap_or_else(|| rc.optimizer.contours.clone());
     let sim = Simulator::new(&rc.sim)?;
     say!(
-        "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>9}",
+        "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>10} {:>9} {:>8}",
         "contour",
         "itae",
         "ate",
@@ -694,12 +704,15 @@ fn evaluate(
         "max_sync",
         "max_error",
         "ce_mean",
-        "diverged"
+        "du_rms",
+        "diverged",
+        "chatter"
     );
-    /// One table row: name, six metrics, the divergence flag.
-    fn row(name: &str, v: [f64; 6], diverged: bool) {
+    /// One table row: name, seven metrics (the last the RMS du in V per
+    /// sample), the divergence and chatter flags.
+    fn row(name: &str, v: [f64; 7], diverged: bool, chatter: bool) {
         say!(
-            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>9}",
+            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>10.4} {:>9} {:>8}",
             name,
             v[0],
             v[1],
@@ -707,11 +720,13 @@ fn evaluate(
             v[3],
             v[4],
             v[5],
-            diverged
+            v[6],
+            diverged,
+            chatter
         );
     }
-    let mut sum = [0.0f64; 6];
-    let mut any_div = false;
+    let mut sum = [0.0f64; 7];
+    let (mut any_div, mut any_chatter) = (false, false);
     for n in &names {
         let sc = Scenario::named(n, &rc.sim)?;
         let mut tr = Trace::default();
@@ -723,14 +738,16 @@ fn evaluate(
             m.max_sync,
             m.max_error,
             m.contour_error_mean,
+            m.effort.du_rms_all,
         ];
         for (s, x) in sum.iter_mut().zip(v) {
             *s += x;
         }
         any_div |= m.diverged;
-        row(n, v, m.diverged);
+        any_chatter |= m.effort.chatter();
+        row(n, v, m.diverged, m.effort.chatter());
     }
     let k = names.len() as f64;
-    row("average", sum.map(|s| s / k), any_div);
+    row("average", sum.map(|s| s / k), any_div, any_chatter);
     Ok(())
 }
