@@ -93,6 +93,10 @@ fn random_config(r: &mut Lcg) -> Config {
         re.disturbance = [r.pick(&[0.0, 0.2]), r.pick(&[0.0, -0.1]), 0.0];
         re.disturbance_time = 0.3;
         re.cogging = [0.0, r.pick(&[0.0, 0.05]), r.pick(&[0.0, 0.05])];
+        re.friction = [r.pick(&[0.0, 0.05]), 0.0, r.pick(&[0.0, 0.03])];
+        if r.next() < 0.5 {
+            re.profile = vec![[0.1, 0.0, 0.2, 0.0], [0.4, 0.1, -0.1, 0.05]];
+        }
     }
     if r.next() < 0.3 {
         c.anti_windup.method = gantry_rs::controller::AntiWindupMethod::BackCalculation;

@@ -131,3 +131,26 @@ def test_realism_is_validated_and_round_trips() -> None:
         _with(PAPER, dac_bits=1.5)
     with pytest.raises(g.ConfigError, match="realism"):
         g.SimConfig(realism={"jitter": 1.0})
+
+
+def test_a_profile_and_coulomb_friction_enter_at_the_plant_input() -> None:
+    f = 0.15
+    profile = ((0.2, 0.0, 0.1, 0.0), (0.6, 0.4, 0.1, 0.0), (1.0, -0.2, 0.0, 0.0))
+    cfg = _with(PAPER, friction=(f, 0.0, 0.0), profile=profile)
+    res = g.simulate(GWO, "star", cfg)
+    x = res.trace["x"].to_numpy()
+    t = res.trace["t"].to_numpy()
+    # The profile's X column, linear between its points, 0 before, held after.
+    prof = np.interp(t, [p[0] for p in profile], [p[1] for p in profile], left=0.0)
+    motion = np.sign(np.diff(np.concatenate([[x[0]], x])))
+    applied = res.trace["ux"].to_numpy() + prof - f * motion
+    assert np.allclose(_open_loop(cfg.plant.x, cfg, applied), _x_deviation(res), rtol=1e-9,
+                       atol=1e-8)  # fmt: skip
+    assert np.mean(motion != 0) > 0.5, "vacuous: the carriage hardly moved"
+    assert g.SimConfig.from_toml(cfg.to_toml()) == cfg
+    with pytest.raises(g.ConfigError, match=r"realism.profile\[1\]"):
+        _with(PAPER, profile=((1.0, 0, 0, 0), (0.5, 0, 0, 0)))
+    with pytest.raises(g.ConfigError, match=r"realism.profile\[0\]"):
+        _with(PAPER, profile=((1.0, 0, 0),))
+    with pytest.raises(g.ConfigError, match="realism.friction"):
+        _with(PAPER, friction=(-1.0, 0.0, 0.0))

@@ -311,8 +311,12 @@ class Realism:
     disturbance ``d`` in volts of equivalent command per motor (x, ym, ys):
     the step ``disturbance`` from ``disturbance_time`` (s) on and the
     cogging force ``cogging * sin(2 pi p / cogging_pitch)`` (pitch in um,
-    the paper's motors' 15 mm by default). Metrics and traces use the
-    measured positions, as a machine's encoders give them.
+    the paper's motors' 15 mm by default), a Coulomb ``friction`` (V per
+    motor) opposing the carriage's motion over the last sample, and a
+    ``profile`` in time: points ``(t, x, ym, ys)`` (s, V) with increasing
+    ``t``, linear between them, 0 before the first and the last values
+    after it. Metrics and traces use the measured positions, as a machine's
+    encoders give them.
     """
 
     encoder_resolution: float = _R["encoder_resolution"]
@@ -324,9 +328,22 @@ class Realism:
     disturbance_time: float = _R["disturbance_time"]
     cogging: Tuple[float, float, float] = tuple(_R["cogging"])  # type: ignore[assignment]
     cogging_pitch: float = _R["cogging_pitch"]
+    friction: Tuple[float, float, float] = tuple(_R["friction"])  # type: ignore[assignment]
+    profile: Tuple[Tuple[float, float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
-        for name in ("disturbance", "cogging"):
+        pr = self.profile
+        if isinstance(pr, (str, bytes)) or not hasattr(pr, "__iter__"):
+            raise ConfigError(f"realism.profile: expected points (t, x, ym, ys), got {pr!r}")
+        points = []
+        for i, pt in enumerate(pr):
+            if isinstance(pt, (str, bytes)) or not hasattr(pt, "__len__") or len(pt) != 4:
+                raise ConfigError(
+                    f"realism.profile[{i}]: expected a point (t, x, ym, ys), got {pt!r}"
+                )
+            points.append(tuple(pt))
+        object.__setattr__(self, "profile", tuple(points))
+        for name in ("disturbance", "cogging", "friction"):
             v = getattr(self, name)
             if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 3:
                 raise ConfigError(f"realism.{name}: expected three voltages (x, ym, ys), got {v!r}")

@@ -1,8 +1,9 @@
 //! What the ideal loop leaves out of a real machine (docs/realism.md):
 //! encoder quantisation and measurement noise on the positions the
 //! controllers see, a one-sample computation delay and DAC quantisation on
-//! the voltages the drives get, and force disturbances (a step and the
-//! PMLSM's cogging force) at the plant input. Each is off by default, and
+//! the voltages the drives get, and force disturbances (a step, a profile
+//! in time, Coulomb friction and the PMLSM's cogging force) at the plant
+//! input. Each is off by default, and
 //! with all of them off the loops run exactly as without this module.
 
 use crate::error::{Error, Result};
@@ -10,7 +11,7 @@ use crate::nurbs::Nurbs;
 use serde::{Deserialize, Serialize};
 
 /// The realism options (the config's `[realism]`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Realism {
     /// Encoder resolution (um): each measured position is rounded to a
@@ -38,6 +39,25 @@ pub struct Realism {
     /// The magnetic pole pitch (um), the cogging force's period in
     /// position (the paper's motors: 15 mm).
     pub cogging_pitch: f64,
+    /// Coulomb friction per motor (x, ym, ys), in volts of equivalent
+    /// command, opposing the carriage's motion over the last sample.
+    pub friction: [f64; 3],
+    /// A disturbance profile in time: points `[t, x, ym, ys]` (s, then V
+    /// per motor) with increasing `t`, linear between them, 0 before the
+    /// first, the last point's values after it; empty: none.
+    pub profile: Vec<[f64; 4]>,
+}
+
+/// Most points of a disturbance profile.
+pub const MAX_PROFILE_POINTS: usize = 100_000;
+
+/// What the realism remembers between samples of one run: the last
+/// command (the delay) and the last true positions (the friction's motion).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RealismState {
+    prev_u: [f64; 3],
+    prev_p: [f64; 3],
+    started: bool,
 }
 
 impl Default for Realism {
@@ -52,6 +72,8 @@ impl Default for Realism {
             disturbance_time: 0.0,
             cogging: [0.0; 3],
             cogging_pitch: 15_000.0,
+            friction: [0.0; 3],
+            profile: Vec::new(),
         }
     }
 }
@@ -76,6 +98,8 @@ impl Realism {
             || self.dac_bits > 0
             || self.disturbance.iter().any(|&d| d != 0.0)
             || self.cogging.iter().any(|&a| a != 0.0)
+            || self.friction.iter().any(|&f| f != 0.0)
+            || !self.profile.is_empty()
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -109,6 +133,39 @@ impl Realism {
                 return Err(Error::config(
                     field(name),
                     format!("must be three finite voltages (x, ym, ys), got {x:?}"),
+                ));
+            }
+        }
+        if let Some(f) = self.friction.iter().find(|f| !f.is_finite() || **f < 0.0) {
+            return Err(Error::config(
+                field("friction"),
+                format!("must be three finite voltages >= 0 (x, ym, ys), got {f:?}"),
+            ));
+        }
+        if self.profile.len() > MAX_PROFILE_POINTS {
+            return Err(Error::config(
+                field("profile"),
+                format!(
+                    "has {} points, more than {MAX_PROFILE_POINTS}",
+                    self.profile.len()
+                ),
+            ));
+        }
+        for (i, pt) in self.profile.iter().enumerate() {
+            if let Some(x) = pt.iter().find(|x| !x.is_finite()) {
+                return Err(Error::config(
+                    format!("realism.profile[{i}]"),
+                    format!("must be [t, x, ym, ys], all finite, got {x:?}"),
+                ));
+            }
+            if i > 0 && pt[0] <= self.profile[i - 1][0] {
+                return Err(Error::config(
+                    format!("realism.profile[{i}]"),
+                    format!(
+                        "times must increase, got {} after {}",
+                        pt[0],
+                        self.profile[i - 1][0]
+                    ),
                 ));
             }
         }
@@ -160,27 +217,66 @@ impl Realism {
         } else {
             0.0
         };
-        step + cog
+        step + cog + self.profile_at(a, t)
     }
 
-    /// The voltages the plant gets at time `t` for commands `u`, with the
-    /// previous commands `prev` (updated; the delay's memory) and the motors
-    /// at true positions `p`: `dac(u_{k - delay}) + disturbance`.
+    /// The profile's value on motor `a` at time `t` (V).
+    #[inline]
+    pub fn profile_at(&self, a: usize, t: f64) -> f64 {
+        let pr = &self.profile;
+        if pr.is_empty() || t < pr[0][0] {
+            return 0.0;
+        }
+        // The last point at or before t.
+        let i = pr.partition_point(|pt| pt[0] <= t) - 1;
+        match pr.get(i + 1) {
+            None => pr[i][a + 1],
+            Some(next) => {
+                let w = (t - pr[i][0]) / (next[0] - pr[i][0]);
+                pr[i][a + 1] + w * (next[a + 1] - pr[i][a + 1])
+            }
+        }
+    }
+
+    /// The friction on motor `a` moving by `dp` over the last sample (V):
+    /// `-friction[a] sign(dp)`, 0 at rest.
+    #[inline]
+    pub fn friction_at(&self, a: usize, dp: f64) -> f64 {
+        let f = self.friction[a];
+        if dp > 0.0 {
+            -f
+        } else if dp < 0.0 {
+            f
+        } else {
+            0.0
+        }
+    }
+
+    /// The voltages the plant gets at time `t` for commands `u`, the motors
+    /// at true positions `p`: `dac(u_{k - delay}) + disturbance +
+    /// friction`; `st` (updated) holds the last command and positions.
     #[inline]
     pub fn applied(
         &self,
         u: [f64; 3],
-        prev: &mut [f64; 3],
+        st: &mut RealismState,
         t: f64,
         p: [f64; 3],
         u_max: f64,
     ) -> [f64; 3] {
         let cmd = if self.delay == 1 {
-            std::mem::replace(prev, u)
+            std::mem::replace(&mut st.prev_u, u)
         } else {
             u
         };
-        std::array::from_fn(|a| self.dac(cmd[a], u_max) + self.disturbance(a, t, p[a]))
+        let last = if st.started { st.prev_p } else { p };
+        st.prev_p = p;
+        st.started = true;
+        std::array::from_fn(|a| {
+            self.dac(cmd[a], u_max)
+                + self.disturbance(a, t, p[a])
+                + self.friction_at(a, p[a] - last[a])
+        })
     }
 
     /// The measurement noise of a run on `curve` with `n` samples: per
@@ -269,11 +365,39 @@ mod tests {
             delay: 1,
             ..Realism::default()
         };
-        let mut prev = [0.0; 3];
-        let a = r.applied([1.0, 2.0, 3.0], &mut prev, 0.0, [0.0; 3], 10.0);
-        let b = r.applied([4.0, 5.0, 6.0], &mut prev, 0.001, [0.0; 3], 10.0);
+        let mut st = RealismState::default();
+        let a = r.applied([1.0, 2.0, 3.0], &mut st, 0.0, [0.0; 3], 10.0);
+        let b = r.applied([4.0, 5.0, 6.0], &mut st, 0.001, [0.0; 3], 10.0);
         assert_eq!(a, [0.0; 3]);
         assert_eq!(b, [1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn profile_is_linear_between_its_points_and_friction_opposes_motion() {
+        let r = Realism {
+            profile: vec![[1.0, 0.0, 2.0, -1.0], [3.0, 1.0, 0.0, -1.0]],
+            friction: [0.5, 0.0, 0.0],
+            ..Realism::default()
+        };
+        r.validate().unwrap();
+        assert_eq!(r.profile_at(1, 0.5), 0.0);
+        assert_eq!(r.profile_at(1, 1.0), 2.0);
+        assert_eq!(r.profile_at(1, 2.0), 1.0);
+        assert_eq!(r.profile_at(0, 2.5), 0.75);
+        assert_eq!(r.profile_at(1, 9.0), 0.0);
+        assert_eq!(r.profile_at(2, 9.0), -1.0);
+        let mut st = RealismState::default();
+        let at =
+            |st: &mut RealismState, x: f64| r.applied([0.0; 3], st, 0.5, [x, 0.0, 0.0], 10.0)[0];
+        assert_eq!(at(&mut st, 5.0), 0.0, "at rest at the first sample");
+        assert_eq!(at(&mut st, 6.0), -0.5);
+        assert_eq!(at(&mut st, 6.0), 0.0);
+        assert_eq!(at(&mut st, 4.0), 0.5);
+        let bad = Realism {
+            profile: vec![[1.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]],
+            ..Realism::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "realism.profile[1]");
     }
 
     #[test]

@@ -118,7 +118,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             abort: cfg.abort_error,
             u_max: cfg.u_max,
             objective: cfg.objective,
-            realism: cfg.realism,
+            realism: cfg.realism.clone(),
             isa: Isa::detect(),
         })
     }
@@ -276,12 +276,12 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         let u_max = self.u_max;
         let objective = self.objective;
         let effort = objective.needs_effort();
-        let real = self.realism;
+        let real = &self.realism;
         let (measures, acts) = (REAL && real.measures(), REAL && real.acts());
         let noise: [Option<&[Vec<f64>; 3]>; C] = scs.map(|sc| sc.noise.as_deref());
         // The true positions (for the disturbances) and the delay's memory.
         let mut p_true = [[0.0f64; 3]; C];
-        let mut prev = [[0.0f64; 3]; C];
+        let mut rst = [crate::realism::RealismState::default(); C];
         let mut acc: [Accumulator; C] = std::array::from_fn(|_| Accumulator::new(u_max));
         // The fitness-only run's sums, per lane (as [`Sums`] holds them):
         // ITAE per error, and where the objective reads them the effort's.
@@ -353,7 +353,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                 }
                 let pm = if measures {
                     // A lane past its end repeats its last sample's noise.
-                    step::measured(&real, p, noise[l], k.min(last[l]))
+                    step::measured(real, p, noise[l], k.min(last[l]))
                 } else {
                     p
                 };
@@ -451,7 +451,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
             let v = if acts {
                 let mut v = [ux, um, us];
                 for l in 0..C {
-                    let a = real.applied([ux[l], um[l], us[l]], &mut prev[l], t, p_true[l], u_max);
+                    let a = real.applied([ux[l], um[l], us[l]], &mut rst[l], t, p_true[l], u_max);
                     for j in 0..3 {
                         v[j][l] = a[j];
                     }

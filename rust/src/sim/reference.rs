@@ -120,7 +120,7 @@ pub fn run(
     let real = &cfg.realism;
     let (measures, acts) = (real.measures(), real.acts());
     let noise = sc.noise.as_deref();
-    let mut prev = [0.0; 3];
+    let mut rst = crate::realism::RealismState::default();
     for k in 0..n {
         let t = k as f64 * cfg.ts;
         let rk = [r.rx[k], r.ry[k]];
@@ -146,7 +146,7 @@ pub fn run(
             tr.push(t, rk, &s, u);
         }
         let v = if acts {
-            real.applied(u, &mut prev, t, p, cfg.u_max)
+            real.applied(u, &mut rst, t, p, cfg.u_max)
         } else {
             u
         };
