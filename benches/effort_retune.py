@@ -8,9 +8,10 @@ For each algorithm and tuning objective, the best gains' ATE, max sync,
 RMS du per axis and saturation on each of the four contours (and the
 average), simulated under the evaluation conditions named in the table's
 title; then the ITAE-only gains and the effort gains evaluated with the
-realism on. The realism is the one fitted to Table 6 by ``calibrate-paper
---experiments`` (encoder 1 um, noise 2.17 um, cogging 0.054 V, no delay) plus
-a one-sample delay and a 16-bit DAC, which a real servo loop has.
+realism on. The realism is a fit of Table 6 by ``calibrate-paper
+--experiments`` before friction joined it (encoder 1 um, noise 2.17 um,
+cogging 0.054 V, no delay) plus a one-sample delay and a 16-bit DAC, which a
+real servo loop has.
 """
 
 from __future__ import annotations

@@ -231,3 +231,49 @@ def test_cli_export_strict_exits_2_on_a_chattering_run(tmp_path) -> None:
         assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
     else:
         pytest.fail("a 40-evaluation ITAE run was expected to chatter")
+
+
+def test_the_average_row_of_a_chattering_contour_is_not_deployable() -> None:
+    p = np.full(18, 0.1)
+    df = g.evaluate(p, ["circle", "star"], PAPER.replace(u_max=0.05))
+    avg = df.row(2, named=True)
+    assert df["chatter"][2] == any(df["chatter"][:2])
+    if avg["chatter"]:
+        ok, why = g.deployable(avg)
+        assert not ok and why
+    with pytest.raises(TypeError, match="mapping"):
+        g.deployable(df)
+
+
+def test_huge_weights_still_prefer_a_run_that_ends() -> None:
+    r = g.tune(
+        "gwo",
+        ["circle"],
+        PAPER.replace(duration=2.0),
+        max_evaluations=200,
+        seed=0,
+        objective={"kind": "effort", "du_weight": 1e300},
+    )
+    assert not r.metrics["diverged"][0]
+    assert r.fitness < 1e9
+
+
+def test_thread_counts_are_bounded() -> None:
+    pop = np.full((2, 18), 1.0)
+    with pytest.raises(g.ConfigError, match="threads: at most 1024"):
+        g.evaluate(pop, ["circle"], threads=100_000)
+
+
+def test_objective_and_realism_do_not_change_how_the_paper_gains_are_read() -> None:
+    from gantry_rs.calibration import table4_reading
+    from gantry_rs.report.render import _intro
+
+    tuned = PAPER.replace(
+        objective={"kind": "effort"},
+        realism={"delay": 1},
+        anti_windup={"method": "back-calculation"},
+    )
+    assert table4_reading(tuned) == table4_reading(PAPER) != "literal"
+    text = _intro(tuned)
+    assert "recovered from the paper's Tables 4 and 5" in text
+    assert "ITAE plus 300 x the summed RMS du" in text and "anti-windup" in text

@@ -154,3 +154,32 @@ def test_a_profile_and_coulomb_friction_enter_at_the_plant_input() -> None:
         _with(PAPER, profile=((1.0, 0, 0),))
     with pytest.raises(g.ConfigError, match="realism.friction"):
         _with(PAPER, friction=(-1.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("alg", ["PSO", "IWO", "BBO", "GWO"])
+def test_anti_windup_never_destabilises_the_paper_gains(alg: str) -> None:
+    p, cfg = g.paper_case(alg)
+    for u_max in (1.0, 3.0):
+        for tt in (0.001, 0.01, 0.1):
+            c = cfg.replace(
+                duration=2.0,
+                u_max=u_max,
+                anti_windup={"method": "back-calculation", "tracking_time": tt},
+            )
+            base = g.simulate(p, "circle", c.replace(anti_windup={}))
+            res = g.simulate(p, "circle", c)
+            assert not res.metrics["diverged"] or base.metrics["diverged"], (alg, u_max, tt)
+
+
+def test_degenerate_realism_is_refused_by_name() -> None:
+    for field, v in [
+        ("encoder_resolution", 5e-324),
+        ("cogging_pitch", 5e-324),
+        ("noise_std", 1e6),
+    ]:
+        with pytest.raises(g.ConfigError, match=f"realism.{field}"):
+            _with(PAPER, **{field: v})
+    with pytest.raises(g.ConfigError, match=r"realism.jitter: unknown field; valid: "):
+        g.SimConfig(realism={"jitter": 1.0})
+    with pytest.raises(g.ConfigError, match="anti_windup.tracking_time"):
+        g.SimConfig(anti_windup={"method": "back-calculation", "tracking_time": 1e-4})

@@ -37,7 +37,7 @@ from .config import (
     fractional_form,
 )
 from .contours import Nurbs
-from .export import ControllerExport, export_controller
+from .export import ChatterWarning, ControllerExport, export_controller
 from .identify import (
     GantryIdentification,
     Identification,
@@ -129,4 +129,5 @@ __all__ = [
     "paper_case",
     "export_controller",
     "ControllerExport",
+    "ChatterWarning",
 ]

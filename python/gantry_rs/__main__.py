@@ -521,14 +521,14 @@ def main(argv: Optional[List[str]] = None) -> int:
         "--experiments",
         action="store_true",
         help="the paper's machine results (Table 6) as the held-out test: fit the realism "
-        "amplitudes (noise, cogging, delay; encoder 1 um fixed) on the circle and star, report "
-        "the heart and bow and the ranking of the four gain sets (about 15 s)",
+        "amplitudes (noise, cogging, friction, delay; encoder 1 um fixed) on the circle and "
+        "star, report the heart and bow and the ranking of the four gain sets (about 20 s)",
     )
     c.add_argument(
         "--budget",
         type=int,
-        default=60,
-        help="--experiments: realism settings per delay the fit may simulate (60)",
+        default=90,
+        help="--experiments: realism settings per delay the fit may simulate (90)",
     )
     i = sub.add_parser(
         "identify", help="fit a transfer function to a measured experiment (or --demo)"

@@ -739,6 +739,13 @@ def paper_case(algorithm: str) -> Tuple[Params, SimConfig]:
 def table4_reading(config: SimConfig) -> str:
     """How the paper's Table 4 is read under ``config``: as
     :data:`PAPER_HYPOTHESIS` reads it under ``SimConfig.preset("paper")``
-    (with or without ``tune_scales``), literally otherwise."""
-    paper = config.replace(tune_scales=False) == paper_conventions()
+    (with or without ``tune_scales``, and whatever the objective, realism
+    and anti-windup: they change what is tuned or simulated, not what the
+    gains mean), literally otherwise."""
+    from .config import AntiWindup, Objective, Realism
+
+    conventions = config.replace(
+        tune_scales=False, objective=Objective(), realism=Realism(), anti_windup=AntiWindup()
+    )
+    paper = conventions == paper_conventions()
     return PAPER_HYPOTHESIS.reading if paper else "literal"

@@ -432,6 +432,12 @@ class SimConfig:
                         raise ConfigError(f"axes.{unknown[0]}: unknown axis; valid: x, ym, ys")
                     v = Axes(**{k: v[k] for k in v})
                 else:
+                    valid = [f.name for f in dataclasses.fields(cls)]
+                    unknown = [k for k in v if k not in valid]
+                    if unknown:
+                        raise ConfigError(
+                            f"{name}.{unknown[0]}: unknown field; valid: {', '.join(valid)}"
+                        )
                     try:
                         v = cls(**v)
                     except TypeError as e:

@@ -5,7 +5,7 @@ The paper ran its four published gain sets on the real gantry. Under the
 conventions recovered from its Tables 4 and 5 (``SimConfig.preset("paper")``)
 those gains are simulated here with the encoders' 1 um quantisation fixed,
 and the realism amplitudes the paper does not give (measurement noise, the
-cogging force, a one-sample computation delay) are fitted to Table 6's ATE
+cogging force, Coulomb friction, a one-sample computation delay) are fitted to Table 6's ATE
 and TESD on two contours; the other two are reported as held out, with the
 ranking of the four gain sets against the machine's (GWO best and IWO worst
 on average, though IWO was best in the paper's simulation).
@@ -36,18 +36,21 @@ HELD_OUT: Tuple[str, ...] = ("heart", "bow")
 ALGORITHMS: Tuple[str, ...] = ("PSO", "IWO", "BBO", "GWO")
 #: The encoders' resolution (um), the paper's section 5: fixed, not fitted.
 ENCODER_UM = 1.0
-#: The fitted amplitudes' boxes, in decades: noise std (um), cogging (V).
+#: The fitted amplitudes' boxes, in decades: noise std (um), cogging and
+#: friction (V).
 NOISE_DECADES = (-2.0, 1.0)
 COGGING_DECADES = (-3.0, 0.0)
+FRICTION_DECADES = (-3.0, 0.0)
 _NAMES = list(_core.METRIC_NAMES)
 
 
-def _realism(noise: float, cogging: float, delay: int) -> Realism:
+def _realism(noise: float, cogging: float, friction: float, delay: int) -> Realism:
     return Realism(
         encoder_resolution=ENCODER_UM,
         noise_std=noise,
         delay=delay,
         cogging=(cogging, cogging, cogging),
+        friction=(friction, friction, friction),
     )
 
 
@@ -106,8 +109,8 @@ class ExperimentFit:
     Attributes
     ----------
     realism : Realism
-        The fitted options (encoder 1 um fixed; noise, cogging on all three
-        motors, delay fitted).
+        The fitted options (encoder 1 um fixed; noise, and cogging and
+        friction the same on all three motors, delay fitted).
     cells : polars.DataFrame
         algorithm, contour, split ("train" | "held-out"), metric ("ate" |
         "tesd"), simulated, machine, ratio; for the fit and for the ideal loop
@@ -147,7 +150,8 @@ class ExperimentFit:
         lines = [
             f"fitted realism: encoder {r.encoder_resolution:g} um (fixed), noise "
             f"{r.noise_std:.3g} um, cogging {r.cogging[0]:.3g} V (each motor, pitch "
-            f"{r.cogging_pitch / 1000:g} mm), delay {r.delay} sample(s)",
+            f"{r.cogging_pitch / 1000:g} mm), friction {r.friction[0]:.3g} V, delay "
+            f"{r.delay} sample(s)",
             f"typical factor to Table 6 (ATE, TESD): train {self.train_factor:.2f}, held out "
             f"{self.held_out_factor:.2f} (ideal loop: {self.ideal_train_factor:.2f}, "
             f"{self.ideal_held_out_factor:.2f})",
@@ -188,7 +192,7 @@ def _cells_frame(
 def fit_experiments(
     config: Optional[SimConfig] = None,
     train: Sequence[str] = TRAIN,
-    budget: int = 60,
+    budget: int = 90,
     seed: int = 0,
     delays: Sequence[int] = (0, 1),
     progress: Union[bool, Any] = False,
@@ -196,8 +200,9 @@ def fit_experiments(
     """Fit the realism amplitudes to Table 6 on ``train`` and report the
     other contours as held out.
 
-    For each delay in ``delays`` the noise std and the cogging amplitude
-    (log10, over ``NOISE_DECADES`` and ``COGGING_DECADES``) are fitted by
+    For each delay in ``delays`` the noise std, the cogging amplitude and
+    the Coulomb friction (log10, over ``NOISE_DECADES``, ``COGGING_DECADES``
+    and ``FRICTION_DECADES``) are fitted by
     CMA-ES with ``budget`` settings, minimising the RMS log ratio of the
     simulated ATE and TESD to Table 6's over the train contours' cells; the
     best delay's fit is kept. ``config``: the conventions (default: the
@@ -218,7 +223,7 @@ def fit_experiments(
         def fn(pop: np.ndarray) -> np.ndarray:
             out = []
             for z in pop:
-                r = _realism(10.0 ** z[0], 10.0 ** z[1], delay)
+                r = _realism(10.0 ** z[0], 10.0 ** z[1], 10.0 ** z[2], delay)
                 out.append(_error(simulate_experiments(r, train, config), target))
                 count[0] += 1
                 if progress:
@@ -236,14 +241,14 @@ def fit_experiments(
     for d in delays:
         res = optimize(
             objective(int(d)),
-            [NOISE_DECADES, COGGING_DECADES],
+            [NOISE_DECADES, COGGING_DECADES, FRICTION_DECADES],
             "cmaes",
             max_evaluations=budget,
             seed=seed,
         )
         z = np.asarray(res.x)
         if best is None or res.fun < best[0]:
-            best = (float(res.fun), _realism(10.0 ** z[0], 10.0 ** z[1], int(d)))
+            best = (float(res.fun), _realism(10.0 ** z[0], 10.0 ** z[1], 10.0 ** z[2], int(d)))
     if progress:
         print(file=sys.stderr)
     assert best is not None

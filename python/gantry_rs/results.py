@@ -220,6 +220,11 @@ def deployable(metrics: Mapping[str, Any]) -> Tuple[bool, str]:
     ``metrics`` is :attr:`SimResult.metrics` or a row of :func:`evaluate`
     (a dict with the effort keys).
     """
+    if not isinstance(metrics, Mapping):
+        raise TypeError(
+            f"metrics: expected a mapping (SimResult.metrics or "
+            f"evaluate(...).row(i, named=True)), got {type(metrics).__name__}"
+        )
     missing = [k for k in ("diverged", "du_rms_x", "saturation_fraction") if k not in metrics]
     if missing:
         raise TypeError(
@@ -229,6 +234,10 @@ def deployable(metrics: Mapping[str, Any]) -> Tuple[bool, str]:
         return False, "diverged"
     du = [float(metrics[f"du_rms_{a}"]) for a in ("x", "ym", "ys")]
     reason = _core.chatter_reason(du, float(metrics["saturation_fraction"]))
+    if reason is None and metrics.get("chatter"):
+        # An average row: its means can be below the thresholds while a
+        # contour's are not.
+        reason = "chatters on at least one contour (this row averages them)"
     return (reason is None, reason or "")
 
 

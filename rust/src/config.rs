@@ -293,7 +293,7 @@ impl Config {
         self.plant.validate()?;
         self.objective.validate()?;
         self.realism.validate()?;
-        self.anti_windup.validate()?;
+        self.anti_windup.validate(self.ts)?;
         Ok(())
     }
 

@@ -130,23 +130,23 @@ impl EffortCheck {
     /// The header's comment lines: a table of the effort per contour and
     /// the verdict.
     fn comment(&self) -> String {
-        let mut s = String::from(
-            " * Control effort, simulated on the paper's contours under the export's config
-              * (RMS du in V per sample; u in V; ATE and max sync in um):
-              *   contour  RMS du x/ym/ys          RMS u x/ym/ys         sat %   ATE     max sync
-",
+        let mut s = String::new();
+        s.push_str(
+            " * Control effort, simulated on the paper's contours under the export's config\n",
+        );
+        s.push_str(" * (RMS du in V per sample; u in V; ATE and max sync in um):\n");
+        let _ = writeln!(
+            s,
+            " *   {:<7}  {:<17}  {:<17}  {:>6}  {:>7}  {:>8}",
+            "contour", "RMS du x/ym/ys", "RMS u x/ym/ys", "sat %", "ATE", "max sync"
         );
         for (n, m) in &self.contours {
             let e = &m.effort;
+            let du = format!("{:.3}/{:.3}/{:.3}", e.du_rms[0], e.du_rms[1], e.du_rms[2]);
+            let u = format!("{:.2}/{:.2}/{:.2}", e.u_rms[0], e.u_rms[1], e.u_rms[2]);
             let _ = writeln!(
                 s,
-                " *   {n:<7}  {:.3}/{:.3}/{:.3}  {:>6.2}/{:.2}/{:.2}  {:>6.2}  {:>6.2}  {:>7.2}{}",
-                e.du_rms[0],
-                e.du_rms[1],
-                e.du_rms[2],
-                e.u_rms[0],
-                e.u_rms[1],
-                e.u_rms[2],
+                " *   {n:<7}  {du:<17}  {u:<17}  {:>6.2}  {:>7.2}  {:>8.2}{}",
                 100.0 * e.saturation_any,
                 m.ate,
                 m.max_sync,
@@ -155,20 +155,20 @@ impl EffortCheck {
         }
         match &self.not_deployable {
             Some(why) => {
-                let _ = writeln!(
-                    s,
-                    " *
- * WARNING: {why}.
- * Do not run it on a machine."
-                );
+                s.push_str(" *\n");
+                let _ = writeln!(s, " * WARNING: {why}.");
+                s.push_str(" * Do not run it on a machine.\n");
             }
             None => {
+                s.push_str(" *\n");
                 let _ = writeln!(
                     s,
-                    " *
- * No chatter: RMS du <= {} V per sample on every axis and saturation at
-                      * <= {} % of samples, on every contour.",
-                    crate::metrics::CHATTER_DU_RMS,
+                    " * No chatter: RMS du <= {} V per sample on every axis and saturation at",
+                    crate::metrics::CHATTER_DU_RMS
+                );
+                let _ = writeln!(
+                    s,
+                    " * <= {} % of samples, on every contour.",
                     100.0 * crate::metrics::CHATTER_SATURATION
                 );
             }

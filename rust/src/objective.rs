@@ -14,6 +14,11 @@ use crate::error::{Error, Result};
 use crate::metrics::{contour_itae, divergence_penalty, Sums, PENALTY_FLOOR};
 use serde::{Deserialize, Serialize};
 
+/// The largest contour term of a run that ends under the effort and
+/// constrained objectives: below [`PENALTY_FLOOR`], the least divergence
+/// penalty.
+pub const FINISHED_CAP: f64 = 0.999 * PENALTY_FLOOR;
+
 /// Which terms the contour objective has.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
@@ -142,10 +147,15 @@ impl Objective {
             return divergence_penalty(k, n);
         }
         let itae = contour_itae(s.itae, ts);
+        // A run that ends is capped below every divergence penalty, so that
+        // no weight (up to 1e308, or an infinite product) ranks a finished
+        // run behind a diverged one.
         match self.kind {
             ObjectiveKind::Itae => itae,
-            ObjectiveKind::Effort => itae + self.effort_term(s, n),
-            ObjectiveKind::Constrained => itae + self.effort_term(s, n) + self.penalty_term(s, n),
+            ObjectiveKind::Effort => (itae + self.effort_term(s, n)).min(FINISHED_CAP),
+            ObjectiveKind::Constrained => {
+                (itae + self.effort_term(s, n) + self.penalty_term(s, n)).min(FINISHED_CAP)
+            }
         }
     }
 
@@ -252,6 +262,19 @@ mod tests {
                 last = b;
             }
         }
+    }
+
+    #[test]
+    fn huge_weights_never_rank_a_finished_run_behind_a_diverged_one() {
+        let o = Objective {
+            kind: ObjectiveKind::Effort,
+            du_weight: 1e308,
+            ..Objective::default()
+        };
+        let j = o.contour(&sums(1.0), 100, 1e-3, None);
+        assert_eq!(j, FINISHED_CAP);
+        assert!(j < o.contour(&sums(1.0), 100, 1e-3, Some(99)));
+        assert!(o.bound(&sums(0.5), 100, 1e-3) <= j);
     }
 
     #[test]

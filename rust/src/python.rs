@@ -425,10 +425,16 @@ fn simulate<'py>(
     Ok((trace_dict(py, tr)?, metrics_dict(py, &m)?))
 }
 
+/// Most threads a call may start (as the binary's `--threads`).
+const MAX_THREADS: usize = 1024;
+
 fn build_pool(threads: Option<usize>) -> Res<Option<rayon::ThreadPool>> {
     match threads {
         None => Ok(None),
         Some(0) => Err(ConfigError::new_err("threads: must be >= 1, got 0")),
+        Some(n) if n > MAX_THREADS => Err(ConfigError::new_err(format!(
+            "threads: at most {MAX_THREADS}, got {n}"
+        ))),
         Some(n) => rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build()

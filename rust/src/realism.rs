@@ -78,6 +78,16 @@ impl Default for Realism {
     }
 }
 
+/// The encoder resolutions accepted (um; or 0): a finer one is no
+/// quantisation in double precision, a coarser one no position.
+pub const MIN_RESOLUTION: f64 = 1e-6;
+pub const MAX_RESOLUTION: f64 = 1e4;
+/// The largest noise std accepted (um): 1 cm.
+pub const MAX_NOISE: f64 = 1e4;
+/// The pole pitches accepted (um): 1 um to 10 m.
+pub const MIN_PITCH: f64 = 1.0;
+pub const MAX_PITCH: f64 = 1e7;
+
 /// Largest DAC resolution accepted (bits).
 pub const MAX_DAC_BITS: u32 = 32;
 
@@ -115,6 +125,21 @@ impl Realism {
                     format!("must be finite and >= 0 (0: off), got {v:?}"),
                 ));
             }
+        }
+        let q = self.encoder_resolution;
+        if q != 0.0 && !(MIN_RESOLUTION..=MAX_RESOLUTION).contains(&q) {
+            return Err(Error::config(
+                field("encoder_resolution"),
+                format!(
+                    "must be 0 (off) or in [{MIN_RESOLUTION:e}, {MAX_RESOLUTION:e}] um, got {q:?}"
+                ),
+            ));
+        }
+        if self.noise_std > MAX_NOISE {
+            return Err(Error::config(
+                field("noise_std"),
+                format!("must be at most {MAX_NOISE:e} um, got {:?}", self.noise_std),
+            ));
         }
         if self.delay > 1 {
             return Err(Error::config(
@@ -169,10 +194,11 @@ impl Realism {
                 ));
             }
         }
-        if !self.cogging_pitch.is_finite() || self.cogging_pitch <= 0.0 {
+        let pitch = self.cogging_pitch;
+        if !(MIN_PITCH..=MAX_PITCH).contains(&pitch) {
             return Err(Error::config(
                 field("cogging_pitch"),
-                format!("must be finite and > 0 (um), got {:?}", self.cogging_pitch),
+                format!("must be in [{MIN_PITCH:e}, {MAX_PITCH:e}] um, got {pitch:?}"),
             ));
         }
         Ok(())

@@ -230,13 +230,34 @@ _TITLES = {
 }
 
 
+def _tuned_for(cfg: Any) -> str:
+    """What the study minimised and what it simulated beyond the ideal loop."""
+    from ..config import AntiWindup, Realism
+
+    o = cfg.objective
+    what = {
+        "itae": "the paper's ITAE (eq. 29)",
+        "effort": f"ITAE plus {o.du_weight:g} x the summed RMS du"
+        + (f" and {o.u_weight:g} x the summed RMS u" if o.u_weight else ""),
+        "constrained": "ITAE plus the effort terms and penalties past the effort and sync limits",
+    }[o.kind]
+    extra = []
+    if cfg.realism != Realism():
+        extra.append("realism options on (docs/realism.md)")
+    if cfg.anti_windup != AntiWindup():
+        extra.append(f"{cfg.anti_windup.method} anti-windup")
+    return f"The optimisers minimised {what}" + (
+        f", with {' and '.join(extra)}. " if extra else ". "
+    )
+
+
 def _intro(cfg: Any) -> str:
     """The report's opening paragraph: what was run, under which conventions."""
     from ..calibration import table4_reading
 
     common = (
         "Each algorithm had the same evaluation budget and, within a seed, the same initial "
-        "population. "
+        "population. " + _tuned_for(cfg)
     )
     if table4_reading(cfg) != "literal":
         return common + (

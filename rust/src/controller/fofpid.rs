@@ -20,7 +20,9 @@ pub enum AntiWindupMethod {
     #[default]
     None,
     /// Back-calculation: the previous sample's saturation excess
-    /// `u_{k-1} - v_{k-1}` fed back into the integral's input.
+    /// `u_{k-1} - v_{k-1}` fed back into the integral's input, scaled so
+    /// that the integral path's immediate response sheds `ts / T_t` of it
+    /// per sample.
     BackCalculation,
 }
 
@@ -29,8 +31,9 @@ pub enum AntiWindupMethod {
 #[serde(deny_unknown_fields, default)]
 pub struct AntiWindup {
     pub method: AntiWindupMethod,
-    /// The back-calculation's tracking time `T_t` (s): the integral path
-    /// sheds the excess at about `ts / T_t` of it per sample.
+    /// The back-calculation's tracking time `T_t` (s, at least `ts`): the
+    /// integral path's immediate response sheds `ts / T_t` of the excess
+    /// per sample.
     pub tracking_time: f64,
 }
 
@@ -48,12 +51,17 @@ impl AntiWindup {
         self.method != AntiWindupMethod::None
     }
 
-    pub fn validate(&self) -> Result<()> {
-        crate::error::check_positive(
-            crate::error::ErrorKind::Config,
-            "anti_windup.tracking_time",
-            self.tracking_time,
-        )
+    /// Valid for sample time `ts`: `tracking_time` finite and at least
+    /// `ts` (a faster one would shed more than the whole excess per sample).
+    pub fn validate(&self, ts: f64) -> Result<()> {
+        let t = self.tracking_time;
+        if !t.is_finite() || t < ts {
+            return Err(crate::error::Error::config(
+                "anti_windup.tracking_time",
+                format!("must be finite and at least ts = {ts:?} s, got {t:?}"),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -117,9 +125,10 @@ pub struct Fofpid {
     pub d_mu: FracOp,
     pub i_lambda: FracOp,
     pub flc: Fuzzy,
-    /// Back-calculation's coefficient `1 / (T_t u_scale beta)`: the
-    /// integral's input is `c + aw (u_{k-1} - v_{k-1})`; 0 without
-    /// anti-windup.
+    /// Back-calculation's coefficient `(ts / T_t) / (u_scale beta h0)`,
+    /// `h0` the integral operator's response to a unit input at its first
+    /// sample: the integral's input is `c + aw (u_{k-1} - v_{k-1})`; 0
+    /// without anti-windup.
     pub aw: f64,
 }
 
@@ -134,6 +143,29 @@ pub struct FofpidState {
 
 impl Fofpid {
     pub fn new(g: &AxisGains, scale: AxisScale, cfg: &Config, axis: &str) -> Result<Self> {
+        let i_lambda = integral_op(
+            g.lambda,
+            cfg.integral_mode,
+            &cfg.oustaloup,
+            cfg.ts,
+            &format!("{axis}.lambda"),
+        )?;
+        let aw = if cfg.anti_windup.is_on() {
+            let h0 = i_lambda.step(&mut i_lambda.state(), 1.0);
+            let aw = (cfg.ts / cfg.anti_windup.tracking_time) / (scale.u_scale * g.beta * h0);
+            if !(aw.is_finite() && aw > 0.0) {
+                return Err(crate::error::Error::config(
+                    "anti_windup",
+                    format!(
+                        "{axis}: the integral's first-sample response {h0:?} gives no usable \
+                         back-calculation gain"
+                    ),
+                ));
+            }
+            aw
+        } else {
+            0.0
+        };
         Ok(Fofpid {
             ke: g.ke,
             kde: g.kde,
@@ -144,19 +176,9 @@ impl Fofpid {
             kde_n: g.kde / scale.de_scale,
             u_max: cfg.u_max,
             d_mu: FracOp::new(g.mu, &cfg.oustaloup, cfg.ts, &format!("{axis}.mu"))?,
-            i_lambda: integral_op(
-                g.lambda,
-                cfg.integral_mode,
-                &cfg.oustaloup,
-                cfg.ts,
-                &format!("{axis}.lambda"),
-            )?,
+            i_lambda,
             flc: Fuzzy::new(cfg.fuzzy),
-            aw: if cfg.anti_windup.is_on() {
-                1.0 / (cfg.anti_windup.tracking_time * scale.u_scale * g.beta)
-            } else {
-                0.0
-            },
+            aw,
         })
     }
 
