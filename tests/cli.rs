@@ -755,3 +755,46 @@ fn tune_objective_flag_sets_the_run_files_objective() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--objective"));
 }
+
+#[test]
+fn params_in_a_run_directory_run_under_that_runs_config() {
+    let d = tmp("run-config");
+    // A run under the paper conventions (not the defaults).
+    let cfg = write(
+        &d,
+        "c.toml",
+        "preset = \"paper\"\nduration = 1.0\n[optimizer]\nalgorithm = \"gwo\"\niterations = 2\ncontours = [\"circle\"]\n[optimizer.settings]\npopulation = 5\n",
+    );
+    let out = d.join("run");
+    let o = run(&["tune", "--config", &cfg, "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let best = out.join("best.json");
+    let args = |extra: &[&str]| {
+        let mut a = vec![
+            "evaluate",
+            "--params",
+            best.to_str().unwrap(),
+            "--contours",
+            "circle",
+        ];
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let implicit = args(&[]);
+    let err = String::from_utf8_lossy(&implicit.stderr);
+    assert!(implicit.status.success(), "{err}");
+    assert!(err.contains("using the run's config"), "{err}");
+    let run_cfg = out.join("config.toml");
+    let explicit = args(&["--config", run_cfg.to_str().unwrap()]);
+    assert_eq!(implicit.stdout, explicit.stdout);
+    // The fitness best.json records is the table's ITAE for the circle.
+    let b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&best).unwrap()).unwrap();
+    let itae = b["metrics"]["circle"]["itae"].as_f64().unwrap();
+    let table = String::from_utf8_lossy(&implicit.stdout);
+    assert!(table.contains(&format!("{itae:.4}")), "{table}\n{itae}");
+    // Under the defaults the same gains give another table.
+    let defaults = write(&d, "defaults.toml", "duration = 1.0\n");
+    let other = args(&["--config", &defaults]);
+    assert_ne!(other.stdout, implicit.stdout);
+}

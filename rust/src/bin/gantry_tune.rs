@@ -73,6 +73,8 @@ enum Cmd {
     },
     /// Simulate one contour; writes trace_<contour>.csv and metrics_<contour>.json.
     Simulate {
+        /// Run file or config TOML (default: the config.toml of the run
+        /// directory holding --params, else the defaults).
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -84,6 +86,8 @@ enum Cmd {
     },
     /// Print the per-contour metrics table of a parameter set.
     Evaluate {
+        /// Run file or config TOML (default: the config.toml of the run
+        /// directory holding --params, else the defaults).
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -128,6 +132,8 @@ enum Cmd {
     /// a JSON description of every coefficient (<name>.json) and a program
     /// that replays recorded samples through it (<name>_replay.c).
     Export {
+        /// Run file or config TOML (default: the config.toml of the run
+        /// directory holding --params, else the defaults).
         #[arg(long)]
         config: Option<PathBuf>,
         #[command(flatten)]
@@ -297,6 +303,30 @@ fn load_run_config(path: Option<&Path>) -> Result<RunConfig, Fail> {
         Some(p) => Ok(RunConfig::from_toml(&read_text(p, "--config")?)?),
         None => Ok(RunConfig::resolve(Config::default(), Default::default())?),
     }
+}
+
+/// The run file of a command that takes parameters: `--config` when given;
+/// else, for `--params` inside a run directory (a `config.toml` beside the
+/// parameters file), that run's config, said on stderr, since the
+/// parameters were tuned under it; else the defaults.
+fn config_for(config: Option<&Path>, src: &ParamsSource) -> Result<RunConfig, Fail> {
+    if config.is_none() {
+        let beside = src
+            .params
+            .as_deref()
+            .and_then(Path::parent)
+            .map(|d| d.join("config.toml"))
+            .filter(|c| c.is_file());
+        if let Some(c) = beside {
+            eprintln!(
+                "using the run's config {} (the parameters were tuned under it; --config to \
+                 choose another)",
+                c.display()
+            );
+            return load_run_config(Some(&c));
+        }
+    }
+    load_run_config(config)
 }
 
 fn load_params(src: &ParamsSource) -> Result<Params, Fail> {
@@ -475,7 +505,7 @@ fn simulate(
     contour: &str,
     out: &Path,
 ) -> Result<(), Fail> {
-    let rc = load_run_config(config)?;
+    let rc = config_for(config, src)?;
     let p = load_params(src)?;
     let sim = Simulator::new(&rc.sim)?;
     let sc = Scenario::named(contour, &rc.sim)?;
@@ -498,7 +528,7 @@ fn export(
     name: &str,
     strict: bool,
 ) -> Result<(), Fail> {
-    let rc = load_run_config(config)?;
+    let rc = config_for(config, src)?;
     let p = load_params(src)?;
     let sim = Simulator::new(&rc.sim)?;
     let e = gantry_rs::export::export(&sim, &p, name)?;
@@ -691,7 +721,7 @@ fn evaluate(
     src: &ParamsSource,
     contours: Option<Vec<String>>,
 ) -> Result<(), Fail> {
-    let rc = load_run_config(config)?;
+    let rc = config_for(config, src)?;
     let p = load_params(src)?;
     let names = contours.unwrap_or_else(|| rc.optimizer.contours.clone());
     let sim = Simulator::new(&rc.sim)?;
