@@ -209,7 +209,9 @@ impl Fofpid {
             v
         } else {
             let u = v.clamp(-self.u_max, self.u_max);
-            st.excess = u - v;
+            if self.aw != 0.0 {
+                st.excess = u - v;
+            }
             u
         }
     }
