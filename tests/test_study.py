@@ -285,7 +285,8 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "report.md",
         "study.json",
         "figures/fig08_contours.png",
-        "figures/published_gains.png",
+        "figures/summary.png",
+        "tables/summary.csv",
         "figures/fig09_learning_curves.png",
         "tables/table4_gains.csv",
         "tables/table5_metrics.csv",
@@ -295,9 +296,9 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "tables/runs.md",
     ]:
         assert (out / f).is_file(), f
+    for c in g.CONTOUR_NAMES:
+        assert (out / "figures" / f"tracking_{c}.png").is_file()
     for a in ("pso", "iwo", "gwo", "bbo"):
-        for c in g.CONTOUR_NAMES:
-            assert (out / "figures" / f"tracking_{a}_{c}.png").is_file()
         for s in (0, 1):
             assert (out / "runs" / f"{a}-seed{s}.json").is_file()
     t5 = pl.read_csv(out / "tables/table5_metrics.csv")
@@ -326,14 +327,31 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
     for text in (md, html):
-        assert "ATE (um)" in text and "paper TESD (um)" in text and "max sync (um)" in text
-        assert "RMS du ym (V/sample)" in text
+        assert "ATE (µm)" in text and "paper TESD (µm)" in text and "max sync (µm)" in text
+        assert "RMS du ym (V/sample)" in text and "ITAE (µm·s²)" in text
+        assert "(um)" not in text
     assert "| ate |" not in md and "<th>max_sync</th>" not in html
     # The default conventions are the paper's recovered ones, and the first
     # table is the paper's own gains under them.
     assert "recovered from the paper's Tables 4 and 5" in md
+    # The report opens with its answer, then a contents list.
     sections = [line for line in md.splitlines() if line.startswith("## ")]
-    assert sections[0].startswith("## The paper's own Table 4 gains")
+    assert sections[:2] == ["## Verdict", "## Contents"]
+    verdict = md.split("## Contents")[0]
+    summary = pl.read_csv(out / "tables/summary.csv")
+    assert summary["algorithm"].to_list()[0] in verdict.split(" won:")[0]
+    assert summary.height == 4 and set(summary["algorithm"]) == {"PSO", "IWO", "GWO", "BBO"}
+    # Its ratios are the tables': the tuned average over Table 5's.
+    for r in summary.iter_rows(named=True):
+        avg = t5.filter((pl.col("algorithm") == r["algorithm"]) & (pl.col("contour") == "average"))
+        row = avg.row(0, named=True)
+        assert r["itae_ratio"] == pytest.approx(row["itae"] / row["paper_itae"], rel=1e-12)
+        assert r["ate_ratio"] == pytest.approx(
+            row["contour_error_mean"] / row["paper_ate"], rel=1e-12
+        )
+    lo, hi = summary["itae_ratio"].min(), summary["itae_ratio"].max()
+    assert f"reach {lo:.2f} to {hi:.2f} times its ITAE" in verdict
+    assert f"{hi:.4f}" in md  # the summary table's cell, one format per column
     assert set(t5["algorithm"]) == {"PSO", "IWO", "GWO", "BBO"}
     t4 = pl.read_csv(out / "tables/table4_gains.csv")
     assert t4.columns == [
@@ -365,7 +383,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert runs["evaluations"].to_list() == [110] * 8, "equal budgets, IWO included"
     parser = _Images()
     parser.feed((out / "report.html").read_text())
-    assert len(parser.srcs) == 3 + 16
+    assert len(parser.srcs) == 3 + 4  # summary, learning, contours; one per contour
     assert all(s.startswith("data:image/png;base64,") for s in parser.srcs)
     meta = json.loads((out / "study.json").read_text())
     assert meta["evaluation budget per run"] == 110
@@ -382,7 +400,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         assert [v for _, v in doc["parameters"]] == best
         assert g.SimConfig.from_dict(doc["config"]) == g.SimConfig.preset("paper")
         verdict = "NOT deployable" if doc["effort"]["chatter"] else "no chatter"
-        assert f"controllers/{a}/gantry_fofpid.c` ({verdict}" in md
+        assert f"(controllers/{a}/gantry_fofpid.c) ({verdict}" in md
         assert f"controllers/{a}/gantry_fofpid.c" in md
         assert f"controllers/{a}/gantry_fofpid.c" in html
     # The tuned ITAE in the table is the run's fitness on those contours.
@@ -399,10 +417,9 @@ def test_reproduce_on_the_default_local_pool(tmp_path):
     out = tmp_path / "rep"
     args = ["reproduce", "--out", str(out), "--algorithms", "gwo,pso"]
     assert main([*args, "--iterations", "2", "--population", "4", "--workers", "2"]) == 0
-    for a in ("gwo", "pso"):
-        for c in g.CONTOUR_NAMES:
-            assert (out / "figures" / f"tracking_{a}_{c}.png").stat().st_size > 10_000
-    assert "tracking_gwo_star" in (out / "report.html").read_text()
+    for c in g.CONTOUR_NAMES:
+        assert (out / "figures" / f"tracking_{c}.png").stat().st_size > 10_000
+    assert "The star: each algorithm" in (out / "report.html").read_text()
 
 
 def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):

@@ -14,7 +14,7 @@ import functools
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Dict, Mapping, Tuple, Union
+from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 from . import _core
 from ._core import ConfigError, PlantError
@@ -530,6 +530,21 @@ class SimConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def __repr__(self) -> str:
+        base, name = _nearest_preset(self)
+        changed = [
+            f.name
+            for f in dataclasses.fields(self)
+            if getattr(self, f.name) != getattr(base, f.name)
+        ]
+        head = "SimConfig()" if name == "spec" else f'SimConfig.preset("{name}")'
+        if not changed:
+            return head
+        shown = ", ".join(changed[:6]) + (
+            f" and {len(changed) - 6} more" if len(changed) > 6 else ""
+        )
+        return f"{head} with {shown} changed (to_toml() shows every setting)"
+
     @classmethod
     def preset(cls, name: str) -> SimConfig:
         """Named conventions.
@@ -554,6 +569,23 @@ class SimConfig:
         if not isinstance(name, str):
             raise ConfigError(f"preset: expected a name (a string), got {name!r}")
         return cls.from_dict(json.loads(_core.conventions_json(name)))
+
+
+def _nearest_preset(cfg: SimConfig) -> Tuple[SimConfig, str]:
+    """The named conventions ``cfg`` differs least from, with the name."""
+    best: Optional[Tuple[int, SimConfig, str]] = None
+    for name in ("spec", "paper"):
+        base = _preset_cached(name)
+        n = sum(getattr(cfg, f.name) != getattr(base, f.name) for f in dataclasses.fields(cfg))
+        if best is None or n < best[0]:
+            best = (n, base, name)
+    assert best is not None
+    return best[1], best[2]
+
+
+@functools.lru_cache(maxsize=4)
+def _preset_cached(name: str) -> SimConfig:
+    return SimConfig.preset(name)
 
 
 @functools.lru_cache(maxsize=32)

@@ -282,6 +282,22 @@ class TuneResult(_ScipyNames):
     config: Optional[SimConfig] = None
     log_scales: Optional[Tuple[float, ...]] = None
 
+    def __repr__(self) -> str:
+        return (
+            f"TuneResult({self.algorithm}, seed {self.seed}: fitness {self.fitness:.6g} after "
+            f"{self.evaluations} evaluations, {self.iterations} iterations, stop "
+            f"{self.stop!r}, {self.elapsed:.3g} s)"
+        )
+
+    def plot(self, path: Any = None) -> Any:
+        """The learning curve: the best fitness (log scale) against the
+        evaluations spent, with the population's mean where it is finite
+        (an iteration whose evaluations were all abandoned early has none);
+        a matplotlib ``Figure``, saved to ``path`` when given."""
+        from .report.figures import learning_figure
+
+        return learning_figure(self.history, f"{self.algorithm.upper()}, seed {self.seed}", path)
+
     @property
     def scales(self) -> Optional[Dict[str, Dict[str, float]]]:
         """The tuned scales by axis (``{"x": {"e_scale": ...}, ...}``), or
@@ -315,6 +331,13 @@ class OptimizeResult(_ScipyNames):
     stop: str
     elapsed: float
     schedule: Optional[float] = None
+
+    def __repr__(self) -> str:
+        return (
+            f"OptimizeResult(fitness {self.fitness:.6g} at a {len(self.x)}-vector after "
+            f"{self.evaluations} evaluations, {self.iterations} iterations, stop "
+            f"{self.stop!r}, {self.elapsed:.3g} s)"
+        )
 
 
 def _success(stop: str) -> bool:
@@ -666,6 +689,13 @@ class RobustResult:
     stop: str
     elapsed: float
     config: SimConfig
+
+    def __repr__(self) -> str:
+        return (
+            f"RobustResult({self.aggregate} fitness {self.fitness:.6g} over "
+            f"{len(self.per_plant)} plants after {self.evaluations} evaluations, "
+            f"{self.iterations} iterations, stop {self.stop!r}, {self.elapsed:.3g} s)"
+        )
 
 
 def tune_robust(

@@ -79,6 +79,23 @@ class Params:
     kc: Optional[float] = None
     check_bounds: bool = True
 
+    def __repr__(self) -> str:
+        def axis(g: AxisGains) -> str:
+            return " ".join(
+                f"{n}={getattr(g, f):.4g}"
+                for n, f in (
+                    ("ke", "ke"),
+                    ("kde", "kde"),
+                    ("alpha", "alpha"),
+                    ("beta", "beta"),
+                    ("mu", "mu"),
+                    ("lambda", "lambda_"),
+                )
+            )
+
+        kc = "" if self.kc is None else f"; kc={self.kc:.4g}"
+        return f"Params(x: {axis(self.x)}; ym: {axis(self.ym)}; ys: {axis(self.ys)}{kc})"
+
     def __post_init__(self) -> None:
         for axis in AXIS_NAMES:
             g = getattr(self, axis)

@@ -108,6 +108,31 @@ class SimResult:
         """``t, y = result``, as python-control's responses unpack."""
         return iter((self.time, self.outputs))
 
+    def __repr__(self) -> str:
+        m = self.metrics
+        ok, _ = deployable(m)
+        if m["diverged"]:
+            return (
+                f"SimResult({self.contour.name}, {self.trace.height} samples, diverged at "
+                f"{m['diverged_at']} s)"
+            )
+        return (
+            f"SimResult({self.contour.name}, {self.trace.height} samples: ITAE {m['itae']:.4g} "
+            f"µm·s², ATE {m['ate']:.4g} µm, max sync {m['max_sync']:.4g} µm, contour error "
+            f"{m['contour_error_mean']:.4g} µm, RMS du {m['du_rms']:.3g} V/sample, "
+            + ("deployable)" if ok else "NOT deployable: chatters)")
+        )
+
+    def plot(self, path: Any = None) -> Any:
+        """The run as the paper's Figures 10-17 show one (X error, Y errors,
+        synchronisation error, the XY path coloured by its contour error)
+        plus the motor voltages over the whole run and over 60 ms: a
+        matplotlib ``Figure`` with six axes, saved to ``path`` when given.
+        Needs matplotlib (``pip install 'gantry_rs[report]'``)."""
+        from .report.figures import tracking_figure
+
+        return tracking_figure(self, path)
+
 
 def _params_vector(params: ParamsLike) -> np.ndarray:
     """The vector of ``params``: 18 gains [, kc], optionally followed by the

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import Dict, Sequence, Tuple
+from typing import Any, Dict, Sequence, Tuple
 
 import numpy as np
 
@@ -35,6 +35,28 @@ def _plt():
     return plt
 
 
+def decimate(t: np.ndarray, y: np.ndarray, columns: int) -> Tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` thinned to what ``columns`` pixel columns show: in each of
+    ``columns`` equal runs of samples, its least and greatest value, in time
+    order (the envelope a line of every sample draws, so the look is kept;
+    a chattering signal still fills its band). Short lines are returned as
+    they are."""
+    n = len(t)
+    if columns < 1 or n <= 4 * columns:
+        return t, y
+    k = n // columns
+    m = k * columns
+    blocks = y[:m].reshape(columns, k)
+    lo = np.argmin(blocks, axis=1)
+    hi = np.argmax(blocks, axis=1)
+    base = np.arange(columns) * k
+    idx = np.empty(2 * columns, dtype=np.int64)
+    idx[0::2] = base + np.minimum(lo, hi)
+    idx[1::2] = base + np.maximum(lo, hi)
+    idx = np.concatenate([idx, np.arange(m, n)])
+    return t[idx], y[idx]
+
+
 def fig_contours(path: Path, variant: str) -> None:
     """Figure 8 analog: the four reference contours and their control points."""
     plt = _plt()
@@ -52,8 +74,8 @@ def fig_contours(path: Path, variant: str) -> None:
 
         # Five-digit um labels overlap at the default tick density.
         ax.xaxis.set_major_locator(MaxNLocator(4))
-        ax.set_xlabel("x (um)")
-        ax.set_ylabel("y (um)")
+        ax.set_xlabel("x (µm)")
+        ax.set_ylabel("y (µm)")
         ax.grid(alpha=0.3)
     axs[0, 0].legend(fontsize=8)
     fig.suptitle(f"Reference contours ({variant} Table 2)")
@@ -65,8 +87,14 @@ def fig_contours(path: Path, variant: str) -> None:
     plt.close(fig)
 
 
-def fig_learning(path: Path, results: Sequence[RunResult], budget: int) -> None:
-    """Figure 9 analog: best fitness vs evaluations, log y; median and IQR over seeds."""
+def fig_learning(
+    path: Path,
+    results: Sequence[RunResult],
+    budget: int,
+    ylabel: str = "best fitness: mean ITAE (µm·s²)",
+) -> None:
+    """Figure 9 analog: best fitness vs evaluations, log y; with several
+    seeds the median and the inter-quartile band over them."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 5))
     for alg in dict.fromkeys(r.algorithm for r in results):
@@ -87,14 +115,46 @@ def fig_learning(path: Path, results: Sequence[RunResult], budget: int) -> None:
             ax.fill_between(grid, q1, q3, color=line.get_color(), alpha=0.2)
     ax.set_yscale("log")
     ax.set_xlabel("fitness evaluations")
-    ax.set_ylabel("best fitness (mean ITAE, eq. 29)")
-    ax.set_title("Learning curves (median; band: inter-quartile range over seeds)", **_TOP)
+    ax.set_ylabel(ylabel)
+    n = max(sum(r.algorithm == a for r in results) for a in {r.algorithm for r in results})
+    ax.set_title(
+        "Learning curves (one seed per algorithm)"
+        if n == 1
+        else f"Learning curves (median over {n} seeds; band: inter-quartile range)",
+        **_TOP,
+    )
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     # Fixed margins, with room for a log axis's minor labels ("2x10^3").
     fig.subplots_adjust(left=0.13, right=0.98, bottom=0.11, top=0.93)
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def learning_figure(history: Any, label: str, path: Any = None) -> Any:
+    """:meth:`TuneResult.plot`: the best fitness and the population's mean
+    (log scale) against the evaluations, from a run's ``history``; a new
+    matplotlib ``Figure``, saved to ``path`` if given."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(7, 4.2))
+    ax = fig.subplots()
+    ev = history["evaluations"].to_numpy()
+    ax.plot(ev, history["best"].to_numpy(), lw=1.4, label="best so far")
+    mean = history["mean"].to_numpy()
+    ok = np.isfinite(mean)
+    if ok.any():
+        ax.plot(ev[ok], mean[ok], lw=0.8, alpha=0.7, label="population mean (finite values)")
+    ax.set_yscale("log")
+    ax.set_xlabel("fitness evaluations")
+    ax.set_ylabel("fitness")
+    ax.set_title(f"Learning curve: {label}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.91)
+    if path is not None:
+        fig.savefig(path, dpi=100)
+    return fig
 
 
 class _TrackingCanvas:
@@ -112,15 +172,15 @@ class _TrackingCanvas:
         self.fig, self.axs = fig, axs
         (self.ex,) = axs[0, 0].plot([], [], lw=0.8)
         axs[0, 0].set_title("(a) X tracking error", **_TOP)
-        axs[0, 0].set_ylabel("e_x (um)")
+        axs[0, 0].set_ylabel("e_x (µm)")
         (self.eym,) = axs[0, 1].plot([], [], lw=0.8, label="master")
         (self.eys,) = axs[0, 1].plot([], [], lw=0.8, label="slave")
         axs[0, 1].set_title("(b) Y tracking errors", **_TOP)
-        axs[0, 1].set_ylabel("e_y (um)")
+        axs[0, 1].set_ylabel("e_y (µm)")
         axs[0, 1].legend(fontsize=8)
         (self.esync,) = axs[1, 0].plot([], [], lw=0.8, color="C3")
         axs[1, 0].set_title("(c) synchronisation error y_M - y_S", **_TOP)
-        axs[1, 0].set_ylabel("e_sync (um)")
+        axs[1, 0].set_ylabel("e_sync (µm)")
         # (e), (f): the voltages, whole run and a 60 ms window, with the
         # saturation limit: a chattering controller shows as a solid band.
         self.u = []
@@ -146,11 +206,14 @@ class _TrackingCanvas:
         ax = axs[1, 1]
         (self.ref,) = ax.plot([], [], color="0.6", lw=2.5, label="reference")
         self.actual = ax.scatter([0.0], [0.0], c=[0.0], s=3, cmap="viridis", label="actual")
-        self.colorbar = fig.colorbar(self.actual, ax=ax, label="contour error (um)")
+        self.colorbar = fig.colorbar(self.actual, ax=ax, label="contour error (µm)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title("(d) X-Y: reference and actual", **_TOP)
-        ax.set_xlabel("x (um)")
-        ax.set_ylabel("(y_M + y_S)/2 (um)")
+        from matplotlib.ticker import MaxNLocator
+
+        ax.xaxis.set_major_locator(MaxNLocator(4))  # five-digit labels overlap otherwise
+        ax.set_xlabel("x (µm)")
+        ax.set_ylabel("(y_M + y_S)/2 (µm)")
         # The scatter's legend marker in the colour of zero error (a legend
         # made from the scatter would keep the colour it had when built).
         from matplotlib.lines import Line2D
@@ -184,12 +247,28 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     """Figures 10-17 analog of one run: X error, Y errors, sync error, the
     XY path coloured by its contour error, and the motor voltages (whole run
     and a 60 ms window) with the saturation limit; the title says whether
-    the controller could go to a drive."""
-    t = res.trace
-    tt = t["t"].to_numpy()
+    the controller could go to a drive. The figure is kept per thread and
+    redrawn by the next call."""
     cv = _CANVASES.get(threading.get_ident())
     if cv is None:
         cv = _CANVASES[threading.get_ident()] = _TrackingCanvas()
+    _fill_tracking(cv, f"{display_name(alg)} on the {name}", res)
+    cv.fig.savefig(path, dpi=80)
+
+
+def tracking_figure(res: SimResult, path: Any = None) -> Any:
+    """:meth:`SimResult.plot`: the tracking figure of ``res`` as a new
+    matplotlib ``Figure`` of its own (six axes), saved to ``path`` if given."""
+    cv = _TrackingCanvas()
+    _fill_tracking(cv, f"The {res.contour.name}", res)
+    if path is not None:
+        cv.fig.savefig(path, dpi=100)
+    return cv.fig
+
+
+def _fill_tracking(cv: _TrackingCanvas, head: str, res: SimResult) -> None:
+    t = res.trace
+    tt = t["t"].to_numpy()
     cv.ex.set_data(tt, t["ex"].to_numpy())
     cv.eym.set_data(tt, t["eym"].to_numpy())
     cv.eys.set_data(tt, t["eys"].to_numpy())
@@ -234,12 +313,11 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
         )
     )
     cv.title.set_text(
-        f"{display_name(alg)} on the {name}: ITAE {m['itae']:.1f}, ATE {m['ate']:.2f} um, "
-        f"max sync {m['max_sync']:.1f} um, mean contour error {m['contour_error_mean']:.2f} um\n"
+        f"{head}: ITAE {m['itae']:.1f} µm·s², ATE {m['ate']:.2f} µm, "
+        f"max sync {m['max_sync']:.1f} µm, mean contour error {m['contour_error_mean']:.2f} µm\n"
         f"RMS du x/ym/ys {m['du_rms_x']:.3f}/{m['du_rms_ym']:.3f}/{m['du_rms_ys']:.3f} V/sample, "
         f"saturated {100 * m['saturation_fraction']:.1f} %: {verdict}"
     )
-    cv.fig.savefig(path, dpi=80)
 
 
 def fig_published(
@@ -279,15 +357,185 @@ def fig_published(
             ax.grid(alpha=0.3)
             ax.tick_params(labelsize=7)
             if j == 0:
-                ax.set_ylabel("error (um)", fontsize=8)
+                ax.set_ylabel("error (µm)", fontsize=8)
             if i == len(algs) - 1:
                 ax.set_xlabel("t (s)", fontsize=8)
     axs[0, 0].legend(fontsize=7)
     fig.suptitle(
         f"The paper's Table 4 gains under {conventions}: mean tracking / contour "
-        "error (um) beside the paper's ATE (dashed)"
+        "error (µm) beside the paper's ATE (dashed)"
     )
     # Fixed margins: tight_layout would draw the 16 panels an extra time.
     fig.subplots_adjust(left=0.06, right=0.99, bottom=0.06, top=0.92, wspace=0.25, hspace=0.45)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+
+
+def verdict(metrics: Dict) -> str:
+    """A run's deployability as a figure title says it."""
+    ok, _ = deployable(metrics)
+    if ok:
+        return "deployable"
+    return "NOT deployable: diverged" if metrics["diverged"] else "NOT deployable: chatters"
+
+
+#: Columns of a line the report's figures keep (min and max per column):
+#: about two per pixel of a panel at the report's size.
+_COLUMNS = 400
+
+
+class _CompareCanvas:
+    """The contour comparison's figure for ``rows`` algorithms, built once
+    per thread and redrawn with each contour's runs (building its 4 x rows
+    axes and their ticks is most of drawing one)."""
+
+    HEADS = (
+        "(a) X and Y tracking errors",
+        "(b) synchronisation error y_M - y_S",
+        "(c) contour error (distance to the path)",
+        "(d) voltages over 60 ms at mid-run",
+    )
+
+    def __init__(self, rows: int) -> None:
+        from matplotlib.figure import Figure
+        from matplotlib.ticker import MaxNLocator
+
+        fig = Figure(figsize=(12.5, 1.9 * rows + 0.9))
+        axs = fig.subplots(rows, 4, sharex="col", sharey="col", squeeze=False)
+        self.fig, self.axs = fig, axs
+        self.errors: list = []
+        self.sync: list = []
+        self.contour: list = []
+        self.u: list = []
+        self.limits: list = []
+        self.titles: list = []
+        for row in axs:
+            self.errors.append(
+                [row[0].plot([], [], lw=0.7, label=lbl)[0] for lbl in ("e_X", "e_YM", "e_YS")]
+            )
+            self.sync.append(row[1].plot([], [], lw=0.7, color="C3")[0])
+            self.contour.append(row[2].plot([], [], lw=0.7, color="C4")[0])
+            self.u.append(
+                [
+                    row[3].plot([], [], lw=0.8, marker=".", ms=2, color=c, label=lbl)[0]
+                    for lbl, c in zip(("u_X", "u_M", "u_S"), COLOURS)
+                ]
+            )
+            self.limits.append([row[3].axhline(v, color="k", ls="--", lw=0.7) for v in (-1, 1)])
+            self.titles.append(row[0].set_title("", loc="left", fontsize=9, **_TOP))
+            for ax, yl in zip(row, ("e (µm)", "e_sync (µm)", "contour error (µm)", "u (V)")):
+                ax.grid(alpha=0.3)
+                ax.tick_params(labelsize=7)
+                ax.yaxis.set_major_locator(MaxNLocator(4))
+                ax.xaxis.set_major_locator(MaxNLocator(5))
+                ax.set_ylabel(yl, fontsize=8)
+        for ax, xl in zip(axs[-1], ("t (s)", "t (s)", "t (s)", "t (ms)")):
+            ax.set_xlabel(xl, fontsize=8)
+        axs[0, 0].legend(fontsize=7, ncol=3, loc="upper right")
+        axs[0, 3].legend(fontsize=7, ncol=3, loc="upper right")
+        height = fig.get_figheight()
+        fig.subplots_adjust(
+            left=0.055,
+            right=0.99,
+            bottom=0.55 / height,
+            top=1 - 1.1 / height,
+            wspace=0.25,
+            hspace=0.55,
+        )
+        self.title = fig.suptitle("", fontsize=11, y=1 - 0.2 / height)
+        for ax, head in zip(axs[0], self.HEADS):
+            box = ax.get_position()
+            fig.text((box.x0 + box.x1) / 2, 1 - 0.55 / height, head, ha="center", fontsize=9)
+
+
+_COMPARE: Dict[Tuple[int, int], _CompareCanvas] = {}
+
+
+def fig_compare(path: Path, name: str, runs: Dict[str, SimResult]) -> None:
+    """One contour, every algorithm's best gains (rows), on common scales
+    (each column shares its axes): (a) the X and Y tracking errors, (b) the
+    synchronisation error, (c) the contour error, (d) the three motor
+    voltages over 60 ms at mid-run, sample by sample, with the saturation
+    limit. Each row's title gives the run's metrics and whether its
+    controller could go to a drive. Lines are thinned to their envelope
+    per pixel column (:func:`decimate`)."""
+    key = (threading.get_ident(), len(runs))
+    cv = _COMPARE.get(key)
+    if cv is None:
+        cv = _COMPARE[key] = _CompareCanvas(len(runs))
+    u_max = 1.0
+    for i, (a, res) in enumerate(runs.items()):
+        t = res.trace
+        tt = t["t"].to_numpy()
+        for line, col in zip(cv.errors[i], ("ex", "eym", "eys")):
+            line.set_data(*decimate(tt, t[col].to_numpy(), _COLUMNS))
+        cv.sync[i].set_data(*decimate(tt, t["esync"].to_numpy(), _COLUMNS))
+        step, _, dist = _path_error(res, 1000)
+        cv.contour[i].set_data(tt[::step][: len(dist)], dist)
+        mid = len(tt) // 2
+        w = slice(max(0, mid - 30), min(len(tt), mid + 30))
+        u_max = res.config.u_max
+        for line, col in zip(cv.u[i], ("ux", "uym", "uys")):
+            line.set_data(1e3 * tt[w], t[col].to_numpy()[w])
+        for line, v in zip(cv.limits[i], (-u_max, u_max)):
+            line.set_ydata([v, v])
+        m = res.metrics
+        cv.titles[i].set_text(
+            f"{display_name(a)}:  ITAE {m['itae']:.1f} µm·s²,  ATE {m['ate']:.2f} µm,  "
+            f"contour error {m['contour_error_mean']:.2f} µm,  max sync {m['max_sync']:.1f} µm,  "
+            f"RMS du of the Y master {m['du_rms_ym']:.3f} V/sample:  {verdict(m)}"
+        )
+    for row in cv.axs:
+        for ax in row[:3]:
+            ax.relim()
+    for ax in cv.axs[0][:3]:
+        ax.autoscale_view()
+    cv.axs[0][3].relim()
+    cv.axs[0][3].autoscale_view(scaley=False)
+    cv.axs[0][3].set_ylim(-1.1 * u_max, 1.1 * u_max)
+    cv.title.set_text(f"The {name}: each algorithm's best gains, on common scales per column")
+    cv.fig.savefig(path, dpi=80)
+
+
+def fig_summary(path: Path, rows: Sequence[Dict], ate_label: str) -> None:
+    """The verdict's chart: per algorithm, the average ITAE and ATE of the
+    paper's Table 5, of the paper's own gains run here and of the gains
+    tuned here (log scale). ``rows``: the summary table's rows."""
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
+    algs = [r["algorithm"] for r in rows]
+    x = np.arange(len(algs))
+    series = (
+        ("the paper's Table 5", "0.55", lambda r, k: r[f"paper_{k}"]),
+        (
+            "the paper's gains here",
+            "C1",
+            lambda r, k: (
+                None
+                if r[f"published_{k}_ratio"] is None
+                else r[f"published_{k}_ratio"] * r[f"paper_{k}"]
+            ),
+        ),
+        ("tuned here", "C0", lambda r, k: r["itae" if k == "itae" else "ate_compared"]),
+    )
+    for ax, key, ylabel in zip(axs, ("itae", "ate"), ("ITAE (µm·s²)", f"{ate_label} (µm)")):
+        for j, (lbl, colour, get) in enumerate(series):
+            vals = [get(r, key) for r in rows]
+            vals = [np.nan if v is None else v for v in vals]
+            ax.bar(x + (j - 1) * 0.27, vals, width=0.27, color=colour, label=lbl)
+        ax.set_xticks(x, algs)
+        ax.set_yscale("log")
+        ax.set_ylabel(ylabel, fontsize=9)
+        ax.grid(alpha=0.3, axis="y", which="both")
+        ax.tick_params(labelsize=8)
+    axs[0].set_title("average ITAE over the four contours", fontsize=10, **_TOP)
+    axs[1].set_title(
+        f"average {ate_label}" + ("" if ate_label == "ATE" else " (read as the paper's ATE)"),
+        fontsize=10,
+        **_TOP,
+    )
+    handles, labels = axs[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=3, frameon=False)
+    fig.subplots_adjust(left=0.08, right=0.99, bottom=0.2, top=0.9, wspace=0.25)
     fig.savefig(path, dpi=80)
     plt.close(fig)

@@ -49,24 +49,15 @@ def require_report_extra() -> None:
         )
 
 
-def _tracking(path: Path, alg: str, name: str, params: Params, cfg: SimConfig) -> None:
-    figures.fig_tracking(path, alg, name, simulate(params, name, cfg))
-
-
-def _published(path: Path, contours: List[str], cfg: SimConfig) -> None:
-    from .. import paper
-    from ..calibration import gain_runs, table4_reading
-    from ..params import PRESETS
-
-    runs = gain_runs(PRESETS, table4_reading(cfg), contours, cfg)
-    figures.fig_published(path, runs, paper.TABLE5)
+def _compare(path: Path, name: str, runs: Dict[str, Tuple[Params, SimConfig]]) -> None:
+    figures.fig_compare(path, name, {a: simulate(p, name, c) for a, (p, c) in runs.items()})
 
 
 _FIGURES: Dict[str, Callable[..., None]] = {
     "contours": figures.fig_contours,
-    "published": _published,
     "learning": figures.fig_learning,
-    "tracking": _tracking,
+    "compare": _compare,
+    "summary": figures.fig_summary,
 }
 
 
@@ -74,6 +65,19 @@ def _draw_job(job: tuple) -> None:
     """One figure job ``(kind, path, *args)``: a picklable top-level function
     for a parallel map."""
     _FIGURES[job[0]](*job[1:])
+
+
+def _draw(jobs: List[tuple], pmap: Optional[Callable[..., Iterable[Any]]]) -> Any:
+    """Start drawing ``jobs``: on ``pmap``'s workers (a pending result when
+    it can submit, else at once), or here one after another."""
+    if pmap is None:
+        for job in jobs:
+            _draw_job(job)
+        return None
+    if hasattr(pmap, "submit"):
+        return pmap.submit(_draw_job, jobs)
+    list(pmap(_draw_job, jobs))
+    return None
 
 
 @dataclass
@@ -84,6 +88,8 @@ class Report:
     markdown: Path
     #: Each algorithm's best controller, exported (controllers/<algorithm>/).
     controllers: Dict[str, Path]
+    #: The verdict's sentences, as the report's first screen gives them.
+    verdict: List[str]
 
 
 def _versions() -> Dict[str, str]:
@@ -115,6 +121,10 @@ def write_report(
 ) -> Report:
     """Write every table (CSV and Markdown), figure (PNG) and the reports.
 
+    The report opens with its answer (who won, the tuned results and the
+    paper's own gains against Table 5 as ratios, a chart), then a contents
+    list; long tables follow their summaries.
+
     ``pmap(fn, *iterables)``, a parallel ``map``, renders the figures side by
     side; one with a ``submit`` method (:class:`gantry_rs.study.LocalPool`)
     draws them on its workers while this process computes the tables, and
@@ -122,6 +132,8 @@ def write_report(
     ``pmap`` they are drawn here one after another.
     """
     require_report_extra()
+    from .verdict import compared_ate, sentences, summary_table, verdict_data
+
     out = Path(out)
     figs = out / "figures"
     tabs = out / "tables"
@@ -136,55 +148,53 @@ def write_report(
     split = {a: split_vector(r.best, cfg) for a, r in best_run.items()}
     best = {a: p for a, (p, _) in split.items()}
     configs = {a: c for a, (_, c) in split.items()}
+    metric = compared_ate(cfg)
+    ate_label = "ATE" if metric == "ate" else "contour error"
 
     # The figures first: with a LocalPool they are drawn on its workers
-    # while this process computes the tables.
-    fig_paths = [
-        figs / "published_gains.png",
-        figs / "fig08_contours.png",
-        figs / "fig09_learning_curves.png",
-    ]
-    jobs: List[tuple] = [
-        ("published", fig_paths[0], list(spec.contours), cfg.replace(tune_scales=False)),
-        ("contours", fig_paths[1], cfg.contour_variant),
-        ("learning", fig_paths[2], results, spec.evaluations),
-    ]
-    for a, p in best.items():
-        for name in spec.contours:
-            path = figs / f"tracking_{a}_{name}.png"
-            jobs.append(("tracking", path, a, name, p, configs[a]))
-            fig_paths.append(path)
-    pending = None
-    if pmap is None:
-        for job in jobs:
-            _draw_job(job)
-    elif hasattr(pmap, "submit"):
-        pending = pmap.submit(_draw_job, jobs)
-    else:
-        list(pmap(_draw_job, jobs))
+    # while this process computes the tables. The contour comparisons, the
+    # slowest, go first.
+    fig_paths = {"summary": figs / "summary.png"}
+    jobs: List[tuple] = []
+    for name in spec.contours:
+        path = fig_paths[f"compare_{name}"] = figs / f"tracking_{name}.png"
+        jobs.append(("compare", path, name, {a: (best[a], configs[a]) for a in best}))
+    fig_paths["learning"] = figs / "fig09_learning_curves.png"
+    fig_paths["contours"] = figs / "fig08_contours.png"
+    seeds = len({r.seed for r in results})
+    jobs.append(("learning", fig_paths["learning"], results, spec.evaluations, _fitness_label(cfg)))
+    jobs.append(("contours", fig_paths["contours"], cfg.contour_variant))
+    pending = [_draw(jobs, pmap)]
     try:
         fr = friedman(results)
         tables = study_tables(spec, results, best, fr, configs)
-        if pending is not None:
-            pending.result()
+        tables = {"summary": summary_table(tables, tables["statistics"], cfg), **tables}
+        rows = list(tables["summary"].iter_rows(named=True))
+        pending.append(_draw([("summary", fig_paths["summary"], rows, ate_label)], pmap))
+        # Each algorithm's best controller, for a servo loop, while the
+        # figures are drawn; the report says which chatter (the export's
+        # warning would repeat it on stderr).
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ChatterWarning)
+            exports = {
+                a: export_controller(p, out / "controllers" / a, config=configs[a])
+                for a, p in best.items()
+            }
+        for p in pending:
+            if p is not None:
+                p.result()
     except BaseException:
         # Ctrl-C or a failure here: drop the figures not yet drawn.
-        if pending is not None:
-            pending.cancel()
+        for p in pending:
+            if p is not None:
+                p.cancel()
         raise
     for name, df in tables.items():
         df.write_csv(tabs / f"{name}.csv")
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
 
-    # Each algorithm's best controller, for a servo loop; the report says
-    # which chatter (the export's warning would repeat it on stderr).
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ChatterWarning)
-        exports = {
-            a: export_controller(p, out / "controllers" / a, config=configs[a])
-            for a, p in best.items()
-        }
     controllers = {a: e.source for a, e in exports.items()}
+    said = sentences(tables["summary"], cfg, seeds, _objective_text(cfg))
 
     meta = {
         "algorithms": list(spec.algorithms),
@@ -198,36 +208,35 @@ def write_report(
         "runs failed": [f"{k}: {e}" for k, e in outcome.failed],
         "study wall time (s)": round(outcome.wall, 2),
         "friedman": {k: v for k, v in fr.items()},
+        "verdict": said,
+        "summary": verdict_data(tables["summary"]),
         "versions": _versions(),
     }
     (out / "study.json").write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
     ctl = {a: (e.source.relative_to(out).as_posix(), e.not_deployable) for a, e in exports.items()}
-    md = _markdown(spec, tables, fig_paths, meta, out, ctl)
+    doc = _document(spec, tables, fig_paths, meta, out, ctl, said, ate_label)
     md_path = out / "report.md"
-    md_path.write_text(md, encoding="utf-8")
+    md_path.write_text(_markdown(doc), encoding="utf-8")
     html_path = out / "report.html"
-    html_path.write_text(_html(spec, tables, fig_paths, meta, ctl), encoding="utf-8")
-    return Report(tables, fig_paths, html_path, md_path, controllers)
+    html_path.write_text(_html(doc, out), encoding="utf-8")
+    return Report(tables, list(fig_paths.values()), html_path, md_path, controllers, said)
 
 
-_TITLES = {
-    "table4_gains": (
-        "Table 4 analog: best gains per algorithm (paper column order), ours beside the paper's"
-    ),
-    "table5_metrics": (
-        "Table 5 analog: the best gains of each algorithm on each contour, "
-        "beside the paper's Table 5"
-    ),
-    "effort": (
-        "Control effort of each algorithm's best gains (RMS du in V per sample, u in V) and "
-        "whether the controller could go to a drive (docs/objectives.md)"
-    ),
-    "published_gains": "The paper's own Table 4 gains run in this simulator, beside its Table 5",
-    "tuned_scales": "The normalisation scales tuned with the gains (tune_scales), per algorithm",
-    "runs": "Every run",
-    "statistics": "Final fitness over seeds (median, quartiles, best, worst; mean Friedman rank)",
-    "ranksum_pvalues": "Pairwise Wilcoxon rank-sum p-values (two-sided)",
-}
+def _fitness_label(cfg: Any) -> str:
+    kind = cfg.objective.kind
+    return {
+        "itae": "best fitness: mean ITAE (µm·s²)",
+        "effort": "best fitness: ITAE + effort terms",
+        "constrained": "best fitness: ITAE + effort terms + penalties",
+    }[kind]
+
+
+def _objective_text(cfg: Any) -> str:
+    return {
+        "itae": "the mean ITAE over the contours, which the optimisers minimised",
+        "effort": "ITAE plus the effort terms, which the optimisers minimised",
+        "constrained": "ITAE plus effort terms and penalties, which the optimisers minimised",
+    }[cfg.objective.kind]
 
 
 def _tuned_for(cfg: Any) -> str:
@@ -252,7 +261,7 @@ def _tuned_for(cfg: Any) -> str:
 
 
 def _intro(cfg: Any) -> str:
-    """The report's opening paragraph: what was run, under which conventions."""
+    """What was run, under which conventions."""
     from ..calibration import table4_reading
 
     common = (
@@ -263,16 +272,17 @@ def _intro(cfg: Any) -> str:
         return common + (
             "The study runs under the conventions recovered from the paper's Tables 4 and 5 "
             '(SimConfig.preset("paper"): the normalisation fitted to Table 5, Table 4\'s mu and '
-            "lambda exchanged, the Y coupling models left out). The first table is the paper's "
-            "own gains under them beside its Table 5: a fit within a factor of about 3, not a "
-            "reproduction (docs/reproduction.md). The tuned rows then say how this package's "
-            "optimisers do under the same conventions."
+            "lambda exchanged, the Y coupling models left out, Table 5's ATE and TESD read as "
+            "the mean and SD of the contour error). They are a fit, not a reproduction: the "
+            "verdict says how close (docs/reproduction.md). ITAE is ts times the sum of t|e| over "
+            "the samples, in µm·s²; errors are in µm."
         )
     return common + (
         "The study runs under the specification's conventions (SimConfig()). The paper gives "
         "neither its normalisation, time law nor fuzzy universes, so its published gains are not "
-        "expected to reproduce its numbers here (the first table); the tuned gains are this "
-        "simulator's own (see docs/reproduction.md)."
+        "expected to reproduce its numbers here; the tuned gains are this simulator's own "
+        "(docs/reproduction.md). ITAE is ts times the sum of t|e| over the samples, in µm·s²; "
+        "errors are in µm."
     )
 
 
@@ -288,63 +298,326 @@ def _verdict(why: Optional[str]) -> str:
     return "no chatter on the paper's contours" if why is None else f"NOT deployable: {why}"
 
 
-def _markdown(
-    spec, tables, figs, meta, out: Path, controllers: Dict[str, Tuple[str, Optional[str]]]
-) -> str:
-    lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", "", _intro(spec.config), ""]
-    for name, df in tables.items():
-        lines += [f"## {_TITLES[name]}", "", to_markdown(df), ""]
-    lines += ["## Figures", ""]
-    for f in figs:
-        lines += [f"![{f.stem}]({f.relative_to(out).as_posix()})", ""]
-    lines += ["## Tuned controllers", "", _CONTROLLERS, ""]
-    lines += [
-        f"- {display_name(a)}: `{c}` ({_verdict(why)})" for a, (c, why) in controllers.items()
-    ] + [""]
-    lines += ["## Study", "", "```json", json.dumps(meta, indent=2, default=str), "```", ""]
-    lines += ["## Configuration", "", "```toml", spec.config.to_toml(), "```", ""]
+def slug(title: str) -> str:
+    """A section's anchor as GitHub makes it from a Markdown heading."""
+    kept = "".join(ch for ch in title.lower() if ch.isalnum() or ch in " -")
+    return kept.replace(" ", "-")
+
+
+# A document is a list of sections (title, blocks); a block is one of
+# ("p", text), ("list", [text]), ("table", name, df, caption), ("figure",
+# path, caption), ("links", [(label, relative path, note)]), ("pre", lang,
+# text). Markdown and HTML render the same document.
+Block = Tuple[Any, ...]
+Section = Tuple[str, List[Block]]
+
+
+def _average(df: pl.DataFrame) -> pl.DataFrame:
+    return df.filter(pl.col("contour") == "average").drop("contour")
+
+
+def _document(
+    spec: StudySpec,
+    tables: Dict[str, pl.DataFrame],
+    figs: Dict[str, Path],
+    meta: Dict[str, Any],
+    out: Path,
+    controllers: Dict[str, Tuple[str, Optional[str]]],
+    said: List[str],
+    ate_label: str,
+) -> List[Section]:
+    cfg = spec.config
+    t5 = tables["table5_metrics"]
+    effort = tables["effort"]
+    pub = tables["published_gains"].drop("reading")
+    one_seed = len(spec.seeds) == 1
+    compare = [
+        (
+            "figure",
+            figs[f"compare_{c}"],
+            f"The {c}: each algorithm's best gains on common scales. (a) X and Y tracking "
+            "errors, (b) the synchronisation error, (c) the contour error, (d) the motor "
+            "voltages over 60 ms at mid-run, sample by sample; a solid band in (d) is a "
+            "controller that chatters.",
+        )
+        for c in spec.contours
+    ]
+    summary_caption = (
+        "Best gains per algorithm, best first: the average over the four contours beside the "
+        "paper's Table 5, as ratios (ours / paper's; below 1 is better than the paper), and "
+        "the paper's own Table 4 gains run in this simulator, as the same ratios. "
+        + (
+            ""
+            if ate_label == "ATE"
+            else "'ATE compared' is the mean contour error, the metric the study's conventions "
+            "read as the paper's ATE."
+        )
+    )
+    sections: List[Section] = [
+        (
+            "Verdict",
+            [
+                ("list", said),
+                (
+                    "table",
+                    "summary",
+                    tables["summary"]
+                    if cfg.objective.kind != "itae"
+                    else tables["summary"].drop("fitness_median"),
+                    summary_caption,
+                ),
+                (
+                    "figure",
+                    figs["summary"],
+                    f"Average ITAE and {ate_label} per algorithm: the paper's Table 5, the "
+                    "paper's own gains run here, and the gains tuned here (log scale).",
+                ),
+            ],
+        ),
+        ("What was run", [("p", _intro(cfg))]),
+        ("Tracking on each contour", compare),
+        (
+            "Control effort",
+            [
+                (
+                    "table",
+                    "effort (average)",
+                    _average(effort),
+                    "Per algorithm, the average over the contours: RMS du (V per sample) and "
+                    "RMS u (V) per axis, the peak voltage, the share of saturated samples, the "
+                    "master's share of the Y effort and whether the controller could go to a "
+                    "drive (docs/objectives.md).",
+                ),
+                ("table", "effort", effort, "The same per contour."),
+            ],
+        ),
+        (
+            "Table 5 analog",
+            [
+                (
+                    "table",
+                    "table5_metrics",
+                    t5,
+                    "ATE, TESD and ITAE of each algorithm's best gains on each contour and their "
+                    "average, beside the paper's Table 5; sync and contour errors, the overall "
+                    "RMS du and the verdict as extra columns.",
+                )
+            ],
+        ),
+        (
+            "The paper's own gains here",
+            [
+                (
+                    "table",
+                    "published_gains (average)",
+                    _average(pub),
+                    "The paper's Table 4 gains, read as the study's conventions read them, run "
+                    "in this simulator: the average over the contours beside Table 5.",
+                ),
+                ("table", "published_gains", pub, "The same per contour."),
+            ],
+        ),
+        (
+            "Gains",
+            [
+                (
+                    "table",
+                    "table4_gains",
+                    tables["table4_gains"],
+                    "Table 4 analog: the best gains per algorithm and axis in the paper's "
+                    "column order, beside the paper's as the study's conventions read them.",
+                ),
+            ]
+            + (
+                [
+                    (
+                        "table",
+                        "tuned_scales",
+                        tables["tuned_scales"],
+                        "The normalisation scales tuned with the gains, per algorithm and axis.",
+                    )
+                ]
+                if "tuned_scales" in tables
+                else []
+            ),
+        ),
+        (
+            "Search",
+            [
+                (
+                    "figure",
+                    figs["learning"],
+                    "Figure 9 analog: the best fitness against the evaluations spent"
+                    + (
+                        " (one seed: one run per algorithm, no spread)."
+                        if one_seed
+                        else f", median over {len(spec.seeds)} seeds with the inter-quartile band."
+                    ),
+                ),
+                (
+                    "table",
+                    "statistics",
+                    tables["statistics"],
+                    "Final fitness per algorithm"
+                    + (
+                        " (one seed: the median, quartiles, best and worst are that run's)."
+                        if one_seed
+                        else " over the seeds: median, quartiles, best, worst and the mean "
+                        "Friedman rank."
+                    ),
+                ),
+            ]
+            + (
+                [
+                    (
+                        "table",
+                        "ranksum_pvalues",
+                        tables["ranksum_pvalues"],
+                        "Two-sided Wilcoxon rank-sum p-values between the algorithms' final "
+                        "fitness over the seeds.",
+                    )
+                ]
+                if "ranksum_pvalues" in tables
+                else []
+            )
+            + [("table", "runs", tables["runs"], "Every run.")],
+        ),
+        (
+            "Contours",
+            [
+                (
+                    "figure",
+                    figs["contours"],
+                    "Figure 8 analog: the four reference NURBS contours and their control points.",
+                )
+            ],
+        ),
+        (
+            "Tuned controllers",
+            [
+                ("p", _CONTROLLERS),
+                (
+                    "links",
+                    [(display_name(a), c, _verdict(why)) for a, (c, why) in controllers.items()],
+                ),
+            ],
+        ),
+        (
+            "Files",
+            [
+                (
+                    "links",
+                    [(name, f"tables/{name}.csv", None) for name in tables]
+                    + [("study.json", "study.json", "settings, versions, run times")],
+                )
+            ],
+        ),
+        (
+            "Study, versions and run times",
+            [("pre", "json", json.dumps(meta, indent=2, default=str))],
+        ),
+        ("Configuration", [("pre", "toml", cfg.to_toml())]),
+    ]
+    return sections
+
+
+def _markdown(doc: List[Section]) -> str:
+    lines = ["# gantry_rs: reproduction of Mao, Chen and Kao (2024)", ""]
+    for k, (title, blocks) in enumerate(doc):
+        lines += [f"## {title}", ""]
+        for b in blocks:
+            kind = b[0]
+            if kind == "p":
+                lines += [b[1], ""]
+            elif kind == "list":
+                lines += [f"- {t}" for t in b[1]] + [""]
+            elif kind == "table":
+                lines += [f"{b[3]}", "", to_markdown(b[2]), ""]
+            elif kind == "figure":
+                rel = f"figures/{b[1].name}"
+                lines += [f"![{b[2]}]({rel})", "", f"*{b[2]}*", ""]
+            elif kind == "links":
+                lines += [
+                    f"- {lbl}: [`{rel}`]({rel})" + (f" ({note})" if note else "")
+                    for lbl, rel, note in b[1]
+                ] + [""]
+            elif kind == "pre":
+                lines += [f"```{b[1]}", b[2], "```", ""]
+        if k == 0:
+            lines += ["## Contents", ""]
+            lines += [f"- [{t}](#{slug(t)})" for t, _ in doc[1:]] + [""]
     return "\n".join(lines)
 
 
-def _img(path: Path) -> str:
+def _img(path: Path, caption: str) -> str:
     data = base64.b64encode(path.read_bytes()).decode()
-    name = html.escape(path.stem)
+    cap = html.escape(caption)
     return (
-        f'<figure><img alt="{name}" src="data:image/png;base64,{data}">'
-        f"<figcaption>{name}</figcaption></figure>"
+        f'<figure><img alt="{cap}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{cap}</figcaption></figure>"
     )
 
 
-def _html(spec, tables, figs, meta, controllers: Dict[str, Tuple[str, Optional[str]]]) -> str:
-    css = (
-        "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
-        "table{border-collapse:collapse;font-size:13px;margin-bottom:1.5em}"
-        "td,th{border:1px solid #ccc;padding:3px 6px;text-align:right}"
-        "th{background:#f0f0f0}img{max-width:100%}pre{background:#f7f7f7;padding:1em;overflow:auto}"
-    )
+_CSS = (
+    "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;line-height:1.4}"
+    "h2{margin-top:1.6em;border-bottom:1px solid #ddd}"
+    ".verdict{background:#f5f8fc;border:1px solid #c9d6e8;border-radius:6px;padding:.4em 1.2em}"
+    ".verdict li{margin:.35em 0}"
+    ".table{overflow-x:auto;max-width:100%;margin-bottom:1.2em}"
+    "table{border-collapse:collapse;font-size:13px}"
+    "td,th{border:1px solid #ccc;padding:3px 6px;text-align:right;white-space:nowrap}"
+    "th{background:#f0f0f0;white-space:normal;min-width:3.5em}"
+    ".caption{text-align:left;color:#333;margin:.3em 0}"
+    "figure{margin:1em 0}img{max-width:100%;height:auto}figcaption{color:#333;font-size:14px}"
+    "pre{background:#f7f7f7;padding:1em;overflow:auto;max-width:100%}"
+    "nav ul{columns:2}code{font-size:13px}"
+)
+
+
+def _html(doc: List[Section], out: Path) -> str:
     parts = [
-        "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>",
         "<title>gantry_rs reproduction report</title>",
-        f"<style>{css}</style></head><body>",
+        f"<style>{_CSS}</style></head><body>",
         "<h1>gantry_rs: reproduction of Mao, Chen and Kao (2024)</h1>",
-        f"<p>{html.escape(_intro(spec.config))}</p>",
     ]
-    for name, df in tables.items():
-        parts += [f"<h2>{html.escape(_TITLES[name])}</h2>", to_html_table(df)]
-    parts.append("<h2>Figures</h2>")
-    parts += [_img(f) for f in figs]
-    parts += ["<h2>Tuned controllers</h2>", f"<p>{html.escape(_CONTROLLERS)}</p>", "<ul>"]
-    parts += [
-        f"<li>{html.escape(display_name(a))}: <code>{html.escape(c)}</code> "
-        f"({html.escape(_verdict(why))})</li>"
-        for a, (c, why) in controllers.items()
-    ]
-    parts += ["</ul>"]
-    parts += [
-        "<h2>Study, versions and run times</h2>",
-        f"<pre>{html.escape(json.dumps(meta, indent=2, default=str))}</pre>",
-        "<h2>Configuration</h2>",
-        f"<pre>{html.escape(spec.config.to_toml())}</pre>",
-        "</body></html>",
-    ]
+    for k, (title, blocks) in enumerate(doc):
+        first = k == 0
+        parts.append(f"<section id='{slug(title)}'" + (" class='verdict'>" if first else ">"))
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        for b in blocks:
+            kind = b[0]
+            if kind == "p":
+                parts.append(f"<p>{html.escape(b[1])}</p>")
+            elif kind == "list":
+                items = [html.escape(t) for t in b[1]]
+                if first and items:
+                    items[0] = f"<strong>{items[0]}</strong>"
+                parts.append("<ul>" + "".join(f"<li>{t}</li>" for t in items) + "</ul>")
+            elif kind == "table":
+                parts.append(f"<p class='caption'>{html.escape(b[3])}</p>")
+                parts.append(to_html_table(b[2]))
+            elif kind == "figure":
+                parts.append(_img(b[1], b[2]))
+            elif kind == "links":
+                parts.append(
+                    "<ul>"
+                    + "".join(
+                        f"<li>{html.escape(lbl)}: <a href='{html.escape(rel)}'>"
+                        f"<code>{html.escape(rel)}</code></a>"
+                        + (f" ({html.escape(note)})" if note else "")
+                        + "</li>"
+                        for lbl, rel, note in b[1]
+                    )
+                    + "</ul>"
+                )
+            elif kind == "pre":
+                parts.append(f"<pre>{html.escape(b[2])}</pre>")
+        parts.append("</section>")
+        if first:
+            parts.append("<nav id='contents'><h2>Contents</h2><ul>")
+            parts += [f"<li><a href='#{slug(t)}'>{html.escape(t)}</a></li>" for t, _ in doc[1:]]
+            parts.append("</ul></nav>")
+    parts.append("</body></html>")
     return "\n".join(parts)

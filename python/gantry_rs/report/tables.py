@@ -5,7 +5,7 @@ table."""
 from __future__ import annotations
 
 import html
-from typing import Any, Dict, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import polars as pl
@@ -174,27 +174,40 @@ def effort_table(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
 
 #: Metric columns as people read them: (name, unit).
 _LABELS: Dict[str, Tuple[str, str]] = {
-    "ate": ("ATE", "um"),
-    "tesd": ("TESD", "um"),
-    "itae": ("ITAE", ""),
-    "max_sync": ("max sync", "um"),
-    "max_error": ("max error", "um"),
-    "contour_error_mean": ("mean contour error", "um"),
-    "contour_error_max": ("max contour error", "um"),
-    "contour_error_std": ("contour error SD", "um"),
+    "ate": ("ATE", "µm"),
+    "tesd": ("TESD", "µm"),
+    "itae": ("ITAE", "µm·s²"),
+    "max_sync": ("max sync", "µm"),
+    "max_error": ("max error", "µm"),
+    "contour_error_mean": ("mean contour error", "µm"),
+    "contour_error_max": ("max contour error", "µm"),
+    "contour_error_std": ("contour error SD", "µm"),
     "fitness": ("fitness", ""),
     "du_rms": ("RMS du", "V/sample"),
     "u_rms": ("RMS u", "V"),
     "u_peak": ("peak u", "V"),
     "saturation_fraction": ("saturated", "fraction of samples"),
     "effort_share": ("master share of Y effort", ""),
+    "elapsed_s": ("elapsed", "s"),
+}
+
+#: Columns whose header is not a metric's with a suffix.
+_EXACT: Dict[str, str] = {
+    "fitness_median": "final fitness (median)",
+    "itae_ratio": "ITAE ratio",
+    "ate_compared": "ATE compared (µm)",
+    "ate_ratio": "ATE ratio",
+    "published_itae_ratio": "paper's gains here: ITAE ratio",
+    "published_ate_ratio": "paper's gains here: ATE ratio",
 }
 
 
 def label(column: str) -> str:
-    """The header people read for a table column: ``ate`` -> ``ATE (um)``,
-    ``paper_ate`` -> ``paper ATE (um)``, ``tesd_median`` -> ``TESD median
-    (um)``; other columns as they are. CSV files keep the column names."""
+    """The header people read for a table column: ``ate`` -> ``ATE (µm)``,
+    ``paper_ate`` -> ``paper ATE (µm)``, ``tesd_median`` -> ``TESD median
+    (µm)``; other columns as they are. CSV files keep the column names."""
+    if column in _EXACT:
+        return _EXACT[column]
     prefix, rest = ("paper ", column[6:]) if column.startswith("paper_") else ("", column)
     for key in sorted(_LABELS, key=len, reverse=True):
         if rest == key or rest.startswith(key + "_"):
@@ -204,40 +217,53 @@ def label(column: str) -> str:
     return column
 
 
-def to_markdown(df: pl.DataFrame, digits: int = 4) -> str:
+def column_format(values: Sequence[Any]) -> Any:
+    """One number format for a whole column: floats with the decimals that
+    give its largest magnitude five significant digits (at most four
+    decimals), or four significant digits in scientific form when the
+    column holds magnitudes of 1e5 and more or below 1e-3; booleans as
+    yes/no; None as an empty cell."""
+    floats = [abs(v) for v in values if isinstance(v, float) and np.isfinite(v)]
+    big = max(floats, default=0.0)
+    if big >= 1e5 or (0 < big < 1e-3):
+        fmt = "{:.4g}"
+    else:
+        decimals = 4 if big == 0 else int(min(4, max(0, 4 - np.floor(np.log10(big)))))
+        fmt = "{:.%sf}".replace("%s", str(decimals))
+
     def cell(v: Any) -> str:
         if v is None:
             return ""
+        if isinstance(v, bool):
+            return "yes" if v else "no"
         if isinstance(v, float):
-            if not np.isfinite(v):
-                return str(v)
-            return (
-                f"{v:.{digits}g}"
-                if abs(v) >= 1e5 or (v != 0 and abs(v) < 1e-3)
-                else f"{v:.{digits}f}"
-            )
+            return fmt.format(v) if np.isfinite(v) else str(v)
         return str(v)
 
+    return cell
+
+
+def _cells(df: pl.DataFrame) -> List[List[str]]:
+    fmts = [column_format(df[c].to_list()) for c in df.columns]
+    return [[f(v) for f, v in zip(fmts, row)] for row in df.iter_rows()]
+
+
+def to_markdown(df: pl.DataFrame) -> str:
     head = "| " + " | ".join(label(c) for c in df.columns) + " |"
     sep = "|" + "|".join("---" for _ in df.columns) + "|"
-    body = ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.iter_rows()]
+    body = ["| " + " | ".join(row) + " |" for row in _cells(df)]
     return "\n".join([head, sep, *body])
 
 
-def to_html_table(df: pl.DataFrame, digits: int = 4) -> str:
-    out = ["<table><thead><tr>"]
+def to_html_table(df: pl.DataFrame) -> str:
+    """A table in a box that scrolls sideways when it is wider than the
+    page (the page itself never does)."""
+    out = ["<div class='table'><table><thead><tr>"]
     out += [f"<th>{html.escape(label(c))}</th>" for c in df.columns]
     out.append("</tr></thead><tbody>")
-    for row in df.iter_rows():
-        out.append("<tr>")
-        for v in row:
-            if isinstance(v, float):
-                s = f"{v:.{digits}f}" if np.isfinite(v) and abs(v) < 1e5 else f"{v:.{digits}g}"
-            else:
-                s = "" if v is None else str(v)
-            out.append(f"<td>{html.escape(s)}</td>")
-        out.append("</tr>")
-    out.append("</tbody></table>")
+    for row in _cells(df):
+        out.append("<tr>" + "".join(f"<td>{html.escape(s)}</td>" for s in row) + "</tr>")
+    out.append("</tbody></table></div>")
     return "".join(out)
 
 

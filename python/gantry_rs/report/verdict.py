@@ -1,0 +1,187 @@
+"""The report's answer, computed from its tables: who won, how the tuned
+results and the paper's own gains compare with its Table 5 (as ratios), and
+a few generated sentences on what reproduces and what does not."""
+
+from __future__ import annotations
+
+from typing import Any, Dict, List, Optional
+
+import polars as pl
+
+from .. import paper
+from ..config import SimConfig
+from .tables import display_name
+
+
+def compared_ate(config: SimConfig) -> str:
+    """The metric compared with the paper's ATE under ``config``: under the
+    recovered conventions they read Table 5's ATE as the mean contour
+    error (``contour_error_mean``); otherwise the ATE itself."""
+    from ..calibration import PAPER_HYPOTHESIS, table4_reading
+
+    recovered = table4_reading(config) != "literal"
+    return "contour_error_mean" if recovered and PAPER_HYPOTHESIS.ate == "contour" else "ate"
+
+
+def _ratio(ours: Optional[float], theirs: Optional[float]) -> Optional[float]:
+    if ours is None or theirs is None or theirs == 0:
+        return None
+    return ours / theirs
+
+
+def summary_table(
+    tables: Dict[str, pl.DataFrame], statistics: pl.DataFrame, config: SimConfig
+) -> pl.DataFrame:
+    """One row per algorithm, best first (lowest median final fitness): the
+    fitness, the average ITAE and compared ATE of its best gains beside
+    Table 5's and their ratios, the same ratios for the paper's own gains
+    run here, the RMS du and whether the controller could go to a drive.
+    Every number is read from ``tables`` (``table5_metrics``,
+    ``published_gains``) and ``statistics``."""
+    metric = compared_ate(config)
+    t5 = tables["table5_metrics"].filter(pl.col("contour") == "average")
+    pub = tables["published_gains"].filter(pl.col("contour") == "average")
+    rows = []
+    for st in statistics.sort("median").iter_rows(named=True):
+        name = display_name(st["algorithm"])
+        ours = t5.filter(pl.col("algorithm") == name).row(0, named=True)
+        published = paper.TABLE5["average"].get(name)
+        p_itae, p_ate = (published[2], published[0]) if published else (None, None)
+        mine = pub.filter(pl.col("algorithm") == name)
+        here = mine.row(0, named=True) if mine.height else None
+        rows.append(
+            {
+                "algorithm": name,
+                "fitness_median": st["median"],
+                "itae": ours["itae"],
+                "paper_itae": p_itae,
+                "itae_ratio": _ratio(ours["itae"], p_itae),
+                "ate_compared": ours[metric],
+                "paper_ate": p_ate,
+                "ate_ratio": _ratio(ours[metric], p_ate),
+                "published_itae_ratio": _ratio(here["itae"], p_itae) if here else None,
+                "published_ate_ratio": _ratio(here[metric], p_ate) if here else None,
+                "du_rms": ours["du_rms"],
+                "deployable": ours["deployable"],
+            }
+        )
+    return pl.DataFrame(rows, schema_overrides={c: pl.Float64 for c in _FLOATS})
+
+
+_FLOATS = (
+    "fitness_median",
+    "itae",
+    "paper_itae",
+    "itae_ratio",
+    "ate_compared",
+    "paper_ate",
+    "ate_ratio",
+    "published_itae_ratio",
+    "published_ate_ratio",
+    "du_rms",
+)
+
+
+def _span(values: List[float], times: bool = True) -> str:
+    lo, hi = min(values), max(values)
+    x = " times" if times else ""
+    return f"{lo:.2f}{x}" if f"{lo:.2f}" == f"{hi:.2f}" else f"{lo:.2f} to {hi:.2f}{x}"
+
+
+def sentences(
+    summary: pl.DataFrame, config: SimConfig, seeds: int, objective_text: str
+) -> List[str]:
+    """The verdict in a few sentences, generated from ``summary``
+    (:func:`summary_table`): the winner, the tuned results and the paper's
+    own gains against Table 5, the ranking, and deployability."""
+    from ..results import CHATTER_DU_RMS
+
+    rows = list(summary.iter_rows(named=True))
+    w = rows[0]
+    metric = compared_ate(config)
+    ate_what = "ATE" if metric == "ate" else "mean contour error"
+    spread = (
+        "one seed, so no spread or significance"
+        if seeds == 1
+        else f"median over {seeds} seeds; the rank-sum table says which gaps are significant"
+    )
+    others = ", ".join(f"{r['algorithm']} ({r['fitness_median']:.1f})" for r in rows[1:])
+    if config.objective.kind == "itae":
+        head = (
+            f"{w['algorithm']} won: the lowest average ITAE over the contours, "
+            f"{w['fitness_median']:.1f} µm·s² (what the optimisers minimised; {spread})"
+        )
+    else:
+        head = (
+            f"{w['algorithm']} won: the lowest final fitness, {w['fitness_median']:.1f} "
+            f"({objective_text}; {spread}), with an average ITAE of {w['itae']:.1f} µm·s²"
+        )
+    read_as = "" if metric == "ate" else " (the metric these conventions read as the paper's ATE)"
+    out = [
+        head
+        + f", and a {ate_what} of {w['ate_compared']:.2f} µm{read_as}"
+        + (f"; then {others}." if others else ".")
+    ]
+    paired = [r for r in rows if r["itae_ratio"] is not None]
+    if paired:
+        out.append(
+            "Against the paper's Table 5 (average of the four contours), the tuned gains reach "
+            f"{_span([r['itae_ratio'] for r in paired])} its ITAE and "
+            f"{_span([r['ate_ratio'] for r in paired])} its ATE."
+        )
+        pub = [r for r in paired if r["published_itae_ratio"] is not None]
+        if pub:
+            ratios = [r["published_itae_ratio"] for r in pub] + [
+                r["published_ate_ratio"] for r in pub
+            ]
+            worst = max(max(x, 1 / x) for x in ratios)
+            fit = (
+                "the conventions the paper leaves out are recovered to within a factor of "
+                f"{worst:.1f}, a fit, not a reproduction (docs/reproduction.md)"
+                if metric != "ate"
+                else "the paper leaves out its normalisation, time law and fuzzy universes, "
+                "which the specification's conventions do not recover (docs/reproduction.md)"
+            )
+            out.append(
+                "The paper's own Table 4 gains run in this simulator give "
+                f"{_span([r['published_itae_ratio'] for r in pub])} its ITAE and "
+                f"{_span([r['published_ate_ratio'] for r in pub])} its ATE: {fit}."
+            )
+        theirs = sorted(paired, key=lambda r: r["paper_ate"])
+        ours = sorted(paired, key=lambda r: r["ate_compared"])
+        same = [r["algorithm"] for r in theirs] == [r["algorithm"] for r in ours]
+        out.append(
+            "Ranked by ATE"
+            + ("" if metric == "ate" else " (the mean contour error here)")
+            + ", the paper's Table 5 gives "
+            + " < ".join(r["algorithm"] for r in theirs)
+            + " and the tuned gains here "
+            + " < ".join(r["algorithm"] for r in ours)
+            + (": the ranking reproduces." if same else ": the paper's ranking is not reproduced.")
+        )
+    bad = [r for r in rows if r["deployable"] != "yes"]
+    if not bad:
+        out.append(
+            "Every tuned controller could go to a drive: no chatter on the paper's contours "
+            "(docs/objectives.md)."
+        )
+    else:
+        du = [r["du_rms"] for r in bad]
+        head = (
+            "None of the tuned controllers"
+            if len(bad) == len(rows)
+            else f"{len(bad)} of the {len(rows)} tuned controllers ("
+            + ", ".join(r["algorithm"] for r in bad)
+            + ")"
+        )
+        out.append(
+            f"{head} could go to a drive as tuned: their voltages chatter or diverge (RMS du "
+            f"{_span(du, times=False)} V/sample, against a limit of {CHATTER_DU_RMS} V/sample); "
+            "tune with --objective effort for gains a drive can take (docs/objectives.md)."
+        )
+    return out
+
+
+def verdict_data(summary: pl.DataFrame) -> Dict[str, Any]:
+    """The summary's numbers by algorithm, as study.json carries them."""
+    return {r["algorithm"]: r for r in summary.iter_rows(named=True)}

@@ -1,0 +1,76 @@
+"""The README's first example runs as written, under the report's
+conventions: the ATE it prints for the paper's GWO gains on the star is the
+one the report's table of the paper's own gains gives."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import re
+from pathlib import Path
+
+import gantry_rs as g
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _example() -> str:
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Example", 1)[1]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_readme_example_prints_the_reports_ate(tmp_path, monkeypatch):
+    pytest.importorskip("matplotlib")
+    from gantry_rs.report import presets_table
+
+    code = _example()
+    assert len([line for line in code.splitlines() if line.strip()]) <= 7
+    monkeypatch.chdir(tmp_path)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(code, str(README), "exec"), {})
+    printed = out.getvalue()
+    m = re.search(r"SimResult\(star, 10001 samples: .*ATE ([0-9.]+) µm", printed)
+    assert m, printed
+    table = presets_table(g.SimConfig.preset("paper"))
+    row = table.filter((table["algorithm"] == "GWO") & (table["contour"] == "star")).row(
+        0, named=True
+    )
+    assert m.group(1) == f"{row['ate']:.4g}"
+    assert (tmp_path / "star.png").stat().st_size > 10_000  # res.plot(...) drew the figure
+
+
+def test_reprs_are_short(tmp_path):
+    p, cfg = g.paper_case("GWO")
+    res = g.simulate(p, "circle", cfg)
+    tuned = g.tune("pso", contours=["circle"], population=4, iterations=2, seed=0)
+    objects = [res, tuned, p, cfg, g.SimConfig(), g.SimConfig(ts=5e-4, u_max=3.0), tuned.best]
+    for obj in objects:
+        r = repr(obj)
+        assert len(r) < 300, r
+    assert repr(g.SimConfig()) == "SimConfig()"
+    assert repr(cfg) == 'SimConfig.preset("paper")'
+    assert "ts, u_max changed" in repr(g.SimConfig(ts=5e-4, u_max=3.0))
+    assert f"ATE {res.metrics['ate']:.4g} µm" in repr(res)
+    assert f"fitness {tuned.fitness:.6g}" in repr(tuned)
+
+
+def test_plots_have_the_expected_axes(tmp_path):
+    pytest.importorskip("matplotlib")
+    p, cfg = g.paper_case("IWO")
+    res = g.simulate(p, "heart", cfg)
+    fig = res.plot(tmp_path / "heart.png")
+    titles = [ax.get_title() for ax in fig.axes]
+    for want in ("(a) X tracking error", "(b) Y tracking errors", "(d) X-Y: reference"):
+        assert any(t.startswith(want) for t in titles), titles
+    assert len(fig.axes) == 7  # six panels and the colour bar
+    assert (tmp_path / "heart.png").stat().st_size > 10_000
+    # Each call draws a figure of its own.
+    assert res.plot() is not fig
+    tuned = g.tune("gwo", contours=["circle"], population=4, iterations=3, seed=1)
+    lf = tuned.plot()
+    assert len(lf.axes) == 1 and lf.axes[0].get_yscale() == "log"
+    (line, *_) = lf.axes[0].get_lines()
+    assert list(line.get_ydata()) == tuned.history["best"].to_list()
