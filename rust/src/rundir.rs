@@ -208,6 +208,94 @@ pub fn write_atomic(path: &Path, data: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
+/// The plant models a run file holds as `[plant.<model>]` tables.
+pub const PLANT_MODELS: [&str; 5] = ["x", "mm", "ms", "ss", "sm"];
+
+/// Whether the TOML line `line` is the table header `[name]` (spaces inside
+/// the brackets and a trailing comment allowed, as TOML allows them).
+fn is_header(line: &str, name: &str) -> bool {
+    let code = line.split('#').next().unwrap_or("");
+    let bare: String = code.chars().filter(|c| !c.is_whitespace()).collect();
+    bare.len() == name.len() + 2
+        && bare.starts_with('[')
+        && !bare.starts_with("[[")
+        && bare.ends_with(']')
+        && &bare[1..bare.len() - 1] == name
+}
+
+/// `text` with the TOML table `[name]` replaced by `table`, whose first
+/// line is its header (the body up to the next table header; blank lines
+/// and comments just before that header stay with it, and so does the old
+/// header line with its comment), or with `table` appended when there is
+/// none. Every other
+/// line, comments included, is kept as it was.
+pub fn with_table(text: &str, name: &str, table: &str) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    let Some(start) = lines.iter().position(|l| is_header(l, name)) else {
+        let sep = if text.is_empty() || text.ends_with("\n\n") {
+            ""
+        } else if text.ends_with('\n') {
+            "\n"
+        } else {
+            "\n\n"
+        };
+        return format!("{text}{sep}{table}");
+    };
+    let mut end = lines[start + 1..]
+        .iter()
+        .position(|l| l.trim_start().starts_with('['))
+        .map_or(lines.len(), |i| start + 1 + i);
+    while end > start + 1 && {
+        let l = lines[end - 1].trim();
+        l.is_empty() || l.starts_with('#')
+    } {
+        end -= 1;
+    }
+    let mut out = String::new();
+    // The header line as it was (its comment kept), then the new body.
+    for l in &lines[..=start] {
+        out.push_str(l);
+        out.push('\n');
+    }
+    out.push_str(table.split_once('\n').map_or("", |(_, body)| body));
+    for l in &lines[end.min(lines.len())..] {
+        out.push_str(l);
+        out.push('\n');
+    }
+    out
+}
+
+/// Put `[plant.<model>]` with `num` and `den` into the run file at `path`
+/// (created when missing): the table replaced if the file has one, appended
+/// otherwise, every other line and comment kept. The result must still be
+/// a valid run file, or nothing is written; the write is atomic. Both
+/// command lines' `identify --out` and Python reach this one function.
+pub fn set_plant_table(path: &Path, model: &str, num: &[f64], den: &[f64]) -> Result<()> {
+    if !PLANT_MODELS.contains(&model) {
+        return Err(Error::config(
+            "model",
+            format!("must be one of {}, got {model:?}", PLANT_MODELS.join(", ")),
+        ));
+    }
+    let table = format!("[plant.{model}]\nnum = {num:?}\nden = {den:?}\n");
+    let where_ = path.display().to_string();
+    let text = match fs::read_to_string(path) {
+        Ok(old) => with_table(&old, &format!("plant.{model}"), &table),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => table,
+        Err(e) => return Err(Error::config(where_, format!("cannot read it: {e}"))),
+    };
+    RunConfig::from_toml(&text).map_err(|e| {
+        Error::config(
+            where_.clone(),
+            format!(
+                "would not be a valid run file with [plant.{model}] in it ({e}); left unchanged"
+            ),
+        )
+    })?;
+    write_atomic(path, text.as_bytes())
+        .map_err(|e| Error::config(where_, format!("cannot write it: {e}")))
+}
+
 /// The files of a run directory.
 pub struct RunDir {
     pub path: PathBuf,
@@ -761,5 +849,53 @@ mod tests {
         partial.as_object_mut().unwrap().remove("ys.log10_u_scale");
         let e = params_from_json(&partial.to_string(), "params").unwrap_err();
         assert!(e.message.contains("ys.log10_u_scale"), "{e}");
+    }
+
+    #[test]
+    fn a_plant_table_merges_into_the_default_run_file_whatever_its_comments() {
+        let dir = std::env::temp_dir().join(format!("gantry-plant-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.toml");
+        fs::write(&path, DEFAULT_RUN_FILE).unwrap();
+        let header = DEFAULT_RUN_FILE
+            .lines()
+            .find(|l| is_header(l, "plant.x"))
+            .expect("the default run file has a [plant.x] table");
+        assert_ne!(header.trim(), "[plant.x]", "its header carries a comment");
+        set_plant_table(&path, "x", &[2.0], &[1.0, 3.0, 0.0]).unwrap();
+        set_plant_table(&path, "mm", &[4.0], &[1.0, 5.0, 0.0]).unwrap();
+        set_plant_table(&path, "x", &[6.0], &[1.0, 7.0, 0.0]).unwrap();
+        let text = fs::read_to_string(&path).unwrap();
+        let rc = RunConfig::from_toml(&text).unwrap();
+        assert_eq!(rc.sim.plant.x.num, vec![6.0]);
+        assert_eq!(rc.sim.plant.x.den, vec![1.0, 7.0, 0.0]);
+        assert_eq!(rc.sim.plant.mm.num, vec![4.0]);
+        assert_eq!(text.lines().filter(|l| is_header(l, "plant.x")).count(), 1);
+        assert!(text.contains(header), "the header keeps its comment");
+        // Every line of the default file outside the replaced tables is kept.
+        for l in DEFAULT_RUN_FILE
+            .lines()
+            .filter(|l| l.trim_start().starts_with('#'))
+        {
+            assert!(text.contains(l), "comment lost: {l}");
+        }
+        // A file that would not be a run file is left as it was.
+        fs::write(&path, "ts = \"fast\"\n").unwrap();
+        let e = set_plant_table(&path, "ms", &[1.0], &[1.0, 1.0]).unwrap_err();
+        assert!(e.to_string().contains("left unchanged"), "{e}");
+        assert_eq!(fs::read_to_string(&path).unwrap(), "ts = \"fast\"\n");
+        let e = set_plant_table(&path, "q", &[1.0], &[1.0, 1.0]).unwrap_err();
+        assert!(e.to_string().starts_with("model:"), "{e}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn headers_match_with_spaces_and_comments_only() {
+        assert!(is_header("[plant.x]", "plant.x"));
+        assert!(is_header("  [ plant.x ]   # the X axis", "plant.x"));
+        assert!(!is_header("[plant.xx]", "plant.x"));
+        assert!(!is_header("[[plant.x]]", "plant.x"));
+        assert!(!is_header("# [plant.x]", "plant.x"));
+        assert!(!is_header("x = 1 # [plant.x]", "plant.x"));
     }
 }
