@@ -470,9 +470,16 @@ fn a_closed_stdout_does_not_break_the_run() {
 #[test]
 fn limits_are_checked_before_work_starts() {
     // Refused before any thread starts (it used to start them all first).
-    let o = run(&["--threads", "100000", "evaluate", "--preset", "paper:GWO"]);
+    let o = run(&["--threads", "100000", "resume", "no-such-run"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--threads: at most"));
+    let o = run(&["resume", "--threads", "0", "no-such-run"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--threads: must be >= 1"));
+    // A run flag where it does nothing is refused by name.
+    let o = run(&["--threads", "2", "evaluate", "--preset", "paper:GWO"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("act on tune and resume only"));
     expect_usage_error(
         "[optimizer]\ncontours = [\"star\", \"star\"]\n",
         "listed twice",

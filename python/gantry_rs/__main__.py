@@ -1,9 +1,11 @@
-"""Command line: ``python -m gantry_rs`` (also installed as ``gantry-rs``).
+"""Command line: gantry-rs (installed by pip; also python -m gantry_rs).
 
-reproduce        the paper's study: four algorithms (and the DE and CMA-ES
-                 yardsticks on request), tables, figures, report
-presets          the paper's Table 4 gains in this simulator beside its Table 5
-calibrate-paper  fit the paper's unstated conventions to its Table 5
+The subcommands tune, resume, simulate, evaluate, identify, export and
+config are the core's command line: the same code, flags and behaviour as
+the gantry-tune binary's. reproduce, presets, calibrate-paper and
+identify --demo are the Python package's own. gantry-rs COMMAND --help
+gives a command's options.
+Exit codes: 0 done, 2 bad arguments, 130 interrupted, 1 other failure.
 """
 
 from __future__ import annotations
@@ -100,31 +102,15 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_export(args: argparse.Namespace) -> int:
-    import warnings
-
-    from .export import ChatterWarning, export_controller
-    from .runs import load_run
-
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ChatterWarning)
-            e = export_controller(
-                load_run(args.run), _output_dir(args.out), name=args.name, strict=args.strict
-            )
-    except GantryError as e:
-        raise UsageError(str(e)) from None
-    if e.not_deployable:
-        print(f"warning: exporting a {e.not_deployable}", file=sys.stderr)
-    for path in (e.header, e.source, e.description, e.replay):
-        print(path)
-    return 0
-
-
 def cmd_identify(args: argparse.Namespace) -> int:
-    from .identify import IdentificationError, demo, demo_identifications, identify
+    from .identify import demo, demo_identifications
 
     if args.demo:
+        if args.save:
+            from .identify import demo_experiments, save_experiments
+
+            paths = save_experiments(demo_experiments(noise=args.noise, seed=args.seed), args.save)
+            print("wrote " + ", ".join(str(p) for p in paths), file=sys.stderr)
         fits = demo_identifications(noise=args.noise, seed=args.seed)
         table, wall = demo(noise=args.noise, seed=args.seed, figure=args.figure, fits=fits)
         with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=6, tbl_width_chars=200):
@@ -149,30 +135,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
             with pl.Config(tbl_rows=-1, float_precision=4):
                 print(check)
         return 0
-    if args.data is None:
-        raise UsageError("give a CSV file of the experiment, or --demo")
-    names = args.columns.split(",")
-    if len(names) != 3:
-        raise UsageError(f"--columns: need three names (t,u,y), got {args.columns!r}")
-    try:
-        r = identify(
-            args.data,
-            columns=dict(zip(("t", "u", "y"), names)),
-            structure=args.structure,
-            resolution=args.resolution,
-        )
-    except IdentificationError as e:
-        raise UsageError(str(e)) from None
-    print(r.summary())
-    if args.out:
-        text = (
-            f"[plant.{args.model}]\n"
-            f"num = {[float(v) for v in r.tf.num]}\n"
-            f"den = {[float(v) for v in r.tf.den]}\n"
-        )
-        Path(args.out).write_text(text, encoding="utf-8")
-        print(f"wrote [plant.{args.model}] to {args.out}", file=sys.stderr)
-    return 0
+    raise UsageError(
+        "identify: give a CSV of your experiment (gantry-rs identify DATA.csv) or --demo"
+    )
 
 
 def cmd_experiments(args: argparse.Namespace) -> int:
@@ -390,9 +355,25 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             return 1
         rep = write_report(spec, outcome, out, pmap=pmap)
         t3 = time.perf_counter()
-    t5 = rep.tables["table5_metrics"].filter(pl.col("contour") == "average")
+    import textwrap
+
+    print("Verdict (the report's first screen):")
+    for sentence in rep.verdict:
+        print(textwrap.fill(sentence, 100, initial_indent="- ", subsequent_indent="  "))
+    summary = rep.tables["summary"].select(
+        "algorithm",
+        "fitness_median",
+        "itae",
+        "paper_itae",
+        "itae_ratio",
+        "ate_compared",
+        "paper_ate",
+        "ate_ratio",
+        "du_rms_worst",
+        "deployable",
+    )
     with pl.Config(tbl_rows=-1, tbl_cols=-1, float_precision=4, tbl_width_chars=200):
-        print(t5.drop("contour"))
+        print(summary)
     print(
         f"done in {time.perf_counter() - t0:.1f} s (scheduler start {t1 - t0:.1f} s, runs "
         f"{t2 - t1:.1f} s, report {t3 - t2:.1f} s): {rep.html} ({len(rep.figures)} figures)",
@@ -419,11 +400,45 @@ def _abandoning_summary(results: List[Any]) -> str:
     return f"early abandoning: {100 * saved:.0f}% of the samples not run ({parts})"
 
 
+#: The subcommands the core's command line runs (``gantry-tune``'s), with
+#: the line ``gantry-rs --help`` gives each.
+CORE_COMMANDS: Dict[str, str] = {
+    "tune": "tune the 18 (19) parameters from a run file; writes a run directory",
+    "resume": "continue an interrupted tuning run from its checkpoint",
+    "simulate": "simulate one contour; writes its trace and metrics",
+    "evaluate": "print the per-contour metrics of a run directory, parameters or preset",
+    "identify": "fit a transfer function to a measured experiment (a CSV)",
+    "export": "write a controller as C99, JSON and a replay program",
+    "config": "print the default run file (--print-default)",
+}
+
+#: Options the core's command line takes before the subcommand, with a value.
+_CORE_VALUED = {"--threads"}
+
+
+def _core_command(argv: List[str]) -> Optional[str]:
+    """The core's subcommand ``argv`` names, if it names one (``identify
+    --demo`` is the Python package's own)."""
+    k = 0
+    while k < len(argv) and argv[k].startswith("-"):
+        k += 2 if argv[k] in _CORE_VALUED else 1
+    if k >= len(argv) or argv[k] not in CORE_COMMANDS:
+        return None
+    if argv[k] == "identify" and "--demo" in argv[k + 1 :]:
+        return None
+    return argv[k]
+
+
 def main(argv: Optional[List[str]] = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if _core_command(argv) is not None:
+        # One implementation: the core's command line, in this process.
+        return int(_core.cli_main(["gantry-rs", *argv]))
     ap = argparse.ArgumentParser(
         prog="gantry-rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    sub = ap.add_subparsers(dest="command")
+    ap.add_argument("--version", action="version", version=f"gantry-rs {_core.__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     r = sub.add_parser("reproduce", help="the paper's study with tables, figures and a report")
     r.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")
     r.add_argument(
@@ -530,21 +545,17 @@ def main(argv: Optional[List[str]] = None) -> int:
         default=90,
         help="--experiments: realism settings per delay the fit may simulate (90)",
     )
+    for name, text in CORE_COMMANDS.items():
+        if name != "identify":
+            sub.add_parser(name, help=text, add_help=False)
     i = sub.add_parser(
-        "identify", help="fit a transfer function to a measured experiment (or --demo)"
+        "identify",
+        help=CORE_COMMANDS["identify"] + "; --demo: the worked example on the paper's plant",
+        description="identify --demo: the worked example on the paper's plant. For a CSV of "
+        "your own experiment, gantry-rs identify DATA.csv [options] (see identify DATA --help "
+        "or gantry-tune identify --help).",
     )
-    i.add_argument("data", nargs="?", help="CSV of the experiment: time (s), input (V), output")
     i.add_argument("--demo", action="store_true", help="the worked example on the paper's plant")
-    i.add_argument("--columns", default="t,u,y", help="the CSV's time, input and output columns")
-    i.add_argument("--structure", default="integrator+2", help="model structure (integrator+2)")
-    i.add_argument("--resolution", type=float, default=1.0, help="output units per count (1.0)")
-    i.add_argument(
-        "--model",
-        default="x",
-        choices=("x", "mm", "ms", "ss", "sm"),
-        help="which of the plant's models the data is, for --out (x)",
-    )
-    i.add_argument("--out", help="write the model as a [plant.<model>] TOML table here")
     i.add_argument("--noise", type=float, default=0.5, help="--demo: noise in um (0.5)")
     i.add_argument("--seed", type=int, default=0, help="--demo: seed (0)")
     i.add_argument(
@@ -559,21 +570,11 @@ def main(argv: Optional[List[str]] = None) -> int:
         help="--demo: draw the fit's Bode plots and step responses against the paper's "
         "models to this PNG (needs matplotlib)",
     )
-    x = sub.add_parser(
-        "export",
-        help="write a tuning run's best controller as C99 (<name>.h, <name>.c), JSON and a "
-        "replay program",
-    )
-    x.add_argument("run", help="a run directory (gantry-tune tune, or tune(checkpoint=...))")
-    x.add_argument("--out", default="controller", help="output directory (default: controller)")
-    x.add_argument(
-        "--name", default="gantry_fofpid", help="C symbol prefix and file stem (gantry_fofpid)"
-    )
-    x.add_argument(
-        "--strict",
-        action="store_true",
-        help="refuse (exit 2, nothing written) a controller that chatters or diverges on the "
-        "paper's contours; without it, a warning",
+    i.add_argument(
+        "--save",
+        metavar="DIR",
+        help="--demo: also write its noisy experiments as x.csv, master.csv and slave.csv "
+        "(columns t, u, y and t, u, y_m, y_s), the inputs identify_gantry takes",
     )
     args = ap.parse_args(argv)
     commands = {
@@ -581,7 +582,6 @@ def main(argv: Optional[List[str]] = None) -> int:
         "presets": cmd_presets,
         "calibrate-paper": cmd_calibrate_paper,
         "identify": cmd_identify,
-        "export": cmd_export,
     }
     if args.command not in commands:
         ap.print_help()

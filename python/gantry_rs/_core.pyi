@@ -55,6 +55,8 @@ __all__ = [
     "oustaloup_zpk",
     "paper_preset",
     "simd_isa",
+    "cli_main",
+    "set_plant_table",
     "reference",
     "rule_table",
     "run_config_from_toml",
@@ -214,5 +216,7 @@ def optimize_fn(
 def run_config_from_toml(text: str) -> Tuple[str, str]: ...
 def paper_preset(name: str) -> List[Tuple[str, float]]: ...
 def simd_isa() -> str: ...
+def cli_main(argv: List[str]) -> int: ...
+def set_plant_table(path: str, model: str, num: List[float], den: List[float]) -> None: ...
 
 PRESET_NAMES: List[str]

@@ -23,9 +23,11 @@ pub const CONTOUR_NAMES: [&str; 4] = ["circle", "heart", "bow", "star"];
 
 const K7: [f64; 10] = [0.0, 0.0, 0.0, 0.25, 0.5, 0.5, 0.75, 1.0, 1.0, 1.0];
 
+/// A paper contour by name (any case: `Star` is the star).
 pub fn contour(name: &str, variant: Variant) -> Result<Nurbs> {
     let published = variant == Variant::Published;
-    let (points, knots, weights): (Vec<[f64; 2]>, Vec<f64>, Vec<f64>) = match name {
+    let lower = name.trim().to_ascii_lowercase();
+    let (points, knots, weights): (Vec<[f64; 2]>, Vec<f64>, Vec<f64>) = match lower.as_str() {
         "circle" => (
             vec![
                 [0.0, 0.0],
@@ -102,11 +104,11 @@ pub fn contour(name: &str, variant: Variant) -> Result<Nurbs> {
                 vec![1.0; 13],
             )
         }
-        other => {
+        _ => {
             return Err(Error::contour(
                 "contour",
                 format!(
-                    "unknown contour {other:?}; valid names are {}",
+                    "unknown contour {name:?}; valid names are {}",
                     CONTOUR_NAMES.join(", ")
                 ),
             ))

@@ -58,13 +58,18 @@ pub struct EffortCheck {
 }
 
 impl EffortCheck {
-    /// Simulate `p` under `sim`'s config on the paper's contours.
+    /// Simulate `p` under `sim`'s config on the paper's contours (side by
+    /// side on the current rayon pool; each run is its own, so the results
+    /// do not depend on the threads).
     pub fn of(sim: &Simulator, p: &Params) -> Result<EffortCheck> {
-        let mut contours = Vec::new();
-        for name in CONTOUR_NAMES {
-            let sc = crate::sim::Scenario::named(name, &sim.cfg)?;
-            contours.push((name, sim.run(p, &sc, None)?));
-        }
+        use rayon::prelude::*;
+        let contours = CONTOUR_NAMES
+            .par_iter()
+            .map(|&name| {
+                let sc = crate::sim::Scenario::named(name, &sim.cfg)?;
+                Ok((name, sim.run(p, &sc, None)?))
+            })
+            .collect::<Result<Vec<_>>>()?;
         let diverged: Vec<&str> = contours
             .iter()
             .filter(|(_, m)| m.diverged)

@@ -28,6 +28,8 @@ pub mod sync;
 pub mod trajectory;
 pub mod tuning;
 
+#[cfg(feature = "cli")]
+pub mod cli;
 #[cfg(feature = "python")]
 mod python;
 

@@ -303,6 +303,45 @@ fn scales_from_log(v: Vec<f64>) -> Vec<f64> {
     v.into_iter().map(controller::scale_of_log).collect()
 }
 
+/// The command line of `gantry-tune` (`gantry_rs::cli`) run in this
+/// process, for `gantry-rs`'s subcommands that the binary has: `argv` with
+/// the program's name first; returns the exit code. The command runs on
+/// its own thread without the GIL; Ctrl-C here stops a tuning run after its
+/// current iteration, its checkpoint written (exit code 130).
+#[cfg(feature = "cli")]
+#[pyfunction]
+fn cli_main(py: Python<'_>, argv: Vec<String>) -> Res<i32> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let worker = std::thread::Builder::new()
+        .name("gantry-rs-cli".into())
+        .spawn(move || crate::cli::run(argv, flag))
+        .map_err(|e| pyo3::exceptions::PyRuntimeError::new_err(format!("cannot start: {e}")))?;
+    while !worker.is_finished() {
+        if py.check_signals().is_err() {
+            // Ctrl-C (or another signal Python raises on): ask the command to
+            // stop and wait for it to write what it has.
+            stop.store(true, Ordering::SeqCst);
+        }
+        py.detach(|| std::thread::sleep(std::time::Duration::from_millis(20)));
+    }
+    match worker.join() {
+        Ok(code) => Ok(i32::from(code)),
+        Err(_) => Err(pyo3::exceptions::PyRuntimeError::new_err(
+            "the command failed unexpectedly (a bug: please report it)",
+        )),
+    }
+}
+
+/// `[plant.<model>]` into the run file at `path` (`identify --out` on both
+/// command lines): merged, every other line kept, validated, atomic.
+#[pyfunction]
+fn set_plant_table(path: std::path::PathBuf, model: &str, num: Vec<f64>, den: Vec<f64>) -> Res<()> {
+    crate::rundir::set_plant_table(&path, model, &num, &den).map_err(to_py)
+}
+
 /// The named simulation conventions (`spec`, `paper`) as config JSON.
 #[pyfunction]
 fn conventions_json(name: &str) -> Res<String> {
@@ -1302,5 +1341,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(resume_dir, m)?)?;
     m.add_function(wrap_pyfunction!(optimize_fn, m)?)?;
     m.add_function(wrap_pyfunction!(simd_isa, m)?)?;
+    m.add_function(wrap_pyfunction!(set_plant_table, m)?)?;
+    #[cfg(feature = "cli")]
+    m.add_function(wrap_pyfunction!(cli_main, m)?)?;
     Ok(())
 }

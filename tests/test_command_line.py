@@ -1,0 +1,185 @@
+"""One command line: gantry-rs runs gantry-tune's subcommands with the same
+code, so the same run file gives the same run directory on both; evaluate
+and export take a run directory and use its config; --version and help
+work on both; global flags act only where they do something."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gantry_rs as g
+import polars as pl
+import pytest
+
+SMALL = (
+    'duration = 1.0\n[optimizer]\nalgorithm = "gwo"\niterations = 4\ncontours = ["star"]\n'
+    "[optimizer.settings]\npopulation = 5\n"
+)
+
+#: best.json fields that record when and how fast, not what.
+_TIMING = {"wall_time_s", "elapsed_s", "started", "finished", "git", "version"}
+
+
+def _gantry_rs(*args, **kw):
+    return subprocess.run(
+        [sys.executable, "-m", "gantry_rs", *args], capture_output=True, text=True, **kw
+    )
+
+
+def _files(d):
+    return sorted(p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
+
+
+def test_both_command_lines_write_the_same_run_directory(binary, tmp_path):
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(SMALL)
+    a, b = tmp_path / "py", tmp_path / "bin"
+    r = _gantry_rs("tune", "--config", str(cfg), "--out", str(a), timeout=300)
+    assert r.returncode == 0, r.stderr
+    r2 = subprocess.run(
+        [binary, "tune", "--config", str(cfg), "--out", str(b)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r2.returncode == 0, r2.stderr
+    assert _files(a) == _files(b)
+    for name in _files(a):
+        if name == "best.json":
+            ja, jb = (json.loads((d / name).read_text()) for d in (a, b))
+            for k in _TIMING:
+                ja.pop(k, None)
+                jb.pop(k, None)
+            assert ja == jb
+        elif name.endswith(".csv") and "history" in name:
+            ha, hb = pl.read_csv(a / name), pl.read_csv(b / name)
+            keep = [c for c in ha.columns if "elapsed" not in c and "time" not in c]
+            assert ha.select(keep).equals(hb.select(keep))
+        elif name.endswith((".csv", ".toml")):
+            assert (a / name).read_text() == (b / name).read_text(), name
+    # Both say where the best went, terminal or not.
+    for err, d in ((r.stderr, a), (r2.stderr, b)):
+        assert f"written to {d / 'best.json'}" in err, err
+        assert "best fitness" in err
+
+    # evaluate RUN_DIR runs under the run's config (duration 1 s), not the
+    # defaults; the ITAE it prints is the run's fitness.
+    ev = _gantry_rs("evaluate", str(a))
+    assert ev.returncode == 0, ev.stderr
+    assert "using the run's config" in ev.stderr
+    star = next(line for line in ev.stdout.splitlines() if line.startswith("star"))
+    best = json.loads((a / "best.json").read_text())
+    assert float(star.split()[1]) == pytest.approx(best["fitness"], rel=1e-6)
+    ev_default = _gantry_rs("evaluate", "--params", str(a / "best.json"), "--config", str(cfg))
+    assert ev_default.returncode == 0
+    # export RUN_DIR: the same files from both command lines.
+    for tool, out in ((None, tmp_path / "c1"), (binary, tmp_path / "c2")):
+        args = ["export", str(a), "--out", str(out)]
+        r = (
+            _gantry_rs(*args)
+            if tool is None
+            else subprocess.run([tool, *args], capture_output=True)
+        )
+        assert r.returncode == 0
+    for f in _files(tmp_path / "c1"):
+        assert (tmp_path / "c1" / f).read_bytes() == (tmp_path / "c2" / f).read_bytes()
+
+
+def test_version_help_and_flags(binary):
+    for cmd in ([sys.executable, "-m", "gantry_rs"], [binary]):
+        v = subprocess.run([*cmd, "--version"], capture_output=True, text=True)
+        assert v.returncode == 0 and g._core.__version__ in v.stdout
+        h = subprocess.run([*cmd, "--help"], capture_output=True, text=True)
+        assert h.returncode == 0
+        for sub in ("tune", "resume", "simulate", "evaluate", "identify", "export", "config"):
+            assert sub in h.stdout
+        assert "``" not in h.stdout and "`" not in h.stdout
+        # A run flag before a command it does nothing for is refused by name.
+        bad = subprocess.run(
+            [*cmd, "--quiet", "evaluate", "--preset", "paper:GWO"], capture_output=True, text=True
+        )
+        assert bad.returncode == 2 and "--quiet" in bad.stderr
+        # Every option of every core subcommand has a help text.
+        for sub in ("tune", "resume", "simulate", "evaluate", "identify", "export", "config"):
+            hs = subprocess.run([*cmd, sub, "--help"], capture_output=True, text=True)
+            assert hs.returncode == 0, hs.stderr
+            lines = hs.stdout.splitlines()
+            for k, line in enumerate(lines):
+                words = line.split()
+                if not words or not words[0].startswith("-"):
+                    continue
+                flag_only = all(w.startswith(("-", "<", "[")) or w.endswith(",") for w in words)
+                after = lines[k + 1].strip() if k + 1 < len(lines) else ""
+                # The help text is on the line, or on the next (clap wraps long ones).
+                assert not flag_only or (after and not after.startswith("-")), (
+                    f"{sub}: no help text for {line.strip()!r}"
+                )
+        # The subcommands' help lists the flags that act there only.
+        ev = subprocess.run([*cmd, "evaluate", "--help"], capture_output=True, text=True)
+        assert "--quiet" not in ev.stdout and "--threads" not in ev.stdout
+        tu = subprocess.run([*cmd, "tune", "--help"], capture_output=True, text=True)
+        assert "--quiet" in tu.stdout and "--threads" in tu.stdout
+    main = [sys.executable, "-m", "gantry_rs"]
+    assert (
+        subprocess.run([*main, "identify", "--demo", "--help"], capture_output=True).returncode == 0
+    )
+
+
+def test_a_run_directory_without_best_json_is_named(tmp_path, binary):
+    d = tmp_path / "unfinished"
+    d.mkdir()
+    for cmd in ([sys.executable, "-m", "gantry_rs"], [binary]):
+        r = subprocess.run([*cmd, "evaluate", str(d)], capture_output=True, text=True)
+        assert r.returncode == 2 and "no best.json" in r.stderr and str(d) in r.stderr
+        r = subprocess.run(
+            [*cmd, "export", str(d), "--preset", "paper:GWO"], capture_output=True, text=True
+        )
+        assert r.returncode == 2 and "not several" in r.stderr
+
+
+def test_ctrl_c_stops_a_python_tune_with_its_checkpoint(tmp_path):
+    """gantry-rs tune runs the core's command line inside Python: Ctrl-C
+    stops it after the current iteration, writes the checkpoint and exits
+    130, as gantry-tune does."""
+    import signal
+    import time
+
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(
+        'duration = 2.0\n[optimizer]\nalgorithm = "gwo"\niterations = 100000\n'
+        'contours = ["star"]\ncheckpoint_every = 2\n[optimizer.settings]\npopulation = 8\n'
+    )
+    out = tmp_path / "run"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gantry_rs", "tune", "--config", str(cfg), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 60
+    while not (out / "checkpoint.json").is_file() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert (out / "checkpoint.json").is_file(), "the run never checkpointed"
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert time.monotonic() - t0 < 10
+    assert p.returncode == 130, err
+    assert "Continue with: gantry-rs resume" in err
+    assert json.loads((out / "checkpoint.json").read_text())["format"] == 1
+    rows = pl.read_csv(out / "history.csv").height
+    assert rows >= 1
+    # The run continues from its checkpoint (and stops again the same way).
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gantry_rs", "resume", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(1.5)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert pl.read_csv(out / "history.csv").height > rows
