@@ -405,3 +405,72 @@ def test_the_binary_updates_a_run_file_in_place(binary, tmp_path):
     )
     assert r.returncode == 2 and "left unchanged" in r.stderr
     assert bad.read_text() == 'ts = "fast"\n'
+
+
+def test_both_command_lines_merge_three_models_into_the_default_run_file(binary, tmp_path):
+    """`config --print-default > run.toml`, then `identify --out run.toml`
+    for x, mm and ms: every table kept (the default file's headers carry
+    comments), on the Python command line and on gantry-tune alike, and the
+    two files come out the same."""
+    import subprocess
+
+    from gantry_rs.__main__ import main
+
+    default = subprocess.run(
+        [binary, "config", "--print-default"], capture_output=True, text=True, check=True
+    ).stdout
+    files = {"python": tmp_path / "py.toml", "binary": tmp_path / "bin.toml"}
+    for f in files.values():
+        f.write_text(default)
+    for key in ("x", "mm", "ms"):
+        t, u, y = experiment(getattr(PLANT, key), seed=5, start=350.0)
+        csv = tmp_path / f"{key}.csv"
+        pl.DataFrame({"t": t, "u": u, "y": y}).write_csv(csv)
+        assert main(["identify", str(csv), "--model", key, "--out", str(files["python"])]) == 0
+        r = subprocess.run(
+            [binary, "identify", str(csv), "--model", key, "--out", str(files["binary"])],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 0, r.stderr
+    text = files["python"].read_text()
+    assert text == files["binary"].read_text()
+    sim_json, _ = g._core.run_config_from_toml(text)
+    cfg = g.SimConfig.from_dict(json.loads(sim_json))
+    for key in ("x", "mm", "ms"):
+        fit = identify(*experiment(getattr(PLANT, key), seed=5, start=350.0))
+        got = getattr(cfg.plant, key)
+        np.testing.assert_allclose(list(got.num) + list(got.den[1:3]), fit.values, rtol=1e-6)
+        assert text.count(f"[plant.{key}]") == 1
+    assert cfg.plant.ss == PLANT.ss
+    # Everything outside the three tables is as printed, comments included.
+    for line in default.splitlines():
+        if line.startswith("#"):
+            assert line in text
+    # A directory as --out is a one-line error naming the option.
+    assert main(["identify", str(tmp_path / "x.csv"), "--out", str(tmp_path)]) == 2
+
+
+def test_the_shipped_sample_data_is_the_demo_and_fits_from_its_paths(tmp_path):
+    """gantry_rs.identify.sample_experiments() are the worked example's
+    noisy experiments (the files are what --demo --save writes, so they
+    cannot go stale), and identify_gantry takes their paths, giving the
+    demo's noisy identification."""
+    from gantry_rs.__main__ import main
+    from gantry_rs.identify import demo_identifications, identify_gantry, sample_experiments
+
+    shipped = sample_experiments()
+    assert main(["identify", "--demo", "--save", str(tmp_path)]) == 0
+    for path in shipped:
+        assert (tmp_path / path.name).read_bytes() == path.read_bytes(), path.name
+    gi = identify_gantry(*shipped, progress=False)
+    _, noisy, _ = demo_identifications()
+    for k in ("x", "mm", "ms", "ss", "sm"):
+        np.testing.assert_array_equal(gi.fits[k].values, noisy.fits[k].values)
+    text = gi.summary()
+    for name in ("T_X", "T_MM", "T_MS", "T_SS", "T_SM", "differential velocity gain"):
+        assert name in text
+    assert len(repr(gi)) < 300
+    with pytest.raises(IdentificationError, match="master: no such file"):
+        identify_gantry(shipped[0], tmp_path / "none.csv", shipped[2], progress=False)

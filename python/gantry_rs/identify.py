@@ -20,6 +20,8 @@ and plants drawn from the fits' uncertainty for robust checks.
 from __future__ import annotations
 
 import math
+import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
@@ -570,6 +572,33 @@ class GantryIdentification:
         draws = {k: f.sample(int(n), seed + i) for i, (k, f) in enumerate(self.fits.items())}
         return [Plant(**{k: d[j] for k, d in draws.items()}) for j in range(int(n))]
 
+    def summary(self) -> str:
+        """Each model's :meth:`Identification.summary` under its name, and
+        the differential mode's velocity gain (negative: the paper's
+        inverted mode)."""
+        names = {
+            "x": "T_X (X voltage to X position)",
+            "mm": "T_MM (master voltage to master position)",
+            "ms": "T_MS (master voltage to slave position)",
+            "ss": "T_SS (slave voltage to slave position)",
+            "sm": "T_SM (slave voltage to master position)",
+        }
+        parts = [
+            f"{names[k]}:\n" + "\n".join("  " + line for line in f.summary().splitlines())
+            for k, f in self.fits.items()
+        ]
+        try:
+            parts.append(
+                f"differential velocity gain {self.differential_velocity_gain():.6g} um/s/V"
+            )
+        except IdentificationError as e:
+            parts.append(f"differential velocity gain: {e}")
+        return "\n".join(parts)
+
+    def __repr__(self) -> str:
+        fit = ", ".join(f"{k} {f.nrmse:.2f} %" for k, f in self.fits.items())
+        return f"GantryIdentification(five models; fit {fit}; summary() for the models)"
+
     def differential_velocity_gain(self) -> float:
         """Velocity of ``y_M - y_S`` per volt of differential input
         (``u_M = 1, u_S = -1``), um/s/V: the paper's inverted differential
@@ -581,20 +610,48 @@ class GantryIdentification:
 
 
 def identify_gantry(
-    x: Mapping[str, Any],
-    master: Mapping[str, Any],
-    slave: Mapping[str, Any],
+    x: Any,
+    master: Any,
+    slave: Any,
+    progress: Optional[bool] = None,
     **options: Any,
 ) -> GantryIdentification:
     """The paper's procedure: ``x`` is the X experiment (``t``, ``u``, ``y``);
     ``master`` drives the master motor with the slave free (``t``, ``u``,
     ``y_m``, ``y_s``); ``slave`` drives the slave with the master free (the
-    same keys). Each may be a dict of arrays or a DataFrame. ``options`` go
-    to :func:`identify` for every model (structure, offset, resolution, ...).
+    same keys). Each may be a dict of arrays, a DataFrame or the path of a
+    CSV file with those columns (as ``identify --demo --save DIR`` writes
+    them). ``options`` go to :func:`identify` for every model (structure,
+    offset, resolution, ...). ``progress``: a line on stderr per model
+    fitted (on a terminal by default).
 
     Fits T_X (u to x), T_MM and T_MS (master voltage to master and slave
     positions), T_SS and T_SM (slave voltage to slave and master positions).
     """
+    from ._progress import enabled
+
+    show = enabled(progress)
+
+    def load(exp: Any, name: str) -> Any:
+        if isinstance(exp, (str, os.PathLike)):
+            import polars as pl
+
+            p = Path(exp)
+            if not p.is_file():
+                raise IdentificationError(f"{name}: no such file {p}")
+            try:
+                return pl.read_csv(p)
+            except Exception as e:  # polars raises several kinds on a bad file
+                raise IdentificationError(f"{name}: cannot read {p} as CSV: {e}") from None
+        return exp
+
+    x, master, slave = load(x, "x"), load(master, "master"), load(slave, "slave")
+
+    def fit(key: str, t: np.ndarray, u: np.ndarray, y: np.ndarray) -> Identification:
+        if show:
+            sys.stderr.write(f"\ridentify_gantry: fitting {key} ({list(_MODELS).index(key) + 1}/5)")
+            sys.stderr.flush()
+        return identify(t, u, y, **options)
 
     def col(exp: Any, key: str, name: str) -> np.ndarray:
         try:
@@ -602,16 +659,26 @@ def identify_gantry(
         except (KeyError, TypeError, IndexError, ValueError):
             raise IdentificationError(f"{name}.{key}: missing from the experiment") from None
 
-    fits = {
-        "x": identify(col(x, "t", "x"), col(x, "u", "x"), col(x, "y", "x"), **options),
-    }
-    for name, exp, own, other in (("master", master, "mm", "ms"), ("slave", slave, "ss", "sm")):
-        t, u = col(exp, "t", name), col(exp, "u", name)
-        own_y = col(exp, "y_m" if name == "master" else "y_s", name)
-        other_y = col(exp, "y_s" if name == "master" else "y_m", name)
-        fits[own] = identify(t, u, own_y, **options)
-        fits[other] = identify(t, u, other_y, **options)
-    return GantryIdentification({k: fits[k] for k in ("x", "mm", "ms", "ss", "sm")})
+    try:
+        fits = {"x": fit("x", col(x, "t", "x"), col(x, "u", "x"), col(x, "y", "x"))}
+        for name, exp, own, other in (
+            ("master", master, "mm", "ms"),
+            ("slave", slave, "ss", "sm"),
+        ):
+            t, u = col(exp, "t", name), col(exp, "u", name)
+            own_y = col(exp, "y_m" if name == "master" else "y_s", name)
+            other_y = col(exp, "y_s" if name == "master" else "y_m", name)
+            fits[own] = fit(own, t, u, own_y)
+            fits[other] = fit(other, t, u, other_y)
+    finally:
+        if show:
+            sys.stderr.write("\r" + " " * 40 + "\r")
+            sys.stderr.flush()
+    return GantryIdentification({k: fits[k] for k in _MODELS})
+
+
+#: The five models, in the order identify_gantry fits them.
+_MODELS = ("x", "mm", "ms", "ss", "sm")
 
 
 def prbs(n: int, period: int = 20, amplitude: float = 1.0, seed: int = 0) -> np.ndarray:
@@ -708,38 +775,64 @@ def demo_identifications(
     Gaussian noise and 1 um quantisation; and the noisy one's wall time (s)."""
     import time
 
+    clean_data = demo_experiments(n, noise, seed, noisy=False)
+    noisy_data = demo_experiments(n, noise, seed)
+    clean = identify_gantry(*clean_data, progress=False)
+    t0 = time.perf_counter()
+    noisy = identify_gantry(*noisy_data, progress=False)
+    return clean, noisy, time.perf_counter() - t0
+
+
+def demo_experiments(
+    n: int = 4000, noise: float = 0.5, seed: int = 0, noisy: bool = True
+) -> Tuple[Dict[str, np.ndarray], Dict[str, np.ndarray], Dict[str, np.ndarray]]:
+    """The worked example's three experiments on the paper's plant, as
+    :func:`identify_gantry` takes them: X (``t``, ``u``, ``y``), master
+    excited with the slave free and slave excited with the master free
+    (``t``, ``u``, ``y_m``, ``y_s``); PRBS inputs, simulated exactly and,
+    with ``noisy``, measured with ``noise`` um of Gaussian noise and 1 um
+    quantisation. ``identify --demo --save DIR`` writes them as CSV."""
     truth = Plant()
     t = np.arange(n) * 1e-3
     rng = np.random.default_rng(seed)
-    inputs = {k: prbs(n, 50, 1.0, seed=seed + i) for i, k in enumerate(("x", "m", "s"))}
+    ux, um, us = (prbs(n, 50, 1.0, seed=seed + i) for i in range(3))
 
     def response(key: str, u: np.ndarray) -> np.ndarray:
-        return _simulate(getattr(truth, key), 1e-3, u)
-
-    def measured(y: np.ndarray, noisy: bool) -> np.ndarray:
+        y = _simulate(getattr(truth, key), 1e-3, u)
         return np.round(y + rng.normal(0.0, noise, len(y))) if noisy else y
 
-    def run(noisy: bool) -> GantryIdentification:
-        ux, um, us = inputs["x"], inputs["m"], inputs["s"]
-        x = {"t": t, "u": ux, "y": measured(response("x", ux), noisy)}
-        master = {
-            "t": t,
-            "u": um,
-            "y_m": measured(response("mm", um), noisy),
-            "y_s": measured(response("ms", um), noisy),
-        }
-        slave = {
-            "t": t,
-            "u": us,
-            "y_m": measured(response("sm", us), noisy),
-            "y_s": measured(response("ss", us), noisy),
-        }
-        return identify_gantry(x, master, slave)
+    x = {"t": t, "u": ux, "y": response("x", ux)}
+    master = {"t": t, "u": um, "y_m": response("mm", um), "y_s": response("ms", um)}
+    slave = {"t": t, "u": us, "y_m": response("sm", us), "y_s": response("ss", us)}
+    return x, master, slave
 
-    clean = run(False)
-    t0 = time.perf_counter()
-    noisy = run(True)
-    return clean, noisy, time.perf_counter() - t0
+
+def save_experiments(experiments: Sequence[Mapping[str, np.ndarray]], directory: Any) -> List[Path]:
+    """Write ``(x, master, slave)`` (:func:`demo_experiments`) as
+    ``x.csv``, ``master.csv`` and ``slave.csv`` in ``directory`` (created
+    if missing); returns the paths."""
+    import polars as pl
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, exp in zip(("x", "master", "slave"), experiments):
+        path = d / f"{name}.csv"
+        pl.DataFrame({k: np.asarray(v, dtype=float) for k, v in exp.items()}).write_csv(
+            path, float_precision=None
+        )
+        paths.append(path)
+    return paths
+
+
+def sample_experiments() -> Tuple[Path, Path, Path]:
+    """The paths of the sample data set shipped with the package: the
+    worked example's noisy experiments (:func:`demo_experiments` with its
+    defaults) as ``x.csv``, ``master.csv`` and ``slave.csv``, ready for
+    ``identify_gantry(*sample_experiments())`` or ``gantry-rs identify
+    <path> --columns t,u,y``."""
+    d = Path(__file__).resolve().parent / "data"
+    return d / "x.csv", d / "master.csv", d / "slave.csv"
 
 
 def demo(
