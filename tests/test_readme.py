@@ -52,7 +52,7 @@ def test_reprs_are_short(tmp_path):
         assert len(r) < 300, r
     assert repr(g.SimConfig()) == "SimConfig()"
     assert repr(cfg) == 'SimConfig.preset("paper")'
-    assert "ts, u_max changed" in repr(g.SimConfig(ts=5e-4, u_max=3.0))
+    assert "ts=0.0005, u_max=3.0 changed" in repr(g.SimConfig(ts=5e-4, u_max=3.0))
     assert f"ATE {res.metrics['ate']:.4g} µm" in repr(res)
     assert f"fitness {tuned.fitness:.6g}" in repr(tuned)
 
@@ -74,3 +74,27 @@ def test_plots_have_the_expected_axes(tmp_path):
     assert len(lf.axes) == 1 and lf.axes[0].get_yscale() == "log"
     (line, *_) = lf.axes[0].get_lines()
     assert list(line.get_ydata()) == tuned.history["best"].to_list()
+
+
+def test_progress_bar_on_request_only(capfd):
+    g.tune("gwo", contours=["circle"], population=4, iterations=3, seed=0, progress=True)
+    err = capfd.readouterr().err
+    assert "gwo [" in err and "iteration" in err and "best" in err
+    assert err.endswith("\r"), "the line is cleared at the end"
+    g.tune("gwo", contours=["circle"], population=4, iterations=3, seed=0)  # not a terminal
+    g.tune("gwo", contours=["circle"], population=4, iterations=3, seed=0, progress=False)
+    assert capfd.readouterr().err == ""
+    with pytest.raises(TypeError, match="progress"):
+        g.tune("gwo", contours=["circle"], population=4, iterations=1, progress="yes")
+    p = g.Plant()
+    g.tune_robust("gwo", [p, p], contours=["circle"], population=4, iterations=2, progress=True)
+    assert "gwo x 2 plants [" in capfd.readouterr().err
+
+
+def test_contour_names_are_case_insensitive():
+    p, cfg = g.paper_case("GWO")
+    a = g.simulate(p, "Star", cfg.replace(duration=1.0))
+    b = g.simulate(p, " star ", cfg.replace(duration=1.0))
+    assert a.metrics == b.metrics and a.contour.name == "star"
+    with pytest.raises(g.ContourError, match="'Stars'"):
+        g.simulate(g.Params.paper("GWO"), "Stars")

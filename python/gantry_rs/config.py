@@ -540,10 +540,14 @@ class SimConfig:
         head = "SimConfig()" if name == "spec" else f'SimConfig.preset("{name}")'
         if not changed:
             return head
-        shown = ", ".join(changed[:6]) + (
-            f" and {len(changed) - 6} more" if len(changed) > 6 else ""
-        )
-        return f"{head} with {shown} changed (to_toml() shows every setting)"
+
+        def item(name: str) -> str:
+            v = getattr(self, name)
+            return f"{name}={v!r}" if isinstance(v, (int, float, str, bool)) else name
+
+        shown = ", ".join(item(n) for n in changed[:5])
+        more = f" and {len(changed) - 5} more" if len(changed) > 5 else ""
+        return f"{head} with {shown}{more} changed (to_toml() shows all)"
 
     @classmethod
     def preset(cls, name: str) -> SimConfig:

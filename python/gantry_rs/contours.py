@@ -133,9 +133,16 @@ def _array(v: Any, name: str) -> np.ndarray:
 
 
 def contour(name: str, variant: str = "corrected") -> Nurbs:
-    """A paper contour by name: 'circle', 'heart', 'bow' or 'star'."""
+    """A paper contour by name: 'circle', 'heart', 'bow' or 'star' (any
+    case: 'Star' is the star)."""
     if not isinstance(name, str):
         raise ContourError(f"contour: expected a name or Nurbs, got {name!r}")
+    key = name.strip().lower()
+    if key not in CONTOUR_NAMES:
+        raise ContourError(
+            f"contour: unknown contour {name!r}; valid names are {', '.join(CONTOUR_NAMES)}"
+        )
+    name = key
     # One core curve per paper contour: runs on it share their sampled
     # reference (each simulator keeps it per curve).
     curve, (d, p, k, w) = _paper_curve(name, variant)

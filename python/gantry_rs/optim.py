@@ -243,7 +243,9 @@ class TuneResult(_ScipyNames):
         Update steps after the initial population.
     history : polars.DataFrame
         iteration, evaluations, best, mean, std (population fitness over its
-        finite values; abandoned evaluations are left out), abandoned (the
+        finite values; abandoned evaluations are left out, so an iteration
+        whose every evaluation was abandoned early has mean NaN and std 0:
+        nothing finished to average), abandoned (the
         iteration's evaluations stopped early), abandoned_work (the work
         they did, in evaluations: the sum of the fractions of their samples
         that ran), and ``best.<name>`` for every parameter.
@@ -283,9 +285,10 @@ class TuneResult(_ScipyNames):
     log_scales: Optional[Tuple[float, ...]] = None
 
     def __repr__(self) -> str:
+        unit = " µm·s²" if self.config is None or self.config.objective.kind == "itae" else ""
         return (
-            f"TuneResult({self.algorithm}, seed {self.seed}: fitness {self.fitness:.6g} after "
-            f"{self.evaluations} evaluations, {self.iterations} iterations, stop "
+            f"TuneResult({self.algorithm}, seed {self.seed}: fitness {self.fitness:.6g}{unit} "
+            f"after {self.evaluations} evaluations, {self.iterations} iterations, stop "
             f"{self.stop!r}, {self.elapsed:.3g} s)"
         )
 
@@ -293,10 +296,17 @@ class TuneResult(_ScipyNames):
         """The learning curve: the best fitness (log scale) against the
         evaluations spent, with the population's mean where it is finite
         (an iteration whose evaluations were all abandoned early has none);
-        a matplotlib ``Figure``, saved to ``path`` when given."""
+        a pyplot figure (``plt.show()`` shows it), saved to ``path`` when
+        given."""
         from .report.figures import learning_figure
 
-        return learning_figure(self.history, f"{self.algorithm.upper()}, seed {self.seed}", path)
+        itae = self.config is None or self.config.objective.kind == "itae"
+        return learning_figure(
+            self.history,
+            f"{self.algorithm.upper()}, seed {self.seed}",
+            path,
+            "fitness: mean ITAE (µm·s²)" if itae else f"fitness ({self.config.objective.kind})",
+        )
 
     @property
     def scales(self) -> Optional[Dict[str, Dict[str, float]]]:
@@ -372,6 +382,7 @@ def tune(
     checkpoint_every: int = 10,
     early_abandoning: bool = True,
     objective: Union[str, Objective, Mapping[str, Any], None] = None,
+    progress: Optional[bool] = None,
     **settings: Any,
 ) -> TuneResult:
     """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo' (the
@@ -430,6 +441,9 @@ def tune(
         weights and limits), an :class:`Objective` or a dict of its fields
         (docs/objectives.md). None: the config's (the paper's ITAE unless
         it says otherwise).
+    progress : a one-line progress bar on stderr (the budget done, the best
+        fitness, the time left). None (the default): on when stderr is a
+        terminal; False: never; True: always.
     **settings : the algorithm's own settings (see :func:`algorithms`).
 
     Ctrl-C raises KeyboardInterrupt between iterations (after writing the
@@ -437,6 +451,71 @@ def tune(
     """
     cfg = with_objective(resolve_config(config), objective)
     _check_budget(iterations, seed, max_evaluations, target, time_limit)
+    bar = _bar(algorithm, iterations, max_evaluations, progress)
+    try:
+        return _tune(
+            algorithm,
+            contours,
+            cfg,
+            iterations,
+            population,
+            seed,
+            max_evaluations,
+            _chain(bar, callback),
+            initial,
+            target,
+            time_limit,
+            threads,
+            checkpoint,
+            checkpoint_every,
+            early_abandoning,
+            settings,
+        )
+    finally:
+        bar.close()
+
+
+def _bar(
+    label: str, iterations: Optional[int], max_evaluations: Optional[int], progress: Optional[bool]
+) -> Any:
+    """The progress bar of a tuning call: by evaluations when the budget is
+    one, else by iterations (the paper's 200 by default)."""
+    from ._progress import Bar, enabled
+
+    on = enabled(progress)
+    if max_evaluations is not None:
+        return Bar(str(label), int(max_evaluations), on, "evaluations")
+    return Bar(str(label), 200 if iterations is None else int(iterations), on, "iteration")
+
+
+def _chain(bar: Any, callback: Optional[Callable[[Progress], Any]]) -> Any:
+    if not bar.enabled:
+        return callback
+    if callback is not None and not callable(callback):
+        raise TypeError(f"callback: must be callable, got {type(callback).__name__}")
+    from ._progress import chain
+
+    return chain(bar, callback)
+
+
+def _tune(
+    algorithm: str,
+    contours: Any,
+    cfg: SimConfig,
+    iterations: Optional[int],
+    population: Optional[int],
+    seed: int,
+    max_evaluations: Optional[int],
+    callback: Optional[Callable[[Progress], Any]],
+    initial: Optional[np.ndarray],
+    target: Optional[float],
+    time_limit: Optional[float],
+    threads: Optional[int],
+    checkpoint: Union[str, os.PathLike, None],
+    checkpoint_every: int,
+    early_abandoning: bool,
+    settings: Dict[str, Any],
+) -> TuneResult:
     sj = _settings_json(algorithm, population, settings)
     curves = _contours(contours, cfg)
     dim = cfg.dim
@@ -710,6 +789,7 @@ def tune_robust(
     max_evaluations: Optional[int] = None,
     callback: Optional[Callable[[Progress], Any]] = None,
     initial: Optional[np.ndarray] = None,
+    progress: Optional[bool] = None,
     **settings: Any,
 ) -> RobustResult:
     """Tune the 18 gains for several plants at once: each candidate's fitness
@@ -721,7 +801,8 @@ def tune_robust(
     ``settings`` are :func:`tune`'s, and a budget counts candidates (each
     costs one run per plant and contour). With one plant the run is the same
     as ``tune(..., early_abandoning=False)`` (tested). ``tune_kc`` and
-    ``tune_scales`` are not supported here yet.
+    ``tune_scales`` are not supported here yet. ``progress``: a progress
+    bar on stderr, as :func:`tune`'s (on a terminal by default).
     """
     from .config import Plant
 
@@ -748,18 +829,22 @@ def tune_robust(
         return reduce(per, axis=0)  # type: ignore[no-any-return]
 
     lo, hi = BOUNDS
-    res = optimize(
-        objective,
-        [(lo, hi)] * _DIM,
-        algorithm,
-        iterations=iterations,
-        population=population,
-        seed=seed,
-        max_evaluations=max_evaluations,
-        callback=callback,
-        initial=initial,
-        **settings,
-    )
+    bar = _bar(f"{algorithm} x {len(configs)} plants", iterations, max_evaluations, progress)
+    try:
+        res = optimize(
+            objective,
+            [(lo, hi)] * _DIM,
+            algorithm,
+            iterations=iterations,
+            population=population,
+            seed=seed,
+            max_evaluations=max_evaluations,
+            callback=_chain(bar, callback),
+            initial=initial,
+            **settings,
+        )
+    finally:
+        bar.close()
     best = Params.from_vector(res.x)
     per_plant = np.array([float(evaluate(res.x[None, :], contours, c)[0]) for c in configs])
     return RobustResult(

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple, Union
 
+from .._progress import Bar
 from ..config import SimConfig
 from ..params import _DIM
 from .interrupt import _sigint_deferred
@@ -183,30 +184,6 @@ class StudyOutcome:
     wall: float
 
 
-class _Bar:
-    """A one-line bar of evaluations against the budget on a terminal;
-    silent otherwise."""
-
-    def __init__(self, label: str, total: int, enabled: bool) -> None:
-        self.label, self.total, self.enabled = label, max(int(total), 1), enabled
-
-    def __call__(self, p: Any) -> bool:
-        if self.enabled:
-            n = min(p.evaluations, self.total)
-            width = 30
-            fill = int(width * n / self.total)
-            sys.stderr.write(
-                f"\r  {self.label} [{'=' * fill}{' ' * (width - fill)}] "
-                f"{p.evaluations} evals, best {p.best:.4g}"
-            )
-            sys.stderr.flush()
-        return True
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\r" + " " * 100 + "\r")
-
-
 def run_study(
     spec: StudySpec,
     out: Path,
@@ -254,7 +231,7 @@ def run_study(
     if todo and scheduler == "inline":
         tty = sys.stderr.isatty()
         for t in todo:
-            bar = _Bar(f"{t['algorithm']} seed {t['seed']}", t["budget"], tty)
+            bar = Bar(f"{t['algorithm']} seed {t['seed']}", t["budget"], tty)
             try:
                 r = run_task(t, bar)
             finally:
