@@ -46,3 +46,61 @@ def test_one_number_format_per_column():
     cell = column_format([True, False])
     assert [cell(True), cell(False)] == ["yes", "no"]
     assert column_format(["GWO"])("GWO") == "GWO"
+
+
+def _summary(rows):
+    import polars as pl
+    from gantry_rs.report.verdict import _FLOATS
+
+    return pl.DataFrame(rows, schema_overrides={c: pl.Float64 for c in _FLOATS})
+
+
+def _row(alg, fit, paper=True, du=1.0, ok="no"):
+    return {
+        "algorithm": alg,
+        "fitness_median": fit,
+        "itae": fit,
+        "paper_itae": 700.0 if paper else None,
+        "itae_ratio": fit / 700.0 if paper else None,
+        "ate_compared": fit / 100,
+        "paper_ate": 2.0 if paper else None,
+        "ate_ratio": fit / 200 if paper else None,
+        "published_itae_ratio": 1.1 if paper else None,
+        "published_ate_ratio": 2.5 if paper else None,
+        "du_rms_worst": du,
+        "saturation_worst": 0.0,
+        "deployable": ok,
+    }
+
+
+def test_verdict_sentences_follow_the_summary():
+    import gantry_rs as g
+    from gantry_rs.report.verdict import sentences
+
+    cfg = g.SimConfig.preset("paper")
+    two = _summary([_row("GWO", 300.0), _row("PSO", 400.0)])
+    said = sentences(two, cfg, 1, "what the optimisers minimised", 6030)
+    assert said[0].startswith("GWO won: the lowest average ITAE over the contours, 300.0 µm·s²")
+    assert "then PSO (400.0)" in said[0]
+    assert not any("reduced budget" in s for s in said)  # the paper's budget
+    assert any("reach 0.43 to 0.57 times its ITAE" in s for s in said)
+    assert any(s.startswith("Ranked by ATE") for s in said)
+    assert said[-1].startswith("None of the tuned controllers could go to a drive")
+    # One algorithm: no ranking to compare; a reduced budget is said.
+    one = sentences(_summary([_row("GWO", 300.0)]), cfg, 1, "x", 110)
+    assert not any(s.startswith("Ranked") for s in one)
+    assert any("110 fitness evaluations against the paper's 6030" in s for s in one)
+    assert any("GWO's gains reach 0.43 times its ITAE" in s for s in one)
+    # Algorithms the paper did not run: no ratios, said so.
+    de = sentences(_summary([_row("CMA-ES", 410.0, False), _row("DE", 765.0, False)]), cfg, 1, "x")
+    assert any("CMA-ES and DE have no Table 5 values" in s for s in de)
+    assert not any("Table 5 (average" in s for s in de)
+    # A deployable winner and an effort objective that was not enough.
+    mixed = _summary([_row("GWO", 300.0, du=0.01, ok="yes"), _row("PSO", 400.0)])
+    eff = cfg.replace(objective={"kind": "effort"})
+    said = sentences(mixed, eff, 1, "x")
+    assert said[-1].startswith("1 of the 2 tuned controllers (PSO) could go")
+    assert "raise [objective].du_weight (now 300)" in said[-1]
+    assert "tune with --objective effort" not in said[-1]
+    good = sentences(_summary([_row("GWO", 300.0, du=0.01, ok="yes")]), cfg, 1, "x")
+    assert good[-1].startswith("Every tuned controller could go to a drive")

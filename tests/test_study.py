@@ -351,6 +351,15 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         )
     lo, hi = summary["itae_ratio"].min(), summary["itae_ratio"].max()
     assert f"reach {lo:.2f} to {hi:.2f} times its ITAE" in verdict
+    # Two seeds: the winner is the lowest median final fitness, the table is
+    # in that order, and the verdict's number is the statistics table's.
+    stats = pl.read_csv(out / "tables/statistics.csv")
+    assert summary["fitness_median"].to_list() == sorted(stats["median"].to_list())
+    assert f"median final fitness over 2 seeds, {summary['fitness_median'][0]:.1f}" in verdict
+    assert "110 fitness evaluations against the paper's 6030" in verdict
+    # The paper's ATE is compared with the contour error, side by side.
+    cols = t5.columns
+    assert cols.index("paper_ate") == cols.index("contour_error_mean") + 1
     assert f"{hi:.4f}" in md  # the summary table's cell, one format per column
     assert set(t5["algorithm"]) == {"PSO", "IWO", "GWO", "BBO"}
     t4 = pl.read_csv(out / "tables/table4_gains.csv")

@@ -110,25 +110,26 @@ class SimResult:
 
     def __repr__(self) -> str:
         m = self.metrics
-        ok, _ = deployable(m)
         if m["diverged"]:
             return (
                 f"SimResult({self.contour.name}, {self.trace.height} samples, diverged at "
                 f"{m['diverged_at']} s)"
             )
+        du = max(float(m[f"du_rms_{a}"]) for a in ("x", "ym", "ys"))
         return (
             f"SimResult({self.contour.name}, {self.trace.height} samples: ITAE {m['itae']:.4g} "
             f"µm·s², ATE {m['ate']:.4g} µm, max sync {m['max_sync']:.4g} µm, contour error "
-            f"{m['contour_error_mean']:.4g} µm, RMS du {m['du_rms']:.3g} V/sample, "
-            + ("deployable)" if ok else "NOT deployable: chatters)")
+            f"{m['contour_error_mean']:.4g} µm, worst axis RMS du {du:.3g} V/sample, "
+            f"{verdict(m)})"
         )
 
     def plot(self, path: Any = None) -> Any:
         """The run as the paper's Figures 10-17 show one (X error, Y errors,
         synchronisation error, the XY path coloured by its contour error)
         plus the motor voltages over the whole run and over 60 ms: a
-        matplotlib ``Figure`` with six axes, saved to ``path`` when given.
-        Needs matplotlib (``pip install 'gantry_rs[report]'``)."""
+        pyplot figure with six axes (``plt.show()`` shows it; in a script
+        that draws many, ``plt.close(fig)`` frees each), saved to ``path``
+        when given. Needs matplotlib (``pip install 'gantry_rs[report]'``)."""
         from .report.figures import tracking_figure
 
         return tracking_figure(self, path)
@@ -264,6 +265,25 @@ def deployable(metrics: Mapping[str, Any]) -> Tuple[bool, str]:
         # contour's are not.
         reason = "chatters on at least one contour (this row averages them)"
     return (reason is None, reason or "")
+
+
+def verdict(metrics: Mapping[str, Any]) -> str:
+    """:func:`deployable` in a few words, as titles and reprs give it:
+    ``deployable``, ``NOT deployable: diverged``, or ``NOT deployable:``
+    followed by ``chatters`` (RMS du above the limit on some axis) and/or
+    ``saturates`` (more samples at u_max than the limit)."""
+    ok, _ = deployable(metrics)
+    if ok:
+        return "deployable"
+    if metrics["diverged"]:
+        return "NOT deployable: diverged"
+    du = max(float(metrics[f"du_rms_{a}"]) for a in ("x", "ym", "ys"))
+    what = []
+    if du > CHATTER_DU_RMS:
+        what.append("chatters")
+    if float(metrics["saturation_fraction"]) > CHATTER_SATURATION:
+        what.append("saturates")
+    return "NOT deployable: " + (" and ".join(what) or "chatters on some contour")
 
 
 def fitness(

@@ -12,7 +12,7 @@ from typing import Any, Dict, Sequence, Tuple
 import numpy as np
 
 from ..contours import contour
-from ..results import SimResult, deployable
+from ..results import SimResult, verdict
 from ..study import RunResult
 from .tables import display_name
 
@@ -30,6 +30,14 @@ def _plt():
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _pyplot():
+    """pyplot with the backend the user's session chose (a script's
+    default, Jupyter's inline), for the figures a user gets back."""
     import matplotlib.pyplot as plt
 
     return plt
@@ -131,13 +139,11 @@ def fig_learning(
     plt.close(fig)
 
 
-def learning_figure(history: Any, label: str, path: Any = None) -> Any:
+def learning_figure(history: Any, label: str, path: Any = None, ylabel: str = "fitness") -> Any:
     """:meth:`TuneResult.plot`: the best fitness and the population's mean
     (log scale) against the evaluations, from a run's ``history``; a new
-    matplotlib ``Figure``, saved to ``path`` if given."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7, 4.2))
+    pyplot figure (``plt.show()`` shows it), saved to ``path`` if given."""
+    fig = _pyplot().figure(figsize=(7, 4.2))
     ax = fig.subplots()
     ev = history["evaluations"].to_numpy()
     ax.plot(ev, history["best"].to_numpy(), lw=1.4, label="best so far")
@@ -147,7 +153,7 @@ def learning_figure(history: Any, label: str, path: Any = None) -> Any:
         ax.plot(ev[ok], mean[ok], lw=0.8, alpha=0.7, label="population mean (finite values)")
     ax.set_yscale("log")
     ax.set_xlabel("fitness evaluations")
-    ax.set_ylabel("fitness")
+    ax.set_ylabel(ylabel)
     ax.set_title(f"Learning curve: {label}")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
@@ -162,12 +168,16 @@ class _TrackingCanvas:
     each run's data: building the figure, its axes and ticks is about 45 %
     of drawing one (0.36 s fresh against 0.20 s reused, measured)."""
 
-    def __init__(self) -> None:
-        # Outside pyplot: a figure kept for reuse must not show up among the
-        # caller's open figures.
-        from matplotlib.figure import Figure
+    def __init__(self, pyplot: bool = False) -> None:
+        # Outside pyplot by default: a figure kept for reuse must not show up
+        # among the caller's open figures. SimResult.plot() asks for one that
+        # pyplot manages, so that plt.show() shows it.
+        if pyplot:
+            fig = _pyplot().figure(figsize=(11, 11.5))
+        else:
+            from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(11, 11.5))
+            fig = Figure(figsize=(11, 11.5))
         axs = fig.subplots(3, 2)
         self.fig, self.axs = fig, axs
         (self.ex,) = axs[0, 0].plot([], [], lw=0.8)
@@ -258,8 +268,9 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
 
 def tracking_figure(res: SimResult, path: Any = None) -> Any:
     """:meth:`SimResult.plot`: the tracking figure of ``res`` as a new
-    matplotlib ``Figure`` of its own (six axes), saved to ``path`` if given."""
-    cv = _TrackingCanvas()
+    pyplot figure of its own (six axes; ``plt.show()`` shows it), saved to
+    ``path`` if given."""
+    cv = _TrackingCanvas(pyplot=True)
     _fill_tracking(cv, f"The {res.contour.name}", res)
     if path is not None:
         cv.fig.savefig(path, dpi=100)
@@ -304,19 +315,11 @@ def _fill_tracking(cv: _TrackingCanvas, head: str, res: SimResult) -> None:
     ax.update_datalim(pts)
     ax.autoscale_view()
     m = res.metrics
-    ok, why = deployable(m)
-    verdict = (
-        "deployable"
-        if ok
-        else (
-            "NOT deployable: diverged" if m["diverged"] else "NOT deployable: the voltages chatter"
-        )
-    )
     cv.title.set_text(
         f"{head}: ITAE {m['itae']:.1f} µm·s², ATE {m['ate']:.2f} µm, "
         f"max sync {m['max_sync']:.1f} µm, mean contour error {m['contour_error_mean']:.2f} µm\n"
         f"RMS du x/ym/ys {m['du_rms_x']:.3f}/{m['du_rms_ym']:.3f}/{m['du_rms_ys']:.3f} V/sample, "
-        f"saturated {100 * m['saturation_fraction']:.1f} %: {verdict}"
+        f"saturated {100 * m['saturation_fraction']:.1f} %: {verdict(m)}"
     )
 
 
@@ -371,14 +374,6 @@ def fig_published(
     plt.close(fig)
 
 
-def verdict(metrics: Dict) -> str:
-    """A run's deployability as a figure title says it."""
-    ok, _ = deployable(metrics)
-    if ok:
-        return "deployable"
-    return "NOT deployable: diverged" if metrics["diverged"] else "NOT deployable: chatters"
-
-
 #: Columns of a line the report's figures keep (min and max per column):
 #: about two per pixel of a panel at the report's size.
 _COLUMNS = 400
@@ -410,16 +405,17 @@ class _CompareCanvas:
         self.limits: list = []
         self.titles: list = []
         for row in axs:
+            # X, master, slave in the same colours in (a) and (d).
             self.errors.append(
-                [row[0].plot([], [], lw=0.7, label=lbl)[0] for lbl in ("e_X", "e_YM", "e_YS")]
+                [
+                    row[0].plot([], [], lw=0.7, color=c, label=lbl)[0]
+                    for lbl, c in zip(("X", "Y master", "Y slave"), COLOURS)
+                ]
             )
             self.sync.append(row[1].plot([], [], lw=0.7, color="C3")[0])
             self.contour.append(row[2].plot([], [], lw=0.7, color="C4")[0])
             self.u.append(
-                [
-                    row[3].plot([], [], lw=0.8, marker=".", ms=2, color=c, label=lbl)[0]
-                    for lbl, c in zip(("u_X", "u_M", "u_S"), COLOURS)
-                ]
+                [row[3].plot([], [], lw=0.8, marker=".", ms=2, color=c)[0] for c in COLOURS]
             )
             self.limits.append([row[3].axhline(v, color="k", ls="--", lw=0.7) for v in (-1, 1)])
             self.titles.append(row[0].set_title("", loc="left", fontsize=9, **_TOP))
@@ -431,9 +427,15 @@ class _CompareCanvas:
                 ax.set_ylabel(yl, fontsize=8)
         for ax, xl in zip(axs[-1], ("t (s)", "t (s)", "t (s)", "t (ms)")):
             ax.set_xlabel(xl, fontsize=8)
-        axs[0, 0].legend(fontsize=7, ncol=3, loc="upper right")
-        axs[0, 3].legend(fontsize=7, ncol=3, loc="upper right")
         height = fig.get_figheight()
+        fig.legend(
+            handles=self.errors[0],
+            loc="upper right",
+            ncol=3,
+            fontsize=8,
+            frameon=False,
+            bbox_to_anchor=(0.99, 1 - 0.12 / height),
+        )
         fig.subplots_adjust(
             left=0.055,
             right=0.99,
@@ -480,10 +482,11 @@ def fig_compare(path: Path, name: str, runs: Dict[str, SimResult]) -> None:
         for line, v in zip(cv.limits[i], (-u_max, u_max)):
             line.set_ydata([v, v])
         m = res.metrics
+        du, axis = max((float(m[f"du_rms_{x}"]), x) for x in ("x", "ym", "ys"))
         cv.titles[i].set_text(
             f"{display_name(a)}:  ITAE {m['itae']:.1f} µm·s²,  ATE {m['ate']:.2f} µm,  "
             f"contour error {m['contour_error_mean']:.2f} µm,  max sync {m['max_sync']:.1f} µm,  "
-            f"RMS du of the Y master {m['du_rms_ym']:.3f} V/sample:  {verdict(m)}"
+            f"worst RMS du {du:.3f} V/sample ({axis}):  {verdict(m)}"
         )
     for row in cv.axs:
         for ax in row[:3]:
@@ -500,31 +503,37 @@ def fig_compare(path: Path, name: str, runs: Dict[str, SimResult]) -> None:
 def fig_summary(path: Path, rows: Sequence[Dict], ate_label: str) -> None:
     """The verdict's chart: per algorithm, the average ITAE and ATE of the
     paper's Table 5, of the paper's own gains run here and of the gains
-    tuned here (log scale). ``rows``: the summary table's rows."""
+    tuned here; bars from zero (a log scale only when the values span more
+    than 50 times). Series with no value (the paper has none for DE and
+    CMA-ES) are left out. ``rows``: the summary table's rows."""
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
     algs = [r["algorithm"] for r in rows]
     x = np.arange(len(algs))
+
+    def published(r: Dict, k: str) -> Any:
+        ratio = r[f"published_{k}_ratio"]
+        return None if ratio is None else ratio * r[f"paper_{k}"]
+
     series = (
         ("the paper's Table 5", "0.55", lambda r, k: r[f"paper_{k}"]),
-        (
-            "the paper's gains here",
-            "C1",
-            lambda r, k: (
-                None
-                if r[f"published_{k}_ratio"] is None
-                else r[f"published_{k}_ratio"] * r[f"paper_{k}"]
-            ),
-        ),
+        ("the paper's gains here", "C1", published),
         ("tuned here", "C0", lambda r, k: r["itae" if k == "itae" else "ate_compared"]),
     )
     for ax, key, ylabel in zip(axs, ("itae", "ate"), ("ITAE (µm·s²)", f"{ate_label} (µm)")):
-        for j, (lbl, colour, get) in enumerate(series):
+        present = []
+        for lbl, colour, get in series:
             vals = [get(r, key) for r in rows]
-            vals = [np.nan if v is None else v for v in vals]
-            ax.bar(x + (j - 1) * 0.27, vals, width=0.27, color=colour, label=lbl)
+            if any(v is not None for v in vals):
+                present.append((lbl, colour, [np.nan if v is None else v for v in vals]))
+        width = 0.8 / max(len(present), 1)
+        finite = [v for _, _, vs in present for v in vs if np.isfinite(v) and v > 0]
+        for j, (lbl, colour, vals) in enumerate(present):
+            offset = (j - (len(present) - 1) / 2) * width
+            ax.bar(x + offset, vals, width=width, color=colour, label=lbl)
         ax.set_xticks(x, algs)
-        ax.set_yscale("log")
+        if finite and max(finite) > 50 * min(finite):
+            ax.set_yscale("log")
         ax.set_ylabel(ylabel, fontsize=9)
         ax.grid(alpha=0.3, axis="y", which="both")
         ax.tick_params(labelsize=8)

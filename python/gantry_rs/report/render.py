@@ -194,7 +194,7 @@ def write_report(
         (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
 
     controllers = {a: e.source for a, e in exports.items()}
-    said = sentences(tables["summary"], cfg, seeds, _objective_text(cfg))
+    said = sentences(tables["summary"], cfg, seeds, _objective_text(cfg), spec.evaluations)
 
     meta = {
         "algorithms": list(spec.algorithms),
@@ -212,7 +212,9 @@ def write_report(
         "summary": verdict_data(tables["summary"]),
         "versions": _versions(),
     }
-    (out / "study.json").write_text(json.dumps(meta, indent=2, default=str), encoding="utf-8")
+    (out / "study.json").write_text(
+        json.dumps(meta, indent=2, default=str, ensure_ascii=False), encoding="utf-8"
+    )
     ctl = {a: (e.source.relative_to(out).as_posix(), e.not_deployable) for a, e in exports.items()}
     doc = _document(spec, tables, fig_paths, meta, out, ctl, said, ate_label)
     md_path = out / "report.md"
@@ -233,9 +235,9 @@ def _fitness_label(cfg: Any) -> str:
 
 def _objective_text(cfg: Any) -> str:
     return {
-        "itae": "the mean ITAE over the contours, which the optimisers minimised",
-        "effort": "ITAE plus the effort terms, which the optimisers minimised",
-        "constrained": "ITAE plus effort terms and penalties, which the optimisers minimised",
+        "itae": "what the optimisers minimised",
+        "effort": "ITAE plus the effort terms, what the optimisers minimised",
+        "constrained": "ITAE plus effort terms and penalties, what the optimisers minimised",
     }[cfg.objective.kind]
 
 
@@ -260,11 +262,29 @@ def _tuned_for(cfg: Any) -> str:
     )
 
 
-def _intro(cfg: Any) -> str:
+#: The paper's budget per run: population 30 x (200 iterations + 1).
+PAPER_EVALUATIONS = 30 * (200 + 1)
+
+
+def _intro(cfg: Any, spec: Optional[StudySpec] = None) -> str:
     """What was run, under which conventions."""
     from ..calibration import table4_reading
 
-    common = (
+    budget = ""
+    if spec is not None:
+        seeds = len(spec.seeds)
+        budget = (
+            f"{len(spec.algorithms)} algorithms x {seeds} seed{'s' if seeds > 1 else ''}, "
+            f"each run {spec.evaluations} fitness evaluations (a population of "
+            f"{spec.population}, then {spec.iterations} iterations)"
+            + (
+                ", the paper's budget. "
+                if spec.evaluations == PAPER_EVALUATIONS
+                else f": a reduced budget, not the paper's {PAPER_EVALUATIONS}, so the "
+                "results are not the paper's comparison. "
+            )
+        )
+    common = budget + (
         "Each algorithm had the same evaluation budget and, within a seed, the same initial "
         "population. " + _tuned_for(cfg)
     )
@@ -312,6 +332,25 @@ Block = Tuple[Any, ...]
 Section = Tuple[str, List[Block]]
 
 
+def _on_bounds(gains: pl.DataFrame) -> str:
+    """How many of each algorithm's tuned gains sit on the box's edges."""
+    from ..params import BOUNDS
+
+    ours = gains.filter(pl.col("source") == "gantry_rs")
+    names = [c for c in ours.columns if c not in ("algorithm", "source", "axis")]
+    counts = []
+    for alg in dict.fromkeys(ours["algorithm"].to_list()):
+        rows = ours.filter(pl.col("algorithm") == alg)
+        vals = [v for c in names for v in rows[c].to_list()]
+        edge = sum(1 for v in vals if v in BOUNDS)
+        counts.append(f"{alg} {edge} of {len(vals)}")
+    return (
+        f"Gains on an edge of the search box [{BOUNDS[0]:g}, {BOUNDS[1]:g}]: "
+        + ", ".join(counts)
+        + " (a gain the optimiser pushed to the edge may want a wider box)."
+    )
+
+
 def _average(df: pl.DataFrame) -> pl.DataFrame:
     return df.filter(pl.col("contour") == "average").drop("contour")
 
@@ -335,46 +374,59 @@ def _document(
         (
             "figure",
             figs[f"compare_{c}"],
-            f"The {c}: each algorithm's best gains on common scales. (a) X and Y tracking "
-            "errors, (b) the synchronisation error, (c) the contour error, (d) the motor "
-            "voltages over 60 ms at mid-run, sample by sample; a solid band in (d) is a "
-            "controller that chatters.",
+            f"The {c}: each algorithm's best gains (rows) on common scales per column. (a) The X, "
+            "Y master and Y slave tracking errors; (b) the synchronisation error; (c) the "
+            "contour error, the distance from the carriage to the path; (d) the three motor "
+            "voltages over 60 ms at mid-run, sample by sample, with the saturation limit "
+            "dashed. A controller that chatters jumps between levels from one sample to the "
+            "next in (d), and its errors in (a) and (b) fill a solid band.",
         )
         for c in spec.contours
     ]
+    summary = tables["summary"]
+    if one_seed and cfg.objective.kind == "itae":
+        summary = summary.drop("fitness_median")  # the ITAE column itself
+    summary = summary.select(
+        [c for c in summary.columns if summary[c].null_count() < summary.height]
+    )
+    has_paper = "paper_itae" in summary.columns
     summary_caption = (
-        "Best gains per algorithm, best first: the average over the four contours beside the "
-        "paper's Table 5, as ratios (ours / paper's; below 1 is better than the paper), and "
-        "the paper's own Table 4 gains run in this simulator, as the same ratios. "
+        "Per algorithm, best first"
+        + ("" if one_seed else " (by the median final fitness over the seeds)")
+        + ": the average over the four contours of its "
+        + ("best gains" if one_seed else "best run's gains")
         + (
-            ""
+            " beside the paper's Table 5, as ratios (ours / paper's; below 1 is better than "
+            "the paper), and the paper's own Table 4 gains run in this simulator, as the same "
+            "ratios. "
+            if has_paper
+            else " (the paper has no values for these algorithms). "
+        )
+        + (
+            "'ATE compared' is the ATE itself. "
             if ate_label == "ATE"
             else "'ATE compared' is the mean contour error, the metric the study's conventions "
-            "read as the paper's ATE."
+            "read as the paper's ATE. "
         )
+        + "The worst axis RMS du and the most saturated fraction are over every axis and "
+        "contour: what the chatter test looks at (docs/objectives.md)."
     )
     sections: List[Section] = [
         (
             "Verdict",
             [
                 ("list", said),
-                (
-                    "table",
-                    "summary",
-                    tables["summary"]
-                    if cfg.objective.kind != "itae"
-                    else tables["summary"].drop("fitness_median"),
-                    summary_caption,
-                ),
+                ("table", "summary", summary, summary_caption),
                 (
                     "figure",
                     figs["summary"],
                     f"Average ITAE and {ate_label} per algorithm: the paper's Table 5, the "
-                    "paper's own gains run here, and the gains tuned here (log scale).",
+                    "paper's own gains run here, and the gains tuned here (a log scale when "
+                    "the values span more than 50 times).",
                 ),
             ],
         ),
-        ("What was run", [("p", _intro(cfg))]),
+        ("What was run", [("p", _intro(cfg, spec))]),
         ("Tracking on each contour", compare),
         (
             "Control effort",
@@ -425,7 +477,17 @@ def _document(
                     "table4_gains",
                     tables["table4_gains"],
                     "Table 4 analog: the best gains per algorithm and axis in the paper's "
-                    "column order, beside the paper's as the study's conventions read them.",
+                    "Table 4 column order (ke, mu, kde, lambda, beta, alpha; Params and the "
+                    "parameter vectors use ke, kde, alpha, beta, mu, lambda), beside the "
+                    "paper's as the study's conventions read them"
+                    + (
+                        " ('paper (mu-lambda)': Table 4 with its mu and lambda columns "
+                        "exchanged, the reading the recovered conventions fitted)"
+                        if ate_label != "ATE"
+                        else ""
+                    )
+                    + ". "
+                    + _on_bounds(tables["table4_gains"]),
                 ),
             ]
             + (
@@ -454,19 +516,22 @@ def _document(
                         else f", median over {len(spec.seeds)} seeds with the inter-quartile band."
                     ),
                 ),
-                (
-                    "table",
-                    "statistics",
-                    tables["statistics"],
-                    "Final fitness per algorithm"
-                    + (
-                        " (one seed: the median, quartiles, best and worst are that run's)."
-                        if one_seed
-                        else " over the seeds: median, quartiles, best, worst and the mean "
-                        "Friedman rank."
-                    ),
-                ),
             ]
+            + (
+                []
+                if one_seed
+                else [
+                    (
+                        "table",
+                        "statistics",
+                        tables["statistics"].with_columns(
+                            pl.col("algorithm").map_elements(display_name, return_dtype=pl.Utf8)
+                        ),
+                        "Final fitness per algorithm over the seeds: median, quartiles, "
+                        "inter-quartile range, best, worst and the mean Friedman rank (1 = best).",
+                    )
+                ]
+            )
             + (
                 [
                     (
@@ -480,7 +545,17 @@ def _document(
                 if "ranksum_pvalues" in tables
                 else []
             )
-            + [("table", "runs", tables["runs"], "Every run.")],
+            + [
+                (
+                    "table",
+                    "runs",
+                    tables["runs"],
+                    "Every run. Each had the same evaluation budget; the iterations differ "
+                    "because IWO and BBO evaluate a different number of candidates per "
+                    "iteration than the population size (IWO's offspring, BBO's elites are "
+                    "not re-evaluated).",
+                )
+            ],
         ),
         (
             "Contours",
@@ -506,15 +581,22 @@ def _document(
             "Files",
             [
                 (
+                    "p",
+                    "Relative to this report's folder (the HTML embeds its images, so it reads "
+                    "on its own; the links work beside the folder's files).",
+                ),
+                (
                     "links",
-                    [(name, f"tables/{name}.csv", None) for name in tables]
+                    [("this report in Markdown", "report.md", None)]
+                    + [(name, f"tables/{name}.csv", None) for name in tables]
+                    + [(f.stem, f"figures/{f.name}", None) for f in figs.values()]
                     + [("study.json", "study.json", "settings, versions, run times")],
-                )
+                ),
             ],
         ),
         (
             "Study, versions and run times",
-            [("pre", "json", json.dumps(meta, indent=2, default=str))],
+            [("pre", "json", json.dumps(meta, indent=2, default=str, ensure_ascii=False))],
         ),
         ("Configuration", [("pre", "toml", cfg.to_toml())]),
     ]
@@ -569,7 +651,8 @@ _CSS = (
     "th{background:#f0f0f0;white-space:normal;min-width:3.5em}"
     ".caption{text-align:left;color:#333;margin:.3em 0}"
     "figure{margin:1em 0}img{max-width:100%;height:auto}figcaption{color:#333;font-size:14px}"
-    "pre{background:#f7f7f7;padding:1em;overflow:auto;max-width:100%}"
+    "pre{background:#f7f7f7;padding:1em;overflow:auto;max-width:100%;white-space:pre-wrap}"
+    "td.t{text-align:left;white-space:normal;min-width:6em}"
     "nav ul{columns:2}code{font-size:13px}"
 )
 

@@ -27,6 +27,37 @@ def display_name(algorithm: str) -> str:
 
 AXES = ("x", "ym", "ys")
 
+
+def compared_ate(config: SimConfig) -> str:
+    """The metric compared with the paper's ATE under ``config``: under the
+    recovered conventions they read Table 5's ATE (and TESD) as the mean
+    (and SD) of the contour error, ``contour_error_mean``; otherwise the
+    ATE itself."""
+    from ..calibration import PAPER_HYPOTHESIS, table4_reading
+
+    recovered = table4_reading(config) != "literal"
+    return "contour_error_mean" if recovered and PAPER_HYPOTHESIS.ate == "contour" else "ate"
+
+
+def _beside_the_paper(metric: str) -> Tuple[str, ...]:
+    """Table 5's columns, each of ours beside the paper's that it is
+    compared with: under the recovered conventions the contour error's
+    mean and SD beside the paper's ATE and TESD, the tracking ATE and
+    TESD after."""
+    if metric == "ate":
+        return ("ate", "paper_ate", "tesd", "paper_tesd", "itae", "paper_itae")
+    return (
+        "contour_error_mean",
+        "paper_ate",
+        "contour_error_std",
+        "paper_tesd",
+        "itae",
+        "paper_itae",
+        "ate",
+        "tesd",
+    )
+
+
 #: The effort columns of the effort table, per contour.
 EFFORT_COLUMNS = (
     "du_rms_x",
@@ -82,7 +113,11 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
         "du_rms",
         "deployable",
     )
-    return ours.join(paper.table5(), on=["algorithm", "contour"], how="left")
+    first = _beside_the_paper(compared_ate(cfg))
+    rest = [c for c in ("max_sync", "contour_error_mean", "diverged", "du_rms") if c not in first]
+    return ours.join(paper.table5(), on=["algorithm", "contour"], how="left").select(
+        "algorithm", "reading", "contour", *first, *rest, "deployable"
+    )
 
 
 def table4(best: Dict[str, Params], reading: str = "literal") -> pl.DataFrame:
@@ -113,8 +148,9 @@ def table4(best: Dict[str, Params], reading: str = "literal") -> pl.DataFrame:
     return pl.DataFrame(rows)
 
 
-def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
-    """ATE, TESD, ITAE per contour and average, per algorithm, beside Table 5;
+def table5(per_contour: Dict[str, pl.DataFrame], metric: str = "ate") -> pl.DataFrame:
+    """ATE, TESD, ITAE per contour and average, per algorithm, beside Table 5
+    (``metric``: the one read as the paper's ATE, :func:`compared_ate`);
     sync and contour errors, the overall RMS du and whether the controller
     could go to a drive as extra columns."""
     frames = []
@@ -128,6 +164,7 @@ def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
                 "itae",
                 "max_sync",
                 "contour_error_mean",
+                "contour_error_std",
                 "contour_error_max",
                 "diverged",
                 "du_rms",
@@ -136,21 +173,14 @@ def table5(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
         )
     ours = pl.concat(frames)
     t5 = paper.table5()
+    first = _beside_the_paper(metric)
+    rest = [
+        c
+        for c in ("max_sync", "contour_error_mean", "contour_error_max", "diverged", "du_rms")
+        if c not in first
+    ]
     return ours.join(t5, on=["algorithm", "contour"], how="left").select(
-        "algorithm",
-        "contour",
-        "ate",
-        "paper_ate",
-        "tesd",
-        "paper_tesd",
-        "itae",
-        "paper_itae",
-        "max_sync",
-        "contour_error_mean",
-        "contour_error_max",
-        "diverged",
-        "du_rms",
-        "deployable",
+        "algorithm", "contour", *first, *rest, "deployable"
     )
 
 
@@ -189,6 +219,8 @@ _LABELS: Dict[str, Tuple[str, str]] = {
     "saturation_fraction": ("saturated", "fraction of samples"),
     "effort_share": ("master share of Y effort", ""),
     "elapsed_s": ("elapsed", "s"),
+    "median": ("median", ""),
+    "mean_rank": ("mean Friedman rank", ""),
 }
 
 #: Columns whose header is not a metric's with a suffix.
@@ -199,6 +231,8 @@ _EXACT: Dict[str, str] = {
     "ate_ratio": "ATE ratio",
     "published_itae_ratio": "paper's gains here: ITAE ratio",
     "published_ate_ratio": "paper's gains here: ATE ratio",
+    "du_rms_worst": "worst axis RMS du (V/sample)",
+    "saturation_worst": "most saturated (fraction of samples)",
 }
 
 
@@ -261,8 +295,17 @@ def to_html_table(df: pl.DataFrame) -> str:
     out = ["<div class='table'><table><thead><tr>"]
     out += [f"<th>{html.escape(label(c))}</th>" for c in df.columns]
     out.append("</tr></thead><tbody>")
+    # Text columns left-aligned (and wrapped), numbers right-aligned.
+    text = [df[c].dtype == pl.Utf8 for c in df.columns]
     for row in _cells(df):
-        out.append("<tr>" + "".join(f"<td>{html.escape(s)}</td>" for s in row) + "</tr>")
+        out.append(
+            "<tr>"
+            + "".join(
+                f"<td class='t'>{html.escape(s)}</td>" if t else f"<td>{html.escape(s)}</td>"
+                for s, t in zip(row, text)
+            )
+            + "</tr>"
+        )
     out.append("</tbody></table></div>")
     return "".join(out)
 
@@ -305,7 +348,7 @@ def study_tables(
     tables: Dict[str, pl.DataFrame] = {
         "published_gains": presets_table(cfg.replace(tune_scales=False)),
         "table4_gains": table4(best, table4_reading(cfg)),
-        "table5_metrics": table5(per_contour),  # type: ignore[arg-type]
+        "table5_metrics": table5(per_contour, compared_ate(cfg)),  # type: ignore[arg-type]
         "effort": effort_table(per_contour),  # type: ignore[arg-type]
         "runs": pl.DataFrame(
             {

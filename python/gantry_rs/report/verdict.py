@@ -10,17 +10,7 @@ import polars as pl
 
 from .. import paper
 from ..config import SimConfig
-from .tables import display_name
-
-
-def compared_ate(config: SimConfig) -> str:
-    """The metric compared with the paper's ATE under ``config``: under the
-    recovered conventions they read Table 5's ATE as the mean contour
-    error (``contour_error_mean``); otherwise the ATE itself."""
-    from ..calibration import PAPER_HYPOTHESIS, table4_reading
-
-    recovered = table4_reading(config) != "literal"
-    return "contour_error_mean" if recovered and PAPER_HYPOTHESIS.ate == "contour" else "ate"
+from .tables import compared_ate, display_name
 
 
 def _ratio(ours: Optional[float], theirs: Optional[float]) -> Optional[float]:
@@ -32,14 +22,17 @@ def _ratio(ours: Optional[float], theirs: Optional[float]) -> Optional[float]:
 def summary_table(
     tables: Dict[str, pl.DataFrame], statistics: pl.DataFrame, config: SimConfig
 ) -> pl.DataFrame:
-    """One row per algorithm, best first (lowest median final fitness): the
-    fitness, the average ITAE and compared ATE of its best gains beside
-    Table 5's and their ratios, the same ratios for the paper's own gains
-    run here, the RMS du and whether the controller could go to a drive.
-    Every number is read from ``tables`` (``table5_metrics``,
-    ``published_gains``) and ``statistics``."""
+    """One row per algorithm, best first (lowest median final fitness over
+    the seeds): that median; the average ITAE and compared ATE of its best
+    run's gains beside Table 5's and their ratios; the same ratios for the
+    paper's own gains run here; the worst RMS du of any axis on any contour
+    and the largest saturated fraction (what the chatter test looks at);
+    and whether the controller could go to a drive. Every number is read
+    from ``tables`` (``table5_metrics``, ``published_gains``, ``effort``)
+    and ``statistics``."""
     metric = compared_ate(config)
     t5 = tables["table5_metrics"].filter(pl.col("contour") == "average")
+    per_contour = tables["effort"].filter(pl.col("contour") != "average")
     pub = tables["published_gains"].filter(pl.col("contour") == "average")
     rows = []
     for st in statistics.sort("median").iter_rows(named=True):
@@ -49,6 +42,11 @@ def summary_table(
         p_itae, p_ate = (published[2], published[0]) if published else (None, None)
         mine = pub.filter(pl.col("algorithm") == name)
         here = mine.row(0, named=True) if mine.height else None
+        eff = per_contour.filter(pl.col("algorithm") == name)
+        worst = max(
+            (float(v) for c in ("du_rms_x", "du_rms_ym", "du_rms_ys") for v in eff[c]),
+            default=float("nan"),
+        )
         rows.append(
             {
                 "algorithm": name,
@@ -61,7 +59,8 @@ def summary_table(
                 "ate_ratio": _ratio(ours[metric], p_ate),
                 "published_itae_ratio": _ratio(here["itae"], p_itae) if here else None,
                 "published_ate_ratio": _ratio(here[metric], p_ate) if here else None,
-                "du_rms": ours["du_rms"],
+                "du_rms_worst": worst,
+                "saturation_worst": float(eff["saturation_fraction"].max() or 0.0),
                 "deployable": ours["deployable"],
             }
         )
@@ -78,7 +77,8 @@ _FLOATS = (
     "ate_ratio",
     "published_itae_ratio",
     "published_ate_ratio",
-    "du_rms",
+    "du_rms_worst",
+    "saturation_worst",
 )
 
 
@@ -89,44 +89,67 @@ def _span(values: List[float], times: bool = True) -> str:
 
 
 def sentences(
-    summary: pl.DataFrame, config: SimConfig, seeds: int, objective_text: str
+    summary: pl.DataFrame,
+    config: SimConfig,
+    seeds: int,
+    objective_text: str,
+    evaluations: Optional[int] = None,
 ) -> List[str]:
     """The verdict in a few sentences, generated from ``summary``
     (:func:`summary_table`): the winner, the tuned results and the paper's
     own gains against Table 5, the ranking, and deployability."""
-    from ..results import CHATTER_DU_RMS
+    from ..results import CHATTER_DU_RMS, CHATTER_SATURATION
 
     rows = list(summary.iter_rows(named=True))
     w = rows[0]
     metric = compared_ate(config)
     ate_what = "ATE" if metric == "ate" else "mean contour error"
-    spread = (
-        "one seed, so no spread or significance"
-        if seeds == 1
-        else f"median over {seeds} seeds; the rank-sum table says which gaps are significant"
-    )
+    article = "an" if ate_what[0] in "AEIOU" else "a"
+    unit = " µm·s²" if config.objective.kind == "itae" else ""
     others = ", ".join(f"{r['algorithm']} ({r['fitness_median']:.1f})" for r in rows[1:])
-    if config.objective.kind == "itae":
-        head = (
-            f"{w['algorithm']} won: the lowest average ITAE over the contours, "
-            f"{w['fitness_median']:.1f} µm·s² (what the optimisers minimised; {spread})"
+    if seeds == 1:
+        what = (
+            "the lowest average ITAE over the contours"
+            if config.objective.kind == "itae"
+            else "the lowest final fitness"
         )
+        head = (
+            f"{w['algorithm']} won: {what}, {w['fitness_median']:.1f}{unit} ({objective_text}; "
+            "one seed, so no spread or significance)"
+        )
+        if config.objective.kind != "itae":
+            head += f", with an average ITAE of {w['itae']:.1f} µm·s²"
+        head += f", and {article} {ate_what} of {w['ate_compared']:.2f} µm"
     else:
         head = (
-            f"{w['algorithm']} won: the lowest final fitness, {w['fitness_median']:.1f} "
-            f"({objective_text}; {spread}), with an average ITAE of {w['itae']:.1f} µm·s²"
+            f"{w['algorithm']} won: the lowest median final fitness over {seeds} seeds, "
+            f"{w['fitness_median']:.1f}{unit} ({objective_text}; the rank-sum table says which "
+            f"gaps are significant). Its best run's gains give an average ITAE of "
+            f"{w['itae']:.1f} µm·s² and {article} {ate_what} of {w['ate_compared']:.2f} µm"
         )
-    read_as = "" if metric == "ate" else " (the metric these conventions read as the paper's ATE)"
-    out = [
-        head
-        + f", and a {ate_what} of {w['ate_compared']:.2f} µm{read_as}"
-        + (f"; then {others}." if others else ".")
-    ]
+    if metric != "ate":
+        head += " (the metric these conventions read as the paper's ATE)"
+    out = [head + (f"; then {others}." if others else ".")]
+    paper_budget = 30 * (200 + 1)
+    if evaluations is not None and evaluations != paper_budget:
+        out.append(
+            f"Each run had {evaluations} fitness evaluations against the paper's {paper_budget}: "
+            + (
+                "a reduced budget, so this is a quick check, not the paper's comparison."
+                if evaluations < paper_budget
+                else "a larger budget than the paper's."
+            )
+        )
     paired = [r for r in rows if r["itae_ratio"] is not None]
+    unpaired = [r["algorithm"] for r in rows if r["itae_ratio"] is None]
+    gains = "gains" if seeds == 1 else "best run's gains"
+    whose = (
+        "each algorithm's" if len(paired) > 1 else f"{paired[0]['algorithm']}'s" if paired else ""
+    )
     if paired:
         out.append(
-            "Against the paper's Table 5 (average of the four contours), the tuned gains reach "
-            f"{_span([r['itae_ratio'] for r in paired])} its ITAE and "
+            f"Against the paper's Table 5 (average of the four contours), {whose} {gains} "
+            f"reach {_span([r['itae_ratio'] for r in paired])} its ITAE and "
             f"{_span([r['ate_ratio'] for r in paired])} its ATE."
         )
         pub = [r for r in paired if r["published_itae_ratio"] is not None]
@@ -147,17 +170,31 @@ def sentences(
                 f"{_span([r['published_itae_ratio'] for r in pub])} its ITAE and "
                 f"{_span([r['published_ate_ratio'] for r in pub])} its ATE: {fit}."
             )
-        theirs = sorted(paired, key=lambda r: r["paper_ate"])
-        ours = sorted(paired, key=lambda r: r["ate_compared"])
-        same = [r["algorithm"] for r in theirs] == [r["algorithm"] for r in ours]
+        if len(paired) >= 2:
+            theirs = sorted(paired, key=lambda r: r["paper_ate"])
+            ours = sorted(paired, key=lambda r: r["ate_compared"])
+            same = [r["algorithm"] for r in theirs] == [r["algorithm"] for r in ours]
+            out.append(
+                "Ranked by ATE"
+                + ("" if metric == "ate" else " (the mean contour error here)")
+                + ", the paper's Table 5 gives "
+                + " < ".join(r["algorithm"] for r in theirs)
+                + " and the tuned gains here "
+                + " < ".join(r["algorithm"] for r in ours)
+                + (
+                    ": the ranking reproduces."
+                    if same
+                    else ": the paper's ranking is not reproduced."
+                )
+            )
+    if unpaired:
+        names = " and ".join(
+            [", ".join(unpaired[:-1]), unpaired[-1]] if len(unpaired) > 1 else unpaired
+        )
         out.append(
-            "Ranked by ATE"
-            + ("" if metric == "ate" else " (the mean contour error here)")
-            + ", the paper's Table 5 gives "
-            + " < ".join(r["algorithm"] for r in theirs)
-            + " and the tuned gains here "
-            + " < ".join(r["algorithm"] for r in ours)
-            + (": the ranking reproduces." if same else ": the paper's ranking is not reproduced.")
+            f"The paper ran PSO, IWO, GWO and BBO only: {names} "
+            + ("have" if len(unpaired) > 1 else "has")
+            + " no Table 5 values to compare with."
         )
     bad = [r for r in rows if r["deployable"] != "yes"]
     if not bad:
@@ -166,7 +203,6 @@ def sentences(
             "(docs/objectives.md)."
         )
     else:
-        du = [r["du_rms"] for r in bad]
         head = (
             "None of the tuned controllers"
             if len(bad) == len(rows)
@@ -174,11 +210,26 @@ def sentences(
             + ", ".join(r["algorithm"] for r in bad)
             + ")"
         )
-        out.append(
-            f"{head} could go to a drive as tuned: their voltages chatter or diverge (RMS du "
-            f"{_span(du, times=False)} V/sample, against a limit of {CHATTER_DU_RMS} V/sample); "
-            "tune with --objective effort for gains a drive can take (docs/objectives.md)."
+        du = [r["du_rms_worst"] for r in bad]
+        sat = [r["saturation_worst"] for r in bad]
+        why = (
+            f"the worst axis's RMS du on some contour is {_span(du, times=False)} V/sample, "
+            f"against a limit of {CHATTER_DU_RMS} V/sample"
         )
+        if max(sat) > CHATTER_SATURATION:
+            why += (
+                f", and up to {100 * max(sat):.0f} % of the samples saturate (limit "
+                f"{100 * CHATTER_SATURATION:.0f} %)"
+            )
+        o = config.objective
+        advice = {
+            "itae": "tune with --objective effort for gains a drive can take",
+            "effort": f"the effort weight was too small: raise [objective].du_weight (now "
+            f"{o.du_weight:g}) or use --objective constrained",
+            "constrained": f"the penalty was too small: raise [objective].penalty (now "
+            f"{o.penalty:g})",
+        }[o.kind]
+        out.append(f"{head} could go to a drive as tuned: {why}; {advice} (docs/objectives.md).")
     return out
 
 
