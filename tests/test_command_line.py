@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import gantry_rs as g
 import polars as pl
@@ -183,3 +184,31 @@ def test_ctrl_c_stops_a_python_tune_with_its_checkpoint(tmp_path):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     assert pl.read_csv(out / "history.csv").height > rows
+
+
+def test_a_preset_is_read_as_the_configs_conventions_read_table4(tmp_path):
+    """`--preset paper:GWO` under `preset = "paper"` runs the gains the report
+    and `paper_case` run (mu and lambda exchanged), and says so; under the
+    defaults it runs Table 4 as printed. Checked against Python's metrics."""
+    from gantry_rs.calibration import PAPER_HYPOTHESIS, paper_conventions, table4_reading
+
+    assert table4_reading(paper_conventions()) == PAPER_HYPOTHESIS.reading == "mu-lambda"
+    assert table4_reading(g.SimConfig()) == "literal"
+    example = Path(__file__).parent.parent / "examples" / "paper_conventions.toml"
+    sim_json, _ = g._core.run_config_from_toml(example.read_text())
+    assert g._core.table4_reading(sim_json) == "mu-lambda"
+    cfg = tmp_path / "paper.toml"
+    cfg.write_text('preset = "paper"\n')
+    r = _gantry_rs("evaluate", "--preset", "paper:GWO", "--config", str(cfg), "--contours", "star")
+    assert r.returncode == 0, r.stderr
+    assert "mu and lambda exchanged" in r.stderr
+    star = next(line.split() for line in r.stdout.splitlines() if line.startswith("star"))
+    p, c = g.paper_case("GWO")
+    want = g.evaluate(p, contours=["star"], config=c)
+    assert float(star[1]) == pytest.approx(want["itae"][0], rel=1e-9, abs=1e-4)
+    assert float(star[2]) == pytest.approx(want["ate"][0], rel=1e-9, abs=1e-4)
+    plain = _gantry_rs("evaluate", "--preset", "paper:GWO", "--contours", "star")
+    assert plain.returncode == 0 and "exchanged" not in plain.stderr
+    lit = g.evaluate(g.Params.paper("GWO"), contours=["star"])
+    row = next(line.split() for line in plain.stdout.splitlines() if line.startswith("star"))
+    assert float(row[2]) == pytest.approx(lit["ate"][0], rel=1e-9, abs=1e-4)

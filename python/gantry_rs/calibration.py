@@ -741,11 +741,6 @@ def table4_reading(config: SimConfig) -> str:
     :data:`PAPER_HYPOTHESIS` reads it under ``SimConfig.preset("paper")``
     (with or without ``tune_scales``, and whatever the objective, realism
     and anti-windup: they change what is tuned or simulated, not what the
-    gains mean), literally otherwise."""
-    from .config import AntiWindup, Objective, Realism
-
-    conventions = config.replace(
-        tune_scales=False, objective=Objective(), realism=Realism(), anti_windup=AntiWindup()
-    )
-    paper = conventions == paper_conventions()
-    return PAPER_HYPOTHESIS.reading if paper else "literal"
+    gains mean), literally otherwise. The core decides (the command line's
+    ``--preset`` reads Table 4 the same way)."""
+    return _core.table4_reading(resolve_config(config).to_json())

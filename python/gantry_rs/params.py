@@ -180,7 +180,11 @@ class Params:
 
     @classmethod
     def paper(cls, algorithm: str) -> Params:
-        """The paper's tuned gains (Table 4): 'PSO', 'IWO', 'BBO' or 'GWO'."""
+        """The paper's tuned gains (Table 4) as printed: 'PSO', 'IWO', 'BBO'
+        or 'GWO'. This is the reading of the specification's conventions
+        (``SimConfig()``); under the paper's recovered conventions the report,
+        ``paper_case`` and the command line's ``--preset`` exchange each
+        axis's mu and lambda (``calibration.table4_reading``)."""
         key = str(algorithm).upper()
         if key.startswith("PAPER:"):
             key = key[6:]

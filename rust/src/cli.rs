@@ -478,7 +478,10 @@ fn config_for(config: Option<&Path>, src: &ParamsSource) -> Result<RunConfig, Fa
     load_run_config(config)
 }
 
-fn load_params(src: &ParamsSource) -> Result<Params, Fail> {
+/// The parameters `src` names; a paper preset is read as the config's
+/// conventions read Table 4 ([`crate::presets::paper_for`]: under the
+/// paper's conventions, mu and lambda exchanged, said on stderr).
+fn load_params(src: &ParamsSource, cfg: &crate::config::Config) -> Result<Params, Fail> {
     if let Some(p) = params_file(src)? {
         let field = if src.run.is_some() {
             "RUN_DIR"
@@ -488,7 +491,13 @@ fn load_params(src: &ParamsSource) -> Result<Params, Fail> {
         return Ok(params_from_json(&read_text(&p, field)?, field)?);
     }
     let name = src.preset.as_deref().unwrap_or_default();
-    Ok(crate::presets::paper(name)?)
+    let (p, reading) = crate::presets::paper_for(name, cfg)?;
+    if reading != "literal" {
+        eprintln!(
+            "reading Table 4 as the paper's conventions do ({reading}: each axis's mu and lambda exchanged)"
+        );
+    }
+    Ok(p)
 }
 
 fn tune(
@@ -676,7 +685,7 @@ fn simulate(
     out: &Path,
 ) -> Result<(), Fail> {
     let rc = config_for(config, src)?;
-    let p = load_params(src)?;
+    let p = load_params(src, &rc.sim)?;
     let sim = Simulator::new(&rc.sim)?;
     let sc = Scenario::named(contour, &rc.sim)?;
     let mut tr = Trace::default();
@@ -699,7 +708,7 @@ fn export(
     strict: bool,
 ) -> Result<(), Fail> {
     let rc = config_for(config, src)?;
-    let p = load_params(src)?;
+    let p = load_params(src, &rc.sim)?;
     let sim = Simulator::new(&rc.sim)?;
     let e = crate::export::export(&sim, &p, name)?;
     if let Some(why) = &e.effort.not_deployable {
@@ -830,7 +839,7 @@ fn evaluate(
     contours: Option<Vec<String>>,
 ) -> Result<(), Fail> {
     let rc = config_for(config, src)?;
-    let p = load_params(src)?;
+    let p = load_params(src, &rc.sim)?;
     let names = contours.unwrap_or_else(|| rc.optimizer.contours.clone());
     let sim = Simulator::new(&rc.sim)?;
     say!(

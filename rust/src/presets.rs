@@ -23,8 +23,13 @@ const fn row(ke: f64, mu: f64, kde: f64, lambda: f64, beta: f64, alpha: f64) -> 
     }
 }
 
-/// `paper:GWO`, `GWO` or `gwo`.
+/// `paper:GWO`, `GWO` or `gwo`: Table 4 as printed.
 pub fn paper(name: &str) -> Result<Params> {
+    Ok(Params::fofpid(table4(name)?, None))
+}
+
+/// Table 4's rows for `name` (X, YM, YS), as printed.
+fn table4(name: &str) -> Result<[AxisGains; 3]> {
     let key = name.trim();
     let key = key
         .strip_prefix("paper:")
@@ -62,7 +67,7 @@ pub fn paper(name: &str) -> Result<Params> {
             ))
         }
     };
-    Ok(Params::fofpid(axes, None))
+    Ok(axes)
 }
 
 /// Names of the simulation conventions ([`conventions`]).
@@ -112,9 +117,65 @@ pub fn conventions(name: &str) -> Result<Config> {
     Ok(c)
 }
 
+/// How Table 4 is read under a config: `"mu-lambda"` (each axis's mu and
+/// lambda exchanged, the reading recovered with the paper's conventions)
+/// when `cfg` is the `"paper"` conventions, with or without `tune_scales`
+/// and whatever its objective, realism and anti-windup (they change what is
+/// tuned or simulated, not what the published gains mean); `"literal"`
+/// otherwise. The Python `table4_reading` is this function.
+pub fn table4_reading(cfg: &Config) -> Result<&'static str> {
+    let mut c = cfg.clone();
+    c.tune_scales = false;
+    c.objective = Default::default();
+    c.realism = Default::default();
+    c.anti_windup = Default::default();
+    Ok(if c == conventions("paper")? {
+        "mu-lambda"
+    } else {
+        "literal"
+    })
+}
+
+/// Table 4's gains for `name` read as [`table4_reading`] reads them under
+/// `cfg`, with the reading's name: the same gains the report and the
+/// Python `paper_case` run under the paper's conventions.
+pub fn paper_for(name: &str, cfg: &Config) -> Result<(Params, &'static str)> {
+    let mut axes = table4(name)?;
+    let reading = table4_reading(cfg)?;
+    if reading == "mu-lambda" {
+        for g in axes.iter_mut() {
+            std::mem::swap(&mut g.mu, &mut g.lambda);
+        }
+    }
+    Ok((Params::fofpid(axes, None), reading))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn table4_is_read_as_the_conventions_say() {
+        let paper_cfg = conventions("paper").unwrap();
+        let (p, reading) = paper_for("GWO", &paper_cfg).unwrap();
+        assert_eq!(reading, "mu-lambda");
+        let printed = paper("GWO").unwrap();
+        for a in 0..3 {
+            let (q, r) = (printed.axis(a), p.axis(a));
+            // (Ke, Kde, alpha, beta, mu, lambda): mu and lambda exchanged.
+            assert_eq!((r[0], r[1], r[2], r[3]), (q[0], q[1], q[2], q[3]));
+            assert_eq!((r[4], r[5]), (q[5], q[4]));
+        }
+        let mut tuned = paper_cfg.clone();
+        tuned.tune_scales = true;
+        tuned.anti_windup.method = crate::controller::AntiWindupMethod::BackCalculation;
+        assert_eq!(table4_reading(&tuned).unwrap(), "mu-lambda");
+        let (q, reading) = paper_for("gwo", &Config::default()).unwrap();
+        assert_eq!((reading, q), ("literal", printed));
+        let mut other = paper_cfg;
+        other.ts = 2e-3;
+        assert_eq!(table4_reading(&other).unwrap(), "literal");
+    }
 
     #[test]
     fn conventions_by_name() {

@@ -359,6 +359,12 @@ fn config_to_toml(json: &str) -> Res<String> {
     Ok(Config::from_json(json).map_err(to_py)?.to_toml())
 }
 
+/// How the paper's Table 4 is read under a config (`presets::table4_reading`).
+#[pyfunction]
+fn table4_reading(json: &str) -> Res<&'static str> {
+    crate::presets::table4_reading(&Config::from_json(json).map_err(to_py)?).map_err(to_py)
+}
+
 #[pyfunction]
 fn config_from_toml(text: &str) -> Res<String> {
     Ok(Config::from_toml(text).map_err(to_py)?.to_json())
@@ -1303,6 +1309,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scales_from_log, m)?)?;
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(config_to_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(table4_reading, m)?)?;
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(contour_definition, m)?)?;
     m.add_class::<PySimulator>()?;
