@@ -144,3 +144,77 @@ def test_resume_after_a_config_edit_is_identical_or_refused(tmp_path):
             g.resume(d)
         after = {f.name: f.read_bytes() for f in d.iterdir() if f.name != "config.toml"}
         assert before == after, field
+
+
+def _edited(tmp_path, src, name, edit):
+    import shutil
+
+    d = tmp_path / name
+    shutil.copytree(src, d)
+    cp = json.loads((d / "checkpoint.json").read_text())
+    edit(cp, cp["run"], cp["run"]["opt"])
+    (d / "checkpoint.json").write_text(json.dumps(cp))
+    return d
+
+
+def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary):
+    """A checkpoint is trusted only once checked: a best fitness or a
+    position that the run could not have, settings that differ from
+    config.toml, a stop reason the budget cannot give, an unknown format.
+    Each of these resumed with exit 0 before."""
+    import subprocess
+
+    src = tmp_path / "src"
+
+    def stop(p):
+        if p.iteration == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        g.tune(
+            "pso",
+            contours=["star"],
+            config=g.SimConfig(duration=0.3),
+            iterations=8,
+            population=6,
+            seed=1,
+            checkpoint=src,
+            checkpoint_every=0,
+            callback=stop,
+            progress=False,
+        )
+
+    def best(value):
+        def edit(cp, run, opt):
+            opt["gbest_f"] = value
+            run["history"][-1]["best"] = value
+
+        return edit
+
+    def outside(cp, run, opt):
+        opt["gbest"][0] = 5.0
+        run["history"][-1]["best_x"][0] = 5.0
+
+    def only_opt(cp, run, opt):
+        opt["gbest_f"] = opt["gbest_f"] - 1.0
+
+    cases = {
+        "best-minus-one": (best(-1.0), "evaluates to"),
+        "best-lowered": (best(200.0), "evaluates to"),
+        "opt-disagrees": (only_opt, "history's last best"),
+        "outside": (outside, "outside the box"),
+        "setting": (lambda cp, run, opt: opt["s"].update(w=0.5), "settings differ"),
+        "target": (lambda cp, run, opt: run.update(stop="target"), "target"),
+        "iterations": (lambda cp, run, opt: run.update(stop="iterations"), "iterations"),
+        "format": (lambda cp, run, opt: cp.update(format=2), "unsupported format"),
+    }
+    for name, (edit, what) in cases.items():
+        d = _edited(tmp_path, src, name, edit)
+        with pytest.raises(g.ConfigError, match="checkpoint") as e:
+            g.resume(d)
+        assert what in str(e.value), (name, str(e.value))
+        r = subprocess.run([binary, "resume", str(d)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (name, r.returncode, r.stderr)
+        assert what in r.stderr and len(r.stderr.strip().splitlines()) == 1, (name, r.stderr)
+    # The unedited checkpoint still resumes.
+    assert g.resume(_edited(tmp_path, src, "as-written", lambda *a: None)).fitness > 0

@@ -4,6 +4,8 @@ the truth, wrong structures flagged, bad data refused by name, and the
 coupled Y procedure."""
 
 import json
+import subprocess
+import sys
 
 import gantry_rs as g
 import numpy as np
@@ -474,3 +476,35 @@ def test_the_shipped_sample_data_is_the_demo_and_fits_from_its_paths(tmp_path):
     assert len(repr(gi)) < 300
     with pytest.raises(IdentificationError, match="master: no such file"):
         identify_gantry(shipped[0], tmp_path / "none.csv", shipped[2], progress=False)
+
+
+def test_data_with_no_information_is_refused_by_name_on_both_sides(tmp_path):
+    """An output that does not vary, is not finite after the resolution, or
+    spans more than a fit can square is refused before any fit, by the
+    Python fitter and by the command line (it claimed an exact fit, or spun
+    for ever), and a strided column is fitted rather than refused."""
+    tf = g.TransferFunction((1.41e7,), (1.0, 76.1, 144.73, 0.0))
+    t = np.arange(2000) * 1e-3
+    u = prbs(2000)
+    y = g._core.open_loop(list(tf.num), list(tf.den), 1e-3, u)
+    cases = [
+        (np.zeros_like(y), {}, "does not vary"),
+        (np.full_like(y, 3.5), {}, "does not vary"),
+        (y * 1e-300, {}, "spans"),
+        (y, {"resolution": 1e308}, "not finite after the resolution"),
+        (y, {"resolution": 1e-320}, "after the resolution"),
+    ]
+    for out, kw, what in cases:
+        with pytest.raises(IdentificationError, match=f"y: .*{what}"):
+            identify(t, u, out, **kw)
+        path = tmp_path / "data.csv"
+        np.savetxt(path, np.c_[t, u, out], delimiter=",", header="t,u,y", comments="")
+        args = [sys.executable, "-m", "gantry_rs", "identify", str(path), "--model", "x"]
+        if "resolution" in kw:
+            args += ["--resolution", repr(kw["resolution"])]
+        r = subprocess.run(args, capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (what, r.returncode, r.stderr)
+        assert what in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    d = np.c_[t, u, y]
+    fit = identify(d[:, 0], d[:, 1], d[:, 2])
+    assert fit.nrmse > 99.99

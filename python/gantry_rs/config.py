@@ -16,6 +16,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
+import numpy as np
+
 from . import _core
 from ._core import ConfigError, PlantError
 
@@ -386,6 +388,48 @@ _NESTED = {
 }
 
 
+def check_threads(threads: Any) -> Optional[int]:
+    """``threads=`` of any call: None (all cores) or an integer from 1 to
+    the core's cap (the binary's ``--threads`` cap), numpy integers included."""
+    if threads is None:
+        return None
+    if isinstance(threads, (bool, np.bool_)) or not isinstance(threads, (int, np.integer)):
+        raise ConfigError(f"threads: must be an integer or None, got {threads!r}")
+    n = int(threads)
+    if n < 1:
+        raise ConfigError(f"threads: must be >= 1, got {n}")
+    if n > _core.MAX_THREADS:
+        shown = str(n) if n < 10**30 else f"an integer of {len(str(n))} digits"
+        raise ConfigError(f"threads: at most {_core.MAX_THREADS}, got {shown}")
+    return n
+
+
+def _json_number(v: Any) -> Any:
+    """json.dumps's fallback: numpy scalars and 0-d arrays as Python numbers."""
+    if isinstance(v, np.generic) or (isinstance(v, np.ndarray) and v.ndim == 0):
+        return v.item()
+    if isinstance(v, np.ndarray) and v.ndim == 1:
+        return v.tolist()
+    raise TypeError(type(v).__name__)
+
+
+def _unserialisable(d: Any, path: str = "") -> Tuple[str, Any]:
+    """The first entry of ``d`` that JSON cannot hold, with its dotted path."""
+    items = d.items() if isinstance(d, dict) else enumerate(d) if isinstance(d, list) else ()
+    for k, v in items:
+        p = f"{path}.{k}" if path and isinstance(k, str) else f"{path}[{k}]" if path else str(k)
+        if isinstance(v, (dict, list)):
+            found = _unserialisable(v, p)
+            if found[0]:
+                return found
+            continue
+        try:
+            json.dumps(v, default=_json_number)
+        except TypeError:
+            return p, v
+    return ("" if path else "config"), d
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Every simulation setting of the specification (docs/specification.md), with its default.
@@ -452,13 +496,21 @@ class SimConfig:
         if not isinstance(kb, (tuple, list)) or len(kb) != 2:
             raise ConfigError(f"kc_bounds: expected (lower, upper), got {kb!r}")
         object.__setattr__(self, "kc_bounds", (kb[0], kb[1]))
+        # numpy scalars (np.float32(1e-3), np.int64(4)) are numbers here.
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.generic) or (isinstance(v, np.ndarray) and v.ndim == 0):
+                object.__setattr__(self, f.name, v.item())
         # The Rust core is the validator: types, ranges, Nyquist, plant.
         d = self.to_dict()
         _check_finite(d)
         try:
-            text = json.dumps(d)
-        except TypeError as e:
-            raise ConfigError(f"config: {e}") from None
+            text = json.dumps(d, default=_json_number)
+        except TypeError:
+            field, v = _unserialisable(d)
+            raise ConfigError(
+                f"{field}: expected a number, string, list or table, got {type(v).__name__} {v!r}"
+            ) from None
         object.__setattr__(self, "_sim", _simulator(text))
 
     def to_dict(self) -> Dict[str, Any]:

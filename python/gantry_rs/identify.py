@@ -222,7 +222,19 @@ def _as_1d(v: Any, name: str) -> np.ndarray:
         raise IdentificationError(
             f"{name}: must be finite, got {a[bad[0]]} at sample {bad[0]} ({bad.size} such)"
         )
-    return a
+    # The core takes contiguous arrays only: a column of a 2-D array
+    # (``d[:, 0]``) is a strided view.
+    return np.ascontiguousarray(a)
+
+
+def _check_output(y: np.ndarray, n: int, when: str) -> None:
+    """The core's refusals of data no fit can use: more samples than the
+    simulator's limit, an output that is not finite, does not vary, or spans
+    more than a fit can square."""
+    try:
+        _core.identification_data_check(n, np.ascontiguousarray(y, dtype=np.float64), when)
+    except GantryError as e:
+        raise IdentificationError(str(e)) from None
 
 
 def _sampling_period(t: np.ndarray) -> float:
@@ -382,7 +394,10 @@ def identify(
     t_, u_, y_ = _data(t, u, y, columns)
     if not (isinstance(resolution, (int, float)) and math.isfinite(resolution) and resolution > 0):
         raise IdentificationError(f"resolution: must be a positive number, got {resolution!r}")
-    y_ = y_ * float(resolution)
+    _check_output(y_, len(t_), "")
+    with np.errstate(over="ignore", under="ignore"):
+        y_ = y_ * float(resolution)
+    _check_output(y_, len(t_), " after the resolution")
     st = _structure(structure, n_poles, n_zeros, integrator)
     if offset not in ("initial", "fit", "none"):
         raise IdentificationError(f"offset: must be 'initial', 'fit' or 'none', got {offset!r}")
@@ -829,8 +844,10 @@ def sample_experiments() -> Tuple[Path, Path, Path]:
     """The paths of the sample data set shipped with the package: the
     worked example's noisy experiments (:func:`demo_experiments` with its
     defaults) as ``x.csv``, ``master.csv`` and ``slave.csv``, ready for
-    ``identify_gantry(*sample_experiments())`` or ``gantry-rs identify
-    <path> --columns t,u,y``."""
+    ``identify_gantry(*sample_experiments())``, or for the command line
+    ``gantry-rs identify x.csv`` (columns ``t,u,y``, the default) and
+    ``gantry-rs identify master.csv --columns t,u,y_m --model mm`` (the
+    slave's output is ``y_s``; ``--model ss``)."""
     d = Path(__file__).resolve().parent / "data"
     return d / "x.csv", d / "master.csv", d / "slave.csv"
 

@@ -22,7 +22,7 @@ import polars as pl
 
 from . import _core
 from ._core import ConfigError, ParamsError
-from .config import Objective, SimConfig, _check_finite, resolve_config
+from .config import Objective, SimConfig, _check_finite, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
 from .params import _DIM, _SCALE_ENTRIES, BOUNDS, Params
 from .results import _contours, evaluate
@@ -139,8 +139,10 @@ def _check_budget(
         raise ConfigError(
             f"iterations: must be an integer in [0, 2**63) or None, got {iterations!r}"
         )
-    if not integer(seed) or not 0 <= seed < 2**64:
-        raise ConfigError(f"seed: must be an integer in [0, 2**64), got {seed!r}")
+    if not integer(seed) or not 0 <= seed < _U63:
+        raise ConfigError(
+            f"seed: must be an integer in [0, 2**63) (a run file's TOML integer), got {seed!r}"
+        )
     if max_evaluations is not None and (
         not integer(max_evaluations) or not 1 <= max_evaluations < _U63
     ):
@@ -465,7 +467,7 @@ def tune(
             initial,
             target,
             time_limit,
-            threads,
+            check_threads(threads),
             checkpoint,
             checkpoint_every,
             early_abandoning,
@@ -537,7 +539,7 @@ def _tune(
             },
             initial,
             callback,
-            threads,
+            check_threads(threads),
         )
     d = _core.tune_gantry(
         algorithm.lower(),
@@ -551,7 +553,7 @@ def _tune(
         time_limit,
         _initial(initial, dim),
         _wrap_callback(callback),
-        threads,
+        check_threads(threads),
         _flag(early_abandoning, "early_abandoning"),
     )
     return _tune_result(d, algorithm.lower(), int(seed), cfg, curves)
@@ -638,7 +640,7 @@ def _tune_into(
         json.dumps(optimizer),
         os.fspath(out),
         _wrap_callback(callback),
-        threads,
+        check_threads(threads),
     )
     return _from_dir(d)
 
@@ -662,7 +664,9 @@ def resume(
     in :func:`tune`; Ctrl-C writes the checkpoint again and raises
     KeyboardInterrupt.
     """
-    return _from_dir(_core.resume_dir(os.fspath(dir), _wrap_callback(callback), threads))
+    return _from_dir(
+        _core.resume_dir(os.fspath(dir), _wrap_callback(callback), check_threads(threads))
+    )
 
 
 def optimize(

@@ -10,7 +10,7 @@ import polars as pl
 
 from . import _core
 from ._core import ContourError, ParamsError
-from .config import SimConfig, resolve_config
+from .config import SimConfig, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
 from .params import _DIM, _SCALE_ENTRIES, Params
 
@@ -164,6 +164,10 @@ def _contours(cs: Union[ContourLike, Sequence[ContourLike]], cfg: SimConfig) -> 
     out = [_contour(c, cfg) for c in cs]
     if not out:
         raise ContourError("contours: need at least one contour")
+    names = [c.name for c in out]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            raise ContourError(f"contours: {n!r} is listed twice; each contour counts once")
     return out
 
 
@@ -215,9 +219,9 @@ def evaluate(
     sim = cfg._sim  # type: ignore[attr-defined]
     if isinstance(params, np.ndarray) and params.ndim == 2:
         pop = np.ascontiguousarray(params, dtype=float)
-        return _core.fitness_batch(pop, handles, sim, threads)
+        return _core.fitness_batch(pop, handles, sim, check_threads(threads))
     v = _params_vector(params)
-    rows = _core.evaluate_contours(v, handles, sim, threads)
+    rows = _core.evaluate_contours(v, handles, sim, check_threads(threads))
     df = pl.DataFrame(
         [{"contour": c.name, **{k: r[k] for k in METRIC_KEYS}} for c, r in zip(curves, rows)],
         schema={"contour": pl.String, **{k: _dtype(k) for k in METRIC_KEYS}},

@@ -14,7 +14,12 @@
 
 use crate::error::{Error, Result};
 use crate::plant::{open_loop, RealisationChoice, TransferFunction};
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::{Complex, DMatrix, DVector, Schur, SVD};
+
+/// Iteration cap of every SVD and Schur decomposition here: nalgebra's
+/// defaults iterate until convergence, which data with no information (an
+/// all-zero output) or subnormal values can prevent for ever.
+const MAX_NITER: usize = 10_000;
 
 /// A model structure: `n_poles` poles in total (the integrator's included),
 /// `n_zeros` zeros, and whether one pole sits at the origin.
@@ -174,6 +179,7 @@ pub fn identify(t: &[f64], u: &[f64], y: &[f64], opts: &Options) -> Result<Ident
         ));
     }
     let n = t.len();
+    check_length(n)?;
     if u.len() != n || y.len() != n {
         return Err(Error::config(
             "u, y",
@@ -206,7 +212,9 @@ pub fn identify(t: &[f64], u: &[f64], y: &[f64], opts: &Options) -> Result<Ident
              any signal that varies",
         ));
     }
+    check_output(y, "")?;
     let mut y: Vec<f64> = y.iter().map(|v| v * opts.resolution).collect();
+    check_output(&y, " after the resolution")?;
     if opts.offset == Offset::Initial {
         let y0 = y[0];
         y.iter_mut().for_each(|v| *v -= y0);
@@ -221,6 +229,61 @@ pub fn identify(t: &[f64], u: &[f64], y: &[f64], opts: &Options) -> Result<Ident
         evaluations: std::cell::Cell::new(0),
     };
     fit.run()
+}
+
+/// More samples than a fit takes (the simulator's limit).
+pub fn check_length(n: usize) -> Result<()> {
+    if n as f64 > crate::config::MAX_SAMPLES {
+        return Err(Error::config(
+            "t",
+            format!(
+                "{n} samples are more than the {:.0e} a fit takes (the simulator's limit); \
+                 decimate the record",
+                crate::config::MAX_SAMPLES
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Outputs no fit can use: not finite, not varying, or so small or large
+/// that their squares leave the floating-point range (a fit sums them).
+pub fn check_output(y: &[f64], when: &str) -> Result<()> {
+    if let Some(k) = y.iter().position(|v| !v.is_finite()) {
+        return Err(Error::config(
+            "y",
+            format!(
+                "is not finite{when} at sample {k} ({}); check the resolution",
+                y[k]
+            ),
+        ));
+    }
+    let (lo, hi) = y
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if lo == hi {
+        return Err(Error::config(
+            "y",
+            format!(
+                "the output does not vary{when} (every sample is {lo}), so it holds no \
+                 response to identify; check the column and the sensor"
+            ),
+        ));
+    }
+    let (small, large) = (1e-150, 1e150);
+    let spread = hi - lo;
+    if !(small..=large).contains(&spread) {
+        return Err(Error::config(
+            "y",
+            format!(
+                "the output spans {spread:e}{when}, outside the {small:e} to {large:e} a fit \
+                 can square; give a resolution that turns it into micrometres"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn sampling_period(t: &[f64]) -> Result<f64> {
@@ -253,7 +316,7 @@ fn sampling_period(t: &[f64]) -> Result<f64> {
 /// Least squares of `y` over the columns of `m` (n x p): the
 /// coefficients by SVD and the residual sum of squares.
 fn lstsq(m: &DMatrix<f64>, y: &DVector<f64>) -> Option<(DVector<f64>, f64)> {
-    let svd = m.clone().svd(true, true);
+    let svd = SVD::try_new(m.clone(), true, true, f64::EPSILON, MAX_NITER)?;
     let eps = f64::EPSILON * (m.nrows().max(m.ncols()) as f64) * svd.singular_values.max();
     let b = svd.solve(y, eps).ok()?;
     let r = y - m * &b;
@@ -277,7 +340,7 @@ fn poly(poles: &[Complex<f64>]) -> Vec<f64> {
 
 /// Roots of the monic polynomial `z^n + c_1 z^(n-1) + .. + c_n`: the
 /// eigenvalues of its companion matrix.
-fn roots(c: &[f64]) -> Vec<Complex<f64>> {
+fn roots(c: &[f64]) -> Option<Vec<Complex<f64>>> {
     let n = c.len();
     let mut m = DMatrix::<f64>::zeros(n, n);
     for j in 0..n {
@@ -286,7 +349,8 @@ fn roots(c: &[f64]) -> Vec<Complex<f64>> {
     for i in 1..n {
         m[(i, i - 1)] = 1.0;
     }
-    m.complex_eigenvalues().iter().cloned().collect()
+    let schur = Schur::try_new(m, f64::EPSILON, MAX_NITER)?;
+    Some(schur.complex_eigenvalues().iter().cloned().collect())
 }
 
 struct Fitter<'a> {
@@ -328,7 +392,7 @@ impl Fitter<'_> {
         });
         let rhs = DVector::from_fn(rows, |r, _| y[r + n]);
         let (theta, _) = lstsq(&phi, &rhs)?;
-        let z = roots(&theta.as_slice()[..n]);
+        let z = roots(&theta.as_slice()[..n])?;
         if z.iter()
             .any(|z| z.norm() < 1e-12 || (z.im.abs() < 1e-12 && z.re <= 0.0))
         {
@@ -477,9 +541,9 @@ impl Fitter<'_> {
         let s2 = rss / (self.y.len().saturating_sub(z.len())).max(1) as f64;
         let jtj = jac.transpose() * &jac;
         let tol = 1e-15 * jtj.norm();
-        let cov = jtj
-            .pseudo_inverse(tol)
-            .unwrap_or_else(|_| DMatrix::from_element(z.len(), z.len(), f64::NAN));
+        let cov = SVD::try_new(jtj, true, true, f64::EPSILON, MAX_NITER)
+            .and_then(|svd| svd.pseudo_inverse(tol).ok())
+            .unwrap_or_else(|| DMatrix::from_element(z.len(), z.len(), f64::NAN));
         let std = (0..npar)
             .map(|i| (s2 * cov[(i, i)]).max(0.0).sqrt() * scale[i])
             .collect();
@@ -614,6 +678,42 @@ mod tests {
     }
 
     #[test]
+    fn data_with_no_information_is_refused_by_name() {
+        let truth = TransferFunction::new(vec![1.41e7], vec![1.0, 76.1, 144.73, 0.0]);
+        let (t, u, y) = data(&truth, 2000);
+        let zeros = vec![0.0; y.len()];
+        let constant = vec![3.5; y.len()];
+        let tiny: Vec<f64> = y.iter().map(|v| v * 1e-300).collect();
+        for (out, what) in [
+            (&zeros, "does not vary"),
+            (&constant, "does not vary"),
+            (&tiny, "spans"),
+        ] {
+            let e = identify(&t, &u, out, &Options::default()).unwrap_err();
+            assert_eq!(e.field, "y");
+            assert!(e.message.contains(what), "{}", e.message);
+        }
+        for (resolution, what) in [
+            (1e308, "not finite after the resolution"),
+            (1e-320, "after the resolution"),
+        ] {
+            let opts = Options {
+                resolution,
+                ..Options::default()
+            };
+            let e = identify(&t, &u, &y, &opts).unwrap_err();
+            assert_eq!(e.field, "y", "{resolution}: {}", e.message);
+            assert!(e.message.contains(what), "{}", e.message);
+        }
+        // One sample more than the simulator's limit, refused before any work.
+        let n = crate::config::MAX_SAMPLES as usize + 1;
+        let long = vec![0.0; n];
+        let e = identify(&long, &long, &long, &Options::default()).unwrap_err();
+        assert_eq!(e.field, "t");
+        assert!(e.message.contains("decimate"), "{}", e.message);
+    }
+
+    #[test]
     fn a_structure_with_too_few_poles_fits_visibly_worse() {
         let truth = TransferFunction::new(vec![1.41e7], vec![1.0, 76.1, 144.73, 0.0]);
         let (t, u, y) = data(&truth, 4000);
@@ -662,13 +762,17 @@ mod tests {
             .map(|&x| Complex::new(x, 0.0))
             .collect();
         assert_eq!(poly(&p), vec![1.0, 6.0, 11.0, 6.0]);
-        let mut r: Vec<f64> = roots(&[6.0, 11.0, 6.0]).iter().map(|z| z.re).collect();
+        let mut r: Vec<f64> = roots(&[6.0, 11.0, 6.0])
+            .unwrap()
+            .iter()
+            .map(|z| z.re)
+            .collect();
         r.sort_by(f64::total_cmp);
         for (a, b) in r.iter().zip([-3.0, -2.0, -1.0]) {
             assert!((a - b).abs() < 1e-12);
         }
         // A complex pair: s^2 + 2 s + 5 has -1 +- 2j.
-        let z = roots(&[2.0, 5.0]);
+        let z = roots(&[2.0, 5.0]).unwrap();
         assert!(z
             .iter()
             .all(|z| (z.re + 1.0).abs() < 1e-12 && (z.im.abs() - 2.0).abs() < 1e-12));

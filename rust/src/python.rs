@@ -670,6 +670,14 @@ fn chatter_reason(du_rms: [f64; 3], saturation: f64) -> Option<String> {
     crate::metrics::chatter_reason(du_rms, saturation)
 }
 
+/// The identification's refusals of data it cannot use (`identify::check_length`
+/// and `check_output`), for the Python fitter: `n` samples, output `y`.
+#[pyfunction]
+fn identification_data_check(n: usize, y: PyReadonlyArray1<'_, f64>, when: &str) -> Res<()> {
+    crate::identify::check_length(n).map_err(to_py)?;
+    crate::identify::check_output(slice1(&y, "y")?, when).map_err(to_py)
+}
+
 /// Open-loop ZOH response of `num/den` to the voltage sequence `u`, the
 /// model realised as the simulator would (`realisation`: "modal" or
 /// "companion").
@@ -1310,6 +1318,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(default_config_json, m)?)?;
     m.add_function(wrap_pyfunction!(config_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(table4_reading, m)?)?;
+    m.add("MAX_THREADS", MAX_THREADS)?;
+    m.add_function(wrap_pyfunction!(identification_data_check, m)?)?;
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(contour_definition, m)?)?;
     m.add_class::<PySimulator>()?;

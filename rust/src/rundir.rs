@@ -27,6 +27,11 @@ use std::path::{Path, PathBuf};
 /// `gantry-tune config --print-default`.
 pub const DEFAULT_RUN_FILE: &str = include_str!("default_run.toml");
 
+/// The largest seed: a run file's integers are TOML's (64-bit signed), and
+/// a seed the file cannot hold would make its run impossible to resume.
+/// Python's `tune` and `optimize` take the same range.
+pub const MAX_SEED: u64 = i64::MAX as u64;
+
 /// The `[optimizer]` table of a run file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -112,6 +117,16 @@ impl RunConfig {
         optimizer.algorithm = settings.algorithm().name().to_string();
         optimizer.settings = serde_json::from_str(&settings.to_json())
             .map_err(|e| Error::config("optimizer.settings", e.to_string()))?;
+        if optimizer.seed > MAX_SEED {
+            return Err(Error::config(
+                "optimizer.seed",
+                format!(
+                    "{} is above {MAX_SEED}, the largest seed a run file holds \
+                     (TOML integers are 64-bit signed)",
+                    optimizer.seed
+                ),
+            ));
+        }
         if optimizer.contours.is_empty() {
             return Err(Error::config(
                 "optimizer.contours",
@@ -149,15 +164,20 @@ impl RunConfig {
     }
 
     /// The resolved run file (every field written out).
-    pub fn to_toml(&self) -> String {
+    /// The run file. [`RunConfig::resolve`] admits only what TOML can hold;
+    /// a table that still cannot be written is an error, never left out.
+    pub fn to_toml(&self) -> Result<String> {
+        let fail =
+            |what: &str, e: String| Error::config(what, format!("cannot be written as TOML: {e}"));
         let mut t = match toml::Value::try_from(&self.sim) {
             Ok(toml::Value::Table(t)) => t,
-            _ => toml::Table::new(),
+            Ok(other) => return Err(fail("config", format!("not a table: {other}"))),
+            Err(e) => return Err(fail("config", e.to_string())),
         };
-        if let Ok(v) = toml::Value::try_from(&self.optimizer) {
-            t.insert("optimizer".into(), v);
-        }
-        toml::to_string(&t).unwrap_or_default()
+        let opt =
+            toml::Value::try_from(&self.optimizer).map_err(|e| fail("optimizer", e.to_string()))?;
+        t.insert("optimizer".into(), opt);
+        toml::to_string(&t).map_err(|e| fail("config", e.to_string()))
     }
 
     pub fn budget(&self) -> Budget {
@@ -361,9 +381,9 @@ impl RunDir {
 
     pub fn write_config(&self, rc: &RunConfig) -> std::io::Result<()> {
         let text = format!(
-            "# Resolved configuration of this run (gantry_rs {}); `gantry-tune resume` reads it.\n{}",
+            "# Resolved configuration of this run (gantry_rs {}); the resume command reads it.\n{}",
             env!("CARGO_PKG_VERSION"),
-            rc.to_toml()
+            rc.to_toml().map_err(std::io::Error::other)?
         );
         write_atomic(&self.file("config.toml"), text.as_bytes())
     }
@@ -376,7 +396,7 @@ impl RunDir {
         let cp = Checkpoint {
             format: 1,
             version: env!("CARGO_PKG_VERSION").to_string(),
-            config: Some(config.to_toml()),
+            config: Some(config.to_toml().map_err(std::io::Error::other)?),
             run: serde_json::from_str(&run.to_json()).map_err(std::io::Error::other)?,
         };
         let text = serde_json::to_string(&cp).map_err(std::io::Error::other)?;
@@ -399,7 +419,7 @@ impl RunDir {
         if let Some(started) = &cp.config {
             let then: toml::Table = toml::from_str(started)
                 .map_err(|e| Error::config("checkpoint.config", e.to_string()))?;
-            let now: toml::Table = toml::from_str(&config.to_toml())
+            let now: toml::Table = toml::from_str(&config.to_toml()?)
                 .map_err(|e| Error::config("config.toml", e.to_string()))?;
             if let Some(field) = first_difference(&then, &now, "") {
                 return Err(Error::config(
@@ -515,8 +535,9 @@ impl DiskRun {
             return Err(Error::config(
                 "out",
                 format!(
-                    "{} already holds a run; continue it with `gantry-tune resume {}` (or \
-                     gantry_rs.resume) or choose another directory",
+                    "{} already holds a run; continue it with the resume command \
+                     (gantry-rs resume {}, or gantry_rs.resume in Python) or choose another \
+                     directory",
                     out.display(),
                     out.display()
                 ),
@@ -566,6 +587,13 @@ impl DiskRun {
         let problem = config.problem()?;
         let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
         run.check(&bounds, &config.budget())?;
+        if run.optimizer().settings() != config.settings {
+            return Err(Error::config(
+                "checkpoint.opt.s",
+                "the algorithm's settings differ from config.toml's [optimizer] table".to_string(),
+            ));
+        }
+        check_best(&run, &problem)?;
         Ok(DiskRun {
             dir,
             config,
@@ -574,6 +602,29 @@ impl DiskRun {
             lock,
         })
     }
+}
+
+/// A checkpoint's best candidate, evaluated again (one evaluation, whole):
+/// its fitness must be the one recorded, to the bit, or the checkpoint was
+/// edited or comes from a build that simulates differently.
+fn check_best(run: &Run, problem: &GantryProblem) -> Result<()> {
+    use crate::optim::Problem;
+    if run.iteration == 0 {
+        return Ok(());
+    }
+    let (x, recorded) = run.best();
+    let now = problem.evaluate(&x)[0];
+    if now.to_bits() != recorded.to_bits() && !(now.is_infinite() && recorded.is_infinite()) {
+        return Err(Error::config(
+            "checkpoint",
+            format!(
+                "its best candidate's fitness is recorded as {recorded} and evaluates to {now} \
+                 under config.toml: the checkpoint was edited or written by a build that \
+                 simulates differently; start the run again in a new directory"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Keeps a run directory current: history.csv and checkpoint.json every
@@ -797,13 +848,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_seed_the_run_file_cannot_hold_is_refused() {
+        let ok = RunConfig::from_toml(&format!("[optimizer]\nseed = {}\n", i64::MAX)).unwrap();
+        assert_eq!(ok.optimizer.seed, MAX_SEED);
+        let back = RunConfig::from_toml(&ok.to_toml().unwrap()).unwrap();
+        assert_eq!(back.optimizer.seed, MAX_SEED);
+        let opt = OptimizerSection {
+            seed: MAX_SEED + 2,
+            ..OptimizerSection::default()
+        };
+        let e = RunConfig::resolve(Config::default(), opt).unwrap_err();
+        assert_eq!(e.field, "optimizer.seed");
+        assert!(e.message.contains("9223372036854775809"), "{}", e.message);
+    }
+
+    #[test]
     fn run_file_round_trip_and_errors() {
         let rc = RunConfig::from_toml(
             "ts = 1e-3\n[optimizer]\nalgorithm = \"PSO\"\n[optimizer.settings]\nw = 0.5\n",
         )
         .unwrap();
         assert_eq!(rc.optimizer.algorithm, "pso");
-        let back = RunConfig::from_toml(&rc.to_toml()).unwrap();
+        let back = RunConfig::from_toml(&rc.to_toml().unwrap()).unwrap();
         assert_eq!(back, rc);
         let e = RunConfig::from_toml("[optimizer]\nalgoritm = \"gwo\"\n").unwrap_err();
         assert!(

@@ -787,10 +787,63 @@ impl Run {
                 format!("{} is past the budget's {m}", self.evaluations),
             );
         }
+        let inside = |x: &[f64]| {
+            x.iter()
+                .zip(bounds.lower.iter().zip(&bounds.upper))
+                .all(|(v, (lo, hi))| (lo..=hi).contains(&v))
+        };
         for r in &self.history {
             if r.best.is_nan() || r.best == f64::NEG_INFINITY || r.best_x.len() != self.dim {
                 return fail("history", format!("row {} is not a run's", r.iteration));
             }
+            if !inside(&r.best_x) {
+                return fail(
+                    "history",
+                    format!("row {}'s best vector lies outside the box", r.iteration),
+                );
+            }
+        }
+        let (x, f) = self.opt.best();
+        if self.iteration > 0 && !inside(&x) {
+            return fail("opt", "the best vector lies outside the box".into());
+        }
+        if let Some(last) = self.history.last() {
+            if last.best.to_bits() != f.to_bits() || last.best_x != x {
+                return fail(
+                    "opt",
+                    format!(
+                        "the optimiser's best ({f}) is not the history's last best ({})",
+                        last.best
+                    ),
+                );
+            }
+        }
+        match self.stop {
+            Some(StopReason::Target) if budget.target.is_none_or(|t| f > t) => {
+                return fail(
+                    "stop",
+                    "says the target was reached, and the budget has none or the best is \
+                     above it"
+                        .into(),
+                );
+            }
+            Some(StopReason::Iterations)
+                if budget.iterations.is_none_or(|t| self.iteration <= t) =>
+            {
+                return fail(
+                    "stop",
+                    "says the iterations were spent, and they were not".into(),
+                );
+            }
+            Some(StopReason::MaxEvaluations)
+                if budget.max_evaluations.is_none_or(|m| self.evaluations < m) =>
+            {
+                return fail(
+                    "stop",
+                    "says the evaluation budget was spent, and it was not".into(),
+                );
+            }
+            _ => {}
         }
         Ok(())
     }
