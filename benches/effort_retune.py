@@ -19,9 +19,8 @@ from __future__ import annotations
 import argparse
 import time
 
-import polars as pl
-
 import gantry_rs as g
+import polars as pl
 
 ALGS = ("pso", "iwo", "gwo", "bbo")
 COLS = [

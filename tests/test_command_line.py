@@ -6,11 +6,14 @@ work on both; global flags act only where they do something."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import gantry_rs as g
+import numpy as np
 import polars as pl
 import pytest
 
@@ -144,8 +147,6 @@ def test_ctrl_c_stops_a_python_tune_with_its_checkpoint(tmp_path):
     """gantry-rs tune runs the core's command line inside Python: Ctrl-C
     stops it after the current iteration, writes the checkpoint and exits
     130, as gantry-tune does."""
-    import signal
-    import time
 
     cfg = tmp_path / "long.toml"
     cfg.write_text(
@@ -212,3 +213,202 @@ def test_a_preset_is_read_as_the_configs_conventions_read_table4(tmp_path):
     lit = g.evaluate(g.Params.paper("GWO"), contours=["star"])
     row = next(line.split() for line in plain.stdout.splitlines() if line.startswith("star"))
     assert float(row[2]) == pytest.approx(lit["ate"][0], rel=1e-9, abs=1e-4)
+
+
+def _thread_started(pid: int, prefix: str) -> bool:
+    """Whether process `pid` has a thread whose name starts with `prefix`
+    (Linux truncates names to 15 characters)."""
+    try:
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return False
+    for task in tasks:
+        try:
+            if (task / "comm").read_text().strip().startswith(prefix[:15]):
+                return True
+        except OSError:
+            pass
+    return False
+
+
+@pytest.fixture(scope="module")
+def long_inputs(tmp_path_factory):
+    """A run file whose contours are 1e7 samples each (seconds of work for
+    simulate, evaluate and export) and a 1e6-sample experiment (tens of
+    seconds for identify)."""
+    d = tmp_path_factory.mktemp("long")
+    (d / "long.toml").write_text("ts = 1e-4\nduration = 999.0\n")
+    n = 1_000_000
+    t = np.arange(n) * 1e-3
+    from gantry_rs.identify import prbs
+
+    u = prbs(n)
+    y = g._core.open_loop([1.41e7], [1.0, 76.1, 144.73, 0.0], 1e-3, u)
+    np.savetxt(d / "big.csv", np.c_[t, u, y], delimiter=",", header="t,u,y", comments="")
+    return d
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux's /proc")
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("line", ["gantry-rs", "gantry-tune"])
+def test_every_subcommand_stops_on_a_signal_with_exit_130(binary, long_inputs, tmp_path, line, sig):
+    """simulate, evaluate, identify and export (which write no checkpoint)
+    end within seconds of SIGINT or SIGTERM with exit 130 and one line;
+    they ignored both before."""
+    d = long_inputs
+    prog = [binary] if line == "gantry-tune" else [sys.executable, "-m", "gantry_rs"]
+    jobs = {
+        "simulate": [
+            "simulate",
+            "--preset",
+            "paper:GWO",
+            "--config",
+            str(d / "long.toml"),
+            "--contour",
+            "star",
+            "--out",
+            str(tmp_path / "sim"),
+        ],
+        "evaluate": ["evaluate", "--preset", "paper:GWO", "--config", str(d / "long.toml")],
+        "export": [
+            "export",
+            "--preset",
+            "paper:GWO",
+            "--config",
+            str(d / "long.toml"),
+            "--out",
+            str(tmp_path / "exp"),
+        ],
+        "identify": ["identify", str(d / "big.csv"), "--model", "x"],
+    }
+    for what, args in jobs.items():
+        p = subprocess.Popen(
+            [*prog, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        deadline = time.monotonic() + 60
+        while not _thread_started(p.pid, f"{line}-{what}") and p.poll() is None:
+            assert time.monotonic() < deadline, f"{what} never started"
+            time.sleep(0.02)
+        assert p.poll() is None, (what, p.communicate())
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        p.send_signal(sig)
+        _, err = p.communicate(timeout=30)
+        took = time.monotonic() - t0
+        assert p.returncode == 130, (what, p.returncode, err)
+        assert took < 5.0, (what, took)  # a 20 ms poll; generous for a loaded machine
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"interrupted: {what} stopped"), err
+    assert not (tmp_path / "exp").exists() or not any((tmp_path / "exp").iterdir())
+
+
+@pytest.mark.parametrize("line", ["gantry-rs", "gantry-tune"])
+def test_bad_contours_and_spellings_are_met_before_any_work(binary, tmp_path, line):
+    """evaluate reads every contour before its first row (a misspelt one
+    printed a partial table, then failed); contours and objectives are
+    taken in any case and printed canonically; messages name the program
+    that runs."""
+    prog = [binary] if line == "gantry-tune" else [sys.executable, "-m", "gantry_rs"]
+    bad = subprocess.run(
+        [*prog, "evaluate", "--preset", "paper:GWO", "--contours", "circle,sqare"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and bad.stdout == "", bad.stdout
+    assert "--contours" in bad.stderr and "sqare" in bad.stderr
+    twice = subprocess.run(
+        [*prog, "evaluate", "--preset", "paper:GWO", "--contours", "star,Star"],
+        capture_output=True,
+        text=True,
+    )
+    assert twice.returncode == 2 and "twice" in twice.stderr and twice.stdout == ""
+    ok = subprocess.run(
+        [*prog, "evaluate", "--preset", "paper:GWO", "--contours", "Circle"],
+        capture_output=True,
+        text=True,
+    )
+    assert ok.returncode == 0, ok.stderr
+    rows = [r.split()[0] for r in ok.stdout.splitlines()[1:]]
+    assert rows == ["circle", "average"]
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(SMALL.replace("iterations = 4", "iterations = 1"))
+    tuned = subprocess.run(
+        [
+            *prog,
+            "tune",
+            "--config",
+            str(cfg),
+            "--objective",
+            "Effort",
+            "--out",
+            str(tmp_path / "r"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert tuned.returncode == 0, tuned.stderr
+    assert 'kind = "effort"' in (tmp_path / "r" / "config.toml").read_text()
+    again = subprocess.run(
+        [*prog, "tune", "--config", str(cfg), "--out", str(tmp_path / "r")],
+        capture_output=True,
+        text=True,
+    )
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+    assert "`" not in again.stderr
+    (tmp_path / "unfinished").mkdir()
+    missing = subprocess.run(
+        [*prog, "evaluate", str(tmp_path / "unfinished")], capture_output=True, text=True
+    )
+    assert f"continues with: {line} resume" in missing.stderr, missing.stderr
+    for sub in ("evaluate", "tune", "export"):
+        h = subprocess.run([*prog, sub, "--help"], capture_output=True, text=True)
+        assert "gantry-tune" not in h.stdout.replace("Usage: gantry-tune", ""), h.stdout
+
+
+def test_gantry_rs_version_help_and_early_refusals():
+    """-V as the binary spells it, `help COMMAND` as git and cargo do, and
+    identify --demo refuses a bad --tune before its minute of work."""
+    v = _gantry_rs("-V")
+    assert v.returncode == 0 and g._core.__version__ in v.stdout
+    h = _gantry_rs("help", "tune")
+    assert h.returncode == 0 and "--objective" in h.stdout
+    h2 = _gantry_rs("help", "reproduce")
+    assert h2.returncode == 0 and "--seeds" in h2.stdout
+    t0 = time.monotonic()
+    bad = _gantry_rs("identify", "--demo", "--tune", "foo", timeout=60)
+    assert bad.returncode == 2 and "--tune" in bad.stderr and "foo" in bad.stderr
+    assert "Traceback" not in bad.stderr and bad.stdout == ""
+    assert time.monotonic() - t0 < 30  # it refused before running the demo
+
+
+def test_sigint_interrupts_even_when_the_shell_ignored_it(tmp_path):
+    """A script's background job (`gantry-rs ... &`) starts with SIGINT
+    ignored; gantry-rs takes it back, as the binary's handler does."""
+    cfg = tmp_path / "long.toml"
+    cfg.write_text("ts = 1e-4\nduration = 999.0\n")
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gantry_rs",
+            "evaluate",
+            "--preset",
+            "paper:GWO",
+            "--config",
+            str(cfg),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+    )
+    deadline = time.monotonic() + 60
+    while not _thread_started(p.pid, "gantry-rs-evaluate") and p.poll() is None:
+        assert time.monotonic() < deadline, "evaluate never started"
+        time.sleep(0.02)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130, err

@@ -98,3 +98,23 @@ def test_contour_names_are_case_insensitive():
     assert a.metrics == b.metrics and a.contour.name == "star"
     with pytest.raises(g.ContourError, match="'Stars'"):
         g.simulate(g.Params.paper("GWO"), "Stars")
+
+
+def test_readme_identification_snippet_runs_on_the_shipped_data():
+    """The "Your own gantry" snippet names its data (it used t, u, y and
+    x_exp, never defined): its identification lines run as written, and
+    the shipped experiments give back the paper's X model (eq. 8)."""
+    text = README.read_text(encoding="utf-8")
+    section = text.split("## Your own gantry", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    lines = code.splitlines()
+    upto = next(k for k, line in enumerate(lines) if line.startswith("cfg = "))
+    ns: dict = {}
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile("\n".join(lines[:upto]), str(README), "exec"), ns)
+    assert "b0" in out.getvalue()
+    x = ns["gi"].plant.x
+    paper = g.Plant().x
+    assert x.num[0] == pytest.approx(paper.num[0], rel=1e-3)
+    assert list(x.den) == pytest.approx(list(paper.den), rel=1e-3)

@@ -86,6 +86,7 @@ def test_verdict_sentences_follow_the_summary():
     assert any("reach 0.43 to 0.57 times its ITAE" in s for s in said)
     assert any(s.startswith("Ranked by ATE") for s in said)
     assert said[-1].startswith("None of the tuned controllers could go to a drive")
+    assert "tune with --objective constrained" in said[-1]  # effort alone left the star above
     # One algorithm: no ranking to compare; a reduced budget is said.
     one = sentences(_summary([_row("GWO", 300.0)]), cfg, 1, "x", 110)
     assert not any(s.startswith("Ranked") for s in one)
@@ -99,8 +100,8 @@ def test_verdict_sentences_follow_the_summary():
     mixed = _summary([_row("GWO", 300.0, du=0.01, ok="yes"), _row("PSO", 400.0)])
     eff = cfg.replace(objective={"kind": "effort"})
     said = sentences(mixed, eff, 1, "x")
-    assert said[-1].startswith("1 of the 2 tuned controllers (PSO) could go")
+    assert said[-1].startswith("1 of the 2 tuned controllers (PSO) could not go to a drive")
     assert "raise [objective].du_weight (now 300)" in said[-1]
-    assert "tune with --objective effort" not in said[-1]
+    assert "tune with --objective" not in said[-1]
     good = sentences(_summary([_row("GWO", 300.0, du=0.01, ok="yes")]), cfg, 1, "x")
     assert good[-1].startswith("Every tuned controller could go to a drive")

@@ -460,13 +460,15 @@ def test_ctrl_c_during_the_report_stops_promptly_and_keeps_the_runs(tmp_path):
 
 def _interrupt(p):
     """A second after the caller's cue, SIGINT to ``p``; checks that it
-    ended with a KeyboardInterrupt and returns the seconds it took to end."""
+    ended as an interruption (exit 130, one line saying the finished runs are
+    kept, no traceback) and returns the seconds it took to end."""
     time.sleep(1.0)
     t0 = time.perf_counter()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     elapsed = time.perf_counter() - t0
-    assert p.returncode != 0 and "KeyboardInterrupt" in err, err[-2000:]
+    assert p.returncode == 130 and "Traceback" not in err, err[-2000:]
+    assert err.strip().splitlines()[-1].startswith("gantry-rs reproduce: interrupted"), err
     return elapsed
 
 

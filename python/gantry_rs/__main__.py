@@ -106,6 +106,13 @@ def cmd_identify(args: argparse.Namespace) -> int:
     from .identify import demo, demo_identifications
 
     if args.demo:
+        # Checked before the demo's minute of work, not after it.
+        if args.tune and args.tune.lower() not in _core.ALGORITHMS:
+            raise UsageError(
+                f"--tune: unknown algorithm {args.tune!r}; valid: {', '.join(_core.ALGORITHMS)}"
+            )
+        if args.noise is not None and not (args.noise >= 0 and args.noise < float("inf")):
+            raise UsageError(f"--noise: must be a finite number >= 0, got {args.noise}")
         if args.save:
             from .identify import demo_experiments, save_experiments
 
@@ -126,7 +133,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
             from .config import Plant
             from .identify import tune_identified
 
-            result, check = tune_identified(fits[1], Plant(), args.tune, seed=args.seed)
+            result, check = tune_identified(fits[1], Plant(), args.tune.lower(), seed=args.seed)
             print(
                 f"\n{args.tune.upper()} tuned on the noisy identification "
                 f"({result.evaluations} evaluations, {result.elapsed:.1f} s), checked on the "
@@ -190,6 +197,12 @@ def cmd_calibrate_paper(args: argparse.Namespace) -> int:
         raise UsageError(f"--restarts: must be >= 1, got {args.restarts}")
     if args.settings and args.quick:
         raise UsageError("--settings and --quick: choose one")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.algorithm.lower() not in _core.ALGORITHMS:
+        raise UsageError(
+            f"--algorithm: unknown {args.algorithm!r}; valid: {', '.join(_core.ALGORITHMS)}"
+        )
     config = _config(args.config, None)
     ate = {"tracking": ("tracking",), "contour": ("contour",), "both": ("tracking", "contour")}[
         args.ate
@@ -429,15 +442,42 @@ def _core_command(argv: List[str]) -> Optional[str]:
     return argv[k]
 
 
+#: What an interrupted command keeps, said after "interrupted".
+_RESUME_HINT = {
+    "reproduce": "; the finished runs are kept under the output directory's runs/, and "
+    "the same command again continues from them",
+}
+
+
+def _interruptible() -> None:
+    """Ctrl-C (SIGINT) interrupts, even where the shell started this process
+    with SIGINT ignored (``gantry-rs ... &`` in a script), as the binary's
+    handler does."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: Optional[List[str]] = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["help"]:
+        # git's and cargo's spelling: ``gantry-rs help tune`` is ``gantry-rs tune --help``.
+        argv = [*argv[1:2], "--help"] if len(argv) > 1 else ["--help"]
+    _interruptible()
     if _core_command(argv) is not None:
-        # One implementation: the core's command line, in this process.
-        return int(_core.cli_main(["gantry-rs", *argv]))
+        # One implementation: the core's command line, in this process. SIGTERM
+        # interrupts it as Ctrl-C does (the binary's handler takes both).
+        def terminate(signum: int, frame: Any) -> None:
+            raise KeyboardInterrupt
+
+        previous = signal.signal(signal.SIGTERM, terminate)
+        try:
+            return int(_core.cli_main(["gantry-rs", *argv]))
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     ap = argparse.ArgumentParser(
         prog="gantry-rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--version", action="version", version=f"gantry-rs {_core.__version__}")
+    ap.add_argument("-V", "--version", action="version", version=f"gantry-rs {_core.__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     r = sub.add_parser("reproduce", help="the paper's study with tables, figures and a report")
     r.add_argument("--out", default="reproduction", help="output directory (default: reproduction)")
@@ -586,11 +626,25 @@ def main(argv: Optional[List[str]] = None) -> int:
     if args.command not in commands:
         ap.print_help()
         return 2
+    # One error boundary: bad input, a file that cannot be read or written
+    # and Ctrl-C end as one line (exit 2, or 130); anything else is a bug
+    # and keeps its traceback.
+    prefix = f"gantry-rs {args.command}"
     try:
         return commands[args.command](args)
-    except UsageError as e:
-        print(f"gantry-rs {args.command}: error: {e}", file=sys.stderr)
+    except (UsageError, GantryError) as e:
+        print(f"{prefix}: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"{prefix}: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
+    except ImportError as e:
+        print(f"{prefix}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{prefix}: interrupted{_RESUME_HINT.get(args.command, '')}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -55,8 +55,8 @@ struct RunFlags {
 /// The parameters to run: a run directory, a parameters file or a preset.
 #[derive(Args)]
 struct ParamsSource {
-    /// A run directory (gantry-tune tune, or tune(checkpoint=...) in
-    /// Python): its best.json, under its config.toml.
+    /// A run directory (written by the tune command, or by
+    /// tune(checkpoint=...) in Python): its best.json, under its config.toml.
     #[arg(value_name = "RUN_DIR")]
     run: Option<PathBuf>,
     /// JSON file of parameters by name (or a best.json); inside a run
@@ -73,7 +73,7 @@ enum Cmd {
     /// Tune the 18 (19) parameters; writes a run directory.
     Tune {
         /// The run file (TOML): simulation settings and an [optimizer]
-        /// table (gantry-tune config --print-default writes one).
+        /// table (the config command's --print-default writes one).
         #[arg(long, value_name = "FILE")]
         config: PathBuf,
         /// Override [optimizer].algorithm (pso, iwo, gwo, bbo, de, cmaes).
@@ -118,6 +118,12 @@ enum Cmd {
         out: PathBuf,
     },
     /// Print the per-contour metrics table of a parameter set.
+    ///
+    /// Units: itae in um s^2 (eq. 20), ate, tesd, max_sync, max_error and
+    /// ce_mean (the mean contour error) in um, du_rms_max (the largest
+    /// per-axis RMS voltage change, what chatter tests against 0.05) in V
+    /// per sample. The last row averages the contours; its du_rms_max is
+    /// the worst contour's, its flags whether any contour has them.
     Evaluate {
         #[command(flatten)]
         source: ParamsSource,
@@ -265,7 +271,12 @@ where
             return if e.use_stderr() { 2 } else { 0 };
         }
     };
-    let r = dispatch(cli.cmd, cli.flags, stop, &name);
+    let r = if matches!(cli.cmd, Cmd::Tune { .. } | Cmd::Resume { .. }) {
+        // These poll `stop` between iterations and write their checkpoint.
+        dispatch(cli.cmd, cli.flags, stop, &name)
+    } else {
+        abandon_on_stop(cli.cmd, cli.flags, stop, name.clone())
+    };
     match r {
         Ok(()) => 0,
         Err(Fail::Usage(m)) => {
@@ -277,6 +288,61 @@ where
             eprintln!("error: {m}");
             1
         }
+    }
+}
+
+/// A command with no checkpoint to write (simulate, evaluate, identify,
+/// export, config) on a worker thread, abandoned when `stop` is set: the
+/// command line ends within a poll (20 ms) with exit 130, and the process's
+/// exit ends the worker. Those commands write their files atomically at
+/// their end, so an interruption leaves either none or whole ones.
+fn abandon_on_stop(
+    cmd: Cmd,
+    flags: RunFlags,
+    stop: Arc<AtomicBool>,
+    name: String,
+) -> Result<(), Fail> {
+    let what = command_name(&cmd);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let worker_stop = stop.clone();
+    let spawned = std::thread::Builder::new()
+        .name(format!("{name}-{what}"))
+        .spawn(move || {
+            let _ = tx.send(dispatch(cmd, flags, worker_stop, &name));
+        });
+    if let Err(e) = spawned {
+        return Err(Fail::Other(format!("cannot start {what}: {e}")));
+    }
+    loop {
+        match rx.recv_timeout(std::time::Duration::from_millis(20)) {
+            Ok(r) => return r,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(Fail::Other(format!(
+                    "{what} failed unexpectedly (a bug: please report it)"
+                )))
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                if stop.load(Ordering::SeqCst) {
+                    eprintln!(
+                        "interrupted: {what} stopped before it finished (each file it writes \
+                         appears whole or not at all)"
+                    );
+                    return Err(Fail::Interrupted);
+                }
+            }
+        }
+    }
+}
+
+fn command_name(cmd: &Cmd) -> &'static str {
+    match cmd {
+        Cmd::Tune { .. } => "tune",
+        Cmd::Resume { .. } => "resume",
+        Cmd::Simulate { .. } => "simulate",
+        Cmd::Evaluate { .. } => "evaluate",
+        Cmd::Identify { .. } => "identify",
+        Cmd::Export { .. } => "export",
+        Cmd::Config { .. } => "config",
     }
 }
 
@@ -360,12 +426,12 @@ fn dispatch(cmd: Cmd, top: RunFlags, stop: Arc<AtomicBool>, name: &str) -> Resul
             source,
             contour,
             out,
-        } => simulate(config.as_deref(), &source, &contour, &out),
+        } => simulate(name, config.as_deref(), &source, &contour, &out),
         Cmd::Evaluate {
             config,
             source,
             contours,
-        } => evaluate(config.as_deref(), &source, contours),
+        } => evaluate(name, config.as_deref(), &source, contours),
         Cmd::Identify {
             data,
             columns,
@@ -389,9 +455,9 @@ fn dispatch(cmd: Cmd, top: RunFlags, stop: Arc<AtomicBool>, name: &str) -> Resul
             config,
             source,
             out,
-            name,
+            name: stem,
             strict,
-        } => export(config.as_deref(), &source, &out, &name, strict),
+        } => export(name, config.as_deref(), &source, &out, &stem, strict),
         Cmd::Config { print_default } => {
             if print_default {
                 say!("{}", DEFAULT_RUN_FILE.trim_end());
@@ -414,7 +480,7 @@ fn load_run_config(path: Option<&Path>) -> Result<RunConfig, Fail> {
 
 /// The parameters file of `src`: `--params`, or a run directory's
 /// best.json; checks that exactly one source is given.
-fn params_file(src: &ParamsSource) -> Result<Option<PathBuf>, Fail> {
+fn params_file(src: &ParamsSource, name: &str) -> Result<Option<PathBuf>, Fail> {
     let given = [
         src.run.is_some(),
         src.params.is_some(),
@@ -443,7 +509,7 @@ fn params_file(src: &ParamsSource) -> Result<Option<PathBuf>, Fail> {
         let best = dir.join("best.json");
         if !best.is_file() {
             return Err(Fail::Usage(format!(
-                "RUN_DIR: no best.json in {} (an unfinished run continues with: gantry-tune \
+                "RUN_DIR: no best.json in {} (an unfinished run continues with: {name} \
                  resume {})",
                 dir.display(),
                 dir.display()
@@ -458,8 +524,8 @@ fn params_file(src: &ParamsSource) -> Result<Option<PathBuf>, Fail> {
 /// else, for parameters inside a run directory (a `config.toml` beside
 /// them), that run's config, said on stderr, since the parameters were
 /// tuned under it; else the defaults.
-fn config_for(config: Option<&Path>, src: &ParamsSource) -> Result<RunConfig, Fail> {
-    let params = params_file(src)?;
+fn config_for(config: Option<&Path>, src: &ParamsSource, name: &str) -> Result<RunConfig, Fail> {
+    let params = params_file(src, name)?;
     if config.is_none() {
         let beside = params
             .as_deref()
@@ -481,8 +547,12 @@ fn config_for(config: Option<&Path>, src: &ParamsSource) -> Result<RunConfig, Fa
 /// The parameters `src` names; a paper preset is read as the config's
 /// conventions read Table 4 ([`crate::presets::paper_for`]: under the
 /// paper's conventions, mu and lambda exchanged, said on stderr).
-fn load_params(src: &ParamsSource, cfg: &crate::config::Config) -> Result<Params, Fail> {
-    if let Some(p) = params_file(src)? {
+fn load_params(
+    src: &ParamsSource,
+    cfg: &crate::config::Config,
+    prog: &str,
+) -> Result<Params, Fail> {
+    if let Some(p) = params_file(src, prog)? {
         let field = if src.run.is_some() {
             "RUN_DIR"
         } else {
@@ -679,17 +749,19 @@ fn drive(ui: &Ui, mut disk: DiskRun) -> Result<(), Fail> {
 }
 
 fn simulate(
+    prog: &str,
     config: Option<&Path>,
     src: &ParamsSource,
     contour: &str,
     out: &Path,
 ) -> Result<(), Fail> {
-    let rc = config_for(config, src)?;
-    let p = load_params(src, &rc.sim)?;
+    let rc = config_for(config, src, prog)?;
+    let p = load_params(src, &rc.sim, prog)?;
     let sim = Simulator::new(&rc.sim)?;
     let sc = Scenario::named(contour, &rc.sim)?;
     let mut tr = Trace::default();
     let m = sim.run(&p, &sc, Some(&mut tr))?;
+    let contour = sc.name.as_str();
     let dir = RunDir::create(out).map_err(|e| io(e, out))?;
     dir.write_trace(contour, &tr)
         .map_err(|e| io(e, &dir.file(&format!("trace_{contour}.csv"))))?;
@@ -701,14 +773,15 @@ fn simulate(
 }
 
 fn export(
+    prog: &str,
     config: Option<&Path>,
     src: &ParamsSource,
     out: &Path,
     name: &str,
     strict: bool,
 ) -> Result<(), Fail> {
-    let rc = config_for(config, src)?;
-    let p = load_params(src, &rc.sim)?;
+    let rc = config_for(config, src, prog)?;
+    let p = load_params(src, &rc.sim, prog)?;
     let sim = Simulator::new(&rc.sim)?;
     let e = crate::export::export(&sim, &p, name)?;
     if let Some(why) = &e.effort.not_deployable {
@@ -834,14 +907,29 @@ fn identify(
 }
 
 fn evaluate(
+    prog: &str,
     config: Option<&Path>,
     src: &ParamsSource,
     contours: Option<Vec<String>>,
 ) -> Result<(), Fail> {
-    let rc = config_for(config, src)?;
-    let p = load_params(src, &rc.sim)?;
+    let rc = config_for(config, src, prog)?;
+    let p = load_params(src, &rc.sim, prog)?;
     let names = contours.unwrap_or_else(|| rc.optimizer.contours.clone());
     let sim = Simulator::new(&rc.sim)?;
+    // Every contour is read before the first row, so a misspelt one fails
+    // with nothing printed.
+    let mut scenarios = Vec::with_capacity(names.len());
+    for n in &names {
+        let sc =
+            Scenario::named(n, &rc.sim).map_err(|e| Fail::Usage(format!("--contours: {e}")))?;
+        if scenarios.iter().any(|s: &Scenario| s.name == sc.name) {
+            return Err(Fail::Usage(format!(
+                "--contours: {:?} is listed twice",
+                sc.name
+            )));
+        }
+        scenarios.push(sc);
+    }
     say!(
         "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>10} {:>9} {:>8}",
         "contour",
@@ -851,12 +939,13 @@ fn evaluate(
         "max_sync",
         "max_error",
         "ce_mean",
-        "du_rms",
+        "du_rms_max",
         "diverged",
         "chatter"
     );
-    /// One table row: name, seven metrics (the last the RMS du in V per
-    /// sample), the divergence and chatter flags.
+    /// One table row: name, seven metrics (the last the largest per-axis
+    /// RMS du, V per sample, the number the chatter flag tests), the
+    /// divergence and chatter flags.
     fn row(name: &str, v: [f64; 7], diverged: bool, chatter: bool) {
         say!(
             "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>10.4} {:>9} {:>8}",
@@ -874,10 +963,9 @@ fn evaluate(
     }
     let mut sum = [0.0f64; 7];
     let (mut any_div, mut any_chatter) = (false, false);
-    for n in &names {
-        let sc = Scenario::named(n, &rc.sim)?;
+    for sc in &scenarios {
         let mut tr = Trace::default();
-        let m = sim.run(&p, &sc, Some(&mut tr))?;
+        let m = sim.run(&p, sc, Some(&mut tr))?;
         let v = [
             m.itae,
             m.ate,
@@ -885,16 +973,20 @@ fn evaluate(
             m.max_sync,
             m.max_error,
             m.contour_error_mean,
-            m.effort.du_rms_all,
+            m.effort.du_rms.into_iter().fold(0.0, f64::max),
         ];
-        for (s, x) in sum.iter_mut().zip(v) {
+        for (s, x) in sum.iter_mut().zip(v).take(6) {
             *s += x;
         }
+        // The last column's summary is the worst contour, as chatter's is any.
+        sum[6] = sum[6].max(v[6]);
         any_div |= m.diverged;
         any_chatter |= m.effort.chatter();
-        row(n, v, m.diverged, m.effort.chatter());
+        row(&sc.name, v, m.diverged, m.effort.chatter());
     }
-    let k = names.len() as f64;
-    row("average", sum.map(|s| s / k), any_div, any_chatter);
+    let k = scenarios.len() as f64;
+    let mut avg = sum.map(|s| s / k);
+    avg[6] = sum[6];
+    row("average", avg, any_div, any_chatter);
     Ok(())
 }

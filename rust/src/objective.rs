@@ -47,8 +47,9 @@ impl ObjectiveKind {
     }
 
     /// The kind named `s` (one of [`ObjectiveKind::NAMES`]).
+    /// An objective by name, in any case (`Effort` is `effort`).
     pub fn parse(s: &str) -> Result<ObjectiveKind> {
-        match s {
+        match s.trim().to_ascii_lowercase().as_str() {
             "itae" => Ok(ObjectiveKind::Itae),
             "effort" => Ok(ObjectiveKind::Effort),
             "constrained" => Ok(ObjectiveKind::Constrained),
@@ -62,6 +63,16 @@ impl ObjectiveKind {
         }
     }
 }
+
+/// The default limits of `constrained` are 0.8 times the chatter
+/// thresholds ([`crate::metrics::CHATTER_DU_RMS`],
+/// [`crate::metrics::CHATTER_SATURATION`]): a static penalty's optimum sits
+/// on its limit, a hair to either side, so limits at the thresholds
+/// themselves leave about half the tuned controllers just past them; the
+/// margin makes a tuned controller clear the deployability check.
+pub const DEFAULT_MAX_DU_RMS: f64 = 0.04;
+/// See [`DEFAULT_MAX_DU_RMS`].
+pub const DEFAULT_MAX_SATURATION: f64 = 0.008;
 
 /// The objective and its weights and limits (the config's `[objective]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -88,8 +99,8 @@ impl Default for Objective {
             kind: ObjectiveKind::Itae,
             du_weight: 300.0,
             u_weight: 0.0,
-            max_du_rms: crate::metrics::CHATTER_DU_RMS,
-            max_saturation: crate::metrics::CHATTER_SATURATION,
+            max_du_rms: DEFAULT_MAX_DU_RMS,
+            max_saturation: DEFAULT_MAX_SATURATION,
             max_sync: 0.0,
             penalty: 1000.0,
         }
@@ -202,6 +213,17 @@ impl Objective {
 mod tests {
     use super::*;
 
+    #[test]
+    fn default_limits_sit_below_the_chatter_thresholds() {
+        let o = Objective::default();
+        let (du, sat) = (
+            crate::metrics::CHATTER_DU_RMS,
+            crate::metrics::CHATTER_SATURATION,
+        );
+        assert!((o.max_du_rms / du - 0.8).abs() < 1e-12 && o.max_du_rms < du);
+        assert!((o.max_saturation / sat - 0.8).abs() < 1e-12 && o.max_saturation < sat);
+    }
+
     fn sums(scale: f64) -> Sums {
         Sums {
             itae: [1.0, 2.0, 3.0, 4.0].map(|v| v * scale),
@@ -290,5 +312,9 @@ mod tests {
         };
         assert_eq!(o.validate().unwrap_err().field, "objective.max_saturation");
         assert!(ObjectiveKind::parse("efort").is_err());
+        assert_eq!(
+            ObjectiveKind::parse(" Effort").unwrap(),
+            ObjectiveKind::Effort
+        );
     }
 }

@@ -204,11 +204,11 @@ def sentences(
         )
     else:
         head = (
-            "None of the tuned controllers"
+            "None of the tuned controllers could"
             if len(bad) == len(rows)
             else f"{len(bad)} of the {len(rows)} tuned controllers ("
             + ", ".join(r["algorithm"] for r in bad)
-            + ")"
+            + ") could not"
         )
         du = [r["du_rms_worst"] for r in bad]
         sat = [r["saturation_worst"] for r in bad]
@@ -223,13 +223,14 @@ def sentences(
             )
         o = config.objective
         advice = {
-            "itae": "tune with --objective effort for gains a drive can take",
+            "itae": "tune with --objective constrained for gains a drive can take (effort "
+            "alone prices the chatter but can leave a contour above the limit)",
             "effort": f"the effort weight was too small: raise [objective].du_weight (now "
             f"{o.du_weight:g}) or use --objective constrained",
             "constrained": f"the penalty was too small: raise [objective].penalty (now "
             f"{o.penalty:g})",
         }[o.kind]
-        out.append(f"{head} could go to a drive as tuned: {why}; {advice} (docs/objectives.md).")
+        out.append(f"{head} go to a drive as tuned: {why}; {advice} (docs/objectives.md).")
     return out
 
 

@@ -42,10 +42,11 @@ impl Scenario {
         })
     }
 
-    /// The paper's contour `name` in the config's variant.
+    /// The paper's contour `name` (any case) in the config's variant; the
+    /// scenario carries the canonical lower-case name.
     pub fn named(name: &str, cfg: &Config) -> Result<Scenario> {
         let c = crate::contours::contour(name, cfg.contour_variant)?;
-        Scenario::new(name, &c, cfg)
+        Scenario::new(&name.trim().to_ascii_lowercase(), &c, cfg)
     }
 
     /// Samples of the reference.
