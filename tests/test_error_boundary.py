@@ -87,3 +87,206 @@ def test_a_contour_listed_twice_is_refused_as_run_files_refuse_it():
         g.evaluate(g.Params.paper("GWO"), contours=["star", "Star"], config=cfg)
     with pytest.raises(g.ContourError, match="listed twice"):
         g.tune("gwo", contours=["star", "star"], config=cfg, iterations=1, population=4)
+
+
+def _good_csv(path, n=2000, bom=False, crlf=False):
+    """`n` noise-free PRBS samples of the paper's X model (columns t, u, y)."""
+    from gantry_rs.identify import prbs
+
+    u = prbs(n)
+    y = g._core.open_loop([1.41e7], [1.0, 76.1, 144.73, 0.0], 1e-3, u)
+    nl = "\r\n" if crlf else "\n"
+    rows = [f"{k * 1e-3!r},{float(u[k])!r},{float(y[k])!r}" for k in range(n)]
+    text = nl.join(["t,u,y", *rows]) + nl
+    path.write_bytes((b"\xef\xbb\xbf" if bom else b"") + text.encode())
+    return path
+
+
+def _both(binary, *args, **kw):
+    """The same arguments on both command lines."""
+    return [
+        subprocess.run([*prog, *args], capture_output=True, text=True, timeout=120, **kw)
+        for prog in ([sys.executable, "-m", "gantry_rs"], [binary])
+    ]
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/zero"), reason="needs /dev/zero")
+def test_files_that_never_end_are_refused_at_once(binary, tmp_path):
+    """/dev/zero as data, config or --out grew memory at 1.4 GB/s and could
+    not be interrupted; a FIFO blocked; a directory failed late."""
+    good = _good_csv(tmp_path / "good.csv", n=200)
+    cases = [
+        (["identify", "/dev/zero"], "not a regular file"),
+        (["evaluate", "--preset", "paper:GWO", "--config", "/dev/zero"], "not a regular file"),
+        (["identify", str(good), "--out", "/dev/zero"], "not a regular file"),
+        (["identify", str(good), "--out", str(tmp_path)], "a directory"),
+        (["identify", str(tmp_path)], "a directory"),
+    ]
+    for args, said in cases:
+        for r in _both(binary, *args):
+            assert r.returncode == 2, (args, r.returncode, r.stderr)
+            assert said in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+    with pytest.raises(g.GantryError, match="not a regular file"):
+        g.identify("/dev/zero")
+    with pytest.raises(g.GantryError, match="not a regular file"):
+        g.identify_gantry("/dev/zero", good, good)
+    with pytest.raises(g.ConfigError, match="not a regular file"):
+        g._core.read_input("/dev/zero", "--config", "config")
+
+
+def test_both_sides_read_a_bom_and_crlf_csv_alike(binary, tmp_path):
+    """The binary refused a UTF-8 BOM CSV that Python accepted."""
+    plain = _good_csv(tmp_path / "plain.csv")
+    odd = _good_csv(tmp_path / "odd.csv", bom=True, crlf=True)
+    a, b = g.identify(plain), g.identify(odd)
+    assert a.tf.num == b.tf.num and a.tf.den == b.tf.den
+    outs = []
+    for f in (plain, odd):
+        r = subprocess.run([binary, "identify", str(f)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        outs.append([line for line in r.stdout.splitlines() if line.startswith(("num", "den"))])
+    assert outs[0] == outs[1]
+
+
+def test_bad_csv_content_is_one_line_naming_the_place(binary, tmp_path):
+    """Text past row 100, an empty file and a ten-megabyte header name: one
+    line each (the header name cut), on both sides."""
+    good = _good_csv(tmp_path / "good.csv", n=300)
+    lines = good.read_text().splitlines()
+    lines[250] = "0.249,abc,1.0"
+    late = tmp_path / "late.csv"
+    late.write_text("\n".join(lines) + "\n")
+    with pytest.raises(g.GantryError, match=r"line 251: column 'u': cannot read 'abc'"):
+        g.identify(late)
+    r = subprocess.run([binary, "identify", str(late)], capture_output=True, text=True)
+    assert r.returncode == 2 and "line 251" in r.stderr and '"abc"' in r.stderr, r.stderr
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    for r in _both(binary, "identify", str(empty)):
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    with pytest.raises(g.GantryError):
+        g.identify(empty)
+    wide = tmp_path / "wide.csv"
+    wide.write_text("x" * 10_000_000 + ",u,y\n0,1,2\n")
+    for r in _both(binary, "identify", str(wide)):
+        assert r.returncode == 2 and len(r.stderr) < 1000, len(r.stderr)
+        assert "10000000 characters" in r.stderr
+
+
+def test_identify_out_keeps_links_and_line_endings(binary, tmp_path):
+    """identify --out replaced a symlink with a regular file and rewrote a
+    CRLF run file with LF."""
+    import os
+
+    good = _good_csv(tmp_path / "good.csv", n=500)
+    real = tmp_path / "real.toml"
+    real.write_bytes(b'# my run file\r\nts = 0.001\r\n\r\n[optimizer]\r\nalgorithm = "pso"\r\n')
+    link = tmp_path / "link.toml"
+    os.symlink(real, link)
+    for r in _both(binary, "identify", str(good), "--out", str(link)):
+        assert r.returncode == 0, r.stderr
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    data = real.read_bytes()
+    assert b"[plant.x]\r\n" in data and b"# my run file\r\n" in data
+    assert data.count(b"\n") == data.count(b"\r\n"), data
+    import json
+
+    sim_json, _ = g._core.run_config_from_toml(data.decode())
+    assert json.loads(sim_json)["plant"]["x"]["den"][1] == pytest.approx(76.1, rel=1e-6)
+
+
+def test_writes_are_atomic_and_alike_on_both_sides(binary, tmp_path):
+    """Python's export wrote mode 0600 files and the binary 0644; a failed
+    write left a temporary file behind."""
+    import os
+    import stat
+
+    p, cfg = g.paper_case("GWO")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        e = g.export_controller(p, tmp_path / "py", config=cfg)
+    r = subprocess.run(
+        [binary, "export", "--preset", "paper:GWO", "--out", str(tmp_path / "bin")],
+        capture_output=True,
+    )
+    assert r.returncode == 0
+    mode_py = stat.S_IMODE(os.stat(e.source).st_mode)
+    mode_bin = stat.S_IMODE(os.stat(tmp_path / "bin" / "gantry_fofpid.c").st_mode)
+    assert mode_py == mode_bin
+    # A write that fails leaves neither the target nor a temporary file.
+    target = tmp_path / "no_such_dir" / "x.json"
+    with pytest.raises(OSError):
+        g._core.write_atomic(target, b"{}")
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    (sub / "x.json").mkdir()  # a directory where the file should go: the rename fails
+    with pytest.raises(OSError):
+        g._core.write_atomic(sub / "x.json", b"{}")
+    assert sorted(p.name for p in sub.iterdir()) == ["x.json"]
+
+
+def test_a_damaged_cached_study_run_is_run_again(tmp_path):
+    """A cached study run of `[]`, without history or with a 5-entry best
+    gave a traceback; it is run again, as a truncated one is."""
+    import json
+
+    args = ["reproduce", "--quick", "--algorithms", "gwo", "--scheduler", "inline"]
+    out = tmp_path / "study"
+    r = _run(*args, "--out", str(out), timeout=300)
+    assert r.returncode == 0, r.stderr
+    cached = out / "runs" / "gwo-seed0.json"
+    good = json.loads(cached.read_text())
+    damaged = [
+        "[]",
+        json.dumps({k: v for k, v in good.items() if k != "history"}),
+        json.dumps({**good, "best": good["best"][:5]}),
+        json.dumps({**good, "best": ["a"] * len(good["best"])}),
+        cached.read_text()[: len(cached.read_text()) // 2],
+    ]
+    for text in damaged:
+        cached.write_text(text)
+        r = _run(*args, "--out", str(out), timeout=300)
+        assert r.returncode == 0, (text[:80], r.stderr)
+        assert "skipping" not in r.stderr
+        assert json.loads(cached.read_text())["best"] == good["best"]
+
+
+def test_a_study_owns_its_output_directory(tmp_path):
+    """Two studies into one --out mixed (a 2-seed study's rank-sum table
+    and PSO controller beside a 1-seed GWO study's tables), and two
+    processes both wrote there."""
+    out = tmp_path / "study"
+    base = ["reproduce", "--quick", "--scheduler", "inline", "--out", str(out)]
+    r = _run(*base, "--seeds", "2", "--algorithms", "gwo,pso", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (out / "tables" / "ranksum_pvalues.csv").is_file()
+    assert (out / "controllers" / "pso" / "gantry_fofpid.c").is_file()
+    (out / "notes.txt").write_text("mine")
+    (out / "figures" / "mine.png").write_bytes(b"x")
+    r = _run(*base, "--seeds", "1", "--algorithms", "gwo", timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert not (out / "tables" / "ranksum_pvalues.csv").exists()
+    assert not (out / "controllers" / "pso").exists()
+    assert (out / "controllers" / "gwo" / "gantry_fofpid.c").is_file()
+    assert (out / "notes.txt").read_text() == "mine"  # not the study's: kept
+    assert (out / "figures" / "mine.png").is_file()
+    import json
+
+    listed = set(json.loads((out / "manifest.json").read_text())["files"])
+    written = {
+        p.relative_to(out).as_posix()
+        for p in out.rglob("*")
+        if p.is_file() and p.parts[len(out.parts)] not in ("runs",)
+    }
+    assert written - listed == {"notes.txt", "figures/mine.png", "manifest.json", ".gantry-rs.lock"}
+    # Another writer holds the directory: refused at once, naming it.
+    with g._core.OutputLock(out, "--out") as lock:
+        assert lock.held
+        r = _run(*base, "--seeds", "1", "--algorithms", "gwo", timeout=120)
+        assert r.returncode == 2 and "another process" in r.stderr, r.stderr
+        assert str(out) in r.stderr
+    assert not lock.held
+    r = _run(*base, "--seeds", "1", "--algorithms", "gwo", timeout=300)
+    assert r.returncode == 0, r.stderr

@@ -474,7 +474,7 @@ def test_the_shipped_sample_data_is_the_demo_and_fits_from_its_paths(tmp_path):
     for name in ("T_X", "T_MM", "T_MS", "T_SS", "T_SM", "differential velocity gain"):
         assert name in text
     assert len(repr(gi)) < 300
-    with pytest.raises(IdentificationError, match="master: no such file"):
+    with pytest.raises(IdentificationError, match="master: cannot read .*No such file"):
         identify_gantry(shipped[0], tmp_path / "none.csv", shipped[2], progress=False)
 
 

@@ -165,6 +165,64 @@ def test_cli_unreachable_scheduler_fails_fast_naming_it(tmp_path):
     assert address in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("address", ["foo", "inproc://x", "tcp://nohost", "udp://127.0.0.1:1"])
+def test_cli_scheduler_addresses_a_study_cannot_use_are_refused(tmp_path, address):
+    r = run_cli("reproduce", "--quick", "--scheduler", address, "--out", str(tmp_path), timeout=20)
+    assert r.returncode == 2, r
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--scheduler" in lines[0] and address in lines[0], r.stderr
+
+
+@pytest.mark.parametrize("behaviour", ["silent", "close", "junk"])
+def test_cli_a_listener_that_is_not_a_dask_scheduler_ends_in_one_line(tmp_path, behaviour):
+    """A plain server that accepts and never answers hung `reproduce` for
+    500 s; one that closes at once or sends junk gave a traceback."""
+    pytest.importorskip("distributed")
+    import socket
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(8)
+    port = srv.getsockname()[1]
+    held = []
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            if behaviour == "close":
+                c.close()
+            elif behaviour == "junk":
+                c.sendall(b"HTTP/1.0 200 OK\r\n\r\nhello" * 100)
+                held.append(c)
+            else:
+                held.append(c)
+
+    threading.Thread(target=serve, daemon=True).start()
+    code = (
+        "import sys\n"
+        "import gantry_rs.study.execution as ex\n"
+        "ex.CONNECT_TIMEOUT = 2.0\n"
+        "from gantry_rs.__main__ import main\n"
+        f"sys.exit(main(['reproduce', '--quick', '--scheduler', 'tcp://127.0.0.1:{port}', "
+        f"'--out', {str(tmp_path / 'o')!r}]))\n"
+    )
+    try:
+        r = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=120
+        )
+    finally:
+        srv.close()
+        for c in held:
+            c.close()
+    assert r.returncode == 2, r
+    assert "Traceback" not in r.stderr, r.stderr
+    assert f"tcp://127.0.0.1:{port}" in r.stderr.strip().splitlines()[-1], r.stderr
+
+
 def test_cli_scheduler_address_without_dask_says_what_to_install(tmp_path):
     """Only an address needs Dask: without it the command stops at once,
     naming the option and the extra to install."""

@@ -46,10 +46,9 @@ def _config(path: Optional[str], conventions: Optional[str], default: str = "spe
             'preset = "paper")'
         )
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = getattr(e, "strerror", None) or e
-        raise UsageError(f"--config: cannot read {path}: {reason}") from None
+        text = _core.read_input(path, "--config", "config")
+    except GantryError as e:
+        raise UsageError(str(e)) from None
     try:
         return SimConfig.from_toml(text)
     except GantryError as e:
@@ -64,17 +63,34 @@ def _output_dir(path: str) -> Path:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise UsageError(f"--out: cannot create {path}: {e.strerror or e}") from None
+    # One writer per output directory, until the command ends (main lets
+    # it go): a second process is told another one is writing there.
+    _LOCKS.append(_core.OutputLock(out, "--out"))
     return out
 
 
+#: The output directories' locks the running command holds.
+_LOCKS: List[Any] = []
+
+
+#: The Dask address schemes a study connects over (a TCP connection each).
+_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+
 def _check_scheduler(address: str, timeout: float = 5.0) -> None:
-    """Fail fast, naming the address, when a TCP scheduler does not answer
-    (Dask itself would retry for 30 s and then raise a traceback)."""
-    if address == "inline" or not address.startswith("tcp://"):
+    """Fail fast, naming the address, when it is not one a study can use or
+    nothing listens there (Dask itself would retry for 30 s and then raise a
+    traceback). A listener that is not a Dask scheduler is met by the
+    study's bounded handshake."""
+    if address == "inline":
         return
-    host, _, port = address[len("tcp://") :].rpartition(":")
-    if not host or not port.isdigit():
-        raise UsageError(f"--scheduler: expected tcp://host:port, got {address!r}")
+    scheme, sep, rest = address.partition("://")
+    host, _, port = rest.rpartition(":")
+    if not sep or scheme not in _SCHEMES or not host or not port.isdigit():
+        raise UsageError(
+            f"--scheduler: expected 'inline' or a Dask scheduler address "
+            f"({', '.join(s + '://host:port' for s in _SCHEMES)}), got {address[:200]!r}"
+        )
     if importlib.util.find_spec("distributed") is None:
         raise UsageError(
             f"--scheduler {address}: a Dask scheduler needs Dask, which is not installed: "
@@ -330,6 +346,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise UsageError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    cores = os.cpu_count() or 1
+    if args.workers > cores and args.scheduler is None:
+        # More processes than cores only share them (21 on two cores took
+        # 2.4 GB and 2.3 times as long): one per core.
+        print(
+            f"--workers {args.workers}: this machine has {cores} cores; using {cores}",
+            file=sys.stderr,
+        )
+        args.workers = cores
     config = _config(args.config, args.conventions, "paper")
     if args.tune_scales:
         config = config.replace(tune_scales=True)
@@ -631,7 +656,12 @@ def main(argv: Optional[List[str]] = None) -> int:
     # and keeps its traceback.
     prefix = f"gantry-rs {args.command}"
     try:
-        return commands[args.command](args)
+        try:
+            return commands[args.command](args)
+        finally:
+            for lock in _LOCKS:
+                lock.release()
+            _LOCKS.clear()
     except (UsageError, GantryError) as e:
         print(f"{prefix}: error: {e}", file=sys.stderr)
         return 2

@@ -1,6 +1,7 @@
 """Typed stubs of the Rust extension ``gantry_rs._core`` (internal API)."""
 
-from typing import Any, Callable, Dict, List, Optional, Tuple, final
+import os
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -60,6 +61,9 @@ __all__ = [
     "table4_reading",
     "MAX_THREADS",
     "identification_data_check",
+    "read_input",
+    "write_atomic",
+    "OutputLock",
     "reference",
     "rule_table",
     "run_config_from_toml",
@@ -126,6 +130,17 @@ MAX_THREADS: int
 
 def table4_reading(json: str) -> str: ...
 def identification_data_check(n: int, y: npt.NDArray[np.float64], when: str) -> None: ...
+def read_input(path: Union[str, os.PathLike[str]], field: str, kind: str) -> str:
+    """The text of a regular file, at most the cap of ``kind`` ("config" or
+    "data"), UTF-8 with a byte-order mark dropped; ConfigError naming
+    ``field`` otherwise."""
+    ...
+
+def write_atomic(path: Union[str, os.PathLike[str]], data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all (temporary file, fsync,
+    rename; removed on failure); OSError naming the path."""
+    ...
+
 def contour_definition(name: str, variant: str) -> _Curve: ...
 def reference(
     curve: Curve, sim: Optional[Simulator] = None
@@ -228,3 +243,16 @@ def cli_main(argv: List[str]) -> int: ...
 def set_plant_table(path: str, model: str, num: List[float], den: List[float]) -> None: ...
 
 PRESET_NAMES: List[str]
+
+@final
+class OutputLock:
+    """An exclusive lock on an output directory (its ``.gantry-rs.lock``),
+    held until :meth:`release`, the end of a ``with`` block or the process's
+    end; ConfigError naming ``field`` when another process holds it."""
+
+    def __new__(cls, dir: Union[str, os.PathLike[str]], field: str = "out") -> Self: ...
+    def release(self) -> None: ...
+    @property
+    def held(self) -> bool: ...
+    def __enter__(self) -> Self: ...
+    def __exit__(self, *args: Any) -> bool: ...

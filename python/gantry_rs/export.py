@@ -19,8 +19,6 @@ them on a recorded run.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,14 +79,7 @@ class ControllerExport:
 def _write(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` whole or not at all (a temporary file in the
     same directory, then a rename)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _core.write_atomic(path, text.encode("utf-8"))
 
 
 def export_controller(

@@ -210,6 +210,38 @@ def _structure(structure: str, n_poles: Optional[int], n_zeros: Optional[int], i
     return (int(np_), int(nz), bool(integ))
 
 
+def _read_csv(path: Path, name: str, numeric: Sequence[str]) -> Any:
+    """A CSV experiment as a Polars DataFrame, read through the core's input
+    layer (a regular file within the data cap, a byte-order mark dropped);
+    every refusal an :class:`IdentificationError` naming ``name``, the file
+    and, for a value of a ``numeric`` column that is not a number, its
+    column and line (the whole file is read to infer the types, so a text
+    value far down is found)."""
+    import polars as pl
+
+    try:
+        text = _core.read_input(path, name, "data")
+    except GantryError as e:
+        raise IdentificationError(str(e)) from None
+    try:
+        frame = pl.read_csv(text.encode(), infer_schema_length=None)
+    except Exception as e:  # polars raises several kinds on a bad file
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise IdentificationError(f"{name}: cannot read {path} as CSV: {first[:200]}") from None
+    if frame.height == 0:
+        raise IdentificationError(f"{name}: {path} has a header and no rows of data")
+    for col in [c for c in numeric if c in frame.columns]:
+        if not frame[col].dtype.is_numeric():
+            bad = frame[col].cast(pl.Float64, strict=False).is_null() & frame[col].is_not_null()
+            k = int(bad.arg_max() or 0) if bool(bad.any()) else 0
+            value = str(frame[col][k])
+            raise IdentificationError(
+                f"{name}: {path} line {k + 2}: column {col[:60]!r}: cannot read "
+                f"{value[:60]!r} as a number"
+            )
+    return frame
+
+
 def _as_1d(v: Any, name: str) -> np.ndarray:
     try:
         a = np.asarray(v, dtype=float)
@@ -538,13 +570,8 @@ def _data(t: Any, u: Any, y: Any, columns: Optional[Mapping[str, str]]):
     if u is None and y is None:
         names = {"t": "t", "u": "u", "y": "y", **dict(columns or {})}
         frame = t
-        if isinstance(frame, (str, Path)):
-            import polars as pl
-
-            p = Path(frame)
-            if not p.is_file():
-                raise IdentificationError(f"t: no such file {p}")
-            frame = pl.read_csv(p)
+        if isinstance(frame, (str, os.PathLike)):
+            frame = _read_csv(Path(frame), "t", [names[k] for k in ("t", "u", "y")])
         cols = getattr(frame, "columns", None)
         if cols is None:
             raise IdentificationError(
@@ -649,15 +676,7 @@ def identify_gantry(
 
     def load(exp: Any, name: str) -> Any:
         if isinstance(exp, (str, os.PathLike)):
-            import polars as pl
-
-            p = Path(exp)
-            if not p.is_file():
-                raise IdentificationError(f"{name}: no such file {p}")
-            try:
-                return pl.read_csv(p)
-            except Exception as e:  # polars raises several kinds on a bad file
-                raise IdentificationError(f"{name}: cannot read {p} as CSV: {e}") from None
+            return _read_csv(Path(exp), name, ("t", "u", "y", "y_m", "y_s"))
         return exp
 
     x, master, slave = load(x, "x"), load(master, "master"), load(slave, "slave")

@@ -70,7 +70,7 @@ def load_run(path: Union[str, Path]) -> TuningRun:
     if not cfg_file.is_file():
         raise ConfigError(f"dir: {p} is not a run directory (no config.toml)")
     sim_json, opt_json = _read(
-        cfg_file, lambda f: _core.run_config_from_toml(f.read_text(encoding="utf-8"))
+        cfg_file, lambda f: _core.run_config_from_toml(_core.read_input(f, f.name, "config"))
     )
     config = SimConfig.from_dict(json.loads(sim_json))
     optimizer = json.loads(opt_json)
@@ -117,7 +117,7 @@ def _csv_with(columns: Sequence[str]) -> Callable[[Path], pl.DataFrame]:
     """A reader of a CSV file that must hold ``columns``."""
 
     def read(file: Path) -> pl.DataFrame:
-        t = pl.read_csv(file)
+        t = pl.read_csv(_core.read_input(file, file.name, "data").encode())
         missing = [c for c in columns if c not in t.columns]
         if missing:
             raise ConfigError(f"missing column {missing[0]!r} (has {', '.join(t.columns)})")
@@ -133,7 +133,7 @@ _read_trace = _csv_with(TRACE_COLUMNS)
 def _read_best(
     file: Path, config: SimConfig
 ) -> Tuple[Params, SimConfig, float, pl.DataFrame, Dict[str, Any]]:
-    doc = json.loads(file.read_text(encoding="utf-8"))
+    doc = json.loads(_core.read_input(file, file.name, "config"))
     if not isinstance(doc, dict):
         raise ConfigError(f"expected a JSON object, got {type(doc).__name__}")
     params = doc.pop("params")

@@ -793,6 +793,14 @@ fn export(
         eprintln!("warning: exporting a {why}");
     }
     std::fs::create_dir_all(out).map_err(|e| io(e, out))?;
+    // One writer at a time (held until the files are written).
+    let _lock = crate::rundir::RunLock::take_file(
+        &RunDir {
+            path: out.to_path_buf(),
+        },
+        crate::rundir::OUTPUT_LOCK,
+        "--out",
+    )?;
     for (file, text) in [
         (format!("{name}.h"), &e.header),
         (format!("{name}.c"), &e.source),
@@ -808,7 +816,7 @@ fn export(
 
 /// The named columns of a CSV file with a header line, as numbers.
 fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, Fail> {
-    let text = read_text(path, "data")?;
+    let text = crate::input::read_data(path, "data")?;
     let mut lines = text
         .lines()
         .enumerate()
@@ -820,15 +828,19 @@ fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, Fail> {
         .split(',')
         .map(|h| h.trim().trim_matches('"').to_string())
         .collect();
+    let cut = crate::input::cut;
     let mut idx = Vec::new();
     for (key, n) in ["t", "u", "y"].iter().zip(names) {
         match head.iter().position(|h| h == n) {
             Some(i) => idx.push(i),
             None => {
+                let shown: Vec<String> = head.iter().take(8).map(|h| cut(h)).collect();
+                let more = if head.len() > 8 { ", ..." } else { "" };
                 return Err(Fail::Usage(format!(
-                    "--columns: {key}: no column {n:?} in {}; the data has {head:?}",
+                    "--columns: {key}: no column {:?} in {}; the data has {shown:?}{more}",
+                    cut(n),
                     path.display()
-                )))
+                )));
             }
         }
     }
@@ -839,10 +851,11 @@ fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, Fail> {
             let cell = cells.get(i).copied().unwrap_or("");
             let v: f64 = cell.trim_matches('"').parse().map_err(|_| {
                 Fail::Usage(format!(
-                    "data: {} line {}: column {:?}: cannot read {cell:?} as a number",
+                    "data: {} line {}: column {:?}: cannot read {:?} as a number",
                     path.display(),
                     k + 1,
-                    names[c]
+                    cut(names[c]),
+                    cut(cell)
                 ))
             })?;
             cols[c].push(v);

@@ -14,6 +14,7 @@ pub mod export;
 pub mod fractional;
 pub mod fuzzy;
 pub mod identify;
+pub mod input;
 pub mod metrics;
 pub mod nurbs;
 pub mod objective;

@@ -670,6 +670,76 @@ fn chatter_reason(du_rms: [f64; 3], saturation: f64) -> Option<String> {
     crate::metrics::chatter_reason(du_rms, saturation)
 }
 
+/// The text of a file through the core's input layer (`input.rs`): a
+/// regular file, at most the cap of its `kind` ("config": run files,
+/// configs, checkpoints, parameters; "data": experiment CSVs), UTF-8 with a
+/// byte-order mark dropped; refusals are `ConfigError`s naming `field`.
+#[pyfunction]
+fn read_input(py: Python<'_>, path: std::path::PathBuf, field: &str, kind: &str) -> Res<String> {
+    let cap = match kind {
+        "config" => crate::input::MAX_CONFIG_BYTES,
+        "data" => crate::input::MAX_DATA_BYTES,
+        other => {
+            return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                "kind: \"config\" or \"data\", got {other:?}"
+            )))
+        }
+    };
+    py.detach(|| crate::input::read_text_capped(&path, field, cap))
+        .map_err(to_py)
+}
+
+/// An exclusive lock on an output directory (`rundir::RunLock`: its
+/// `.gantry-rs.lock` file), held until `release()`, the end of a `with`
+/// block or the process's end, however it ends. Taking it while another
+/// process holds it raises `ConfigError` naming `field`.
+#[pyclass(module = "gantry_rs._core")]
+struct OutputLock {
+    lock: Option<crate::rundir::RunLock>,
+}
+
+#[pymethods]
+impl OutputLock {
+    #[new]
+    #[pyo3(signature = (dir, field = "out"))]
+    fn new(dir: std::path::PathBuf, field: &str) -> Res<Self> {
+        let rd = crate::rundir::RunDir { path: dir };
+        let lock = crate::rundir::RunLock::take_file(&rd, crate::rundir::OUTPUT_LOCK, field)
+            .map_err(to_py)?;
+        Ok(OutputLock { lock: Some(lock) })
+    }
+
+    /// Let the lock go (again: nothing).
+    fn release(&mut self) {
+        self.lock = None;
+    }
+
+    /// Whether it is still held.
+    #[getter]
+    fn held(&self) -> bool {
+        self.lock.is_some()
+    }
+
+    fn __enter__(slf: PyRef<'_, Self>) -> PyRef<'_, Self> {
+        slf
+    }
+
+    #[pyo3(signature = (*_args))]
+    fn __exit__(&mut self, _args: &Bound<'_, pyo3::types::PyTuple>) -> bool {
+        self.lock = None;
+        false
+    }
+}
+
+/// Write `data` to `path` whole or not at all (`rundir::write_atomic`: a
+/// temporary file beside it, fsync, rename; removed on failure): the one
+/// atomic writer of every file the package writes.
+#[pyfunction]
+fn write_atomic(py: Python<'_>, path: std::path::PathBuf, data: &[u8]) -> Res<()> {
+    py.detach(|| crate::rundir::write_atomic(&path, data))
+        .map_err(|e| to_py(Error::io(&path, e)))
+}
+
 /// The identification's refusals of data it cannot use (`identify::check_length`
 /// and `check_output`), for the Python fitter: `n` samples, output `y`.
 #[pyfunction]
@@ -1320,6 +1390,9 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(table4_reading, m)?)?;
     m.add("MAX_THREADS", MAX_THREADS)?;
     m.add_function(wrap_pyfunction!(identification_data_check, m)?)?;
+    m.add_function(wrap_pyfunction!(read_input, m)?)?;
+    m.add_function(wrap_pyfunction!(write_atomic, m)?)?;
+    m.add_class::<OutputLock>()?;
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(contour_definition, m)?)?;
     m.add_class::<PySimulator>()?;

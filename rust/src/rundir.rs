@@ -206,22 +206,31 @@ impl RunConfig {
 }
 
 pub fn read_text(path: &Path, field: &str) -> Result<String> {
-    fs::read_to_string(path)
-        .map_err(|e| Error::config(field, format!("cannot read {}: {e}", path.display())))
+    crate::input::read_text(path, field)
 }
 
 /// Write `data` to `path` atomically: a temporary file in the same
 /// directory, fsync, rename over the target, fsync the directory.
+/// On failure (a full disk, say) the temporary file is removed and the
+/// target is as it was. The file's mode is the process's default (0644
+/// under the usual umask), on every path that writes through here.
 pub fn write_atomic(path: &Path, data: &[u8]) -> std::io::Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
     let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
     let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-    {
+    let written = (|| {
         let mut f = fs::File::create(&tmp)?;
         f.write_all(data)?;
         f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if let Err(e) = written {
+        let _ = fs::remove_file(&tmp);
+        return Err(e);
     }
-    fs::rename(&tmp, path)?;
     if let Ok(d) = fs::File::open(dir) {
         let _ = d.sync_all();
     }
@@ -299,10 +308,32 @@ pub fn set_plant_table(path: &Path, model: &str, num: &[f64], den: &[f64]) -> Re
     }
     let table = format!("[plant.{model}]\nnum = {num:?}\nden = {den:?}\n");
     let where_ = path.display().to_string();
-    let text = match fs::read_to_string(path) {
-        Ok(old) => with_table(&old, &format!("plant.{model}"), &table),
+    // A link is followed: its target is the run file, and stays one.
+    let target = match fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => fs::canonicalize(path).map_err(|e| {
+            Error::config(
+                where_.clone(),
+                format!("a link to nothing that can be read ({e})"),
+            )
+        })?,
+        _ => path.to_path_buf(),
+    };
+    let text = match fs::symlink_metadata(&target) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => table,
-        Err(e) => return Err(Error::config(where_, format!("cannot read it: {e}"))),
+        _ => {
+            let old = crate::input::read_text(&target, "run file")?;
+            let merged = with_table(
+                &old.replace("\r\n", "\n"),
+                &format!("plant.{model}"),
+                &table,
+            );
+            // A file written with CRLF keeps its line endings.
+            if old.contains("\r\n") {
+                merged.replace('\n', "\r\n")
+            } else {
+                merged
+            }
+        }
     };
     RunConfig::from_toml(&text).map_err(|e| {
         Error::config(
@@ -312,7 +343,7 @@ pub fn set_plant_table(path: &Path, model: &str, num: &[f64], den: &[f64]) -> Re
             ),
         )
     })?;
-    write_atomic(path, text.as_bytes())
+    write_atomic(&target, text.as_bytes())
         .map_err(|e| Error::config(where_, format!("cannot write it: {e}")))
 }
 
@@ -482,10 +513,21 @@ pub struct RunLock {
 /// The lock file of a run directory.
 pub const LOCK: &str = "run.lock";
 
+/// The lock file of the other output directories (a study's, a
+/// calibration's, an export's).
+pub const OUTPUT_LOCK: &str = ".gantry-rs.lock";
+
 impl RunLock {
     /// Take the lock of `dir`, or say that another process holds it.
     pub fn take(dir: &RunDir) -> Result<RunLock> {
-        let path = dir.file(LOCK);
+        RunLock::take_file(dir, LOCK, "out")
+    }
+
+    /// Take the lock file `name` in `dir` (created if missing; the
+    /// directory must exist); a holder elsewhere is named in an error of
+    /// `field`.
+    pub fn take_file(dir: &RunDir, name: &str, field: &str) -> Result<RunLock> {
+        let path = dir.file(name);
         let file = fs::OpenOptions::new()
             .create(true)
             .truncate(false)
@@ -495,7 +537,7 @@ impl RunLock {
         match file.try_lock() {
             Ok(()) => Ok(RunLock { _file: file }),
             Err(fs::TryLockError::WouldBlock) => Err(Error::config(
-                "out",
+                field,
                 format!(
                     "{} is being written by another process; wait for it to end or \
                      choose another directory",
@@ -513,7 +555,7 @@ impl DiskRun {
     pub fn create(config: RunConfig, out: &Path) -> Result<DiskRun> {
         // A directory with files that are not a run of ours is a user's:
         // never write over it.
-        let ours = fs::read_to_string(out.join("config.toml"))
+        let ours = crate::input::read_text(&out.join("config.toml"), "config.toml")
             .map(|t| t.starts_with(CONFIG_HEADER))
             .unwrap_or(false);
         let empty = fs::read_dir(out).map_or(true, |d| {

@@ -221,7 +221,48 @@ def write_report(
     md_path.write_text(_markdown(doc), encoding="utf-8")
     html_path = out / "report.html"
     html_path.write_text(_html(doc, out), encoding="utf-8")
+    written = [out / "study.json", md_path, html_path, *fig_paths.values()]
+    written += [tabs / f"{name}.{ext}" for name in tables for ext in ("csv", "md")]
+    for e in exports.values():
+        written += [e.header, e.source, e.description, e.replay]
+    _replace_manifest(out, written)
     return Report(tables, list(fig_paths.values()), html_path, md_path, controllers, said)
+
+
+#: The list of files the last report wrote into its output directory.
+MANIFEST = "manifest.json"
+
+
+def _replace_manifest(out: Path, written: List[Path]) -> None:
+    """Record the files this report wrote, and remove those an earlier
+    report into the same directory wrote and this one did not (a 2-seed
+    study's rank-sum table beside a 1-seed study's tables). Files no
+    manifest lists (the user's, the runs' cache) are never touched."""
+    rel = sorted({p.relative_to(out).as_posix() for p in written})
+    old: List[str] = []
+    try:
+        doc = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+        if isinstance(doc, dict) and isinstance(doc.get("files"), list):
+            old = [f for f in doc["files"] if isinstance(f, str)]
+    except (OSError, ValueError):
+        pass
+    keep = set(rel)
+    for f in old:
+        p = out / f
+        # Only a plain relative path inside the directory, never a link out.
+        if f in keep or ".." in Path(f).parts or Path(f).is_absolute():
+            continue
+        if p.is_file() and not p.is_symlink():
+            p.unlink()
+            # A directory it leaves empty (controllers/pso) goes too.
+            for d in p.parents:
+                if d == out or not d.is_relative_to(out):
+                    break
+                try:
+                    d.rmdir()
+                except OSError:
+                    break
+    _core.write_atomic(out / MANIFEST, json.dumps({"files": rel}, indent=1).encode("utf-8"))
 
 
 def _fitness_label(cfg: Any) -> str:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import concurrent.futures
 import contextlib
 import json
+import math
 import multiprocessing
 import signal
 import sys
@@ -19,6 +20,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple, Union
 
+from .. import _core
+from .._core import GantryError
 from .._progress import Bar
 from ..config import SimConfig
 from ..params import _DIM
@@ -160,20 +163,34 @@ def _load_cached(out: Path, task: Dict[str, Any]) -> Optional[RunResult]:
     if not p.is_file():
         return None
     try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        d = json.loads(_core.read_input(p, p.name, "config"))
+    except (GantryError, ValueError):
         return None
-    if d.get("key") != task["key"]:
+    if not isinstance(d, dict) or d.get("key") != task["key"]:
         return None
-    return RunResult.from_dict(d)
+    try:
+        r = RunResult.from_dict(d)
+        dim = SimConfig.from_toml(task["config"]).dim
+        ok = (
+            isinstance(r.best, list)
+            and len(r.best) == dim
+            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in r.best)
+            and isinstance(r.fitness, (int, float))
+            and isinstance(r.history, dict)
+            and all(isinstance(v, list) for v in r.history.values())
+            and isinstance(r.evaluations, int)
+        )
+    except (KeyError, TypeError, GantryError):
+        ok = False
+    # A damaged record (edited, or from another version) is run again, as a
+    # missing or truncated one is.
+    return r if ok else None
 
 
 def _save(out: Path, task: Dict[str, Any], result: Dict[str, Any]) -> None:
     p = _result_path(out, task)
     p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result), encoding="utf-8")
-    tmp.replace(p)
+    _core.write_atomic(p, json.dumps(result).encode("utf-8"))
 
 
 @dataclass
@@ -428,10 +445,45 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
         listener.join(1.0)
 
 
+#: Seconds a Dask scheduler has to complete its handshake.
+CONNECT_TIMEOUT = 20.0
+
+
+def _connect(Client: Any, address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
+    """A Dask client of the scheduler at ``address``, or ``ConnectionError``
+    naming it. The connection is made on a helper thread with a deadline: a
+    listener that is not a Dask scheduler (a web server, say) accepts the
+    connection and then never answers, and Dask's own handshake waited for
+    it without end."""
+    box: Dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(address, timeout=timeout)
+        except BaseException as e:  # noqa: BLE001 - reported to the caller
+            box["error"] = e
+
+    th = threading.Thread(target=connect, name="gantry-rs-dask-connect", daemon=True)
+    th.start()
+    th.join(timeout + 5.0)
+    if th.is_alive():
+        raise ConnectionError(
+            f"--scheduler: {address} accepted a connection but did not answer as a Dask "
+            f"scheduler within {timeout + 5.0:.0f} s"
+        )
+    if "error" in box:
+        e = box["error"]
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ConnectionError(
+            f"--scheduler: cannot use {address} as a Dask scheduler: {first[:200]}"
+        ) from None
+    return box["client"]
+
+
 def _run_dask(todo, scheduler, report, failed, log) -> None:
     dd = _dask()
     Client, as_completed = dd.Client, dd.as_completed
-    client = Client(scheduler)
+    client = _connect(Client, scheduler)
     tty = sys.stderr.isatty()
     status: Dict[str, str] = {}
 
