@@ -290,3 +290,89 @@ def test_a_study_owns_its_output_directory(tmp_path):
     assert not lock.held
     r = _run(*base, "--seeds", "1", "--algorithms", "gwo", timeout=300)
     assert r.returncode == 0, r.stderr
+
+
+def test_numbers_too_large_or_not_numbers_are_named():
+    """10**400 in a parameter vector raised a bare OverflowError."""
+    with pytest.raises(g.ParamsError, match=r"x\.ke: too large for a float"):
+        g.evaluate([10**400] * 18, contours=["circle"])
+    with pytest.raises(g.ParamsError, match=r"params\[1\] ys\.lambda: must be a number"):
+        g.evaluate([[1.0] * 18, [1.0] * 17 + ["abc"]], contours=["circle"])
+    with pytest.raises(g.ParamsError, match=r"x\.ke: too large"):
+        g.Params.from_vector([10**400] * 18)
+    with pytest.raises(g.GantryError, match="threads: must be >= 1, got -1"):
+        g.evaluate(np.ones((2, 18)), contours=["circle"], threads=-1)
+
+
+def test_run_directories_that_cannot_be_used_say_why(binary, tmp_path):
+    """A dangling link as --out said "File exists"; a run killed before its
+    first checkpoint gave only "cannot read checkpoint.json"; an empty config.toml loaded
+    as the defaults and a best.json fitness of "abc" passed through."""
+    import json
+    import os
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(
+        'duration = 1.0\n[optimizer]\nalgorithm = "gwo"\niterations = 2\ncontours = ["star"]\n'
+        "[optimizer.settings]\npopulation = 4\n"
+    )
+    link = tmp_path / "dangling"
+    os.symlink(tmp_path / "nowhere", link)
+    r = subprocess.run(
+        [binary, "tune", "--config", str(cfg), "--out", str(link)], capture_output=True, text=True
+    )
+    assert r.returncode == 2 and "link to nothing" in r.stderr, r.stderr
+
+    # Killed before its first checkpoint: the directory has a config and no checkpoint.
+    run = tmp_path / "run"
+    r = subprocess.run(
+        [binary, "tune", "--config", str(cfg), "--out", str(run)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    (run / "checkpoint.json").unlink()
+    r = subprocess.run([binary, "resume", str(run)], capture_output=True, text=True)
+    assert r.returncode == 2 and "before its first checkpoint" in r.stderr, r.stderr
+    assert f"--out {run}" in r.stderr
+    # ... and the tune it names starts it again.
+    r = subprocess.run(
+        [binary, "tune", "--config", str(run / "config.toml"), "--out", str(run)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 0, r.stderr
+
+    loaded = g.load_run(run)
+    best = json.loads((run / "best.json").read_text())
+    assert loaded.fitness == best["fitness"]
+    (run / "best.json").write_text(json.dumps({**best, "fitness": "abc"}))
+    with pytest.raises(g.ConfigError, match="fitness: must be a number"):
+        g.load_run(run)
+    (run / "best.json").write_text(json.dumps(best))
+    (run / "config.toml").write_text("")
+    with pytest.raises(g.ConfigError, match="config.toml.*empty"):
+        g.load_run(run)
+
+
+def test_calibrate_and_tune_robust_check_their_arguments_first():
+    """calibrate(zoom=...) was checked after its global search; junk gains
+    or candidates gave AttributeError; a bad plant key gave TypeError."""
+    import time
+
+    from gantry_rs.calibration import calibrate
+    from gantry_rs.paper import TABLE5
+
+    gains = {"GWO": g.Params.paper("GWO")}
+    t0 = time.monotonic()
+    with pytest.raises(g.ConfigError, match="zoom"):
+        calibrate(gains, TABLE5, zoom=(0.5, -1.0), iterations=50, population=20)
+    with pytest.raises(g.ConfigError, match="zoom"):
+        calibrate(gains, TABLE5, zoom=("wide",))
+    assert time.monotonic() - t0 < 10  # refused before any search
+    with pytest.raises(g.ConfigError, match=r"gains\['GWO'\]: need Params"):
+        calibrate({"GWO": [1.0] * 18}, TABLE5)
+    with pytest.raises(g.ConfigError, match="gains: need a mapping"):
+        calibrate([1, 2, 3], TABLE5)
+    with pytest.raises(g.ConfigError, match=r"candidates\[0\]: need a Hypothesis"):
+        calibrate(gains, TABLE5, candidates=["paper"])
+    with pytest.raises(g.ConfigError, match=r"plants\[0\]\.xx: unknown model"):
+        g.tune_robust("gwo", [{"xx": None}], contours=["circle"], iterations=1, population=4)

@@ -619,14 +619,28 @@ def calibrate(
         raise ConfigError(f"log10_bounds: need finite lower < upper, got {log10_bounds!r}")
     if isinstance(restarts, bool) or not isinstance(restarts, int) or restarts < 1:
         raise ConfigError(f"restarts: must be an integer >= 1, got {restarts!r}")
+    try:
+        zoom = tuple(float(w) for w in zoom)
+    except (TypeError, ValueError):
+        raise ConfigError(f"zoom: need half-widths in decades, got {zoom!r}") from None
+    if not all(math.isfinite(w) and w > 0 for w in zoom):
+        raise ConfigError(f"zoom: each half-width must be finite and > 0, got {zoom!r}")
     cfg = resolve_config(config)
+    if not isinstance(gains, Mapping):
+        raise ConfigError(f"gains: need a mapping of algorithm name to Params, got {gains!r:.80}")
     gains = dict(gains)
+    for name, p in gains.items():
+        if not isinstance(p, Params):
+            raise ConfigError(f"gains[{name!r}]: need Params, got {type(p).__name__}")
     algs = list(gains)
     t_train = _targets_array(targets, algs, train)
     t_held = _targets_array(targets, algs, held_out) if held_out else None
     cands = list(candidates) if candidates is not None else hypotheses()
     if not cands:
         raise ConfigError("candidates: need at least one hypothesis")
+    for i, h in enumerate(cands):
+        if not isinstance(h, Hypothesis):
+            raise ConfigError(f"candidates[{i}]: need a Hypothesis, got {type(h).__name__}")
     fits = []
     bar = _Bar(len(cands), (restarts + len(zoom)) * population * (iterations + 1), progress)
     for n, h in enumerate(cands):

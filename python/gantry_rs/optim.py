@@ -24,7 +24,7 @@ from . import _core
 from ._core import ConfigError, ParamsError
 from .config import Objective, SimConfig, _check_finite, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
-from .params import _DIM, _SCALE_ENTRIES, BOUNDS, Params
+from .params import _DIM, _SCALE_ENTRIES, BOUNDS, Params, float_array
 from .results import _contours, evaluate
 
 __all__ = [
@@ -159,7 +159,7 @@ def _check_budget(
 def _initial(initial: Any, dim: int) -> Optional[np.ndarray]:
     if initial is None:
         return None
-    a = np.ascontiguousarray(np.asarray(initial, dtype=float))
+    a = np.ascontiguousarray(float_array(initial, "initial"))
     if a.ndim != 2 or a.shape[1] != dim:
         raise ParamsError(f"initial: expected shape (rows, {dim}), got {a.shape}")
     return a
@@ -213,7 +213,7 @@ def split_vector(
     tuning), with ``tune_scales`` off, and the rest becomes the Params.
     """
     cfg = resolve_config(config)
-    v = np.asarray(x, dtype=float)
+    v = float_array(x)
     if v.ndim != 1 or (cfg.tune_scales and v.shape[0] != cfg.dim):
         raise ParamsError(
             f"params: need a vector of {cfg.dim} values ({', '.join(cfg.parameter_names[-3:])} "
@@ -822,6 +822,9 @@ def tune_robust(
     configs = []
     for i, p in enumerate(plants):
         if isinstance(p, Mapping):
+            unknown = [k for k in p if k not in ("x", "mm", "ms", "ss", "sm")]
+            if unknown:
+                raise ConfigError(f"plants[{i}].{unknown[0]}: unknown model (x, mm, ms, ss or sm)")
             p = Plant(**p)
         if not isinstance(p, Plant):
             raise ConfigError(f"plants[{i}]: expected a Plant or a dict, got {type(p).__name__}")

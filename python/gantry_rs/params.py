@@ -47,20 +47,51 @@ def _gain_attr(name: str) -> str:
     return "lambda_" if name == "lambda" else name
 
 
-def _first_non_number(v: Any) -> str:
-    """The message for a vector that numpy cannot read as floats."""
+def _first_non_number(v: Any, field: str = "params") -> str:
+    """The message for a vector (or a 2-D population, rows first) that numpy
+    cannot read as floats: the first entry that is not a number, or is an
+    integer too large for a float, by name (``x.ke``; ``params[3] x.ke`` in
+    a population)."""
     try:
         items = list(v)
     except TypeError:
-        return f"params: need a sequence of numbers, got {type(v).__name__}"
+        return f"{field}: need a sequence of numbers, got {type(v).__name__}"
     names = Params.names(with_kc=True)
-    for i, x in enumerate(items):
+
+    def bad(x: Any) -> Optional[str]:
         try:
             float(x)
+        except OverflowError:
+            return f"too large for a float (an integer of {len(str(x))} digits)"
         except (TypeError, ValueError):
-            name = names[i] if i < len(names) else f"params[{i}]"
-            return f"{name}: must be a number, got {x!r}"
-    return f"params: need a flat vector of numbers, got {v!r}"
+            shown = repr(x)
+            return f"must be a number, got {shown[:60]}{'...' if len(shown) > 60 else ''}"
+        return None
+
+    def label(j: int) -> str:
+        return names[j] if j < len(names) else f"{field}[{j}]"
+
+    for i, x in enumerate(items):
+        if isinstance(x, (list, tuple, np.ndarray)):
+            for j, y in enumerate(x):
+                why = bad(y)
+                if why:
+                    return f"{field}[{i}] {label(j)}: {why}"
+            continue
+        why = bad(x)
+        if why:
+            return f"{label(i)}: {why}"
+    return f"{field}: need a flat vector of numbers, got {repr(v)[:80]}"
+
+
+def float_array(v: Any, field: str = "params") -> np.ndarray:
+    """``v`` as a float array, or a :class:`ParamsError` naming the first
+    entry that is not a number (numpy's ``OverflowError`` and ``ValueError``
+    name nothing)."""
+    try:
+        return np.asarray(v, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ParamsError(_first_non_number(v, field)) from None
 
 
 @dataclass(frozen=True)
@@ -127,10 +158,7 @@ class Params:
     @classmethod
     def from_vector(cls, v: Sequence[float], check_bounds: bool = True) -> Params:
         """From the flat vector (18 values, or 19 with ``kc``)."""
-        try:
-            arr = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            raise ParamsError(_first_non_number(v)) from None
+        arr = float_array(v)
         if arr.ndim != 1 or arr.shape[0] not in (_DIM, _DIM + 1):
             raise ParamsError(
                 f"params: need a vector of {_DIM} values ({_DIM + 1} with kc), "

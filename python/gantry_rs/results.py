@@ -12,7 +12,7 @@ from . import _core
 from ._core import ContourError, ParamsError
 from .config import SimConfig, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
-from .params import _DIM, _SCALE_ENTRIES, Params
+from .params import _DIM, _SCALE_ENTRIES, Params, float_array
 
 __all__ = [
     "SimResult",
@@ -140,7 +140,7 @@ def _params_vector(params: ParamsLike) -> np.ndarray:
     nine log10 scales (a tuned vector, which runs under its own scales)."""
     if isinstance(params, Params):
         return params.to_vector()
-    arr = np.asarray(params, dtype=float)
+    arr = float_array(params)
     dims = [_DIM, _DIM + 1, _DIM + _SCALE_ENTRIES, _DIM + _SCALE_ENTRIES + 1]
     if arr.ndim != 1 or arr.shape[0] not in dims:
         want = " or ".join(map(str, dims))

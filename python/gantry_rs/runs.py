@@ -69,9 +69,7 @@ def load_run(path: Union[str, Path]) -> TuningRun:
     cfg_file = p / "config.toml"
     if not cfg_file.is_file():
         raise ConfigError(f"dir: {p} is not a run directory (no config.toml)")
-    sim_json, opt_json = _read(
-        cfg_file, lambda f: _core.run_config_from_toml(_core.read_input(f, f.name, "config"))
-    )
+    sim_json, opt_json = _read(cfg_file, _read_config)
     config = SimConfig.from_dict(json.loads(sim_json))
     optimizer = json.loads(opt_json)
     hist_file = p / "history.csv"
@@ -96,6 +94,19 @@ def load_run(path: Union[str, Path]) -> TuningRun:
         info=info,
         best_config=best_config,
     )
+
+
+def _read_config(file: Path) -> Tuple[str, str]:
+    """A run directory's config.toml, which its run wrote whole: an empty or
+    foreign one is damage, not the defaults (a partial run file elsewhere
+    fills in defaults; this one never needs to)."""
+    text = _core.read_input(file, file.name, "config")
+    if not text.strip():
+        raise ConfigError("empty (damaged: a run writes its whole config here)")
+    if "[optimizer]" not in text:
+        raise ConfigError("no [optimizer] table (not the config a run wrote)")
+    sim_json, opt_json = _core.run_config_from_toml(text)
+    return sim_json, opt_json
 
 
 def _read(file: Path, parse: Callable[[Path], T]) -> T:
@@ -148,6 +159,13 @@ def _read_best(
     else:
         best, best_config = Params.from_dict(params, check_bounds=False), config
     fitness = doc.pop("fitness")
+    if fitness in ("nan", "inf", "-inf"):
+        fitness = float(fitness)  # how the writer stores a non-finite fitness
+    if isinstance(fitness, bool) or not isinstance(fitness, (int, float)):
+        raise ConfigError(f"fitness: must be a number, got {str(fitness)[:60]!r}")
+    fitness = float(fitness)
     per = doc.pop("metrics")
+    if not isinstance(per, dict):
+        raise ConfigError(f"metrics: expected an object by contour, got {type(per).__name__}")
     metrics = pl.DataFrame([{"contour": name, **m} for name, m in per.items()])
     return best, best_config, fitness, metrics, doc

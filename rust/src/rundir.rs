@@ -438,6 +438,18 @@ impl RunDir {
     /// (config.toml as it is now): an edited config.toml is refused, naming
     /// the first field that changed.
     pub fn read_checkpoint(&self, config: &RunConfig) -> Result<Run> {
+        if !self.file(CHECKPOINT).exists() {
+            let d = self.path.display();
+            return Err(Error::config(
+                CHECKPOINT,
+                format!(
+                    "{d} has none: the run stopped before its first checkpoint (every \
+                     {} iterations), so there is nothing to continue; start it again with the \
+                     tune command: tune --config {d}/config.toml --out {d}",
+                    config.optimizer.checkpoint_every
+                ),
+            ));
+        }
         let text = read_text(&self.file(CHECKPOINT), CHECKPOINT)?;
         let cp: Checkpoint = serde_json::from_str(&text)
             .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))?;
@@ -553,6 +565,22 @@ impl DiskRun {
     /// Start a new run in `out` (created if needed): writes config.toml.
     /// Refuses a directory that already holds a run.
     pub fn create(config: RunConfig, out: &Path) -> Result<DiskRun> {
+        if fs::symlink_metadata(out).is_ok() && !out.exists() {
+            return Err(Error::config(
+                "out",
+                format!(
+                    "{} is a link to nothing; remove it or choose another directory",
+                    out.display()
+                ),
+            ));
+        }
+        if out.join(LOCK).is_file() {
+            // A run being created holds its lock before it has a config:
+            // name that writer rather than call its directory a stranger's.
+            drop(RunLock::take(&RunDir {
+                path: out.to_path_buf(),
+            })?);
+        }
         // A directory with files that are not a run of ours is a user's:
         // never write over it.
         let ours = crate::input::read_text(&out.join("config.toml"), "config.toml")
@@ -571,8 +599,20 @@ impl DiskRun {
                 ),
             ));
         }
+        let existed = out.exists();
         let dir = RunDir::create(out).map_err(|e| Error::io(out, e))?;
         let lock = RunLock::take(&dir)?;
+        let made = DiskRun::create_in(config, dir, lock);
+        if made.is_err() && !existed {
+            // A run that could not start (a full disk, a bad config) leaves
+            // no half-made directory behind.
+            let _ = fs::remove_dir_all(out);
+        }
+        made
+    }
+
+    fn create_in(config: RunConfig, dir: RunDir, lock: RunLock) -> Result<DiskRun> {
+        let out = dir.path.as_path();
         if out.join(CHECKPOINT).exists() {
             return Err(Error::config(
                 "out",
