@@ -2,8 +2,9 @@
 //! Python package's `gantry-rs` for the same subcommands: headless tuning
 //! runs with TOML configs, progress, checkpoints and resume, simulation,
 //! evaluation, identification, export. One implementation, reached from
-//! both through [`run`]. Exit codes: 0 done, 2 bad config or arguments, 130
-//! interrupted (checkpoint written), 1 other failure.
+//! both through [`run`]. Exit codes: 0 done, 2 bad config, arguments or a
+//! path that cannot be read or written, 130 interrupted (checkpoint
+//! written), 1 a failure of the program itself.
 
 use crate::optim::nonfinite::F;
 use crate::optim::{Algorithm, Flow, Horizon, Observer, Outcome, Problem, Record, Run, Settings};
@@ -26,8 +27,9 @@ use std::sync::Arc;
     name = "gantry-tune",
     version,
     about = "Tune, simulate, evaluate, identify and export the FOFPID gantry controller (gantry_rs)",
-    after_help = "Exit codes: 0 done, 2 bad config or arguments, 130 interrupted (checkpoint \
-                  written), 1 other failure. gantry-rs (pip) runs these subcommands with the \
+    after_help = "Exit codes: 0 done, 2 bad config, arguments or a path that cannot be read \
+                  or written, 130 interrupted (checkpoint written), 1 a failure of the program \
+                  itself. gantry-rs (pip) runs these subcommands with the \
                   same flags, and adds reproduce, presets and calibrate-paper."
 )]
 struct Cli {
@@ -214,14 +216,16 @@ enum Fail {
 impl From<crate::Error> for Fail {
     fn from(e: crate::Error) -> Fail {
         match e.kind {
-            ErrorKind::Io => Fail::Other(format!("cannot write {}: {}", e.field, e.message)),
+            // A path the user gave that cannot be written is theirs to fix,
+            // as a bad argument is: exit 2, one line.
+            ErrorKind::Io => Fail::Usage(format!("cannot write {}: {}", e.field, e.message)),
             _ => Fail::Usage(e.to_string()),
         }
     }
 }
 
 fn io(e: std::io::Error, what: &Path) -> Fail {
-    Fail::Other(format!("cannot write {}: {e}", what.display()))
+    Fail::Usage(format!("cannot write {}: {e}", what.display()))
 }
 
 struct Ui {
