@@ -376,3 +376,22 @@ def test_calibrate_and_tune_robust_check_their_arguments_first():
         calibrate(gains, TABLE5, candidates=["paper"])
     with pytest.raises(g.ConfigError, match=r"plants\[0\]\.xx: unknown model"):
         g.tune_robust("gwo", [{"xx": None}], contours=["circle"], iterations=1, population=4)
+
+
+def test_sigterm_ends_the_python_commands_as_ctrl_c_does(tmp_path):
+    """SIGTERM reached only the core's subcommands; calibrate-paper (the
+    package's own) died with no word."""
+    p = subprocess.Popen(
+        [sys.executable, "-m", "gantry_rs", "calibrate-paper", "--quick", "--out", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(4.0)  # past the imports, into the search
+    assert p.poll() is None, p.communicate()
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    last = [x for x in err.splitlines() if x.strip()][-1]
+    assert last.startswith("gantry-rs calibrate-paper: interrupted"), err
+    assert "Traceback" not in err

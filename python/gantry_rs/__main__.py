@@ -478,6 +478,8 @@ def _interruptible() -> None:
     """Ctrl-C (SIGINT) interrupts, even where the shell started this process
     with SIGINT ignored (``gantry-rs ... &`` in a script), as the binary's
     handler does."""
+    if threading.current_thread() is not threading.main_thread():
+        return
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
 
@@ -488,17 +490,25 @@ def main(argv: Optional[List[str]] = None) -> int:
         # git's and cargo's spelling: ``gantry-rs help tune`` is ``gantry-rs tune --help``.
         argv = [*argv[1:2], "--help"] if len(argv) > 1 else ["--help"]
     _interruptible()
-    if _core_command(argv) is not None:
-        # One implementation: the core's command line, in this process. SIGTERM
-        # interrupts it as Ctrl-C does (the binary's handler takes both).
-        def terminate(signum: int, frame: Any) -> None:
-            raise KeyboardInterrupt
 
-        previous = signal.signal(signal.SIGTERM, terminate)
-        try:
-            return int(_core.cli_main(["gantry-rs", *argv]))
-        finally:
+    # SIGTERM interrupts every command as Ctrl-C does (the binary's handler
+    # takes both): exit 130, one line, what is kept.
+    def terminate(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, terminate) if in_main_thread else None
+    try:
+        return _main(argv)
+    finally:
+        if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv: List[str]) -> int:
+    if _core_command(argv) is not None:
+        # One implementation: the core's command line, in this process.
+        return int(_core.cli_main(["gantry-rs", *argv]))
     ap = argparse.ArgumentParser(
         prog="gantry-rs", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

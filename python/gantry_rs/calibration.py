@@ -475,7 +475,9 @@ def fig_ratios(cells: pl.DataFrame, path: Any, title: str = "") -> None:
     fig.colorbar(im, ax=axs, shrink=0.8, label="log10 ratio")
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=90)
+    from .report.figures import save_png
+
+    save_png(fig, path, 90)
     plt.close(fig)
 
 

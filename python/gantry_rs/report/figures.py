@@ -26,6 +26,18 @@ _TOP = {"y": 1.0}
 COLOURS = ("C2", "C0", "C1")
 
 
+def save_png(fig: Any, path: Any, dpi: int) -> None:
+    """``fig`` as a PNG at ``path``, whole or not at all (the package's one
+    atomic writer)."""
+    import io
+
+    from .. import _core
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    _core.write_atomic(path, buf.getvalue())
+
+
 def _plt():
     import matplotlib
 
@@ -91,7 +103,7 @@ def fig_contours(path: Path, variant: str) -> None:
     # tight_layout draws the figure an extra time to measure it, half the
     # figure's time.
     fig.subplots_adjust(left=0.11, right=0.975, bottom=0.075, top=0.915, wspace=0.33, hspace=0.27)
-    fig.savefig(path, dpi=90)
+    save_png(fig, path, 90)
     plt.close(fig)
 
 
@@ -135,7 +147,7 @@ def fig_learning(
     ax.legend()
     # Fixed margins, with room for a log axis's minor labels ("2x10^3").
     fig.subplots_adjust(left=0.13, right=0.98, bottom=0.11, top=0.93)
-    fig.savefig(path, dpi=90)
+    save_png(fig, path, 90)
     plt.close(fig)
 
 
@@ -159,7 +171,7 @@ def learning_figure(history: Any, label: str, path: Any = None, ylabel: str = "f
     ax.legend(fontsize=8)
     fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.91)
     if path is not None:
-        fig.savefig(path, dpi=100)
+        save_png(fig, path, 100)
     return fig
 
 
@@ -263,7 +275,7 @@ def fig_tracking(path: Path, alg: str, name: str, res: SimResult) -> None:
     if cv is None:
         cv = _CANVASES[threading.get_ident()] = _TrackingCanvas()
     _fill_tracking(cv, f"{display_name(alg)} on the {name}", res)
-    cv.fig.savefig(path, dpi=80)
+    save_png(cv.fig, path, 80)
 
 
 def tracking_figure(res: SimResult, path: Any = None) -> Any:
@@ -273,7 +285,7 @@ def tracking_figure(res: SimResult, path: Any = None) -> Any:
     cv = _TrackingCanvas(pyplot=True)
     _fill_tracking(cv, f"The {res.contour.name}", res)
     if path is not None:
-        cv.fig.savefig(path, dpi=100)
+        save_png(cv.fig, path, 100)
     return cv.fig
 
 
@@ -370,7 +382,7 @@ def fig_published(
     )
     # Fixed margins: tight_layout would draw the 16 panels an extra time.
     fig.subplots_adjust(left=0.06, right=0.99, bottom=0.06, top=0.92, wspace=0.25, hspace=0.45)
-    fig.savefig(path, dpi=80)
+    save_png(fig, path, 80)
     plt.close(fig)
 
 
@@ -497,7 +509,7 @@ def fig_compare(path: Path, name: str, runs: Dict[str, SimResult]) -> None:
     cv.axs[0][3].autoscale_view(scaley=False)
     cv.axs[0][3].set_ylim(-1.1 * u_max, 1.1 * u_max)
     cv.title.set_text(f"The {name}: each algorithm's best gains, on common scales per column")
-    cv.fig.savefig(path, dpi=80)
+    save_png(cv.fig, path, 80)
 
 
 def fig_summary(path: Path, rows: Sequence[Dict], ate_label: str) -> None:
@@ -546,5 +558,5 @@ def fig_summary(path: Path, rows: Sequence[Dict], ate_label: str) -> None:
     handles, labels = axs[0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=8, loc="lower center", ncol=3, frameon=False)
     fig.subplots_adjust(left=0.08, right=0.99, bottom=0.2, top=0.9, wspace=0.25)
-    fig.savefig(path, dpi=80)
+    save_png(fig, path, 80)
     plt.close(fig)

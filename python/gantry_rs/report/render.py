@@ -190,8 +190,8 @@ def write_report(
                 p.cancel()
         raise
     for name, df in tables.items():
-        df.write_csv(tabs / f"{name}.csv")
-        (tabs / f"{name}.md").write_text(to_markdown(df) + "\n", encoding="utf-8")
+        _write(tabs / f"{name}.csv", df.write_csv())
+        _write(tabs / f"{name}.md", to_markdown(df) + "\n")
 
     controllers = {a: e.source for a, e in exports.items()}
     said = sentences(tables["summary"], cfg, seeds, _objective_text(cfg), spec.evaluations)
@@ -212,21 +212,24 @@ def write_report(
         "summary": verdict_data(tables["summary"]),
         "versions": _versions(),
     }
-    (out / "study.json").write_text(
-        json.dumps(meta, indent=2, default=str, ensure_ascii=False), encoding="utf-8"
-    )
+    _write(out / "study.json", json.dumps(meta, indent=2, default=str, ensure_ascii=False))
     ctl = {a: (e.source.relative_to(out).as_posix(), e.not_deployable) for a, e in exports.items()}
     doc = _document(spec, tables, fig_paths, meta, out, ctl, said, ate_label)
     md_path = out / "report.md"
-    md_path.write_text(_markdown(doc), encoding="utf-8")
+    _write(md_path, _markdown(doc))
     html_path = out / "report.html"
-    html_path.write_text(_html(doc, out), encoding="utf-8")
+    _write(html_path, _html(doc, out))
     written = [out / "study.json", md_path, html_path, *fig_paths.values()]
     written += [tabs / f"{name}.{ext}" for name in tables for ext in ("csv", "md")]
     for e in exports.values():
         written += [e.header, e.source, e.description, e.replay]
     _replace_manifest(out, written)
     return Report(tables, list(fig_paths.values()), html_path, md_path, controllers, said)
+
+
+def _write(path: Path, text: str) -> None:
+    """``text`` at ``path``, whole or not at all."""
+    _core.write_atomic(path, text.encode("utf-8"))
 
 
 #: The list of files the last report wrote into its output directory.
