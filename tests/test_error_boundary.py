@@ -156,7 +156,7 @@ def test_bad_csv_content_is_one_line_naming_the_place(binary, tmp_path):
     lines[250] = "0.249,abc,1.0"
     late = tmp_path / "late.csv"
     late.write_text("\n".join(lines) + "\n")
-    with pytest.raises(g.GantryError, match=r"line 251: column 'u': cannot read 'abc'"):
+    with pytest.raises(g.GantryError, match=r'line 251: column "u": cannot read "abc"'):
         g.identify(late)
     r = subprocess.run([binary, "identify", str(late)], capture_output=True, text=True)
     assert r.returncode == 2 and "line 251" in r.stderr and '"abc"' in r.stderr, r.stderr
@@ -395,3 +395,54 @@ def test_sigterm_ends_the_python_commands_as_ctrl_c_does(tmp_path):
     last = [x for x in err.splitlines() if x.strip()][-1]
     assert last.startswith("gantry-rs calibrate-paper: interrupted"), err
     assert "Traceback" not in err
+
+
+def test_one_csv_reader_says_the_same_on_both_sides(binary, tmp_path):
+    """Python and the binary read CSVs with different code and said
+    different things (a wrong line and value for a text cell, Polars' own
+    wording for a ragged row); --columns t,t,t fitted an unstable model."""
+    good = _good_csv(tmp_path / "good.csv", n=300)
+    lines = good.read_text().splitlines()
+    cases = {}
+    bad = lines[:]
+    bad[5] = "0.004,,1.0"  # a missing cell
+    cases["missing"] = bad
+    bad = lines[:]
+    bad[7] = "0.006,1,zz"
+    cases["text"] = bad
+    for name, rows in cases.items():
+        f = tmp_path / f"{name}.csv"
+        f.write_text("\n".join(rows) + "\n")
+        r = subprocess.run([binary, "identify", str(f)], capture_output=True, text=True)
+        assert r.returncode == 2, r.stderr
+        rust = r.stderr.strip().removeprefix("error: data: ")
+        with pytest.raises(g.GantryError) as e:
+            g.identify(f)
+        assert str(e.value).removeprefix("t: ") == rust
+    for r in _both(binary, "identify", str(good), "--columns", "t,t,t"):
+        assert r.returncode == 2 and "both name the column" in r.stderr, r.stderr
+    with pytest.raises(g.GantryError, match="both name the column"):
+        g.identify(good, columns={"u": "t"})
+
+
+def test_a_study_does_not_write_into_someone_elses_directory(tmp_path, binary):
+    """reproduce --out wrote over a directory holding the user's own
+    report.md and tables, and into a tuning run's directory."""
+    mine = tmp_path / "mine"
+    (mine / "tables").mkdir(parents=True)
+    (mine / "report.md").write_text("my notes")
+    r = _run("reproduce", "--quick", "--algorithms", "pso", "--out", str(mine), timeout=120)
+    assert r.returncode == 2 and "not a study's directory" in r.stderr, r.stderr
+    assert (mine / "report.md").read_text() == "my notes"
+    run = tmp_path / "run"
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(
+        'duration = 0.5\n[optimizer]\nalgorithm = "gwo"\niterations = 1\ncontours = ["star"]\n'
+        "[optimizer.settings]\npopulation = 4\n"
+    )
+    assert subprocess.run([binary, "tune", "--config", str(cfg), "--out", str(run)]).returncode == 0
+    r = _run("reproduce", "--quick", "--algorithms", "pso", "--out", str(run), timeout=120)
+    assert r.returncode == 2 and "tuning run's directory" in r.stderr, r.stderr
+    for args in (["--seeds", "1001"], ["--algorithms", "pso,PSO"]):
+        r = _run("reproduce", "--quick", *args, "--out", str(tmp_path / "x"), timeout=120)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr

@@ -69,6 +69,23 @@ def _output_dir(path: str) -> Path:
     return out
 
 
+def _check_study_dir(out: Path) -> None:
+    """A study writes report.md, tables/ and the rest into ``out``: refuse a
+    directory that holds files and is not a study's (someone's own
+    report.md, or a tuning run's directory), rather than write over them."""
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if (out / "checkpoint.json").exists() or (out / "best.json").exists():
+        raise UsageError(
+            f"--out: {out} is a tuning run's directory; give the study a directory of its own"
+        )
+    if not any((out / f).exists() for f in ("manifest.json", "study.json", "runs")):
+        raise UsageError(
+            f"--out: {out} is not empty and is not a study's directory (no manifest.json); "
+            "choose a new or empty directory"
+        )
+
+
 #: The output directories' locks the running command holds.
 _LOCKS: List[Any] = []
 
@@ -375,9 +392,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise UsageError(f"--{e}") from None  # the field is the option's name
     if args.scheduler is not None:
         _check_scheduler(args.scheduler)
+    _check_study_dir(Path(args.out))
     out = _output_dir(args.out)
+    n_alg, n_seed = len(spec.algorithms), len(spec.seeds)
     print(
-        f"reproduce: {len(spec.algorithms)} algorithms x {len(spec.seeds)} seed(s), "
+        f"reproduce: {n_alg} algorithm{'s' if n_alg > 1 else ''} x {n_seed} "
+        f"seed{'s' if n_seed > 1 else ''}, "
         f"{spec.evaluations} evaluations each (population {population} x {iterations} "
         "iterations + 1), "
         f"scheduler {args.scheduler or f'local pool of {args.workers}'} -> {out}",
@@ -560,6 +580,7 @@ def _main(argv: List[str]) -> int:
     )
     r.add_argument(
         "--objective",
+        type=str.lower,
         choices=tuple(_core.OBJECTIVE_KINDS),
         help="what the optimisers minimise: itae (the paper's, default), effort (ITAE + "
         "du_weight x summed RMS du) or constrained (effort + penalties past the config's "

@@ -63,6 +63,7 @@ __all__ = [
     "identification_data_check",
     "read_input",
     "write_atomic",
+    "read_csv_columns",
     "OutputLock",
     "reference",
     "rule_table",
@@ -134,6 +135,14 @@ def read_input(path: Union[str, os.PathLike[str]], field: str, kind: str) -> str
     """The text of a regular file, at most the cap of ``kind`` ("config" or
     "data"), UTF-8 with a byte-order mark dropped; ConfigError naming
     ``field`` otherwise."""
+    ...
+
+def read_csv_columns(
+    path: Union[str, os.PathLike[str]], file: str, names: List[str], keys: List[str], field: str
+) -> List[Optional[_F64]]:
+    """The columns ``names`` of a CSV file (a name starting with ``?`` may be
+    absent: None), through the core's one CSV reader; ConfigError naming the
+    file, line and column otherwise."""
     ...
 
 def write_atomic(path: Union[str, os.PathLike[str]], data: bytes) -> None:

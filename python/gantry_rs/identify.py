@@ -210,36 +210,20 @@ def _structure(structure: str, n_poles: Optional[int], n_zeros: Optional[int], i
     return (int(np_), int(nz), bool(integ))
 
 
-def _read_csv(path: Path, name: str, numeric: Sequence[str]) -> Any:
-    """A CSV experiment as a Polars DataFrame, read through the core's input
-    layer (a regular file within the data cap, a byte-order mark dropped);
-    every refusal an :class:`IdentificationError` naming ``name``, the file
-    and, for a value of a ``numeric`` column that is not a number, its
-    column and line (the whole file is read to infer the types, so a text
-    value far down is found)."""
+def _read_csv(path: Path, file: str, field: str, names: Sequence[str], keys: Sequence[str]) -> Any:
+    """The columns ``names`` of a CSV experiment as a Polars DataFrame,
+    through the core's one CSV reader (the binary's: a regular file within
+    the data cap, a byte-order mark dropped, every cell a number); a name
+    starting with ``?`` may be absent. Every refusal is an
+    :class:`IdentificationError` naming the file and, for a cell that is not
+    a number, its line and column."""
     import polars as pl
 
     try:
-        text = _core.read_input(path, name, "data")
+        cols = _core.read_csv_columns(path, file, list(names), list(keys), field)
     except GantryError as e:
         raise IdentificationError(str(e)) from None
-    try:
-        frame = pl.read_csv(text.encode(), infer_schema_length=None)
-    except Exception as e:  # polars raises several kinds on a bad file
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise IdentificationError(f"{name}: cannot read {path} as CSV: {first[:200]}") from None
-    if frame.height == 0:
-        raise IdentificationError(f"{name}: {path} has a header and no rows of data")
-    for col in [c for c in numeric if c in frame.columns]:
-        if not frame[col].dtype.is_numeric():
-            bad = frame[col].cast(pl.Float64, strict=False).is_null() & frame[col].is_not_null()
-            k = int(bad.arg_max() or 0) if bool(bad.any()) else 0
-            value = str(frame[col][k])
-            raise IdentificationError(
-                f"{name}: {path} line {k + 2}: column {col[:60]!r}: cannot read "
-                f"{value[:60]!r} as a number"
-            )
-    return frame
+    return pl.DataFrame({n.lstrip("?"): c for n, c in zip(names, cols) if c is not None})
 
 
 def _as_1d(v: Any, name: str) -> np.ndarray:
@@ -571,7 +555,8 @@ def _data(t: Any, u: Any, y: Any, columns: Optional[Mapping[str, str]]):
         names = {"t": "t", "u": "u", "y": "y", **dict(columns or {})}
         frame = t
         if isinstance(frame, (str, os.PathLike)):
-            frame = _read_csv(Path(frame), "t", [names[k] for k in ("t", "u", "y")])
+            keys = ("t", "u", "y")
+            frame = _read_csv(Path(frame), "t", "columns", [names[k] for k in keys], keys)
         cols = getattr(frame, "columns", None)
         if cols is None:
             raise IdentificationError(
@@ -676,7 +661,8 @@ def identify_gantry(
 
     def load(exp: Any, name: str) -> Any:
         if isinstance(exp, (str, os.PathLike)):
-            return _read_csv(Path(exp), name, ("t", "u", "y", "y_m", "y_s"))
+            cols = ("t", "u", "?y", "?y_m", "?y_s")
+            return _read_csv(Path(exp), name, name, cols, [c.lstrip("?") for c in cols])
         return exp
 
     x, master, slave = load(x, "x"), load(master, "master"), load(slave, "slave")

@@ -818,54 +818,10 @@ fn export(
     Ok(())
 }
 
-/// The named columns of a CSV file with a header line, as numbers.
+/// The named columns (t, u, y) of a CSV file, through the one CSV reader.
 fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, Fail> {
-    let text = crate::input::read_data(path, "data")?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else {
-        return Err(Fail::Usage(format!("data: {} is empty", path.display())));
-    };
-    let head: Vec<String> = header
-        .split(',')
-        .map(|h| h.trim().trim_matches('"').to_string())
-        .collect();
-    let cut = crate::input::cut;
-    let mut idx = Vec::new();
-    for (key, n) in ["t", "u", "y"].iter().zip(names) {
-        match head.iter().position(|h| h == n) {
-            Some(i) => idx.push(i),
-            None => {
-                let shown: Vec<String> = head.iter().take(8).map(|h| cut(h)).collect();
-                let more = if head.len() > 8 { ", ..." } else { "" };
-                return Err(Fail::Usage(format!(
-                    "--columns: {key}: no column {:?} in {}; the data has {shown:?}{more}",
-                    cut(n),
-                    path.display()
-                )));
-            }
-        }
-    }
-    let mut cols = vec![Vec::new(); names.len()];
-    for (k, line) in lines {
-        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
-        for (c, &i) in idx.iter().enumerate() {
-            let cell = cells.get(i).copied().unwrap_or("");
-            let v: f64 = cell.trim_matches('"').parse().map_err(|_| {
-                Fail::Usage(format!(
-                    "data: {} line {}: column {:?}: cannot read {:?} as a number",
-                    path.display(),
-                    k + 1,
-                    cut(names[c]),
-                    cut(cell)
-                ))
-            })?;
-            cols[c].push(v);
-        }
-    }
-    Ok(cols)
+    let cols = crate::input::read_csv_columns(path, "data", names, &["t", "u", "y"], "--columns")?;
+    Ok(cols.into_iter().map(Option::unwrap_or_default).collect())
 }
 
 #[allow(clippy::too_many_arguments)]

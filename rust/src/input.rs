@@ -89,6 +89,101 @@ pub fn read_data(path: &Path, field: &str) -> Result<String> {
     read_text_capped(path, field, MAX_DATA_BYTES)
 }
 
+/// The columns `names` of the CSV file `path` (a header line, then one
+/// sample per line, comma-separated; blank lines skipped; cells may be
+/// quoted), as numbers: the one CSV reader of both command lines and of
+/// Python. `keys[i]` is what `names[i]` is for in messages (`t`, `u`, `y`)
+/// and `field` the option that named them; `file` names the file's
+/// argument in errors about the file itself. A name the header lacks is an
+/// error, or, when it starts with `?`, an absent column (`None`). Every
+/// refusal names the file; a cell that is not a number, its line and column.
+pub fn read_csv_columns(
+    path: &Path,
+    file: &str,
+    names: &[&str],
+    keys: &[&str],
+    field: &str,
+) -> Result<Vec<Option<Vec<f64>>>> {
+    let text = read_data(path, file)?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else {
+        return Err(Error::config(file, format!("{} is empty", path.display())));
+    };
+    let head: Vec<String> = header
+        .split(',')
+        .map(|h| h.trim().trim_matches('"').to_string())
+        .collect();
+    let mut idx: Vec<Option<usize>> = Vec::with_capacity(names.len());
+    for (k, raw) in names.iter().enumerate() {
+        let (optional, n) = match raw.strip_prefix('?') {
+            Some(rest) => (true, rest),
+            None => (false, *raw),
+        };
+        let key = keys.get(k).copied().unwrap_or(n);
+        if let Some(j) = names[..k]
+            .iter()
+            .position(|m| m.trim_start_matches('?') == n)
+        {
+            let other = keys.get(j).copied().unwrap_or(n);
+            return Err(Error::config(
+                field,
+                format!("{key} and {other} both name the column {:?}", cut(n)),
+            ));
+        }
+        match head.iter().position(|h| h == n) {
+            Some(i) => idx.push(Some(i)),
+            None if optional => idx.push(None),
+            None => {
+                let shown: Vec<String> = head.iter().take(8).map(|h| cut(h)).collect();
+                let more = if head.len() > 8 { ", ..." } else { "" };
+                return Err(Error::config(
+                    field,
+                    format!(
+                        "{key}: no column {:?} in {}; the data has {shown:?}{more}",
+                        cut(n),
+                        path.display()
+                    ),
+                ));
+            }
+        }
+    }
+    let mut cols: Vec<Option<Vec<f64>>> = idx.iter().map(|i| i.map(|_| Vec::new())).collect();
+    let mut rows = 0usize;
+    for (k, line) in lines {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        for (c, i) in idx.iter().enumerate() {
+            let Some(i) = *i else { continue };
+            let cell = cells.get(i).copied().unwrap_or("");
+            let v: f64 = cell.trim_matches('"').parse().map_err(|_| {
+                Error::config(
+                    file,
+                    format!(
+                        "{} line {}: column {:?}: cannot read {:?} as a number",
+                        path.display(),
+                        k + 1,
+                        cut(names[c].trim_start_matches('?')),
+                        cut(cell)
+                    ),
+                )
+            })?;
+            if let Some(col) = cols[c].as_mut() {
+                col.push(v);
+            }
+        }
+        rows += 1;
+    }
+    if rows == 0 {
+        return Err(Error::config(
+            file,
+            format!("{} has a header and no rows of data", path.display()),
+        ));
+    }
+    Ok(cols)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,6 +228,41 @@ mod tests {
             "{}",
             e.message
         );
+    }
+
+    #[test]
+    fn csv_columns_by_name_with_their_refusals() {
+        let d = tmp("csv");
+        let f = d.join("x.csv");
+        fs::write(&f, "t,u,y_m\n0,1,2\n\n0.001,\"-1\",3\n").unwrap();
+        let c = read_csv_columns(
+            &f,
+            "data",
+            &["t", "u", "?y_s", "y_m"],
+            &["t", "u", "y_s", "y_m"],
+            "c",
+        )
+        .unwrap();
+        assert_eq!(c[0], Some(vec![0.0, 0.001]));
+        assert_eq!(c[1], Some(vec![1.0, -1.0]));
+        assert_eq!(c[2], None);
+        assert_eq!(c[3], Some(vec![2.0, 3.0]));
+        let e = read_csv_columns(&f, "data", &["t", "t", "u"], &["t", "u", "y"], "--columns")
+            .unwrap_err();
+        assert_eq!(e.field, "--columns");
+        assert!(
+            e.message.contains("both name the column \"t\""),
+            "{}",
+            e.message
+        );
+        let e = read_csv_columns(&f, "data", &["t", "u", "y"], &["t", "u", "y"], "c").unwrap_err();
+        assert!(e.message.contains("no column \"y\""), "{}", e.message);
+        fs::write(&f, "t,u,y\n0,1,2\n0,abc,3\n").unwrap();
+        let e = read_csv_columns(&f, "data", &["t", "u", "y"], &["t", "u", "y"], "c").unwrap_err();
+        assert!(e.message.contains("line 3: column \"u\""), "{}", e.message);
+        fs::write(&f, "t,u,y\n").unwrap();
+        let e = read_csv_columns(&f, "data", &["t", "u", "y"], &["t", "u", "y"], "c").unwrap_err();
+        assert!(e.message.contains("no rows"), "{}", e.message);
     }
 
     #[test]

@@ -731,6 +731,30 @@ impl OutputLock {
     }
 }
 
+/// The columns `names` of a CSV file through the core's one CSV reader
+/// (`input::read_csv_columns`; a name starting with `?` may be absent, and
+/// is then `None`); `file` names the file's argument, `keys` the columns
+/// in messages, `field` the argument that named them.
+#[pyfunction]
+fn read_csv_columns<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+    file: &str,
+    names: Vec<String>,
+    keys: Vec<String>,
+    field: &str,
+) -> Res<Vec<Option<Arr<'py>>>> {
+    let n: Vec<&str> = names.iter().map(String::as_str).collect();
+    let k: Vec<&str> = keys.iter().map(String::as_str).collect();
+    let cols = py
+        .detach(|| crate::input::read_csv_columns(&path, file, &n, &k, field))
+        .map_err(to_py)?;
+    Ok(cols
+        .into_iter()
+        .map(|c| c.map(|v| PyArray1::from_vec(py, v)))
+        .collect())
+}
+
 /// Write `data` to `path` whole or not at all (`rundir::write_atomic`: a
 /// temporary file beside it, fsync, rename; removed on failure): the one
 /// atomic writer of every file the package writes.
@@ -1392,6 +1416,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(identification_data_check, m)?)?;
     m.add_function(wrap_pyfunction!(read_input, m)?)?;
     m.add_function(wrap_pyfunction!(write_atomic, m)?)?;
+    m.add_function(wrap_pyfunction!(read_csv_columns, m)?)?;
     m.add_class::<OutputLock>()?;
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(contour_definition, m)?)?;

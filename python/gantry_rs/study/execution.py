@@ -405,7 +405,10 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
 
     def listen() -> None:
         while True:
-            msg = pool.events.get()
+            try:
+                msg = pool.events.get()
+            except (EOFError, OSError):  # the pool closed its queue: the study is over
+                return
             if msg is None:
                 return
             if tty:
@@ -416,8 +419,12 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
     listener = threading.Thread(target=listen, name="gantry-progress", daemon=True)
     listener.start()
     events = "pool" if tty else None
-    futures = {pool.submit_one(run_task, t, None, events): (t, 1) for t in todo}
+    futures: Dict[Any, Tuple[Dict[str, Any], int]] = {}
     try:
+        # Submitted inside the try: an interruption while thousands are
+        # submitted still stops the listener and cancels what was submitted.
+        for t in todo:
+            futures[pool.submit_one(run_task, t, None, events)] = (t, 1)
         while futures:
             done, _ = wait(list(futures), return_when=FIRST_COMPLETED)
             for f in done:

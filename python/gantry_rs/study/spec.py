@@ -21,6 +21,10 @@ ALGORITHMS = tuple(_core.ALGORITHMS)
 PAPER_ALGORITHMS = tuple(_core.PAPER_ALGORITHMS)
 
 
+#: Most seeds a study runs (the standard protocol is 30).
+MAX_SEEDS = 1000
+
+
 @dataclass(frozen=True)
 class StudySpec:
     """What to run. ``budget`` defaults to ``population * (iterations + 1)``;
@@ -45,9 +49,19 @@ class StudySpec:
             raise ConfigError(f"population: must be >= 4 (GWO's minimum), got {self.population}")
         if not self.seeds:
             raise ConfigError("seeds: need at least one seed")
+        if len(self.seeds) > MAX_SEEDS:
+            # 30 is the standard protocol; 1e8 seeds took 4 GB before the first run.
+            raise ConfigError(f"seeds: at most {MAX_SEEDS}, got {len(self.seeds)}")
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ConfigError(f"seeds: each at most once, got {list(self.seeds)[:20]}")
+        if not self.algorithms:
+            raise ConfigError("algorithms: need at least one")
         bad = [a for a in self.algorithms if a not in ALGORITHMS]
         if bad:
             raise ConfigError(f"algorithms: unknown {bad[0]!r}; valid: {', '.join(ALGORITHMS)}")
+        twice = sorted({a for a in self.algorithms if self.algorithms.count(a) > 1})
+        if twice:
+            raise ConfigError(f"algorithms: {twice[0]!r} is listed twice")
 
     @property
     def evaluations(self) -> int:
