@@ -412,3 +412,20 @@ def test_sigint_interrupts_even_when_the_shell_ignored_it(tmp_path):
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=30)
     assert p.returncode == 130, err
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.parametrize("line", ["gantry-rs", "gantry-tune"])
+def test_output_that_cannot_be_written_is_an_error_but_a_closed_pipe_is_not(binary, line):
+    """`config --print-default > /dev/full` ended with exit 0 and an empty
+    file; `| head` must stay quiet."""
+    prog = [binary] if line == "gantry-tune" else [sys.executable, "-m", "gantry_rs"]
+    for args in (["config", "--print-default"], ["evaluate", "--preset", "paper:GWO"]):
+        with open("/dev/full", "w") as full:
+            r = subprocess.run([*prog, *args], stdout=full, stderr=subprocess.PIPE, text=True)
+        assert r.returncode == 2 and "cannot write the output" in r.stderr, (args, r.stderr)
+    p = subprocess.Popen([*prog, "config", "--print-default"], stdout=subprocess.PIPE)
+    assert p.stdout is not None
+    p.stdout.readline()
+    p.stdout.close()  # the reader goes, as `| head -1` does
+    assert p.wait(timeout=60) == 0

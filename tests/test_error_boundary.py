@@ -446,3 +446,14 @@ def test_a_study_does_not_write_into_someone_elses_directory(tmp_path, binary):
     for args in (["--seeds", "1001"], ["--algorithms", "pso,PSO"]):
         r = _run("reproduce", "--quick", *args, "--out", str(tmp_path / "x"), timeout=120)
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_objective_kinds_in_any_case_and_contours_none_is_the_default():
+    assert g.SimConfig(objective={"kind": "EFFORT"}).objective.kind == "effort"
+    with pytest.raises(g.ConfigError, match="did you mean `effort`"):
+        g.SimConfig(objective={"kind": "efort"})
+    a = g.tune("pso", contours=None, iterations=1, population=4, seed=3)
+    b = g.tune("pso", iterations=1, population=4, seed=3)
+    assert a.fitness == b.fitness
+    with pytest.raises(g.ContourError, match="contours: need a name"):
+        g.tune("pso", contours=5, iterations=1, population=4)

@@ -407,6 +407,16 @@ def test_the_binary_updates_a_run_file_in_place(binary, tmp_path):
     )
     assert r.returncode == 2 and "left unchanged" in r.stderr
     assert bad.read_text() == 'ts = "fast"\n'
+    # A file that is not TOML at all: its own line, not the merged text's.
+    bad.write_text("not = [toml\n")
+    r = subprocess.run(
+        [binary, "identify", str(tmp_path / "x.csv"), "--out", str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "is not a valid run file" in r.stderr, r.stderr
+    assert "line 1" in r.stderr and "line 3" not in r.stderr, r.stderr
 
 
 def test_both_command_lines_merge_three_models_into_the_default_run_file(binary, tmp_path):

@@ -295,6 +295,11 @@ class Objective:
     max_sync: float = _OBJ["max_sync"]
     penalty: float = _OBJ["penalty"]
 
+    def __post_init__(self) -> None:
+        # A kind in any case, as the command lines take it ("EFFORT").
+        if isinstance(self.kind, str):
+            object.__setattr__(self, "kind", self.kind.strip().lower())
+
 
 _R = _DEFAULTS["realism"]
 

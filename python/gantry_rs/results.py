@@ -158,9 +158,17 @@ def _contour(c: ContourLike, cfg: SimConfig) -> Nurbs:
     raise ContourError(f"contour: expected a name ({', '.join(CONTOUR_NAMES)}) or Nurbs, got {c!r}")
 
 
-def _contours(cs: Union[ContourLike, Sequence[ContourLike]], cfg: SimConfig) -> List[Nurbs]:
+def _contours(cs: Union[ContourLike, Sequence[ContourLike], None], cfg: SimConfig) -> List[Nurbs]:
+    if cs is None:
+        cs = list(CONTOUR_NAMES)  # the paper's four, as every default names them
     if isinstance(cs, (str, Nurbs)):
         cs = [cs]
+    try:
+        cs = list(cs)
+    except TypeError:
+        raise ContourError(
+            f"contours: need a name, a Nurbs or a list of them, got {type(cs).__name__}"
+        ) from None
     out = [_contour(c, cfg) for c in cs]
     if not out:
         raise ContourError("contours: need at least one contour")

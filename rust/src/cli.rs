@@ -237,12 +237,28 @@ struct Ui {
 }
 
 /// A line on stdout; a closed stdout (the reader has gone, as `| head`
-/// does) is not an error: the output stops, the command goes on.
+/// does) is not an error: the output stops, the command goes on. Any other
+/// failure to write it (a full disk behind `> file`) is remembered, and the
+/// command then ends with exit 2 saying so, rather than 0 with the output
+/// lost.
 macro_rules! say {
     ($($arg:tt)*) => {{
         let mut out = std::io::stdout().lock();
-        let _ = writeln!(out, $($arg)*).and_then(|_| out.flush());
+        if let Err(e) = writeln!(out, $($arg)*).and_then(|_| out.flush()) {
+            stdout_failed(e);
+        }
     }};
+}
+
+/// The first failure to write stdout that was not a closed pipe.
+static STDOUT_ERROR: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+
+fn stdout_failed(e: std::io::Error) {
+    if e.kind() != std::io::ErrorKind::BrokenPipe {
+        if let Ok(mut slot) = STDOUT_ERROR.lock() {
+            slot.get_or_insert_with(|| e.to_string());
+        }
+    }
 }
 
 /// Most worker threads `--threads` accepts (starting many thousands takes
@@ -280,6 +296,11 @@ where
         dispatch(cli.cmd, cli.flags, stop, &name)
     } else {
         abandon_on_stop(cli.cmd, cli.flags, stop, name.clone())
+    };
+    let lost = STDOUT_ERROR.lock().ok().and_then(|mut e| e.take());
+    let r = match (r, lost) {
+        (Ok(()), Some(e)) => Err(Fail::Usage(format!("cannot write the output: {e}"))),
+        (r, _) => r,
     };
     match r {
         Ok(()) => 0,
@@ -697,7 +718,10 @@ impl Observer<Fail> for JsonLines {
             "elapsed_s": run.elapsed().as_secs_f64(),
         });
         let mut out = std::io::stdout().lock();
-        self.open = writeln!(out, "{line}").and_then(|_| out.flush()).is_ok();
+        if let Err(e) = writeln!(out, "{line}").and_then(|_| out.flush()) {
+            self.open = false;
+            stdout_failed(e);
+        }
         Ok(Flow::Continue)
     }
 }

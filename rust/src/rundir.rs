@@ -322,6 +322,14 @@ pub fn set_plant_table(path: &Path, model: &str, num: &[f64], den: &[f64]) -> Re
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => table,
         _ => {
             let old = crate::input::read_text(&target, "run file")?;
+            // A file that is no run file already is said to be so, with its
+            // own line numbers (the merged text's misled).
+            if let Err(e) = RunConfig::from_toml(&old) {
+                return Err(Error::config(
+                    where_,
+                    format!("is not a valid run file ({e}); left unchanged"),
+                ));
+            }
             let merged = with_table(
                 &old.replace("\r\n", "\n"),
                 &format!("plant.{model}"),
