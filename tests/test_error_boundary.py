@@ -302,6 +302,11 @@ def test_numbers_too_large_or_not_numbers_are_named():
         g.Params.from_vector([10**400] * 18)
     with pytest.raises(g.GantryError, match="threads: must be >= 1, got -1"):
         g.evaluate(np.ones((2, 18)), contours=["circle"], threads=-1)
+    # Text and None are not numbers (numpy read "1.0" as one, and None as nan).
+    with pytest.raises(g.ParamsError, match=r"x\.ke: must be a number, got '1\.0'"):
+        g.Params.from_vector(["1.0"] * 18)
+    with pytest.raises(g.ParamsError, match=r"x\.ke: must be a number, got None"):
+        g.Params.from_vector([None] + [1.0] * 17)
 
 
 def test_run_directories_that_cannot_be_used_say_why(binary, tmp_path):

@@ -59,6 +59,9 @@ def _first_non_number(v: Any, field: str = "params") -> str:
     names = Params.names(with_kc=True)
 
     def bad(x: Any) -> Optional[str]:
+        if x is None or isinstance(x, (str, bytes)):
+            shown = repr(x)
+            return f"must be a number, got {shown[:60]}{'...' if len(shown) > 60 else ''}"
         try:
             float(x)
         except OverflowError:
@@ -89,6 +92,13 @@ def float_array(v: Any, field: str = "params") -> np.ndarray:
     entry that is not a number (numpy's ``OverflowError`` and ``ValueError``
     name nothing)."""
     try:
+        raw = np.asarray(v)
+        if raw.dtype.kind in "USO":
+            # Text ("1.0") and None are not numbers, however numpy reads them
+            # (SimConfig refuses them too).
+            items = raw.ravel().tolist()
+            if any(x is None or isinstance(x, (str, bytes)) for x in items):
+                raise TypeError
         return np.asarray(v, dtype=float)
     except (TypeError, ValueError, OverflowError):
         raise ParamsError(_first_non_number(v, field)) from None
