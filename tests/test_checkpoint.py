@@ -203,6 +203,11 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
         "best-lowered": (best(200.0), "evaluates to"),
         "opt-disagrees": (only_opt, "history's last best"),
         "outside": (outside, "outside the box"),
+        # A particle's position or personal best outside the box (accepted
+        # before: only the best was checked).
+        "x-outside": (lambda cp, run, opt: opt["x"].__setitem__(0, 5.0), "opt.x"),
+        "pbest-outside": (lambda cp, run, opt: opt["pbest"].__setitem__(3, -2.0), "opt.pbest"),
+        "budget": (lambda cp, run, opt: run["budget"].update(iterations=9), "iterations 9"),
         "setting": (lambda cp, run, opt: opt["s"].update(w=0.5), "settings differ"),
         "target": (lambda cp, run, opt: run.update(stop="target"), "target"),
         "iterations": (lambda cp, run, opt: run.update(stop="iterations"), "iterations"),

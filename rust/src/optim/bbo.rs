@@ -65,13 +65,15 @@ impl Bbo {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, rows, scored};
+        use super::state::{dim as same_dim, fitness, inside, rows, scored};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
+        inside("opt.x", &self.x, &self.b)?;
         fitness("opt.f", &self.f, n)?;
         rows("opt.cand", &self.cand, dim, None)?;
-        scored("opt.best", &self.best, dim)
+        scored("opt.best", &self.best, dim)?;
+        inside("opt.best.x", &self.best.x, &self.b)
     }
 
     pub fn rates(r: usize, n: usize, s: &BboSettings) -> (f64, f64) {

@@ -80,13 +80,16 @@ impl Gwo {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, rows, scored};
+        use super::state::{dim as same_dim, fitness, inside, rows, scored};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
+        inside("opt.x", &self.x, &self.b)?;
         fitness("opt.f", &self.f, n)?;
         for (i, l) in self.leaders.iter().enumerate() {
-            scored(&format!("opt.leaders[{i}]"), l, dim)?;
+            let field = format!("opt.leaders[{i}]");
+            scored(&field, l, dim)?;
+            inside(&format!("{field}.x"), &l.x, &self.b)?;
         }
         Ok(())
     }

@@ -743,9 +743,43 @@ impl Run {
             );
         }
         if &self.budget != budget {
+            fn show<T: std::fmt::Debug>(v: &Option<T>) -> String {
+                v.as_ref()
+                    .map_or_else(|| "none".into(), |x| format!("{x:?}"))
+            }
+            let (a, b) = (&self.budget, budget);
+            let mut diff = Vec::new();
+            if a.iterations != b.iterations {
+                diff.push(format!(
+                    "iterations {} against {}",
+                    show(&a.iterations),
+                    show(&b.iterations)
+                ));
+            }
+            if a.max_evaluations != b.max_evaluations {
+                diff.push(format!(
+                    "max_evaluations {} against {}",
+                    show(&a.max_evaluations),
+                    show(&b.max_evaluations)
+                ));
+            }
+            if a.target != b.target {
+                diff.push(format!(
+                    "target {} against {}",
+                    show(&a.target),
+                    show(&b.target)
+                ));
+            }
+            if a.time_limit != b.time_limit {
+                diff.push(format!(
+                    "time_limit {} against {}",
+                    show(&a.time_limit.map(|d| d.as_secs_f64())),
+                    show(&b.time_limit.map(|d| d.as_secs_f64()))
+                ));
+            }
             return fail(
                 "budget",
-                format!("{:?} differs from config.toml's {:?}", self.budget, budget),
+                format!("differs from config.toml's ({})", diff.join("; ")),
             );
         }
         self.opt.check(self.dim)?;

@@ -59,13 +59,16 @@ impl Pso {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, rows};
+        use super::state::{dim as same_dim, fitness, inside, rows};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
         rows("opt.v", &self.v, dim, Some(n))?;
         rows("opt.pbest", &self.pbest, dim, Some(n))?;
         rows("opt.gbest", &self.gbest, dim, Some(1))?;
+        inside("opt.x", &self.x, &self.b)?;
+        inside("opt.pbest", &self.pbest, &self.b)?;
+        inside("opt.gbest", &self.gbest, &self.b)?;
         fitness("opt.f", &self.f, n)?;
         fitness("opt.pbest_f", &self.pbest_f, n)?;
         fitness("opt.gbest_f", &[self.gbest_f], 1)

@@ -2,7 +2,7 @@
 //! does not fit the run (sizes, dimensions, fitness values no run can
 //! produce) is refused with the field that is wrong, never trusted.
 
-use super::Scored;
+use super::{Bounds, Scored};
 use crate::error::{Error, Result};
 
 fn bad(field: &str, msg: String) -> Error {
@@ -53,6 +53,25 @@ pub(crate) fn scored(field: &str, s: &Scored, dim: usize) -> Result<()> {
 pub(crate) fn dim(field: &str, got: usize, want: usize) -> Result<()> {
     if got != want {
         return Err(bad(field, format!("dimension {got}, the run's is {want}")));
+    }
+    Ok(())
+}
+
+/// Every row of `v` lies in the box `b` (the optimisers keep their points
+/// there: each move is clamped, each new point drawn inside it).
+pub(crate) fn inside(field: &str, v: &[f64], b: &Bounds) -> Result<()> {
+    let dim = b.dim();
+    for (k, x) in v.iter().enumerate() {
+        let d = k % dim.max(1);
+        if !(b.lower[d]..=b.upper[d]).contains(x) {
+            return Err(bad(
+                field,
+                format!(
+                    "entry {k} is {x}, outside the box [{}, {}] of dimension {d}",
+                    b.lower[d], b.upper[d]
+                ),
+            ));
+        }
     }
     Ok(())
 }
