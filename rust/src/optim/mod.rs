@@ -743,40 +743,26 @@ impl Run {
             );
         }
         if &self.budget != budget {
-            fn show<T: std::fmt::Debug>(v: &Option<T>) -> String {
-                v.as_ref()
-                    .map_or_else(|| "none".into(), |x| format!("{x:?}"))
+            fn show<T: std::fmt::Debug>(v: Option<T>) -> String {
+                v.map_or_else(|| "none".into(), |x| format!("{x:?}"))
             }
+            let secs = |b: &Budget| b.time_limit.map(|d| d.as_secs_f64());
             let (a, b) = (&self.budget, budget);
-            let mut diff = Vec::new();
-            if a.iterations != b.iterations {
-                diff.push(format!(
-                    "iterations {} against {}",
-                    show(&a.iterations),
-                    show(&b.iterations)
-                ));
-            }
-            if a.max_evaluations != b.max_evaluations {
-                diff.push(format!(
-                    "max_evaluations {} against {}",
-                    show(&a.max_evaluations),
-                    show(&b.max_evaluations)
-                ));
-            }
-            if a.target != b.target {
-                diff.push(format!(
-                    "target {} against {}",
-                    show(&a.target),
-                    show(&b.target)
-                ));
-            }
-            if a.time_limit != b.time_limit {
-                diff.push(format!(
-                    "time_limit {} against {}",
-                    show(&a.time_limit.map(|d| d.as_secs_f64())),
-                    show(&b.time_limit.map(|d| d.as_secs_f64()))
-                ));
-            }
+            let fields = [
+                ("iterations", show(a.iterations), show(b.iterations)),
+                (
+                    "max_evaluations",
+                    show(a.max_evaluations),
+                    show(b.max_evaluations),
+                ),
+                ("target", show(a.target), show(b.target)),
+                ("time_limit", show(secs(a)), show(secs(b))),
+            ];
+            let diff: Vec<String> = fields
+                .iter()
+                .filter(|(_, x, y)| x != y)
+                .map(|(name, x, y)| format!("{name} {x} against {y}"))
+                .collect();
             return fail(
                 "budget",
                 format!("differs from config.toml's ({})", diff.join("; ")),
