@@ -12,6 +12,7 @@ from pathlib import Path
 
 import gantry_rs as g
 import numpy as np
+import polars as pl
 import pytest
 
 CFLAGS = ["-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-pedantic", "-Werror"]
@@ -300,6 +301,23 @@ def test_the_description_names_the_parameters_and_config(tmp_path):
     assert [v for _, v in doc["parameters"]] == list(p.to_vector())
     assert g.SimConfig.from_dict(doc["config"]) == cfg
     assert doc["ts"] == cfg.ts and doc["sync"] == cfg.sync
+
+
+def test_the_effort_check_is_each_contours_own_simulation(tmp_path):
+    """The export's effort section is the simulator's metrics on each of the
+    paper's contours, whether the contours' references are built for it or
+    kept from an earlier call (a fresh config's first export builds them;
+    evaluate() and the next export reuse them)."""
+    cfg = g.SimConfig.preset("paper").replace(abort_error=4.5e4)  # a config no test used
+    p = g.Params.paper("IWO")
+    first = g.export_controller(p, tmp_path / "a", cfg).coefficients()["effort"]
+    rows = g.evaluate(p, list(g.CONTOUR_NAMES), cfg)
+    again = g.export_controller(p, tmp_path / "b", cfg).coefficients()["effort"]
+    assert again == first
+    for row in rows.filter(pl.col("contour") != "average").iter_rows(named=True):
+        got = first["contours"][row["contour"]]
+        assert got["ate"] == row["ate"] and got["max_sync"] == row["max_sync"]
+        assert got["du_rms"] == {a: row[f"du_rms_{a}"] for a in ("x", "ym", "ys")}
 
 
 @pytest.mark.parametrize("name", ["op", "axis", "frac", "INV", "X_D", "TS", "main", "flc"])

@@ -242,6 +242,43 @@ def test_local_pool_exit_waits_for_work_submitted_then_stops_the_workers(tmp_pat
     pool.close()
 
 
+def test_idle_work_is_queued_behind_every_run_and_cannot_fail_the_study(tmp_path, monkeypatch):
+    """The report's warm-up goes to the pool after every run (a worker takes
+    it only when no run is left to start); one that fails changes nothing."""
+    marker = tmp_path / "warm.txt"
+    submitted = []
+    alone = study.run_study(spec(), tmp_path / "alone", scheduler="inline", log=lambda s: None)
+    with study.local_pool(1) as pool:
+        submit = pool.submit_one
+
+        def recording(fn, *args):
+            submitted.append(fn)
+            return submit(fn, *args)
+
+        monkeypatch.setattr(pool, "submit_one", recording)
+        idle = [(Path.write_text, (marker, "warm")), (int, ("not a number",))]
+        out = study.run_study(spec(), tmp_path / "s", scheduler=pool, log=lambda s: None, idle=idle)
+    assert submitted == [study.run_task] * 4 + [Path.write_text, int]
+    assert marker.read_text() == "warm"
+    assert not out.failed and [r.best for r in out.results] == [r.best for r in alone.results]
+    # Work the study's pool should do while waiting is skipped without one.
+    unused = tmp_path / "unused.txt"
+    idle = [(Path.write_text, (unused, "warm"))]
+    inline = study.run_study(spec(), tmp_path / "i", scheduler="inline", idle=idle, log=print)
+    assert len(inline.results) == 4 and not unused.exists()
+
+
+def test_the_comparison_canvas_warm_up_is_the_one_fig_compare_uses():
+    pytest.importorskip("matplotlib")
+    from gantry_rs.report import figures
+
+    figures.warm_up(3)
+    key = (threading.get_ident(), 3)
+    canvas = figures._COMPARE[key]
+    figures.warm_up(3)
+    assert figures._COMPARE[key] is canvas and len(canvas.axs) == 3
+
+
 def test_local_pool_replaces_a_worker_that_died_and_sends_progress():
     import os
     from concurrent.futures.process import BrokenProcessPool

@@ -353,6 +353,7 @@ def _sigint_until_seen(period: float = 1.0) -> Iterator[None]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .report import figures as report_figures
     from .report import require_report_extra, write_report
     from .study import StudySpec, run_study
 
@@ -406,7 +407,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with _scheduler(args) as (scheduler, pmap), _sigint_until_seen():
         t1 = time.perf_counter()
-        outcome = run_study(spec, out, scheduler=scheduler, n_workers=args.workers)
+        # A worker with no run left to start imports matplotlib and builds
+        # the comparison figures' canvas, while the last runs end.
+        warm = (report_figures.warm_up, (len(spec.algorithms),))
+        outcome = run_study(
+            spec, out, scheduler=scheduler, n_workers=args.workers, idle=[warm] * args.workers
+        )
         t2 = time.perf_counter()
         if not outcome.results:
             print("no run finished; nothing to report", file=sys.stderr)

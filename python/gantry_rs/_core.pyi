@@ -158,7 +158,7 @@ def simulate(
     params: _F64, curve: Curve, sim: Simulator
 ) -> Tuple[Dict[str, _F64], Dict[str, object]]: ...
 def export_controller(
-    params: _F64, sim: Simulator, name: str
+    params: _F64, paper_curves: List[Curve], sim: Simulator, name: str
 ) -> Tuple[str, str, str, str, Optional[str]]: ...
 def evaluate_contours(
     params: _F64,

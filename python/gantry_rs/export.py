@@ -26,6 +26,7 @@ from typing import Any, Dict, Mapping, Optional, Union
 
 from . import _core
 from .config import SimConfig, resolve_config
+from .contours import CONTOUR_NAMES, contour
 from .results import ParamsLike, _params_vector
 from .runs import TuningRun
 
@@ -134,7 +135,10 @@ def export_controller(
     else:
         cfg = resolve_config(config)
         vector = _params_vector(params)
-    *texts, why = _core.export_controller(vector, cfg._sim, name)  # type: ignore[attr-defined]
+    # The paper's contours as the package keeps them: the simulator keeps
+    # their sampled references, shared with evaluate() and the next export.
+    curves = [contour(n, cfg.contour_variant)._curve for n in CONTOUR_NAMES]
+    *texts, why = _core.export_controller(vector, curves, cfg._sim, name)  # type: ignore[attr-defined]
     if why is not None:
         if strict:
             raise _core.ParamsError(f"params: strict export refuses a {why}; nothing written")

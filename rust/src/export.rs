@@ -19,7 +19,7 @@ use crate::controller::{AxisController, Fofpid, Layout, Params};
 use crate::error::{Error, Result};
 use crate::fractional::FracOp;
 use crate::fuzzy::{Aggregation, TNorm, INPUT_PEAKS, OUTPUT_SINGLETONS};
-use crate::sim::{Candidate, Simulator};
+use crate::sim::{Candidate, Scenario, Simulator};
 use crate::sync::Sync;
 use serde::Serialize;
 use serde_json::{json, Value};
@@ -62,13 +62,30 @@ impl EffortCheck {
     /// side on the current rayon pool; each run is its own, so the results
     /// do not depend on the threads).
     pub fn of(sim: &Simulator, p: &Params) -> Result<EffortCheck> {
+        EffortCheck::on(sim, p, &paper_scenarios(sim)?)
+    }
+
+    /// As [`EffortCheck::of`], on the paper's contours already built for
+    /// `sim` ([`paper_scenarios`]: building them is most of an export's
+    /// time, so a caller that exports several controllers under one config
+    /// builds them once).
+    pub fn on(sim: &Simulator, p: &Params, scenarios: &[Scenario]) -> Result<EffortCheck> {
         use rayon::prelude::*;
+        if scenarios.len() != CONTOUR_NAMES.len()
+            || scenarios
+                .iter()
+                .zip(CONTOUR_NAMES)
+                .any(|(s, n)| s.name != n)
+        {
+            return Err(Error::config(
+                "scenarios",
+                format!("expected the paper's contours {CONTOUR_NAMES:?} in that order"),
+            ));
+        }
         let contours = CONTOUR_NAMES
             .par_iter()
-            .map(|&name| {
-                let sc = crate::sim::Scenario::named(name, &sim.cfg)?;
-                Ok((name, sim.run(p, &sc, None)?))
-            })
+            .zip(scenarios)
+            .map(|(&name, sc)| Ok((name, sim.run(p, sc, None)?)))
             .collect::<Result<Vec<_>>>()?;
         let diverged: Vec<&str> = contours
             .iter()
@@ -262,8 +279,27 @@ fn op_json(op: &FracOp) -> Value {
 /// `name` (a C identifier).
 pub fn export(sim: &Simulator, p: &Params, name: &str) -> Result<Export> {
     check_name(name)?;
+    sim.candidate(p)?;
+    export_on(sim, p, name, &paper_scenarios(sim)?)
+}
+
+/// The paper's four contours under `sim`'s config, in [`CONTOUR_NAMES`]
+/// order: what [`export_on`] checks a controller's effort on.
+pub fn paper_scenarios(sim: &Simulator) -> Result<Vec<Scenario>> {
+    sim.scenarios(&CONTOUR_NAMES)
+}
+
+/// As [`export`], with the paper's contours under `sim`'s config already
+/// built ([`paper_scenarios`]).
+pub fn export_on(
+    sim: &Simulator,
+    p: &Params,
+    name: &str,
+    scenarios: &[Scenario],
+) -> Result<Export> {
+    check_name(name)?;
     let (cand, cfg) = (sim.candidate(p)?, &sim.cfg);
-    let effort = EffortCheck::of(sim, p)?;
+    let effort = EffortCheck::on(sim, p, scenarios)?;
     let json = description(&cand, cfg, p, &effort)?;
     let max_n = fofpids(&cand)
         .iter()

@@ -426,19 +426,31 @@ fn reference<'py>(
 
 /// The controller of `params` under `sim`'s config as (C header, C source,
 /// JSON description, C replay program, why it should not go to a drive or
-/// None), symbols prefixed `name`.
+/// None), symbols prefixed `name`. `paper_curves`: the paper's four
+/// contours in the config's variant, in `CONTOUR_NAMES` order, whose
+/// scenarios `sim` keeps (building them is most of an export's time).
 #[pyfunction]
 #[allow(clippy::type_complexity)]
 fn export_controller(
     py: Python<'_>,
     params: PyReadonlyArray1<'_, f64>,
+    paper_curves: Vec<PyRef<'_, PyCurve>>,
     sim: PyRef<'_, PySimulator>,
     name: &str,
 ) -> Res<(String, String, String, String, Option<String>)> {
     let p = params_from(&sim.sim, slice1(&params, "params")?)?;
+    let cs: Vec<&PyCurve> = paper_curves.iter().map(|c| &**c).collect();
     let s: &PySimulator = &sim;
     let e = py
-        .detach(|| crate::export::export(&s.sim, &p, name))
+        .detach(|| {
+            crate::export::check_name(name)?;
+            let scenarios = cs
+                .iter()
+                .zip(crate::contours::CONTOUR_NAMES)
+                .map(|(c, n)| s.scenario(c, n))
+                .collect::<crate::Result<Vec<_>>>()?;
+            crate::export::export_on(&s.sim, &p, name, &scenarios)
+        })
         .map_err(to_py)?;
     Ok((
         e.header,

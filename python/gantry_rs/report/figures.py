@@ -465,6 +465,17 @@ class _CompareCanvas:
 _COMPARE: Dict[Tuple[int, int], _CompareCanvas] = {}
 
 
+def warm_up(rows: int) -> None:
+    """Import matplotlib and build this thread's comparison canvas for
+    ``rows`` algorithms, as :func:`fig_compare` would on its first call
+    (about half a second): work a study's pool worker does while it would
+    otherwise wait for the last runs. Writes nothing."""
+    _plt()
+    key = (threading.get_ident(), rows)
+    if key not in _COMPARE:
+        _COMPARE[key] = _CompareCanvas(rows)
+
+
 def fig_compare(path: Path, name: str, runs: Dict[str, SimResult]) -> None:
     """One contour, every algorithm's best gains (rows), on common scales
     (each column shares its axes): (a) the X and Y tracking errors, (b) the

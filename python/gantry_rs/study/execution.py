@@ -18,7 +18,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 from .. import _core
 from .._core import GantryError
@@ -207,8 +207,15 @@ def run_study(
     scheduler: Union[None, str, LocalPool] = None,
     log: Callable[[str], None] = lambda s: print(s, file=sys.stderr, flush=True),
     n_workers: int = 2,
+    idle: Sequence[Tuple[Callable[..., Any], Tuple[Any, ...]]] = (),
 ) -> StudyOutcome:
     """Run every task not already in ``out/runs``; return all results.
+
+    ``idle``: calls ``(fn, args)`` queued on a :class:`LocalPool` passed as
+    ``scheduler`` behind every run, so that a worker takes one only when no
+    run is left for it to start (the report's warm-up while the last runs
+    end). Their results and failures are ignored; other schedulers skip
+    them.
 
     ``scheduler``: None for a :class:`LocalPool` of ``n_workers`` processes
     (started here and closed on return), a :class:`LocalPool` to run on,
@@ -255,7 +262,7 @@ def run_study(
                 bar.close()
             report(t, r)
     elif todo and isinstance(scheduler, LocalPool):
-        _run_pool(todo, scheduler, report, failed, log)
+        _run_pool(todo, scheduler, report, failed, log, idle)
     elif todo and scheduler is None:
         with local_pool(n_workers) as pool:
             _run_pool(todo, pool, report, failed, log)
@@ -395,7 +402,7 @@ def _show_progress(status: Dict[str, str], msg: Dict[str, Any]) -> None:
     sys.stderr.flush()
 
 
-def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
+def _run_pool(todo, pool: LocalPool, report, failed, log, idle=()) -> None:
     """The tasks on a :class:`LocalPool`, each retried once if it fails
     (a worker's death included: the pool is replaced)."""
     tty = sys.stderr.isatty()
@@ -425,6 +432,8 @@ def _run_pool(todo, pool: LocalPool, report, failed, log) -> None:
         # submitted still stops the listener and cancels what was submitted.
         for t in todo:
             futures[pool.submit_one(run_task, t, None, events)] = (t, 1)
+        for fn, args in idle:
+            pool.submit_one(fn, *args)
         while futures:
             done, _ = wait(list(futures), return_when=FIRST_COMPLETED)
             for f in done:
