@@ -563,3 +563,34 @@ fn cmaes_linquad_map_matches_pycma() {
         assert!((linquad(linquad_inverse(z)) - z).abs() < 1e-12, "z = {z}");
     }
 }
+
+#[test]
+fn every_checkpoint_a_run_writes_passes_the_restore_checks() {
+    // Every iteration's state, under either horizon and with the last
+    // batch cut short by the evaluation cap, is one a run can be in: the
+    // checks refuse only edited states (GWO's moves, IWO's generations and
+    // seeds sown against the run's counters among them).
+    let p = Shifted::new(Function::Rastrigin, 5, -5.0, 5.0);
+    for a in ALL {
+        for (horizon, budget) in [
+            (Horizon::Iterations(12), budget(12)),
+            (Horizon::Evaluations(487), Budget::evaluations(487)),
+        ] {
+            let b = Bounds::new(p.lower.clone(), p.upper.clone()).unwrap();
+            let opt = build(&Settings::default_for(a), b.clone(), horizon, 3, None).unwrap();
+            let mut run = Run::new(opt, 5, budget.clone());
+            loop {
+                let restored = Run::from_json(&run.to_json()).unwrap();
+                let checked = restored.check(&b, &budget);
+                assert!(
+                    checked.is_ok(),
+                    "{a:?} {horizon:?} at {}: {checked:?}",
+                    run.iteration
+                );
+                if run.step(&p).is_none() {
+                    break;
+                }
+            }
+        }
+    }
+}

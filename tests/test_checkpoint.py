@@ -212,6 +212,10 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
         "target": (lambda cp, run, opt: run.update(stop="target"), "target"),
         "iterations": (lambda cp, run, opt: run.update(stop="iterations"), "iterations"),
         "format": (lambda cp, run, opt: cp.update(format=2), "unsupported format"),
+        # Another algorithm's name on this state: said as such (a parser
+        # error with a character position before).
+        "algorithm": (lambda cp, run, opt: opt.update(algorithm="gwo"), "config.toml's algorithm"),
+        "wrong-type": (lambda cp, run, opt: opt.update(started="yes"), "not a valid checkpoint"),
     }
     for name, (edit, what) in cases.items():
         d = _edited(tmp_path, src, name, edit)
@@ -221,5 +225,60 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
         r = subprocess.run([binary, "resume", str(d)], capture_output=True, text=True, timeout=60)
         assert r.returncode == 2, (name, r.returncode, r.stderr)
         assert what in r.stderr and len(r.stderr.strip().splitlines()) == 1, (name, r.stderr)
+        assert "column" not in r.stderr, (name, r.stderr)
     # The unedited checkpoint still resumes.
+    assert g.resume(_edited(tmp_path, src, "as-written", lambda *a: None)).fitness > 0
+
+
+@pytest.mark.parametrize(
+    "alg,edits",
+    [
+        # The counters the schedules are read from (GWO's a, IWO's sigma).
+        ("gwo", {"opt.moves": lambda opt: opt.update(moves=opt["moves"] + 5)}),
+        (
+            "iwo",
+            {
+                "opt.t": lambda opt: opt.update(t=opt["t"] + 1),
+                "opt.sown": lambda opt: opt.update(sown=opt["sown"] - 3),
+            },
+        ),
+        # DE's and CMA-ES's positions, as every other optimiser's.
+        (
+            "de",
+            {
+                "opt.x": lambda opt: opt["x"].__setitem__(2, 7.0),
+                "opt.cr": lambda opt: opt["cr"].__setitem__(0, 1.5),
+            },
+        ),
+        ("cmaes", {"opt.best.x": lambda opt: opt["best"]["x"].__setitem__(0, -3.0)}),
+    ],
+)
+def test_counters_and_positions_of_every_optimiser_are_checked(tmp_path, binary, alg, edits):
+    import subprocess
+
+    src = tmp_path / "src"
+
+    def stop(p):
+        if p.iteration == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        g.tune(
+            alg,
+            contours=["star"],
+            config=g.SimConfig(duration=0.3),
+            iterations=8,
+            population=12 if alg == "iwo" else 6,
+            seed=2,
+            checkpoint=src,
+            checkpoint_every=0,
+            callback=stop,
+            progress=False,
+        )
+    for field, edit in edits.items():
+        d = _edited(tmp_path, src, field, lambda cp, run, opt, e=edit: e(opt))
+        with pytest.raises(g.ConfigError, match="checkpoint." + field.replace(".", r"\.")):
+            g.resume(d)
+        r = subprocess.run([binary, "resume", str(d)], capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2 and f"checkpoint.{field}" in r.stderr, (field, r.stderr)
     assert g.resume(_edited(tmp_path, src, "as-written", lambda *a: None)).fitness > 0

@@ -367,6 +367,43 @@ def test_bad_contours_and_spellings_are_met_before_any_work(binary, tmp_path, li
         assert "gantry-tune" not in h.stdout.replace("Usage: gantry-tune", ""), h.stdout
 
 
+@pytest.mark.parametrize("line", ["gantry-rs", "gantry-tune"])
+def test_refusals_name_the_option_the_value_and_the_file_once(binary, tmp_path, line):
+    """A negative number is a value to refuse by name (clap read it as an
+    unknown flag), a parameters file that is not JSON is named, a field is
+    not said twice, and a Python subcommand's bad flag comes with that
+    subcommand's usage."""
+    prog = [binary] if line == "gantry-tune" else [sys.executable, "-m", "gantry_rs"]
+
+    def run(*args):
+        r = subprocess.run([*prog, *args], capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr, r
+        return r.stderr
+
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(SMALL)
+    for flag in ("--seed", "--threads"):
+        err = run("tune", "--config", str(cfg), flag, "-1", "--out", str(tmp_path / "r"))
+        assert f"'-1' for '{flag}" in err and "unexpected argument" not in err, err
+    assert not (tmp_path / "r").exists()
+    csv = tmp_path / "gains.csv"
+    csv.write_text("x.ke,x.kde\n1,1\n")
+    err = run("evaluate", "--params", str(csv))
+    assert str(csv) in err and "JSON" in err, err
+    err = run("evaluate", "--preset", "paper:GWO", "--contours", "sqare")
+    assert "--contours: unknown contour" in err and "contour: unknown" not in err, err
+    head = subprocess.run(
+        [*prog, "evaluate", "--preset", "paper:GWO", "--contours", "star"],
+        capture_output=True,
+        text=True,
+    ).stdout.split("\n")[0]
+    # The metric names Python's tables use.
+    assert "contour_error_mean" in head.split() and "ce_mean" not in head
+    if line == "gantry-rs":
+        err = run("reproduce", "--bogus")
+        assert "usage: gantry-rs reproduce" in err and "--bogus" in err, err
+
+
 def test_gantry_rs_version_help_and_early_refusals():
     """-V as the binary spells it, `help COMMAND` as git and cargo do, and
     identify --demo refuses a bad --tune before its minute of work."""

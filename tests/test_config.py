@@ -130,3 +130,20 @@ def test_controller_law_is_a_config_field():
 def test_typos_in_nested_settings_name_the_field(kw, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         SimConfig(**kw)
+
+
+@pytest.mark.parametrize(
+    "make,words",
+    [
+        (lambda: SimConfig(duraton=1.0), ["SimConfig", "'duraton'", "'duration'"]),
+        (lambda: SimConfig().replace(kcc=0.5), ["'kcc'", "'kc'"]),
+        (lambda: g.Objective(kind="itae", du_wieght=1.0), ["Objective", "'du_weight'"]),
+        (lambda: SimConfig(zzz=1), ["'zzz'", "fields: ts, duration"]),
+    ],
+)
+def test_a_misspelt_keyword_is_named_with_the_nearest_field(make, words):
+    with pytest.raises(TypeError) as e:
+        make()
+    for w in words:
+        assert w in str(e.value), str(e.value)
+    assert "did you mean" in str(e.value) or "zzz" in str(e.value)

@@ -678,7 +678,12 @@ def _main(argv: List[str]) -> int:
         help="--demo: also write its noisy experiments as x.csv, master.csv and slave.csv "
         "(columns t, u, y and t, u, y_m, y_s), the inputs identify_gantry takes",
     )
-    args = ap.parse_args(argv)
+    args, extra = ap.parse_known_args(argv)
+    if extra:
+        # Said by the subcommand's own parser, with its usage: the flag is
+        # the subcommand's to refuse.
+        owner = sub.choices.get(args.command) if args.command else None
+        (owner or ap).error(f"unrecognized arguments: {' '.join(extra)}")
     commands = {
         "reproduce": cmd_reproduce,
         "presets": cmd_presets,

@@ -38,8 +38,28 @@ __all__ = [
 ]
 
 
+class _Named:
+    """Refuses a keyword that is no field of the class by name, with the
+    nearest field's spelling (a dataclass's own message does not suggest
+    one): ``SimConfig(duraton=1)``."""
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Any:
+        if kwargs:
+            names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+            for k in kwargs:
+                if k not in names:
+                    import difflib
+
+                    near = difflib.get_close_matches(k, names, n=1)
+                    hint = f"; did you mean {near[0]!r}?" if near else ""
+                    raise TypeError(
+                        f"{cls.__name__}: no field {k!r}{hint} (fields: {', '.join(names)})"
+                    )
+        return super().__new__(cls)
+
+
 @dataclass(frozen=True)
-class TransferFunction:
+class TransferFunction(_Named):
     """A continuous SISO transfer function ``num(s) / den(s)``.
 
     Coefficients are in descending powers of ``s``; the model must be
@@ -154,7 +174,7 @@ def _tf_default(key: str) -> TransferFunction:
 
 
 @dataclass(frozen=True)
-class Plant:
+class Plant(_Named):
     """The five transfer functions of the gantry (um per V), specification §2.
 
     ``x``: X voltage to X position; ``mm``: master to master; ``ms``: master
@@ -183,7 +203,7 @@ _O = _DEFAULTS["oustaloup"]
 
 
 @dataclass(frozen=True)
-class Oustaloup:
+class Oustaloup(_Named):
     """Oustaloup filter band (rad/s), order N (2N+1 pairs), discretisation
     ('tustin' | 'matched' | 'zoh') and how the sections run: ``realisation``
     'parallel' (partial fractions, one state per pole; an operator whose
@@ -201,7 +221,7 @@ _F = _DEFAULTS["fuzzy"]
 
 
 @dataclass(frozen=True)
-class Fuzzy:
+class Fuzzy(_Named):
     """Fuzzy inference: ``t_norm`` 'min' | 'product', ``aggregation`` 'max' | 'sum'."""
 
     t_norm: str = _F["t_norm"]
@@ -209,7 +229,7 @@ class Fuzzy:
 
 
 @dataclass(frozen=True)
-class AxisScale:
+class AxisScale(_Named):
     """Per-axis normalisation: ``E = sat(Ke e / e_scale)``,
     ``dE = sat(Kde D^mu e / de_scale)``, ``u = u_scale (alpha c + beta I c)``."""
 
@@ -223,7 +243,7 @@ def _axis_default(name: str) -> AxisScale:
 
 
 @dataclass(frozen=True)
-class Axes:
+class Axes(_Named):
     x: AxisScale = field(default_factory=lambda: _axis_default("x"))
     ym: AxisScale = field(default_factory=lambda: _axis_default("ym"))
     ys: AxisScale = field(default_factory=lambda: _axis_default("ys"))
@@ -246,7 +266,7 @@ _S = _DEFAULTS["scale_bounds"]
 
 
 @dataclass(frozen=True)
-class ScaleBounds:
+class ScaleBounds(_Named):
     """The optimiser's box for the scales under ``tune_scales``, in decades:
     ``(lower, upper)`` of log10 of ``e_scale`` (um), ``de_scale`` (um/s^mu)
     and ``u_scale`` (V), the same for every axis."""
@@ -269,7 +289,7 @@ _OBJ = _DEFAULTS["objective"]
 
 
 @dataclass(frozen=True)
-class Objective:
+class Objective(_Named):
     """What the fitness minimises per contour; the fitness is its mean over
     the contours (eq. 29), see docs/objectives.md.
 
@@ -305,7 +325,7 @@ _R = _DEFAULTS["realism"]
 
 
 @dataclass(frozen=True)
-class Realism:
+class Realism(_Named):
     """What the ideal loop leaves out of a real machine, each off by default
     (with all off, results are unchanged bit for bit); docs/realism.md.
 
@@ -365,7 +385,7 @@ _AW = _DEFAULTS["anti_windup"]
 
 
 @dataclass(frozen=True)
-class AntiWindup:
+class AntiWindup(_Named):
     """Anti-windup of each axis's integral path (docs/realism.md); off by
     default (the paper's law, the same bits).
 
@@ -436,7 +456,7 @@ def _unserialisable(d: Any, path: str = "") -> Tuple[str, Any]:
 
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(_Named):
     """Every simulation setting of the specification (docs/specification.md), with its default.
 
     Times in seconds, positions in um, control in V. Nested settings accept

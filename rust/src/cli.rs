@@ -50,7 +50,7 @@ struct RunFlags {
     #[arg(long)]
     json_progress: bool,
     /// Worker threads for the population evaluation (tune, resume; default: all cores).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", allow_negative_numbers = true)]
     threads: Option<usize>,
 }
 
@@ -82,7 +82,7 @@ enum Cmd {
         #[arg(long)]
         algorithm: Option<String>,
         /// Override [optimizer].seed.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         seed: Option<u64>,
         /// Override [objective].kind: itae (the paper's), effort or
         /// constrained (docs/objectives.md).
@@ -122,7 +122,7 @@ enum Cmd {
     /// Print the per-contour metrics table of a parameter set.
     ///
     /// Units: itae in um s^2 (eq. 20), ate, tesd, max_sync, max_error and
-    /// ce_mean (the mean contour error) in um, du_rms_max (the largest
+    /// contour_error_mean in um, du_rms_max (the largest
     /// per-axis RMS voltage change, what chatter tests against 0.05) in V
     /// per sample. The last row averages the contours; its du_rms_max is
     /// the worst contour's, its flags whether any contour has them.
@@ -156,7 +156,7 @@ enum Cmd {
         #[arg(long, default_value = "integrator+2")]
         structure: String,
         /// Output units (um) per count.
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
         resolution: f64,
         /// fit (a constant output offset fitted with the model), initial or none.
         #[arg(long, default_value = "fit")]
@@ -583,7 +583,15 @@ fn load_params(
         } else {
             "--params"
         };
-        return Ok(params_from_json(&read_text(&p, field)?, field)?);
+        // The file is named: "--params: invalid JSON" alone does not say
+        // which file, nor that it must be JSON.
+        return params_from_json(&read_text(&p, field)?, field).map_err(|e| {
+            Fail::Usage(format!(
+                "{field}: {}: {} (a parameters file is JSON: {{\"x.ke\": ..., ...}} or a best.json)",
+                p.display(),
+                e.message
+            ))
+        });
     }
     let name = src.preset.as_deref().unwrap_or_default();
     let (p, reading) = crate::presets::paper_for(name, cfg)?;
@@ -917,8 +925,9 @@ fn evaluate(
     // with nothing printed.
     let mut scenarios = Vec::with_capacity(names.len());
     for n in &names {
-        let sc =
-            Scenario::named(n, &rc.sim).map_err(|e| Fail::Usage(format!("--contours: {e}")))?;
+        // The message alone: the option is the field.
+        let sc = Scenario::named(n, &rc.sim)
+            .map_err(|e| Fail::Usage(format!("--contours: {}", e.message)))?;
         if scenarios.iter().any(|s: &Scenario| s.name == sc.name) {
             return Err(Fail::Usage(format!(
                 "--contours: {:?} is listed twice",
@@ -928,14 +937,14 @@ fn evaluate(
         scenarios.push(sc);
     }
     say!(
-        "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>12} {:>10} {:>9} {:>8}",
+        "{:<8} {:>14} {:>12} {:>12} {:>12} {:>12} {:>18} {:>10} {:>9} {:>8}",
         "contour",
         "itae",
         "ate",
         "tesd",
         "max_sync",
         "max_error",
-        "ce_mean",
+        "contour_error_mean",
         "du_rms_max",
         "diverged",
         "chatter"
@@ -945,7 +954,7 @@ fn evaluate(
     /// divergence and chatter flags.
     fn row(name: &str, v: [f64; 7], diverged: bool, chatter: bool) {
         say!(
-            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>10.4} {:>9} {:>8}",
+            "{:<8} {:>14.4} {:>12.4} {:>12.4} {:>12.4} {:>12.4} {:>18.4} {:>10.4} {:>9} {:>8}",
             name,
             v[0],
             v[1],

@@ -482,6 +482,26 @@ impl RunDir {
                 ));
             }
         }
+        // The state's algorithm is the run file's: a state of another
+        // would otherwise be refused by the parser, with a character
+        // position for a reason.
+        let held = cp.run.get("opt").and_then(|o| o.get("algorithm"));
+        let want = config.optimizer.algorithm.to_string();
+        match held.and_then(|a| a.as_str()) {
+            Some(a) if a == want => {}
+            Some(a) => {
+                return Err(Error::config(
+                    "checkpoint.opt.algorithm",
+                    format!("the state is {a}'s, and config.toml's algorithm is {want}"),
+                ))
+            }
+            None => {
+                return Err(Error::config(
+                    "checkpoint.opt.algorithm",
+                    format!("missing or not a name, got {held:?}"),
+                ))
+            }
+        }
         Run::from_json(&cp.run.to_string())
     }
 

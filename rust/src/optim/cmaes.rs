@@ -233,7 +233,7 @@ impl Cmaes {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, rows, scored};
+        use super::state::{dim as same_dim, inside, rows, scored};
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.mean", &self.mean, dim, Some(1))?;
         rows("opt.c", &self.c, dim, Some(dim))?;
@@ -256,7 +256,9 @@ impl Cmaes {
                 "strategy parameters do not match the dimension and population",
             ));
         }
-        scored("opt.best", &self.best, dim)
+        scored("opt.best", &self.best, dim)?;
+        // The best is a phenotype: a point of the box.
+        inside("opt.best.x", &self.best.x, &self.b)
     }
 
     /// The point of the box a genotype stands for.

@@ -80,21 +80,29 @@ impl De {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, rows, scored};
+        use super::state::{dim as same_dim, fitness, inside, rows, scored, within};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
         rows("opt.trials", &self.trials, dim, Some(n))?;
+        // Targets and trials stay in the box: a trial outside it comes back
+        // half way from its target.
+        inside("opt.x", &self.x, &self.b)?;
+        inside("opt.trials", &self.trials, &self.b)?;
         fitness("opt.f", &self.f, n)?;
-        for (field, v) in [
-            ("opt.fw", &self.fw),
-            ("opt.cr", &self.cr),
-            ("opt.trial_fw", &self.trial_fw),
-            ("opt.trial_cr", &self.trial_cr),
+        // jDE draws F in [0.1, 1] and CR in [0, 1]; the settings' own F is
+        // in (0, 2].
+        for (field, v, lo, hi) in [
+            ("opt.fw", &self.fw, f64::MIN_POSITIVE, 2.0),
+            ("opt.cr", &self.cr, 0.0, 1.0),
+            ("opt.trial_fw", &self.trial_fw, f64::MIN_POSITIVE, 2.0),
+            ("opt.trial_cr", &self.trial_cr, 0.0, 1.0),
         ] {
             rows(field, v, 1, Some(n))?;
+            within(field, v, lo, hi)?;
         }
-        scored("opt.best", &self.best, dim)
+        scored("opt.best", &self.best, dim)?;
+        inside("opt.best.x", &self.best.x, &self.b)
     }
 
     /// A uniform index in `0..n`, not in `avoid`.

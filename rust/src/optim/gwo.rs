@@ -94,6 +94,23 @@ impl Gwo {
         Ok(())
     }
 
+    /// A restored state's move counter is the run's: after `iteration`
+    /// iterations the pack has moved `iteration - 1` times (the first
+    /// evaluates the initial pack). The schedule of `a` is read from it.
+    pub fn check_progress(&self, iteration: usize) -> crate::error::Result<()> {
+        let want = iteration.saturating_sub(1);
+        if self.moves != want || self.started != (iteration > 0) {
+            return Err(crate::error::Error::config(
+                "checkpoint.opt.moves",
+                format!(
+                    "{} moves (started {}) after {iteration} iterations; a run has made {want}",
+                    self.moves, self.started
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// The convergence factor of move `t` (1-based) of `iterations`.
     pub fn a_of(t: usize, iterations: usize) -> f64 {
         2.0 - 2.0 * (t as f64 - 1.0) / iterations.max(1) as f64

@@ -169,6 +169,48 @@ impl Iwo {
         inside("opt.best.x", &self.best.x, &self.b)
     }
 
+    /// A restored state's counters are the run's: after `iteration`
+    /// iterations it has sown `iteration - 1` generations, every seed of
+    /// which was evaluated (`evaluations` counts the initial plants too),
+    /// except the last generation's tail when the evaluation cap cut it
+    /// (`cut`). The dispersal schedule is read from them.
+    pub fn check_progress(
+        &self,
+        iteration: usize,
+        evaluations: usize,
+        cut: bool,
+    ) -> crate::error::Result<()> {
+        let fail = |field: &str, msg: String| {
+            Err(crate::error::Error::config(
+                format!("checkpoint.opt.{field}"),
+                msg,
+            ))
+        };
+        let want = iteration.saturating_sub(1);
+        if self.t != want || self.started != (iteration > 0) {
+            return fail(
+                "t",
+                format!(
+                    "{} generations after {iteration} iterations; a run has sown {want}",
+                    self.t
+                ),
+            );
+        }
+        let initial = self.initial.len() / self.b.dim().max(1);
+        let asked = self.sown + initial;
+        if iteration > 0 && !(asked == evaluations || cut && asked > evaluations) {
+            return fail(
+                "sown",
+                format!(
+                    "{} seeds and {initial} initial plants, where the run has made {evaluations} \
+                     evaluations",
+                    self.sown
+                ),
+            );
+        }
+        Ok(())
+    }
+
     pub fn population_size(&self) -> usize {
         self.f.len()
     }

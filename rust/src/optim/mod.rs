@@ -259,6 +259,17 @@ impl AnyOptimizer {
         each!(s, o => o.check(dim))
     }
 
+    /// The counters a schedule is read from fit a run's `iteration` and
+    /// `evaluations` (GWO's moves, IWO's generations and seeds sown);
+    /// `cut`: the evaluation cap cut the last batch short.
+    pub fn check_progress(&self, iteration: usize, evaluations: usize, cut: bool) -> Result<()> {
+        match self {
+            AnyOptimizer::Gwo(o) => o.check_progress(iteration),
+            AnyOptimizer::Iwo(o) => o.check_progress(iteration, evaluations, cut),
+            _ => Ok(()),
+        }
+    }
+
     pub fn bounds(&self) -> &Bounds {
         let s = self;
         each!(s, o => o.bounds())
@@ -714,8 +725,14 @@ impl Run {
     /// Restore a run from [`Run::to_json`]; its clock continues from the
     /// stored elapsed time.
     pub fn from_json(text: &str) -> Result<Run> {
-        let run: Run = serde_json::from_str(text)
-            .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))?;
+        let run: Run = serde_json::from_str(text).map_err(|e| {
+            // A checkpoint is one line: the parser's position says nothing.
+            let mut why = e.to_string();
+            if let Some(at) = why.rfind(" at line ") {
+                why.truncate(at);
+            }
+            Error::config("checkpoint", format!("not a valid checkpoint: {why}"))
+        })?;
         // Wall time is user-visible and feeds `Duration`: a sane, finite span.
         if !(run.elapsed_before.is_finite() && (0.0..1e12).contains(&run.elapsed_before)) {
             return Err(Error::config(
@@ -807,6 +824,10 @@ impl Run {
                 format!("{} is past the budget's {m}", self.evaluations),
             );
         }
+        // The run's counters hold; the optimiser's must be theirs.
+        let cut = budget.max_evaluations == Some(self.evaluations);
+        self.opt
+            .check_progress(self.iteration, self.evaluations, cut)?;
         let inside = |x: &[f64]| {
             x.iter()
                 .zip(bounds.lower.iter().zip(&bounds.upper))
@@ -828,12 +849,21 @@ impl Run {
             return fail("opt", "the best vector lies outside the box".into());
         }
         if let Some(last) = self.history.last() {
-            if last.best.to_bits() != f.to_bits() || last.best_x != x {
+            if last.best.to_bits() != f.to_bits() {
                 return fail(
                     "opt",
                     format!(
-                        "the optimiser's best ({f}) is not the history's last best ({})",
+                        "the optimiser's best fitness {f} is not the history's last best {}",
                         last.best
+                    ),
+                );
+            }
+            if last.best_x != x {
+                return fail(
+                    "opt",
+                    format!(
+                        "the optimiser's best vector is not the history's last best vector \
+                         (both of fitness {f})"
                     ),
                 );
             }

@@ -75,3 +75,15 @@ pub(crate) fn inside(field: &str, v: &[f64], b: &Bounds) -> Result<()> {
     }
     Ok(())
 }
+
+/// Every value of `v` lies in `[lo, hi]` (a rate or a factor the optimiser
+/// keeps in its range).
+pub(crate) fn within(field: &str, v: &[f64], lo: f64, hi: f64) -> Result<()> {
+    if let Some((k, x)) = v.iter().enumerate().find(|(_, x)| !(lo..=hi).contains(*x)) {
+        return Err(bad(
+            field,
+            format!("entry {k} is {x}, outside [{lo}, {hi}]"),
+        ));
+    }
+    Ok(())
+}
