@@ -327,6 +327,29 @@ def test_run_directories_that_cannot_be_used_say_why(binary, tmp_path):
         [binary, "tune", "--config", str(cfg), "--out", str(link)], capture_output=True, text=True
     )
     assert r.returncode == 2 and "link to nothing" in r.stderr, r.stderr
+    # simulate and export said "File exists" of a link to nothing and of a
+    # file; Python's tune(checkpoint=...) raised a bare OSError.
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for out, what in ((link, "link to nothing"), (afile, "is a file, not a directory")):
+        for sub in (["simulate", "--contour", "star"], ["export"]):
+            r = subprocess.run(
+                [binary, *sub, "--preset", "paper:GWO", "--out", str(out)],
+                capture_output=True,
+                text=True,
+            )
+            assert r.returncode == 2 and f"--out: {out}" in r.stderr and what in r.stderr, r.stderr
+        with pytest.raises(g.ConfigError, match=f"checkpoint: .*{what}"):
+            g.tune(
+                "gwo",
+                ["star"],
+                g.SimConfig(duration=0.3),
+                iterations=1,
+                population=5,
+                checkpoint=out,
+                progress=False,
+            )
+    assert afile.read_text() == "x" and not (tmp_path / "nowhere").exists()
 
     # Killed before its first checkpoint: the directory has a config and no checkpoint.
     run = tmp_path / "run"
@@ -352,7 +375,20 @@ def test_run_directories_that_cannot_be_used_say_why(binary, tmp_path):
     (run / "best.json").write_text(json.dumps({**best, "fitness": "abc"}))
     with pytest.raises(g.ConfigError, match="fitness: must be a number"):
         g.load_run(run)
+    # A metric must be a number (or a flag, or null): text passed before.
+    for contour, k, v, field in [
+        ("star", "ate", "abc", "metrics.star.ate"),
+        ("star", "max_sync", [1.0], "metrics.star.max_sync"),
+    ]:
+        m = {**best["metrics"], contour: {**best["metrics"][contour], k: v}}
+        (run / "best.json").write_text(json.dumps({**best, "metrics": m}))
+        with pytest.raises(g.ConfigError, match=f"{field}: must be a number"):
+            g.load_run(run)
+    (run / "best.json").write_text(json.dumps({**best, "metrics": {"star": 3}}))
+    with pytest.raises(g.ConfigError, match="metrics.star: expected an object"):
+        g.load_run(run)
     (run / "best.json").write_text(json.dumps(best))
+    assert g.load_run(run).metrics.shape[0] == len(best["metrics"])
     (run / "config.toml").write_text("")
     with pytest.raises(g.ConfigError, match="config.toml.*empty"):
         g.load_run(run)
@@ -383,18 +419,29 @@ def test_calibrate_and_tune_robust_check_their_arguments_first():
         g.tune_robust("gwo", [{"xx": None}], contours=["circle"], iterations=1, population=4)
 
 
-def test_sigterm_ends_the_python_commands_as_ctrl_c_does(tmp_path):
+@pytest.mark.parametrize(
+    "args,sig",
+    [
+        (["--quick"], signal.SIGTERM),
+        # The Table 6 fit: its own loop of simulations in Python.
+        (["--experiments"], signal.SIGINT),
+        (["--experiments"], signal.SIGTERM),
+    ],
+    ids=["quick-SIGTERM", "experiments-SIGINT", "experiments-SIGTERM"],
+)
+def test_sigterm_ends_the_python_commands_as_ctrl_c_does(tmp_path, args, sig):
     """SIGTERM reached only the core's subcommands; calibrate-paper (the
-    package's own) died with no word."""
+    package's own) died with no word. Both signals end either search at
+    once, within the simulation under way."""
     p = subprocess.Popen(
-        [sys.executable, "-m", "gantry_rs", "calibrate-paper", "--quick", "--out", str(tmp_path)],
+        [sys.executable, "-m", "gantry_rs", "calibrate-paper", *args, "--out", str(tmp_path)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     time.sleep(4.0)  # past the imports, into the search
     assert p.poll() is None, p.communicate()
-    p.send_signal(signal.SIGTERM)
+    p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
     last = [x for x in err.splitlines() if x.strip()][-1]

@@ -592,3 +592,43 @@ def test_tracking_figure_reused_draws_what_a_fresh_one_draws(tmp_path):
     assert fresh.shape == reused.shape
     assert np.array_equal(fresh, reused)
     assert not np.array_equal(fresh, other)
+
+
+def test_an_interrupted_report_leaves_the_earlier_one_whole(tmp_path, monkeypatch):
+    """A report is staged and moved into place at the end: Ctrl-C while one
+    is drawn (here, while the controllers are exported) leaves the earlier
+    report there file for file, and no staging directory."""
+    pytest.importorskip("matplotlib")
+    from gantry_rs.report import render
+
+    out = tmp_path / "study"
+    one = spec(algorithms=("gwo",), seeds=(0,))
+    first = render.write_report(one, study.run_study(one, out, "inline", lambda s: None), out)
+    assert first.html == out / "report.html" and first.html.is_file()
+    assert all(p.is_file() and p.parent.parent == out for p in first.figures)
+    assert first.controllers["gwo"].is_file()
+
+    def snapshot():
+        return {
+            p.relative_to(out).as_posix(): p.read_bytes()
+            for p in out.rglob("*")
+            if p.is_file() and "runs" not in p.relative_to(out).parts
+        }
+
+    before = snapshot()
+    two = spec(algorithms=("gwo", "pso"), seeds=(0,))
+    outcome = study.run_study(two, out, "inline", lambda s: None)
+
+    def interrupted(*args, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(render, "export_controller", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        render.write_report(two, outcome, out)
+    assert snapshot() == before
+    assert not (out / render.STAGE).exists()
+    monkeypatch.undo()
+    second = render.write_report(two, outcome, out)
+    listed = json.loads((out / "manifest.json").read_text())["files"]
+    assert "controllers/pso/gantry_fofpid.c" in listed and second.controllers["pso"].is_file()
+    assert not (out / render.STAGE).exists()

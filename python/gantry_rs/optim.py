@@ -635,13 +635,20 @@ def _tune_into(
     optimizer = {k: v for k, v in optimizer.items() if v is not None}
     optimizer["contours"] = names
     optimizer["checkpoint_every"] = int(every)
-    d = _core.tune_dir(
-        cfg._sim,  # type: ignore[attr-defined]
-        json.dumps(optimizer),
-        os.fspath(out),
-        _wrap_callback(callback),
-        check_threads(threads),
-    )
+    try:
+        d = _core.tune_dir(
+            cfg._sim,  # type: ignore[attr-defined]
+            json.dumps(optimizer),
+            os.fspath(out),
+            _wrap_callback(callback),
+            check_threads(threads),
+        )
+    except ConfigError as e:
+        # The core names the directory "out", as the command line's option.
+        text = str(e)
+        if text.startswith("out: "):
+            raise ConfigError("checkpoint: " + text[len("out: ") :]) from None
+        raise
     return _from_dir(d)
 
 

@@ -167,5 +167,20 @@ def _read_best(
     per = doc.pop("metrics")
     if not isinstance(per, dict):
         raise ConfigError(f"metrics: expected an object by contour, got {type(per).__name__}")
-    metrics = pl.DataFrame([{"contour": name, **m} for name, m in per.items()])
+    rows = []
+    for name, m in per.items():
+        if not isinstance(m, dict):
+            raise ConfigError(f"metrics.{name}: expected an object, got {type(m).__name__}")
+        row: Dict[str, Any] = {"contour": name}
+        for k, v in m.items():
+            # Numbers, flags (diverged, chatter), null (diverged_at of a
+            # run that did not) and a non-finite number as the writer
+            # stores it; anything else is no metric.
+            if v in ("nan", "inf", "-inf"):
+                v = float(v)
+            elif v is not None and not isinstance(v, (bool, int, float)):
+                raise ConfigError(f"metrics.{name}.{k}: must be a number, got {str(v)[:60]!r}")
+            row[k] = v
+        rows.append(row)
+    metrics = pl.DataFrame(rows)
     return best, best_config, fitness, metrics, doc

@@ -798,6 +798,7 @@ fn simulate(
     let mut tr = Trace::default();
     let m = sim.run(&p, &sc, Some(&mut tr))?;
     let contour = sc.name.as_str();
+    crate::rundir::make_out_dir(out, "--out")?;
     let dir = RunDir::create(out).map_err(|e| io(e, out))?;
     dir.write_trace(contour, &tr)
         .map_err(|e| io(e, &dir.file(&format!("trace_{contour}.csv"))))?;
@@ -828,7 +829,7 @@ fn export(
         }
         eprintln!("warning: exporting a {why}");
     }
-    std::fs::create_dir_all(out).map_err(|e| io(e, out))?;
+    crate::rundir::make_out_dir(out, "--out")?;
     // One writer at a time (held until the files are written).
     let _lock = crate::rundir::RunLock::take_file(
         &RunDir {

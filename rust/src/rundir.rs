@@ -589,19 +589,33 @@ impl RunLock {
     }
 }
 
+/// Create the output directory `out` (and its parents) for the option
+/// `field`: a link to nothing and a path that is a file are refused by
+/// name (the system says only "File exists" of both).
+pub fn make_out_dir(out: &Path, field: &str) -> Result<()> {
+    if fs::symlink_metadata(out).is_ok() && !out.exists() {
+        return Err(Error::config(
+            field,
+            format!(
+                "{} is a link to nothing; remove it or choose another directory",
+                out.display()
+            ),
+        ));
+    }
+    if out.exists() && !out.is_dir() {
+        return Err(Error::config(
+            field,
+            format!("{} is a file, not a directory", out.display()),
+        ));
+    }
+    fs::create_dir_all(out).map_err(|e| Error::io(out, e))
+}
+
 impl DiskRun {
     /// Start a new run in `out` (created if needed): writes config.toml.
     /// Refuses a directory that already holds a run.
     pub fn create(config: RunConfig, out: &Path) -> Result<DiskRun> {
-        if fs::symlink_metadata(out).is_ok() && !out.exists() {
-            return Err(Error::config(
-                "out",
-                format!(
-                    "{} is a link to nothing; remove it or choose another directory",
-                    out.display()
-                ),
-            ));
-        }
+        make_out_dir(out, "out")?;
         if out.join(LOCK).is_file() {
             // A run being created holds its lock before it has a config:
             // name that writer rather than call its directory a stranger's.

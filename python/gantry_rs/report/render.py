@@ -113,6 +113,10 @@ def _versions() -> Dict[str, str]:
     return v
 
 
+#: Where a report is written before it replaces the one in its directory.
+STAGE = ".report-partial"
+
+
 def write_report(
     spec: StudySpec,
     outcome: StudyOutcome,
@@ -125,13 +129,59 @@ def write_report(
     paper's own gains against Table 5 as ratios, a chart), then a contents
     list; long tables follow their summaries.
 
+    The report is written whole into ``out/.report-partial`` and then moved
+    into ``out`` file by file (Ctrl-C held meanwhile), with what an earlier
+    report there wrote and this one did not removed: a report interrupted
+    or failing while it is drawn leaves the earlier one as it was, never
+    half of each.
+
     ``pmap(fn, *iterables)``, a parallel ``map``, renders the figures side by
     side; one with a ``submit`` method (:class:`gantry_rs.study.LocalPool`)
     draws them on its workers while this process computes the tables, and
     drops the ones not yet drawn if that fails or is interrupted. Without
     ``pmap`` they are drawn here one after another.
     """
+    import os
+    import shutil
+
+    from ..study.interrupt import _sigint_deferred
+
     require_report_extra()
+    out = Path(out)
+    stage = out / STAGE
+    shutil.rmtree(stage, ignore_errors=True)  # what a killed report left
+    stage.mkdir(parents=True)
+    try:
+        rep, written = _render(spec, outcome, stage, pmap)
+        rel = [p.relative_to(stage) for p in written]
+        with _sigint_deferred():
+            for r in rel:
+                (out / r).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(stage / r, out / r)
+            _replace_manifest(out, [out / r for r in rel])
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+    def moved(p: Path) -> Path:
+        return out / p.relative_to(stage)
+
+    return Report(
+        tables=rep.tables,
+        figures=[moved(p) for p in rep.figures],
+        html=moved(rep.html),
+        markdown=moved(rep.markdown),
+        controllers={a: moved(p) for a, p in rep.controllers.items()},
+        verdict=rep.verdict,
+    )
+
+
+def _render(
+    spec: StudySpec,
+    outcome: StudyOutcome,
+    out: Path,
+    pmap: Optional[Callable[..., Iterable[Any]]],
+) -> Tuple[Report, List[Path]]:
+    """The report written into ``out`` (the stage): it and every file written."""
     from .verdict import compared_ate, sentences, summary_table, verdict_data
 
     out = Path(out)
@@ -223,8 +273,8 @@ def write_report(
     written += [tabs / f"{name}.{ext}" for name in tables for ext in ("csv", "md")]
     for e in exports.values():
         written += [e.header, e.source, e.description, e.replay]
-    _replace_manifest(out, written)
-    return Report(tables, list(fig_paths.values()), html_path, md_path, controllers, said)
+    rep = Report(tables, list(fig_paths.values()), html_path, md_path, controllers, said)
+    return rep, written
 
 
 def _write(path: Path, text: str) -> None:
