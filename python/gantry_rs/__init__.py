@@ -37,6 +37,7 @@ from .config import (
     fractional_form,
 )
 from .contours import Nurbs
+from .control import Controller
 from .export import ChatterWarning, ControllerExport, export_controller
 from .identify import (
     GantryIdentification,
@@ -107,6 +108,7 @@ __all__ = [
     "IdentificationError",
     "SimResult",
     "simulate",
+    "Controller",
     "evaluate",
     "fitness",
     "deployable",

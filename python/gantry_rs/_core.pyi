@@ -33,6 +33,7 @@ __all__ = [
     "ParamsError",
     "PlantError",
     "Simulator",
+    "Stream",
     "TRACE_COLUMNS",
     "__version__",
     "algorithm_defaults",
@@ -109,6 +110,26 @@ class Simulator:
     def plant_realisations(self) -> List[Tuple[str, str]]: ...
     def cached_scenarios(self) -> int: ...
     def __reduce__(self) -> Tuple[Any, Tuple[str]]: ...
+
+@final
+class Stream:
+    """The three axis controllers of a vector under a simulator's config,
+    with their state: one sample at a time, as the simulator's loop."""
+
+    def __new__(cls, params: _F64, sim: Simulator) -> Self: ...
+    def step(
+        self, rx: float, ry: float, x: float, ym: float, ys: float
+    ) -> Tuple[float, float, float, bool]: ...
+    def run(
+        self, rx: _F64, ry: _F64, x: _F64, ym: _F64, ys: _F64
+    ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]: ...
+    def reset(self) -> None: ...
+    @property
+    def samples(self) -> int: ...
+    @property
+    def tripped(self) -> Optional[int]: ...
+    @property
+    def kc(self) -> float: ...
 
 @final
 class Curve:

@@ -461,6 +461,100 @@ fn export_controller(
     ))
 }
 
+/// The controllers of a parameter vector under a simulator's config, one
+/// sample at a time (`crate::sim::stream::Stream`): what a servo loop runs.
+#[pyclass(module = "gantry_rs._core", name = "Stream")]
+struct PyStream {
+    s: crate::sim::stream::Stream,
+}
+
+#[pymethods]
+impl PyStream {
+    #[new]
+    fn new(params: PyReadonlyArray1<'_, f64>, sim: PyRef<'_, PySimulator>) -> Res<Self> {
+        let p = params_from(&sim.sim, slice1(&params, "params")?)?;
+        let s = crate::sim::stream::Stream::new(&sim.sim.cfg, &p).map_err(to_py)?;
+        Ok(PyStream { s })
+    }
+
+    /// One sample: (ux, uym, uys, tripped).
+    fn step(&mut self, rx: f64, ry: f64, x: f64, ym: f64, ys: f64) -> (f64, f64, f64, bool) {
+        let (u, t) = self.s.step([rx, ry], [x, ym, ys]);
+        (u[0], u[1], u[2], t)
+    }
+
+    /// Every row of five equal-length arrays in turn: an (n, 3) array of
+    /// voltages and an (n,) array of the divergence flags.
+    #[allow(clippy::type_complexity)]
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        rx: PyReadonlyArray1<'py, f64>,
+        ry: PyReadonlyArray1<'py, f64>,
+        x: PyReadonlyArray1<'py, f64>,
+        ym: PyReadonlyArray1<'py, f64>,
+        ys: PyReadonlyArray1<'py, f64>,
+    ) -> Res<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<bool>>)> {
+        let cols = [
+            slice1(&rx, "rx")?,
+            slice1(&ry, "ry")?,
+            slice1(&x, "x")?,
+            slice1(&ym, "ym")?,
+            slice1(&ys, "ys")?,
+        ];
+        let n = cols[0].len();
+        if let Some((name, c)) = ["rx", "ry", "x", "ym", "ys"]
+            .iter()
+            .zip(cols)
+            .find(|(_, c)| c.len() != n)
+        {
+            return Err(ParamsError::new_err(format!(
+                "{name}: {} samples, rx has {n}",
+                c.len()
+            )));
+        }
+        let s = &mut self.s;
+        let (u, flags) = py.detach(|| {
+            let mut u = Vec::with_capacity(3 * n);
+            let mut flags = Vec::with_capacity(n);
+            for k in 0..n {
+                let (v, t) = s.step(
+                    [cols[0][k], cols[1][k]],
+                    [cols[2][k], cols[3][k], cols[4][k]],
+                );
+                u.extend_from_slice(&v);
+                flags.push(t);
+            }
+            (u, flags)
+        });
+        let u = numpy::ndarray::Array2::from_shape_vec((n, 3), u)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        Ok((
+            PyArray2::from_owned_array(py, u),
+            PyArray1::from_vec(py, flags),
+        ))
+    }
+
+    fn reset(&mut self) {
+        self.s.reset();
+    }
+
+    #[getter]
+    fn samples(&self) -> u64 {
+        self.s.samples()
+    }
+
+    #[getter]
+    fn tripped(&self) -> Option<u64> {
+        self.s.tripped()
+    }
+
+    #[getter]
+    fn kc(&self) -> f64 {
+        self.s.kc()
+    }
+}
+
 /// One closed-loop run: (trace columns dict, metrics dict).
 #[pyfunction]
 fn simulate<'py>(
@@ -1433,6 +1527,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config_from_toml, m)?)?;
     m.add_function(wrap_pyfunction!(contour_definition, m)?)?;
     m.add_class::<PySimulator>()?;
+    m.add_class::<PyStream>()?;
     m.add_class::<PyCurve>()?;
     m.add_function(wrap_pyfunction!(reference, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;

@@ -3,7 +3,9 @@
 //! - [`scenario`]: a contour sampled for a config, shared by every run on it;
 //! - [`step`]: the one per-sample step every loop shares;
 //! - [`reference`]: the plain loop, with a full trace;
-//! - [`lanes`]: the fast loop, `C` candidates side by side.
+//! - [`lanes`]: the fast loop, `C` candidates side by side;
+//! - [`stream`]: the controllers alone, one sample at a time (a servo
+//!   loop's side of the loop).
 //!
 //! This module chooses the path: traces run on the reference loop, fitness
 //! on the fast loop wherever the plant and the filters fit its fixed-size
@@ -15,6 +17,7 @@ pub mod lanes;
 pub mod reference;
 pub mod scenario;
 pub mod step;
+pub mod stream;
 
 pub use reference::{Trace, TRACE_COLUMNS};
 pub use scenario::Scenario;
