@@ -216,6 +216,18 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
         # error with a character position before).
         "algorithm": (lambda cp, run, opt: opt.update(algorithm="gwo"), "config.toml's algorithm"),
         "wrong-type": (lambda cp, run, opt: opt.update(started="yes"), "not a valid checkpoint"),
+        "no-algorithm": (lambda cp, run, opt: opt.update(algorithm=None), "got null"),
+        "format-text": (lambda cp, run, opt: cp.update(format="1"), "not a valid checkpoint"),
+        # History rows out of order were resumed and written to history.csv.
+        "history-order": (
+            lambda cp, run, opt: run["history"][1].update(iteration=999),
+            "row 1 says iteration 999",
+        ),
+        "history-evaluations": (
+            lambda cp, run, opt: run["history"][2].update(evaluations=1),
+            "row 2 has 1 evaluations",
+        ),
+        "garbled-config": (lambda cp, run, opt: cp.update(config="x y z"), "checkpoint.config"),
     }
     for name, (edit, what) in cases.items():
         d = _edited(tmp_path, src, name, edit)
@@ -234,7 +246,14 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
     "alg,edits",
     [
         # The counters the schedules are read from (GWO's a, IWO's sigma).
-        ("gwo", {"opt.moves": lambda opt: opt.update(moves=opt["moves"] + 5)}),
+        (
+            "gwo",
+            {
+                "opt.moves": lambda opt: opt.update(moves=opt["moves"] + 5),
+                # The schedule's length (it resumed, and ended elsewhere).
+                "opt.iterations": lambda opt: opt.update(iterations=100),
+            },
+        ),
         (
             "iwo",
             {

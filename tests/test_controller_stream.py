@@ -5,10 +5,12 @@ depend on."""
 
 from __future__ import annotations
 
+import math
 import re
 
 import gantry_rs as g
 import numpy as np
+import polars as pl
 import pytest
 
 OUT = ("ux", "uym", "uys")
@@ -122,18 +124,58 @@ def test_the_divergence_rule_is_said_at_its_first_sample():
 
 def test_bad_input_is_named():
     c = g.Controller(g.Params.paper("GWO"))
-    with pytest.raises(TypeError, match="ym: must be a number"):
+    with pytest.raises(TypeError, match="ym: must be a real number, got str"):
         c.step(0.0, 0.0, 0.0, "1", 0.0)
     with pytest.raises(g.ParamsError, match="x: too large"):
         c.step(0.0, 0.0, 10**400, 0.0, 0.0)
     with pytest.raises(g.ParamsError, match="ys: 2 samples, rx has 3"):
         c.run(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2))
-    with pytest.raises(g.ParamsError, match="needs the columns"):
+    with pytest.raises(g.ParamsError, match="no column 'ry'"):
         c.run({"rx": [0.0]})
     with pytest.raises(TypeError, match="takes rx, ry, x, ym, ys"):
         c.run(np.zeros(3), np.zeros(3))
     with pytest.raises(g.ParamsError):
         g.Controller([1.0] * 17)
+    # numpy would have read text and None as numbers (None as NaN).
+    for bad in (["1"] * 3, [0.0, None, 0.0], [True, False, True], [1j, 0, 0]):
+        with pytest.raises(g.ParamsError, match="x: must be an array of real numbers"):
+            c.run(np.zeros(3), np.zeros(3), bad, np.zeros(3), np.zeros(3))
+    with pytest.raises(g.ParamsError, match="no column 'ys'"):
+        c.run(pl.DataFrame({k: [0.0] for k in ("rx", "ry", "x", "ym")}))
+    with pytest.raises(TypeError, match="one table"):
+        c.run("trace.csv")
+    with pytest.raises(TypeError, match="params: a Params or a vector"):
+        g.Controller("gwo")
+    with pytest.raises(TypeError, match="rx: must be a real number, got NoneType"):
+        c.step(None, 0.0, 0.0, 0.0, 0.0)
+    from fractions import Fraction
+
+    c.step(Fraction(1, 2), 0, 0, 0, 0)  # a real number, as 0.5
+    with pytest.raises(g.ParamsError, match="an integer of 401 digits"):
+        c.step(10**400, 0.0, 0.0, 0.0, 0.0)
     # Strided arrays are read as they are.
     d = np.zeros((4, 5))
     assert c.run(*(d[:, i] for i in range(5))).shape == (4, 3)
+
+
+def test_a_copy_has_its_own_state():
+    import copy
+
+    c = g.Controller(g.Params.paper("GWO"))
+    c.step(1.0, 2.0, 0.0, 0.0, 0.0)
+    d, e = copy.copy(c), copy.deepcopy(c)
+    assert d.samples == e.samples == 1
+    u = d.step(3.0, 1.0, 0.5, 0.2, 0.1)
+    assert e.step(3.0, 1.0, 0.5, 0.2, 0.1) == u == c.step(3.0, 1.0, 0.5, 0.2, 0.1)
+    d.step(0.0, 0.0, 0.0, 0.0, 0.0)
+    assert (c.samples, d.samples, e.samples) == (2, 3, 2)
+
+
+def test_a_nan_is_passed_on_and_kept_until_reset():
+    """As in the simulator and the exported C: the rule sees it."""
+    c = g.Controller(g.Params.paper("GWO"))
+    u = c.step(float("nan"), 0.0, 0.0, 0.0, 0.0)
+    assert math.isnan(u[0]) and c.tripped == 0
+    assert math.isnan(c.step(0.0, 0.0, 0.0, 0.0, 0.0)[0])
+    c.reset()
+    assert c.step(0.0, 0.0, 0.0, 0.0, 0.0) == (0.0, 0.0, 0.0)

@@ -422,3 +422,20 @@ def test_the_binary_refuses_a_bad_name(tmp_path, binary):
     )
     assert r.returncode == 2
     assert "name" in r.stderr and "9x" in r.stderr
+
+
+def test_the_description_carries_the_loops_margins(tmp_path):
+    p, cfg = g.paper_case("PSO")
+    with pytest.warns(g.ChatterWarning):
+        doc = g.export_controller(p, tmp_path, cfg).coefficients()
+    loops = doc["margins"]["loops"]
+    table = g.diagnose(p, cfg, points=1000)
+    assert sorted(loops) == sorted(table["loop"].to_list())
+    for row in table.iter_rows(named=True):
+        got = loops[row["loop"]]
+        assert got["stable"] == row["stable"]
+        for k in ("crossover_hz", "phase_margin_deg", "gain_margin_db", "gain_reduction_db", "ms"):
+            if row[k] is None:
+                assert got[k] is None, (row["loop"], k)
+            else:
+                assert got[k] == pytest.approx(row[k], rel=1e-9), (row["loop"], k)

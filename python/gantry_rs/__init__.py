@@ -38,6 +38,7 @@ from .config import (
 )
 from .contours import Nurbs
 from .control import Controller
+from .diagnostics import diagnose, loop_response
 from .export import ChatterWarning, ControllerExport, export_controller
 from .identify import (
     GantryIdentification,
@@ -109,6 +110,8 @@ __all__ = [
     "SimResult",
     "simulate",
     "Controller",
+    "diagnose",
+    "loop_response",
     "evaluate",
     "fitness",
     "deployable",

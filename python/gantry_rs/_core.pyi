@@ -45,6 +45,7 @@ __all__ = [
     "contour_definition",
     "default_config_json",
     "evaluate_contours",
+    "diagnose",
     "export_controller",
     "fitness_batch",
     "metrics_batch",
@@ -124,6 +125,7 @@ class Stream:
         self, rx: _F64, ry: _F64, x: _F64, ym: _F64, ys: _F64
     ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.bool_]]: ...
     def reset(self) -> None: ...
+    def copy(self) -> Stream: ...
     @property
     def samples(self) -> int: ...
     @property
@@ -178,6 +180,7 @@ def reference(
 def simulate(
     params: _F64, curve: Curve, sim: Simulator
 ) -> Tuple[Dict[str, _F64], Dict[str, object]]: ...
+def diagnose(params: _F64, sim: Simulator, w: _F64) -> List[Dict[str, Any]]: ...
 def export_controller(
     params: _F64, paper_curves: List[Curve], sim: Simulator, name: str
 ) -> Tuple[str, str, str, str, Optional[str]]: ...

@@ -11,7 +11,9 @@ same on a machine.
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Optional, Tuple, Union
+import numbers
+import os
+from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 import numpy as np
 
@@ -45,12 +47,19 @@ class Controller:
     (``config.ts`` later). :attr:`tripped` is the first sample at which the
     simulator's divergence rule held (an error beyond ``abort_error``, a NaN,
     a voltage that is not finite): the simulator stops there, and a real loop
-    should switch its drives off. Example::
+    should switch its drives off. A NaN input passes through to the voltages
+    (as in the simulator and the exported C, so that the rule sees it) and
+    stays in the controllers' state until :meth:`reset`. Example::
 
         c = gantry_rs.Controller(p, cfg)
         for k in range(n):
             u = c.step(rx[k], ry[k], *read_encoders())
+            if c.tripped is not None:
+                drives_off()
+                break
             write_drives(u)
+
+    ``copy.copy(c)`` is a controller with its own state, as it is now.
     """
 
     def __init__(
@@ -68,6 +77,11 @@ class Controller:
             cfg = params.best_config or params.config
             vector = _params_vector(params.best)
         else:
+            if isinstance(params, (str, bytes, os.PathLike)):
+                raise TypeError(
+                    f"params: a Params or a vector of numbers (or g.load_run(path) for a run "
+                    f"directory), got {str(params)[:60]!r}"
+                )
             cfg = resolve_config(config)
             vector = _params_vector(params)
         self.config: SimConfig = cfg
@@ -94,12 +108,22 @@ class Controller:
         the state carries on from the last sample, as :meth:`step` does."""
         if len(columns) == 1:
             table = columns[0]
-            try:
-                arrays = [np.asarray(table[c], dtype=np.float64) for c in INPUTS]
-            except (KeyError, TypeError, ValueError) as e:
-                raise _core.ParamsError(
-                    f"run: a table needs the columns {', '.join(INPUTS)} ({e})"
-                ) from None
+            if isinstance(table, (str, bytes, os.PathLike, np.ndarray)):
+                raise TypeError(
+                    "run: takes rx, ry, x, ym, ys or one table with those columns (a polars or "
+                    f"pandas DataFrame or a mapping), got {type(table).__name__}"
+                )
+            arrays = []
+            for c in INPUTS:
+                try:
+                    col = table[c]
+                except Exception:  # each table library raises its own
+                    have = list(getattr(table, "columns", None) or getattr(table, "keys", list)())
+                    raise _core.ParamsError(
+                        f"run: the table has no column {c!r} (it needs {', '.join(INPUTS)}; "
+                        f"it has {', '.join(map(str, have))[:200]})"
+                    ) from None
+                arrays.append(_column(col, c))
         elif len(columns) == 5:
             arrays = [_column(c, name) for c, name in zip(columns, INPUTS)]
         else:
@@ -114,6 +138,14 @@ class Controller:
     def reset(self) -> None:
         """Back to the state every simulated run starts from."""
         self._s.reset()
+
+    def __copy__(self) -> Controller:
+        c = Controller.__new__(Controller)
+        c.config, c._s = self.config, self._s.copy()
+        return c
+
+    def __deepcopy__(self, memo: Dict[int, Any]) -> Controller:
+        return self.__copy__()
 
     @property
     def samples(self) -> int:
@@ -146,19 +178,22 @@ class Controller:
 
 
 def _number(v: Any, field: str) -> float:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{field}: must be a number, got {str(v)[:60]!r}")
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise TypeError(f"{field}: must be a real number, got {type(v).__name__} {str(v)[:40]}")
     try:
         return float(v)
     except OverflowError:
-        raise _core.ParamsError(f"{field}: too large for a float, got {str(v)[:60]}") from None
+        raise _core.ParamsError(
+            f"{field}: too large for a float, got an integer of {len(str(abs(int(v))))} digits"
+        ) from None
 
 
 def _column(v: Any, field: str) -> np.ndarray:
-    try:
-        a = np.asarray(v, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise _core.ParamsError(f"{field}: must be an array of numbers") from None
+    """``v`` as a 1-D float array: numbers only (text, None, flags and
+    complex values are refused, where numpy would convert them)."""
+    a = np.asarray(v.to_numpy() if hasattr(v, "to_numpy") else v)
+    if a.dtype.kind not in "iuf":
+        raise _core.ParamsError(f"{field}: must be an array of real numbers, got {a.dtype} values")
     if a.ndim != 1:
         raise _core.ParamsError(f"{field}: must be one-dimensional, got shape {a.shape}")
-    return a
+    return a.astype(np.float64, copy=False)

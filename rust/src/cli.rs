@@ -50,7 +50,7 @@ struct RunFlags {
     #[arg(long)]
     json_progress: bool,
     /// Worker threads for the population evaluation (tune, resume; default: all cores).
-    #[arg(long, value_name = "N", allow_negative_numbers = true)]
+    #[arg(long, value_name = "N", allow_negative_numbers = true, value_parser = parse_count)]
     threads: Option<usize>,
 }
 
@@ -81,8 +81,8 @@ enum Cmd {
         /// Override [optimizer].algorithm (pso, iwo, gwo, bbo, de, cmaes).
         #[arg(long)]
         algorithm: Option<String>,
-        /// Override [optimizer].seed.
-        #[arg(long, allow_negative_numbers = true)]
+        /// Override [optimizer].seed (0 to 2^63 - 1).
+        #[arg(long, allow_negative_numbers = true, value_parser = parse_seed)]
         seed: Option<u64>,
         /// Override [objective].kind: itae (the paper's), effort or
         /// constrained (docs/objectives.md).
@@ -222,6 +222,23 @@ impl From<crate::Error> for Fail {
             _ => Fail::Usage(e.to_string()),
         }
     }
+}
+
+/// `--seed`: a whole number a TOML integer holds (the run file records it).
+fn parse_seed(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<u64>() {
+        Ok(v) if v < 1 << 63 => Ok(v),
+        _ => Err(format!(
+            "must be a whole number from 0 to 2^63 - 1, got {s}"
+        )),
+    }
+}
+
+/// `--threads`: a whole number (its range is checked where it is used).
+fn parse_count(s: &str) -> Result<usize, String> {
+    s.trim()
+        .parse::<usize>()
+        .map_err(|_| format!("must be a whole number >= 1, got {s}"))
 }
 
 fn io(e: std::io::Error, what: &Path) -> Fail {
@@ -817,6 +834,7 @@ fn export(
     name: &str,
     strict: bool,
 ) -> Result<(), Fail> {
+    crate::rundir::check_out_dir(out, "--out")?;
     let rc = config_for(config, src, prog)?;
     let p = load_params(src, &rc.sim, prog)?;
     let sim = Simulator::new(&rc.sim)?;

@@ -74,3 +74,13 @@ pub(crate) fn check_positive(kind: ErrorKind, field: &str, value: f64) -> Result
     }
     Ok(())
 }
+
+/// A parser's message without its " at line L column C" tail: said of a
+/// one-line JSON document (a checkpoint), the position says nothing.
+pub fn without_position(msg: impl std::fmt::Display) -> String {
+    let mut m = msg.to_string();
+    if let Some(at) = m.rfind(" at line ") {
+        m.truncate(at);
+    }
+    m
+}

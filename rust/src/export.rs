@@ -300,7 +300,8 @@ pub fn export_on(
     check_name(name)?;
     let (cand, cfg) = (sim.candidate(p)?, &sim.cfg);
     let effort = EffortCheck::on(sim, p, scenarios)?;
-    let json = description(&cand, cfg, p, &effort)?;
+    let margins = margins_json(sim, p)?;
+    let json = description(&cand, cfg, p, &effort, margins)?;
     let max_n = fofpids(&cand)
         .iter()
         .flat_map(|f| [f.d_mu.sections.len(), f.i_lambda.sections.len()])
@@ -317,7 +318,51 @@ pub fn export_on(
     })
 }
 
-fn description(cand: &Candidate, cfg: &Config, p: &Params, effort: &EffortCheck) -> Result<String> {
+/// The loops' margins, linearised at the origin ([`crate::linear`]) on
+/// 1000 frequencies: what `gantry_rs.diagnose` gives, by loop.
+fn margins_json(sim: &Simulator, p: &Params) -> Result<Value> {
+    let loops = crate::linear::Loops::new(&sim.cfg, &sim.plant, p)?;
+    let w = crate::linear::grid(sim.cfg.ts, 1000)?;
+    let finite = |x: f64| if x.is_finite() { json!(x) } else { Value::Null };
+    let hz = |x: f64| finite(x / (2.0 * std::f64::consts::PI));
+    let db = |x: f64| {
+        if x.is_finite() && x > 0.0 {
+            json!(20.0 * x.log10())
+        } else {
+            Value::Null
+        }
+    };
+    let per: serde_json::Map<String, Value> = crate::linear::report(&loops, &w)
+        .into_iter()
+        .map(|r| {
+            let m = r.margins;
+            (
+                r.name.to_string(),
+                json!({
+                    "crossover_hz": hz(m.crossover),
+                    "phase_margin_deg": finite(m.phase_margin),
+                    "gain_margin_db": db(m.gain_margin),
+                    "gain_reduction_db": db(m.gain_margin_low),
+                    "ms": finite(m.ms),
+                    "closed_loop_radius": finite(r.radius),
+                    "stable": r.radius < 1.0,
+                }),
+            )
+        })
+        .collect();
+    Ok(json!({
+        "linearised": "at the origin: fuzzy slopes, the realised fractional filters, no saturation",
+        "loops": per,
+    }))
+}
+
+fn description(
+    cand: &Candidate,
+    cfg: &Config,
+    p: &Params,
+    effort: &EffortCheck,
+    margins: Value,
+) -> Result<String> {
     let layout = p.layout();
     let names = layout.names();
     let vector = p.to_vector();
@@ -362,6 +407,7 @@ fn description(cand: &Candidate, cfg: &Config, p: &Params, effort: &EffortCheck)
         "parameters": names.iter().zip(&vector).map(|(n, v)| json!([n, v])).collect::<Vec<_>>(),
         "axes": axes,
         "effort": effort.json(),
+        "margins": margins,
         "config": serde_json::to_value(cfg).map_err(|e| Error::config("config", e.to_string()))?,
     });
     serde_json::to_string_pretty(&doc).map_err(|e| Error::config("config", e.to_string()))

@@ -501,6 +501,51 @@ impl FracOp {
     }
 }
 
+impl FracOp {
+    /// The operator as the linear system its [`FracOp::step`] runs after
+    /// its first sample (the first sample's no-kick rule aside), read off
+    /// the step itself: `(A, B, C, D)` row-major, `x' = A x + B v`,
+    /// `y = C x + D v`, over the states the step keeps (the integer stages'
+    /// last inputs, the integrators' last outputs, the sections).
+    /// `st`'s values in [`FracOp::state_space`]'s state order.
+    pub fn pack_state(&self, st: &FracState) -> Vec<f64> {
+        let ni = self.int_order.unsigned_abs() as usize;
+        let no = if self.int_order < 0 { ni } else { 0 };
+        let mut v = st.int_prev_in[..ni].to_vec();
+        v.extend_from_slice(&st.int_prev_out[..no]);
+        v.extend_from_slice(&st.sec);
+        v
+    }
+
+    pub fn state_space(&self) -> (usize, Vec<f64>, Vec<f64>, Vec<f64>, f64) {
+        let ni = self.int_order.unsigned_abs() as usize;
+        let no = if self.int_order < 0 { ni } else { 0 };
+        let n = ni + no + self.sections.len();
+        let pack = |st: &FracState| self.pack_state(st);
+        let unpack = |v: &[f64]| -> FracState {
+            let mut st = self.state();
+            st.started = true;
+            st.int_prev_in[..ni].copy_from_slice(&v[..ni]);
+            st.int_prev_out[..no].copy_from_slice(&v[ni..ni + no]);
+            st.sec.copy_from_slice(&v[ni + no..]);
+            st
+        };
+        let (mut a, mut c) = (vec![0.0; n * n], vec![0.0; n]);
+        for j in 0..n {
+            let mut e = vec![0.0; n];
+            e[j] = 1.0;
+            let mut st = unpack(&e);
+            c[j] = self.step(&mut st, 0.0);
+            for (i, x) in pack(&st).into_iter().enumerate() {
+                a[i * n + j] = x;
+            }
+        }
+        let mut st = unpack(&vec![0.0; n]);
+        let d = self.step(&mut st, 1.0);
+        (n, a, pack(&st), c, d)
+    }
+}
+
 /// Running state of a [`FracOp`]; all filter states start at zero.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FracState {

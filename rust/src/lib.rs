@@ -15,6 +15,7 @@ pub mod fractional;
 pub mod fuzzy;
 pub mod identify;
 pub mod input;
+pub mod linear;
 pub mod metrics;
 pub mod nurbs;
 pub mod objective;

@@ -539,6 +539,11 @@ impl PyStream {
         self.s.reset();
     }
 
+    /// A copy with its own state (the same controllers, the state as it is).
+    fn copy(&self) -> PyStream {
+        PyStream { s: self.s.clone() }
+    }
+
     #[getter]
     fn samples(&self) -> u64 {
         self.s.samples()
@@ -553,6 +558,49 @@ impl PyStream {
     fn kc(&self) -> f64 {
         self.s.kc()
     }
+}
+
+/// The loops of `params` under `sim`'s config linearised at the origin
+/// (`crate::linear`), on the increasing frequencies `w` (rad/s, up to
+/// Nyquist): one dict per loop (name, margins, closed-loop spectral radius,
+/// return ratio re and im).
+#[pyfunction]
+fn diagnose<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    sim: PyRef<'py, PySimulator>,
+    w: PyReadonlyArray1<'py, f64>,
+) -> Res<Vec<Bound<'py, PyDict>>> {
+    let p = params_from(&sim.sim, slice1(&params, "params")?)?;
+    let w = slice1(&w, "w")?;
+    let s: &PySimulator = &sim;
+    let reports = py
+        .detach(|| -> crate::Result<_> {
+            crate::linear::check_grid(w, s.sim.cfg.ts)?;
+            let loops = crate::linear::Loops::new(&s.sim.cfg, &s.sim.plant, &p)?;
+            Ok(crate::linear::report(&loops, w))
+        })
+        .map_err(to_py)?;
+    let rows = reports
+        .into_iter()
+        .map(|r| -> Res<Bound<'py, PyDict>> {
+            let d = PyDict::new(py);
+            let m = r.margins;
+            d.set_item("loop", r.name)?;
+            d.set_item("crossover", m.crossover)?;
+            d.set_item("phase_margin", m.phase_margin)?;
+            d.set_item("gain_margin", m.gain_margin)?;
+            d.set_item("phase_crossover", m.phase_crossover)?;
+            d.set_item("gain_margin_low", m.gain_margin_low)?;
+            d.set_item("phase_crossover_low", m.phase_crossover_low)?;
+            d.set_item("ms", m.ms)?;
+            d.set_item("radius", r.radius)?;
+            d.set_item("re", vec1(py, r.l.iter().map(|c| c.re).collect()))?;
+            d.set_item("im", vec1(py, r.l.iter().map(|c| c.im).collect()))?;
+            Ok(d)
+        })
+        .collect::<Res<Vec<_>>>()?;
+    Ok(rows)
 }
 
 /// One closed-loop run: (trace columns dict, metrics dict).
@@ -1532,6 +1580,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(reference, m)?)?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(export_controller, m)?)?;
+    m.add_function(wrap_pyfunction!(diagnose, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
     m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;

@@ -459,8 +459,10 @@ impl RunDir {
             ));
         }
         let text = read_text(&self.file(CHECKPOINT), CHECKPOINT)?;
-        let cp: Checkpoint = serde_json::from_str(&text)
-            .map_err(|e| Error::config("checkpoint", format!("not a valid checkpoint: {e}")))?;
+        let cp: Checkpoint = serde_json::from_str(&text).map_err(|e| {
+            let why = crate::error::without_position(e);
+            Error::config("checkpoint", format!("not a valid checkpoint: {why}"))
+        })?;
         if cp.format != 1 {
             return Err(Error::config(
                 "checkpoint",
@@ -468,16 +470,20 @@ impl RunDir {
             ));
         }
         if let Some(started) = &cp.config {
-            let then: toml::Table = toml::from_str(started)
-                .map_err(|e| Error::config("checkpoint.config", e.to_string()))?;
+            let then: toml::Table = toml::from_str(started).map_err(|e| {
+                Error::config(
+                    "checkpoint.config",
+                    format!("not the TOML a run writes: {}", e.message()),
+                )
+            })?;
             let now: toml::Table = toml::from_str(&config.to_toml()?)
                 .map_err(|e| Error::config("config.toml", e.to_string()))?;
             if let Some(field) = first_difference(&then, &now, "") {
                 return Err(Error::config(
                     "config.toml",
                     format!(
-                        "{field} differs from the configuration the run started with; \
-                         restore it, or start a new run in another directory"
+                        "{field} differs from the configuration checkpoint.json says the run \
+                         started with; restore it, or start a new run in another directory"
                     ),
                 ));
             }
@@ -496,10 +502,11 @@ impl RunDir {
                 ))
             }
             None => {
+                let got = held.map_or_else(|| "nothing".to_string(), |v| v.to_string());
                 return Err(Error::config(
                     "checkpoint.opt.algorithm",
-                    format!("missing or not a name, got {held:?}"),
-                ))
+                    format!("must be the name of an algorithm, got {got}"),
+                ));
             }
         }
         Run::from_json(&cp.run.to_string())
@@ -593,6 +600,12 @@ impl RunLock {
 /// `field`: a link to nothing and a path that is a file are refused by
 /// name (the system says only "File exists" of both).
 pub fn make_out_dir(out: &Path, field: &str) -> Result<()> {
+    check_out_dir(out, field)?;
+    fs::create_dir_all(out).map_err(|e| Error::io(out, e))
+}
+
+/// What [`make_out_dir`] refuses, said before any work (nothing created).
+pub fn check_out_dir(out: &Path, field: &str) -> Result<()> {
     if fs::symlink_metadata(out).is_ok() && !out.exists() {
         return Err(Error::config(
             field,
@@ -608,7 +621,7 @@ pub fn make_out_dir(out: &Path, field: &str) -> Result<()> {
             format!("{} is a file, not a directory", out.display()),
         ));
     }
-    fs::create_dir_all(out).map_err(|e| Error::io(out, e))
+    Ok(())
 }
 
 impl DiskRun {

@@ -97,13 +97,25 @@ impl Gwo {
     /// A restored state's move counter is the run's: after `iteration`
     /// iterations the pack has moved `iteration - 1` times (the first
     /// evaluates the initial pack). The schedule of `a` is read from it.
-    pub fn check_progress(&self, iteration: usize) -> crate::error::Result<()> {
+    pub fn check_progress(&self, iteration: usize, horizon: Horizon) -> crate::error::Result<()> {
+        // The schedule's length is the budget's, as the run was built.
+        let t = Self::moves_of(horizon, self.s.population).max(1);
+        if self.iterations != t {
+            return Err(crate::error::Error::config(
+                "checkpoint.opt.iterations",
+                format!(
+                    "{}: the schedule of a over the budget's horizon has {t} moves",
+                    self.iterations
+                ),
+            ));
+        }
         let want = iteration.saturating_sub(1);
         if self.moves != want || self.started != (iteration > 0) {
             return Err(crate::error::Error::config(
                 "checkpoint.opt.moves",
                 format!(
-                    "{} moves (started {}) after {iteration} iterations; a run has made {want}",
+                    "{} (started: {}); at this checkpoint ({iteration} iterations, the first \
+                     evaluating the initial pack) a run has moved {want} times",
                     self.moves, self.started
                 ),
             ));

@@ -179,6 +179,7 @@ impl Iwo {
         iteration: usize,
         evaluations: usize,
         cut: bool,
+        horizon: Horizon,
     ) -> crate::error::Result<()> {
         let fail = |field: &str, msg: String| {
             Err(crate::error::Error::config(
@@ -186,6 +187,15 @@ impl Iwo {
                 msg,
             ))
         };
+        if self.horizon != horizon {
+            return fail(
+                "horizon",
+                format!(
+                    "{:?}: the dispersal schedule runs over the budget's {horizon:?}",
+                    self.horizon
+                ),
+            );
+        }
         let want = iteration.saturating_sub(1);
         if self.t != want || self.started != (iteration > 0) {
             return fail(

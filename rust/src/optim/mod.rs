@@ -262,10 +262,16 @@ impl AnyOptimizer {
     /// The counters a schedule is read from fit a run's `iteration` and
     /// `evaluations` (GWO's moves, IWO's generations and seeds sown);
     /// `cut`: the evaluation cap cut the last batch short.
-    pub fn check_progress(&self, iteration: usize, evaluations: usize, cut: bool) -> Result<()> {
+    pub fn check_progress(
+        &self,
+        iteration: usize,
+        evaluations: usize,
+        cut: bool,
+        horizon: Horizon,
+    ) -> Result<()> {
         match self {
-            AnyOptimizer::Gwo(o) => o.check_progress(iteration),
-            AnyOptimizer::Iwo(o) => o.check_progress(iteration, evaluations, cut),
+            AnyOptimizer::Gwo(o) => o.check_progress(iteration, horizon),
+            AnyOptimizer::Iwo(o) => o.check_progress(iteration, evaluations, cut, horizon),
             _ => Ok(()),
         }
     }
@@ -726,11 +732,7 @@ impl Run {
     /// stored elapsed time.
     pub fn from_json(text: &str) -> Result<Run> {
         let run: Run = serde_json::from_str(text).map_err(|e| {
-            // A checkpoint is one line: the parser's position says nothing.
-            let mut why = e.to_string();
-            if let Some(at) = why.rfind(" at line ") {
-                why.truncate(at);
-            }
+            let why = crate::error::without_position(e);
             Error::config("checkpoint", format!("not a valid checkpoint: {why}"))
         })?;
         // Wall time is user-visible and feeds `Duration`: a sane, finite span.
@@ -827,15 +829,48 @@ impl Run {
         // The run's counters hold; the optimiser's must be theirs.
         let cut = budget.max_evaluations == Some(self.evaluations);
         self.opt
-            .check_progress(self.iteration, self.evaluations, cut)?;
+            .check_progress(self.iteration, self.evaluations, cut, budget.horizon())?;
         let inside = |x: &[f64]| {
             x.iter()
                 .zip(bounds.lower.iter().zip(&bounds.upper))
                 .all(|(v, (lo, hi))| (lo..=hi).contains(&v))
         };
-        for r in &self.history {
-            if r.best.is_nan() || r.best == f64::NEG_INFINITY || r.best_x.len() != self.dim {
-                return fail("history", format!("row {} is not a run's", r.iteration));
+        let mut last_evaluations = 0;
+        for (k, r) in self.history.iter().enumerate() {
+            if r.iteration != k {
+                return fail(
+                    "history",
+                    format!(
+                        "row {k} says iteration {}; a run numbers its rows 0, 1, 2, ...",
+                        r.iteration
+                    ),
+                );
+            }
+            if r.evaluations < last_evaluations {
+                return fail(
+                    "history",
+                    format!(
+                        "row {k} has {} evaluations, fewer than the row before's {last_evaluations}",
+                        r.evaluations
+                    ),
+                );
+            }
+            last_evaluations = r.evaluations;
+            if r.best.is_nan() || r.best == f64::NEG_INFINITY {
+                return fail(
+                    "history",
+                    format!("row {k}'s best must be a number or +inf, got {}", r.best),
+                );
+            }
+            if r.best_x.len() != self.dim {
+                return fail(
+                    "history",
+                    format!(
+                        "row {k}'s best vector has {} values, the run's dimension is {}",
+                        r.best_x.len(),
+                        self.dim
+                    ),
+                );
             }
             if !inside(&r.best_x) {
                 return fail(
