@@ -496,7 +496,8 @@ def _core_command(argv: List[str]) -> Optional[str]:
 #: What an interrupted command keeps, said after "interrupted".
 _RESUME_HINT = {
     "reproduce": "; the finished runs are kept under the output directory's runs/, and "
-    "the same command again continues from them",
+    "the same command again continues from them; a report already there is left as it was "
+    "(a new one replaces it only once it is whole)",
 }
 
 

@@ -26,7 +26,7 @@ from ..params import Params
 from ..results import simulate
 from ..study import RunResult, StudyOutcome, StudySpec, friedman
 from . import figures
-from .tables import display_name, study_tables, to_html_table, to_markdown
+from .tables import display_name, margins_table, study_tables, to_html_table, to_markdown
 
 
 def _installed(module: str) -> bool:
@@ -239,6 +239,7 @@ def _render(
             if p is not None:
                 p.cancel()
         raise
+    tables["margins"] = margins_table({a: e.coefficients() for a, e in exports.items()})
     for name, df in tables.items():
         _write(tabs / f"{name}.csv", df.write_csv())
         _write(tabs / f"{name}.md", to_markdown(df) + "\n")
@@ -535,6 +536,24 @@ def _document(
                     "drive (docs/objectives.md).",
                 ),
                 ("table", "effort", effort, "The same per contour."),
+            ],
+        ),
+        (
+            "Loop margins",
+            [
+                (
+                    "table",
+                    "margins",
+                    tables["margins"],
+                    "Each algorithm's best gains, each axis's loop linearised at the origin (the "
+                    "fuzzy slopes, the realised fractional filters, the discrete plant, no "
+                    "saturation): the gain crossover, phase margin, how far the loop gain may "
+                    "rise (gain margin) or fall (gain reduction margin), the sensitivity peak "
+                    "Ms, and whether the linear closed loop (X; Y with both carriages) is "
+                    "stable. A Y loop with no crossover has |L| > 1 up to Nyquist: unstable as "
+                    "a linear loop, held in a limit cycle by saturation, which is the chatter "
+                    "(docs/diagnostics.md).",
+                ),
             ],
         ),
         (

@@ -202,6 +202,33 @@ def effort_table(per_contour: Dict[str, pl.DataFrame]) -> pl.DataFrame:
     return pl.concat(frames)
 
 
+#: The margins table's columns beside the algorithm and the loop.
+MARGIN_COLUMNS = (
+    "crossover_hz",
+    "phase_margin_deg",
+    "gain_margin_db",
+    "gain_reduction_db",
+    "ms",
+    "stable",
+)
+
+
+def margins_table(descriptions: Dict[str, Dict[str, Any]]) -> pl.DataFrame:
+    """Per algorithm and loop, the margins of its best gains linearised at
+    the origin, as the exported controller's JSON carries them
+    (docs/diagnostics.md). ``descriptions``: algorithm -> that JSON."""
+    rows = [
+        {"algorithm": display_name(alg), "loop": loop, **{k: m[k] for k in MARGIN_COLUMNS}}
+        for alg, doc in descriptions.items()
+        for loop, m in doc["margins"]["loops"].items()
+        if loop in ("x", "ym", "ys")
+    ]
+    schema = {"algorithm": pl.String, "loop": pl.String}
+    schema.update({k: pl.Float64 for k in MARGIN_COLUMNS if k != "stable"})
+    schema["stable"] = pl.Boolean
+    return pl.DataFrame(rows, schema=schema)
+
+
 #: Metric columns as people read them: (name, unit).
 _LABELS: Dict[str, Tuple[str, str]] = {
     "ate": ("ATE", "µm"),
@@ -233,6 +260,12 @@ _EXACT: Dict[str, str] = {
     "published_ate_ratio": "paper's gains here: ATE ratio",
     "du_rms_worst": "worst axis RMS du (V/sample)",
     "saturation_worst": "most saturated (fraction of samples)",
+    "crossover_hz": "gain crossover (Hz)",
+    "phase_margin_deg": "phase margin (°)",
+    "gain_margin_db": "gain margin (dB)",
+    "gain_reduction_db": "gain reduction margin (dB)",
+    "ms": "Ms (sensitivity peak)",
+    "stable": "linear loop stable",
 }
 
 
