@@ -208,15 +208,21 @@ pub fn mixing(sync: Sync, kc: f64) -> [[f64; 2]; 2] {
     }
 }
 
-/// The linearised loops of one parameter vector under one config.
+/// The linearised loops of one parameter vector under one config: each
+/// controller and plant model on its own (their responses are multiplied
+/// per frequency), and the Y loop's blocks for its closed loop.
 pub struct Loops {
     /// X: the controller (its input to the voltage) and the plant.
     pub x_ctrl: Ss,
     pub x_plant: Ss,
-    /// Y: the controllers (inputs after the mixing), block diagonal.
-    pub y_ctrl: Ss,
-    /// Y: the plant, `(u_M, u_S) -> (y_M, y_S)`.
-    pub y_plant: Ss,
+    /// The master's and the slave's controllers.
+    pub cm: Ss,
+    pub cs: Ss,
+    /// The Y models: `y_M = mm(u_M) + sm(u_S)`, `y_S = ms(u_M) + ss(u_S)`.
+    pub mm: Ss,
+    pub sm: Ss,
+    pub ms: Ss,
+    pub ss: Ss,
     /// The controllers' inputs from the Y errors.
     pub mix: [[f64; 2]; 2],
     pub ts: f64,
@@ -226,14 +232,15 @@ impl Loops {
     pub fn new(cfg: &Config, plant: &DiscretePlant, p: &Params) -> Result<Loops> {
         let cand = Candidate::new(cfg, p)?;
         let [cx, cm, cs] = &cand.axes;
-        // y_M = mm(u_M) + sm(u_S), y_S = ms(u_M) + ss(u_S).
-        let (mm, sm) = (Ss::of_siso(&plant.mm), Ss::of_siso(&plant.sm));
-        let (ms, ss) = (Ss::of_siso(&plant.ms), Ss::of_siso(&plant.ss));
         Ok(Loops {
             x_ctrl: controller(cx),
             x_plant: Ss::of_siso(&plant.x),
-            y_ctrl: Ss::stack(&[&controller(cm), &controller(cs)], false),
-            y_plant: two_by_two(&mm, &sm, &ms, &ss),
+            cm: controller(cm),
+            cs: controller(cs),
+            mm: Ss::of_siso(&plant.mm),
+            sm: Ss::of_siso(&plant.sm),
+            ms: Ss::of_siso(&plant.ms),
+            ss: Ss::of_siso(&plant.ss),
             mix: mixing(cfg.sync, cand.kc),
             ts: cfg.ts,
         })
@@ -243,11 +250,17 @@ impl Loops {
     /// `L = P K M` (errors to positions through the mixing and controllers).
     pub fn at(&self, w: f64) -> (Complex<f64>, [[Complex<f64>; 2]; 2]) {
         let z = Complex::new(0.0, w * self.ts).exp();
-        let lx = self.x_plant.at(z)[(0, 0)] * self.x_ctrl.at(z)[(0, 0)];
-        let pk = self.y_plant.at(z) * self.y_ctrl.at(z);
+        let h = |s: &Ss| s.at(z)[(0, 0)];
+        let lx = h(&self.x_plant) * h(&self.x_ctrl);
+        let (km, ks) = (h(&self.cm), h(&self.cs));
+        // P K: rows the positions, columns the controllers' inputs.
+        let pk = [
+            [h(&self.mm) * km, h(&self.sm) * ks],
+            [h(&self.ms) * km, h(&self.ss) * ks],
+        ];
         let m = self.mix;
         let ly = std::array::from_fn(|i| {
-            std::array::from_fn(|j| pk[(i, 0)] * m[0][j] + pk[(i, 1)] * m[1][j])
+            std::array::from_fn(|j| pk[i][0] * m[0][j] + pk[i][1] * m[1][j])
         });
         (lx, ly)
     }
@@ -256,8 +269,10 @@ impl Loops {
     /// linear loop is stable when it is below 1.
     pub fn closed_loop_radii(&self) -> (f64, f64) {
         let x = close(&self.x_plant, &self.x_ctrl, &DMatrix::identity(1, 1));
+        let y_plant = two_by_two(&self.mm, &self.sm, &self.ms, &self.ss);
+        let y_ctrl = Ss::stack(&[&self.cm, &self.cs], false);
         let m = DMatrix::from_fn(2, 2, |i, j| self.mix[i][j]);
-        let y = close(&self.y_plant, &self.y_ctrl, &m);
+        let y = close(&y_plant, &y_ctrl, &m);
         (x.spectral_radius(), y.spectral_radius())
     }
 }
