@@ -72,6 +72,7 @@ from .results import (
     fitness,
     simulate,
 )
+from .robustness import Robustness, perturbed_plants, robustness
 from .runs import TuningRun, load_run
 
 __all__ = [
@@ -112,6 +113,9 @@ __all__ = [
     "Controller",
     "diagnose",
     "loop_response",
+    "perturbed_plants",
+    "robustness",
+    "Robustness",
     "evaluate",
     "fitness",
     "deployable",

@@ -46,6 +46,7 @@ __all__ = [
     "default_config_json",
     "evaluate_contours",
     "diagnose",
+    "perturbed_plants",
     "export_controller",
     "fitness_batch",
     "metrics_batch",
@@ -181,6 +182,7 @@ def simulate(
     params: _F64, curve: Curve, sim: Simulator
 ) -> Tuple[Dict[str, _F64], Dict[str, object]]: ...
 def diagnose(params: _F64, sim: Simulator, w: _F64) -> List[Dict[str, Any]]: ...
+def perturbed_plants(sim: Simulator, n: int, gain: float, poles: float, seed: int) -> List[str]: ...
 def export_controller(
     params: _F64, paper_curves: List[Curve], sim: Simulator, name: str
 ) -> Tuple[str, str, str, str, Optional[str]]: ...

@@ -21,6 +21,7 @@ pub mod nurbs;
 pub mod objective;
 pub mod optim;
 pub mod plant;
+pub mod plantset;
 pub mod presets;
 pub mod realism;
 pub mod rundir;

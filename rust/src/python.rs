@@ -603,6 +603,23 @@ fn diagnose<'py>(
     Ok(rows)
 }
 
+/// `n` seeded relative perturbations of the config's plant
+/// (`crate::plantset::perturbed`), each as the JSON of its five models.
+#[pyfunction]
+fn perturbed_plants(
+    sim: PyRef<'_, PySimulator>,
+    n: usize,
+    gain: f64,
+    poles: f64,
+    seed: u64,
+) -> Res<Vec<String>> {
+    let set =
+        crate::plantset::perturbed(&sim.sim.cfg.plant, n, gain, poles, seed).map_err(to_py)?;
+    set.iter()
+        .map(|p| serde_json::to_string(p).map_err(|e| PyRuntimeError::new_err(e.to_string())))
+        .collect()
+}
+
 /// One closed-loop run: (trace columns dict, metrics dict).
 #[pyfunction]
 fn simulate<'py>(
@@ -1581,6 +1598,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(export_controller, m)?)?;
     m.add_function(wrap_pyfunction!(diagnose, m)?)?;
+    m.add_function(wrap_pyfunction!(perturbed_plants, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
     m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;

@@ -1,0 +1,71 @@
+"""Held-out robustness: seeded plant sets around a config's plant, and a
+controller's metrics over them."""
+
+from __future__ import annotations
+
+import gantry_rs as g
+import numpy as np
+import polars as pl
+import pytest
+
+MODELS = ("x", "mm", "ms", "ss", "sm")
+
+
+def test_a_plant_set_scales_each_models_gain_and_poles_as_drawn():
+    cfg = g.SimConfig.preset("paper")
+    base = cfg.plant
+    a = g.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=3)
+    assert len(a) == 30 and a == g.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=3)
+    assert a != g.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=4)
+    assert g.perturbed_plants(cfg, n=40, gain=0.25, poles=0.15, seed=3)[:30] == a
+    for p in a:
+        for m in MODELS:
+            b, q = getattr(base, m), getattr(p, m)
+            if b.num == (0.0,):  # the paper's cross-coupling models stay zero
+                assert q.num == (0.0,)
+                continue
+            g_ratio = q.num[0] / b.num[0]
+            assert 0.75 <= g_ratio <= 1.25
+            # Every pole times one factor (numpy's roots, not the core's).
+            rb, rq = np.sort_complex(np.roots(b.den)), np.sort_complex(np.roots(q.den))
+            nz = np.abs(rb) > 0
+            f = rq[nz] / rb[nz]
+            assert np.allclose(f, f[0].real, rtol=1e-9) and 0.85 <= f[0].real <= 1.15
+            assert np.allclose(rq[~nz], 0.0)
+    same = g.perturbed_plants(cfg, n=3, gain=0.0, poles=0.0)
+    assert all(p == base for p in same)
+
+
+def test_on_the_nominal_plant_robustness_is_evaluate():
+    p, cfg = g.paper_case("GWO")
+    r = g.robustness(p, cfg, n=2, gain=0.0, poles=0.0, contours=["star", "heart"])
+    nominal = g.evaluate(p, ["star", "heart"], cfg)
+    assert r.runs.height == 4 and r.runs["plant"].to_list() == [0, 0, 1, 1]
+    for row in r.runs.iter_rows(named=True):
+        want = nominal.filter(pl.col("contour") == row["contour"]).row(0, named=True)
+        assert row["ate"] == want["ate"] and row["max_sync"] == want["max_sync"]
+        assert row["du_rms_max"] == max(want[f"du_rms_{a}"] for a in ("x", "ym", "ys"))
+    s = r.summary.row(0, named=True)
+    assert s["ate_worst"] == max(r.runs["ate"]) and s["ate_mean"] <= s["ate_p95"] <= s["ate_worst"]
+    assert s["plants"] == 2 and s["runs"] == 4 and len(repr(r)) < 300
+
+
+def test_a_spread_set_is_worse_somewhere_than_the_nominal_plant():
+    p, cfg = g.paper_case("PSO")
+    nominal = g.evaluate(p, ["circle"], cfg).row(0, named=True)
+    r = g.robustness(p, cfg, n=8, gain=0.3, poles=0.3, seed=1, contours=["circle"])
+    assert r.summary["ate_worst"][0] > nominal["ate"]
+    assert len(set(r.runs["ate"].to_list())) == 8  # eight different plants
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(g.PlantError, match=r"gain: a relative spread must be in \[0, 0.9\]"):
+        g.perturbed_plants(gain=1.5)
+    with pytest.raises(g.PlantError, match="n: must be from 1"):
+        g.perturbed_plants(n=0)
+    with pytest.raises(g.PlantError, match="seed: must be a whole number"):
+        g.perturbed_plants(seed=-1)
+    with pytest.raises(g.PlantError, match="plants: need at least one"):
+        g.robustness(g.Params.paper("GWO"), plants=[])
+    with pytest.raises(TypeError, match=r"plants\[0\]: need a Plant"):
+        g.robustness(g.Params.paper("GWO"), plants=["x"])
