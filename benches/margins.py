@@ -20,7 +20,7 @@ import gantry_rs as g
 
 
 def f(v: object) -> str:
-    return "-" if v is None else f"{v:.1f}"
+    return "-" if v is None else f"{v:.2f}"
 
 
 def main() -> None:
@@ -33,7 +33,7 @@ def main() -> None:
             rows = {r["loop"]: r for r in g.diagnose(vector, cfg).iter_rows(named=True)}
             cells = [
                 f"{name}: PM {f(r['phase_margin_deg'])} deg, GM {f(r['gain_margin_db'])} dB, "
-                f"reduction {f(r['gain_reduction_db'])} dB, Ms {r['ms']:.2f}, "
+                f"reduction {f(r['gain_reduction_db'])} dB, Ms {f(r['ms'])}, "
                 f"{'stable' if r['stable'] else 'UNSTABLE'}"
                 for name, r in ((k, rows[k]) for k in ("x", "ym", "ys"))
             ]

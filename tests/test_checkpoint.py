@@ -217,6 +217,11 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
         "algorithm": (lambda cp, run, opt: opt.update(algorithm="gwo"), "config.toml's algorithm"),
         "wrong-type": (lambda cp, run, opt: opt.update(started="yes"), "not a valid checkpoint"),
         "no-algorithm": (lambda cp, run, opt: opt.update(algorithm=None), "got null"),
+        # A particle's fitness below the best the run kept (resumed before).
+        "f-below-best": (
+            lambda cp, run, opt: opt["f"].__setitem__(0, -1e9),
+            "below the best fitness",
+        ),
         "format-text": (lambda cp, run, opt: cp.update(format="1"), "not a valid checkpoint"),
         # History rows out of order were resumed and written to history.csv.
         "history-order": (

@@ -124,8 +124,16 @@ def test_margins_of_the_paper_gains_say_why_they_chatter():
 
 def test_bad_arguments_are_named():
     p = g.Params.paper("GWO")
-    with pytest.raises(g.ConfigError, match="points: must be an integer >= 2"):
+    with pytest.raises(g.ConfigError, match="points: must be an integer from 2 to 1000000"):
         g.diagnose(p, points=1)
+    with pytest.raises(g.ConfigError, match="points: must be an integer from 2"):
+        g.diagnose(p, points=2**70)
+    with pytest.raises(g.ConfigError, match="w: must be real numbers"):
+        g.loop_response(p, w=["1", "2"])
+    with pytest.raises(g.ConfigError, match="w: must be one-dimensional"):
+        g.loop_response(p, w=[[1.0, 2.0], [3.0, 4.0]])
+    with pytest.raises(TypeError, match="params: a Params"):
+        g.diagnose("PSO")
     with pytest.raises(g.ConfigError, match="w: frequencies must increase"):
         g.loop_response(p, w=[10.0, 5.0])
     with pytest.raises(g.ConfigError, match=r"w: frequencies must be in \(0, 3141"):
@@ -134,3 +142,21 @@ def test_bad_arguments_are_named():
         g.diagnose([1.0] * 17)
     t = g.diagnose(p)
     assert t.schema["stable"] == pl.Boolean and t.height == 5
+
+
+def test_a_crossing_in_a_phase_lead_band_is_far_from_minus_one():
+    """A Y loop with 70 dB less gain crosses |L| = 1 three times, once where
+    the derivative's lead puts L in the upper half-plane: that crossing is
+    149 degrees from -1, not a margin of -149 (which hid the least one)."""
+    p, c = g.paper_case("PSO")
+    axes = {k: dict(v) for k, v in c.to_dict()["axes"].items()}
+    for side in ("ym", "ys"):
+        axes[side]["u_scale"] *= 10 ** (-70 / 20)
+    cc = c.replace(axes=axes)
+    row = g.diagnose(p, cc).filter(pl.col("loop") == "ym").row(0, named=True)
+    assert row["stable"] and 0 <= row["phase_margin_deg"] <= 180
+    w = np.logspace(-1, math.log10(math.pi / cc.ts), 20000)
+    lm = g.loop_response(p, cc, w)["ym"]
+    cross = np.nonzero(np.diff(np.sign(np.abs(lm) - 1)))[0]
+    least = min(180 - abs(np.degrees(np.angle(lm[k]))) for k in cross)
+    assert row["phase_margin_deg"] == pytest.approx(least, abs=0.5)

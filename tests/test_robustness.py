@@ -3,6 +3,8 @@ controller's metrics over them."""
 
 from __future__ import annotations
 
+import math
+
 import gantry_rs as g
 import numpy as np
 import polars as pl
@@ -61,11 +63,27 @@ def test_a_spread_set_is_worse_somewhere_than_the_nominal_plant():
 def test_bad_arguments_are_named():
     with pytest.raises(g.PlantError, match=r"gain: a relative spread must be in \[0, 0.9\]"):
         g.perturbed_plants(gain=1.5)
-    with pytest.raises(g.PlantError, match="n: must be from 1"):
+    with pytest.raises(g.PlantError, match="n: must be a whole number from 1 to 10000"):
         g.perturbed_plants(n=0)
     with pytest.raises(g.PlantError, match="seed: must be a whole number"):
         g.perturbed_plants(seed=-1)
+    with pytest.raises(g.PlantError, match="seed: must be a whole number"):
+        g.perturbed_plants(seed=2**64)
+    p = g.Params.paper("GWO")
+    with pytest.raises(TypeError, match="n: draw a plant set, so cannot be given with plants="):
+        g.robustness(p, plants=[g.SimConfig().plant], n=999)
+    one = g.robustness(p, plants=g.SimConfig().plant, contours="star")
+    assert one.runs["contour"].to_list() == ["star"]
     with pytest.raises(g.PlantError, match="plants: need at least one"):
         g.robustness(g.Params.paper("GWO"), plants=[])
     with pytest.raises(TypeError, match=r"plants\[0\]: need a Plant"):
         g.robustness(g.Params.paper("GWO"), plants=["x"])
+
+
+def test_a_diverged_run_counts_as_infinite():
+    """Its ATE covers only the samples before the abort: averaged in, a
+    diverging controller looked the most accurate."""
+    p, c = g.paper_case("BBO")
+    r = g.robustness(p, c.replace(abort_error=20.0), n=2, contours=["star"])
+    s = r.summary.row(0, named=True)
+    assert s["diverged"] == 2 and math.isinf(s["ate_mean"]) and math.isinf(s["ate_worst"])

@@ -29,16 +29,39 @@ __all__ = ["diagnose", "loop_response", "LOOPS"]
 LOOPS = ("x", "ym", "ys", "y_common", "y_differential")
 
 
+#: The most frequencies one call takes.
+MAX_POINTS = 1_000_000
+
+
 def _grid(cfg: SimConfig, points: int) -> np.ndarray:
-    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 2:
-        raise _core.ConfigError(f"points: must be an integer >= 2, got {points!r}")
+    if (
+        isinstance(points, bool)
+        or not isinstance(points, (int, np.integer))
+        or not 2 <= points <= MAX_POINTS
+    ):
+        raise _core.ConfigError(
+            f"points: must be an integer from 2 to {MAX_POINTS}, got {points!r}"
+        )
     return np.logspace(-1.0, math.log10(math.pi / cfg.ts), int(points))
 
 
+def _frequencies(w: Any) -> np.ndarray:
+    a = np.asarray(w)
+    if a.dtype.kind not in "iuf":
+        raise _core.ConfigError(f"w: must be real numbers (rad/s), got {a.dtype} values")
+    if a.ndim != 1:
+        raise _core.ConfigError(f"w: must be one-dimensional, got shape {a.shape}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def _raw(params: ParamsLike, config: Any, w: np.ndarray) -> tuple:
+    if isinstance(params, (str, bytes, dict)):
+        raise TypeError(
+            "params: a Params (Params.from_dict for gains by name) or a vector of numbers, "
+            f"got {str(params)[:60]!r}"
+        )
     cfg = resolve_config(config)
     v = _params_vector(params)
-    w = np.ascontiguousarray(w, dtype=np.float64)
     return cfg, _core.diagnose(v, cfg._sim, w)  # type: ignore[attr-defined]
 
 
@@ -51,8 +74,10 @@ def diagnose(
     at the origin, as a table (one row per loop, :data:`LOOPS`):
 
     - ``crossover_hz``: the gain crossover (``|L| = 1``) where the phase
-      margin is least; null when ``|L|`` never crosses 1 below Nyquist;
-    - ``phase_margin_deg``: ``180 + arg L`` there;
+      margin is least; null when ``|L|`` does not cross 1 between 0.1 rad/s
+      and Nyquist (the grid);
+    - ``phase_margin_deg``: the angle between ``L`` and -1 there, ``180 -
+      |arg L|`` in [0, 180];
     - ``gain_margin_db``: how far the loop gain may rise, ``-20 log10 |L|``
       at the crossing of the negative real axis with ``|L| < 1`` nearest
       -1, and ``phase_crossover_hz`` (null when there is none);
@@ -60,8 +85,9 @@ def diagnose(
       with ``|L| > 1`` nearest -1 (a conditionally stable loop's
       low-frequency crossing, or, in an unstable loop, how much lower the
       gain would have to be), and ``phase_crossover_low_hz``;
-    - ``ms``: the sensitivity peak ``max |1 / (1 + L)|`` (2 is a common
-      limit; a loop that never crosses has ``|L| > 1`` everywhere);
+    - ``ms``: the sensitivity peak ``max |1 / (1 + L)|`` over the grid (2 is
+      a common limit); null for a loop that is not stable, where it
+      measures nothing;
     - ``closed_loop_radius`` and ``stable``: the largest closed-loop pole
       magnitude of the whole linear loop the row belongs to (X, or Y with
       both carriages and the sync architecture), stable below 1.
@@ -94,7 +120,7 @@ def diagnose(
                 for r in rows
             ],
             "phase_crossover_low_hz": [hz(r["phase_crossover_low"]) for r in rows],
-            "ms": [r["ms"] for r in rows],
+            "ms": [r["ms"] if r["radius"] < 1.0 else None for r in rows],
             "closed_loop_radius": [r["radius"] for r in rows],
             "stable": [bool(r["radius"] < 1.0) for r in rows],
         },
@@ -123,7 +149,7 @@ def loop_response(
     Nyquist; default 2000 log-spaced from 0.1 rad/s), as complex arrays,
     with ``"w"`` itself."""
     cfg = resolve_config(config)
-    w = _grid(cfg, 2000) if w is None else np.asarray(w, dtype=np.float64).reshape(-1)
+    w = _grid(cfg, 2000) if w is None else _frequencies(w)
     _, rows = _raw(params, cfg, w)
     out: Dict[str, np.ndarray] = {"w": np.asarray(w, dtype=np.float64)}
     for r in rows:

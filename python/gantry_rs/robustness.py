@@ -11,6 +11,7 @@ how many runs diverged or chattered.
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass
 from typing import Any, List, Mapping, Optional, Sequence, Union
 
@@ -24,6 +25,9 @@ from .results import ParamsLike, evaluate
 
 __all__ = ["perturbed_plants", "robustness", "Robustness"]
 
+#: The most plants one set holds (the core's limit).
+MAX_PLANTS = 10_000
+
 
 def perturbed_plants(
     config: Union[SimConfig, Mapping[str, Any], None] = None,
@@ -32,15 +36,16 @@ def perturbed_plants(
     poles: float = 0.2,
     seed: int = 0,
 ) -> List[Plant]:
-    """``n`` plants around ``config``'s: each of the five models' numerator
-    (its gain) times a factor drawn uniformly in ``[1 - gain, 1 + gain]``
+    """``n`` plants (1 to 10 000) around ``config``'s: each of the five
+    models' numerator (its gain) times a factor drawn uniformly in ``[1 -
+    gain, 1 + gain]`` (``gain`` and ``poles`` in [0, 0.9])
     and every pole times one in ``[1 - poles, 1 + poles]``, drawn per model
     and per plant from ``seed`` (a larger set begins with a smaller one of
     the same seed). A model that is zero stays zero."""
     cfg = resolve_config(config)
-    for name, v in (("n", n), ("seed", seed)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise _core.PlantError(f"{name}: must be a whole number >= 0, got {v!r}")
+    for name, v, lo, hi in (("n", n, 1, MAX_PLANTS), ("seed", seed, 0, 2**64 - 1)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+            raise _core.PlantError(f"{name}: must be a whole number from {lo} to {hi}, got {v!r}")
     for name, v in (("gain", gain), ("poles", poles)):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
             raise _core.PlantError(f"{name}: must be a number, got {v!r}")
@@ -61,7 +66,9 @@ class Robustness:
     #: ``chatter``.
     runs: pl.DataFrame
     #: One row: ``plants``, ``runs``, ``ate_mean``, ``ate_p95``, ``ate_worst``,
-    #: ``max_sync_worst``, ``du_rms_worst``, ``diverged``, ``chattered``.
+    #: ``max_sync_worst``, ``du_rms_worst``, ``diverged``, ``chattered``. A
+    #: run that diverged counts as infinite in the ATE, sync and RMS du
+    #: statistics (its metrics cover only the samples before the abort).
     summary: pl.DataFrame
 
     def __repr__(self) -> str:
@@ -78,54 +85,104 @@ class Robustness:
 def robustness(
     params: ParamsLike,
     config: Union[SimConfig, Mapping[str, Any], None] = None,
-    plants: Optional[Sequence[Plant]] = None,
-    contours: Sequence[str] = CONTOUR_NAMES,
-    n: int = 20,
-    gain: float = 0.2,
-    poles: float = 0.2,
-    seed: int = 0,
+    plants: Union[Plant, Sequence[Plant], None] = None,
+    contours: Union[str, Sequence[str]] = CONTOUR_NAMES,
+    n: Optional[int] = None,
+    gain: Optional[float] = None,
+    poles: Optional[float] = None,
+    seed: Optional[int] = None,
+    progress: Optional[bool] = None,
 ) -> Robustness:
-    """``params`` under ``config`` on every plant of ``plants`` (by default
-    :func:`perturbed_plants` of ``config`` with ``n``, ``gain``, ``poles``
-    and ``seed``) and every contour, everything else in ``config`` (the
-    realism options included) as it is."""
+    """``params`` under ``config`` on every plant of ``plants`` and every
+    contour (one name or several), everything else in ``config`` (the
+    realism options included) as it is. Without ``plants``, the set is
+    :func:`perturbed_plants` of ``config`` with ``n`` (20), ``gain`` (0.2),
+    ``poles`` (0.2) and ``seed`` (0); those four draw a set, so they cannot
+    be given with ``plants``. ``progress``: a bar on a terminal (None: when
+    stderr is one)."""
     cfg = resolve_config(config)
+    drawn = {"n": n, "gain": gain, "poles": poles, "seed": seed}
     if plants is None:
-        plants = perturbed_plants(cfg, n, gain, poles, seed)
+        plants = perturbed_plants(
+            cfg,
+            20 if n is None else n,
+            0.2 if gain is None else gain,
+            0.2 if poles is None else poles,
+            0 if seed is None else seed,
+        )
+    else:
+        given = [k for k, v in drawn.items() if v is not None]
+        if given:
+            raise TypeError(
+                f"{', '.join(given)}: draw a plant set, so cannot be given with plants="
+            )
+    if isinstance(plants, Plant):
+        plants = [plants]
     plants = list(plants)
     if not plants:
         raise _core.PlantError("plants: need at least one plant")
-    frames = []
     for k, plant in enumerate(plants):
         if not isinstance(plant, Plant):
             raise TypeError(f"plants[{k}]: need a Plant, got {type(plant).__name__}")
-        df = evaluate(params, list(contours), cfg.replace(plant=plant))
-        assert isinstance(df, pl.DataFrame)
-        frames.append(
-            df.filter(pl.col("contour") != "average").select(
-                pl.lit(k).alias("plant"),
-                "contour",
-                "ate",
-                "itae",
-                "max_sync",
-                pl.max_horizontal("du_rms_x", "du_rms_ym", "du_rms_ys").alias("du_rms_max"),
-                "saturation_fraction",
-                "diverged",
-                "chatter",
-            )
-        )
+    names = [contours] if isinstance(contours, str) else list(contours)
+    show = sys.stderr.isatty() if progress is None else bool(progress)
+    frames = []
+    line = ""
+    try:
+        for k, plant in enumerate(plants):
+            frames.append(_one(params, names, cfg.replace(plant=plant), k))
+            if show:
+                line = f"\r  robustness: plant {k + 1}/{len(plants)} x {len(names)} contours"
+                sys.stderr.write(line)
+                sys.stderr.flush()
+    finally:
+        if show and line:
+            sys.stderr.write("\r" + " " * len(line) + "\r")
+            sys.stderr.flush()
+    return _summarise(frames, len(plants))
+
+
+def _one(params: ParamsLike, names: List[str], cfg: SimConfig, k: int) -> pl.DataFrame:
+    df = evaluate(params, names, cfg)
+    assert isinstance(df, pl.DataFrame)
+    return df.filter(pl.col("contour") != "average").select(
+        pl.lit(k).alias("plant"),
+        "contour",
+        "ate",
+        "itae",
+        "max_sync",
+        pl.max_horizontal("du_rms_x", "du_rms_ym", "du_rms_ys").alias("du_rms_max"),
+        "saturation_fraction",
+        "diverged",
+        "chatter",
+    )
+
+
+def _summarise(frames: List[pl.DataFrame], plants: int) -> Robustness:
     runs = pl.concat(frames)
-    ate = runs["ate"].to_numpy()
+    div = runs["diverged"].to_numpy()
+
+    def held(col: str) -> np.ndarray:
+        v = runs[col].to_numpy().astype(float)
+        return np.where(div, np.inf, v)
+
+    ate = held("ate")
     summary = pl.DataFrame(
         {
-            "plants": [len(plants)],
+            "plants": [plants],
             "runs": [runs.height],
             "ate_mean": [float(np.mean(ate))],
-            "ate_p95": [float(np.percentile(ate, 95))],
+            # Interpolated between runs, or the run itself where one is
+            # infinite (inf - inf has no value).
+            "ate_p95": [
+                float(
+                    np.percentile(ate, 95, method="linear" if np.isfinite(ate).all() else "higher")
+                )
+            ],
             "ate_worst": [float(np.max(ate))],
-            "max_sync_worst": [float(runs["max_sync"].max())],  # type: ignore[arg-type]
-            "du_rms_worst": [float(runs["du_rms_max"].max())],  # type: ignore[arg-type]
-            "diverged": [int(runs["diverged"].sum())],
+            "max_sync_worst": [float(np.max(held("max_sync")))],
+            "du_rms_worst": [float(np.max(held("du_rms_max")))],
+            "diverged": [int(div.sum())],
             "chattered": [int(runs["chatter"].sum())],
         }
     )

@@ -329,7 +329,9 @@ pub struct Margins {
     /// The gain crossover (rad/s) where the phase margin is least, or NaN
     /// when `|L|` never crosses 1.
     pub crossover: f64,
-    /// Degrees: `180 + arg L` at that crossover, in (-180, 180].
+    /// Degrees: the angle between `L` and -1 at that crossover, `180 -
+    /// |arg L|` in [0, 180] (the least over the crossovers; whether the
+    /// loop is stable is the closed loop's poles', not this sign's).
     pub phase_margin: f64,
     /// The gain increase margin: `1 / |L|` at the phase crossover (L on
     /// the negative real axis) with `|L| < 1` where it is least, or +inf
@@ -372,7 +374,8 @@ pub fn margins(w: &[f64], l: &[Complex<f64>]) -> Margins {
         if (g0 >= 0.0) != (g1 >= 0.0) {
             let t = g0 / (g0 - g1);
             let at = a + (b - a) * t;
-            let pm = wrap(180.0 + at.arg().to_degrees());
+            // The angle between L and -1: 180 - |arg L|, arg in (-180, 180].
+            let pm = 180.0 - at.arg().to_degrees().abs();
             if pm < out.phase_margin {
                 out.phase_margin = pm;
                 out.crossover = (lw0 + t * (lw1 - lw0)).exp();
@@ -399,16 +402,6 @@ pub fn margins(w: &[f64], l: &[Complex<f64>]) -> Margins {
         out.phase_margin = f64::NAN;
     }
     out
-}
-
-fn wrap(deg: f64) -> f64 {
-    let mut d = deg % 360.0;
-    if d <= -180.0 {
-        d += 360.0;
-    } else if d > 180.0 {
-        d -= 360.0;
-    }
-    d
 }
 
 /// `w` is a frequency grid: at least two finite values, increasing, from

@@ -65,7 +65,7 @@ impl Bbo {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, inside, rows, scored};
+        use super::state::{dim as same_dim, fitness, inside, not_below, rows, scored};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
@@ -73,6 +73,7 @@ impl Bbo {
         fitness("opt.f", &self.f, n)?;
         rows("opt.cand", &self.cand, dim, None)?;
         scored("opt.best", &self.best, dim)?;
+        not_below("opt.f", &self.f, self.best.f)?;
         inside("opt.best.x", &self.best.x, &self.b)
     }
 

@@ -233,7 +233,7 @@ impl Cmaes {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, inside, rows, scored};
+        use super::state::{dim as same_dim, inside, not_below, rows, scored};
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.mean", &self.mean, dim, Some(1))?;
         rows("opt.c", &self.c, dim, Some(dim))?;
@@ -257,6 +257,8 @@ impl Cmaes {
             ));
         }
         scored("opt.best", &self.best, dim)?;
+        not_below("opt.f", &self.f, self.best.f)?;
+        not_below("opt.recent", &self.recent, self.best.f)?;
         // The best is a phenotype: a point of the box.
         inside("opt.best.x", &self.best.x, &self.b)
     }

@@ -80,7 +80,7 @@ impl De {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, inside, rows, scored, within};
+        use super::state::{dim as same_dim, fitness, inside, not_below, rows, scored, within};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
@@ -102,6 +102,7 @@ impl De {
             within(field, v, lo, hi)?;
         }
         scored("opt.best", &self.best, dim)?;
+        not_below("opt.f", &self.f, self.best.f)?;
         inside("opt.best.x", &self.best.x, &self.b)
     }
 

@@ -80,7 +80,7 @@ impl Gwo {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, inside, rows, scored};
+        use super::state::{dim as same_dim, fitness, inside, not_below, rows, scored};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
@@ -91,7 +91,10 @@ impl Gwo {
             scored(&field, l, dim)?;
             inside(&format!("{field}.x"), &l.x, &self.b)?;
         }
-        Ok(())
+        let best = self.leaders[0].f;
+        not_below("opt.f", &self.f, best)?;
+        let lf: Vec<f64> = self.leaders.iter().map(|l| l.f).collect();
+        not_below("opt.leaders", &lf, best)
     }
 
     /// A restored state's move counter is the run's: after `iteration`

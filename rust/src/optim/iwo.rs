@@ -152,7 +152,7 @@ impl Iwo {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, inside, rows, scored};
+        use super::state::{dim as same_dim, fitness, inside, not_below, rows, scored};
         same_dim("opt.b", self.b.dim(), dim)?;
         let m = rows("opt.x", &self.x, dim, None)?;
         if m > self.s.max_population {
@@ -166,6 +166,7 @@ impl Iwo {
         rows("opt.seeds", &self.seeds, dim, None)?;
         rows("opt.initial", &self.initial, dim, None)?;
         scored("opt.best", &self.best, dim)?;
+        not_below("opt.f", &self.f, self.best.f)?;
         inside("opt.best.x", &self.best.x, &self.b)
     }
 

@@ -59,7 +59,7 @@ impl Pso {
 
     /// A restored state fits a run of dimension `dim` ([`super::state`]).
     pub fn check(&self, dim: usize) -> crate::error::Result<()> {
-        use super::state::{dim as same_dim, fitness, inside, rows};
+        use super::state::{dim as same_dim, fitness, inside, not_below, rows};
         let n = self.s.population;
         same_dim("opt.b", self.b.dim(), dim)?;
         rows("opt.x", &self.x, dim, Some(n))?;
@@ -71,7 +71,9 @@ impl Pso {
         inside("opt.gbest", &self.gbest, &self.b)?;
         fitness("opt.f", &self.f, n)?;
         fitness("opt.pbest_f", &self.pbest_f, n)?;
-        fitness("opt.gbest_f", &[self.gbest_f], 1)
+        fitness("opt.gbest_f", &[self.gbest_f], 1)?;
+        not_below("opt.f", &self.f, self.gbest_f)?;
+        not_below("opt.pbest_f", &self.pbest_f, self.gbest_f)
     }
 
     pub fn velocities(&self) -> &[f64] {

@@ -87,3 +87,15 @@ pub(crate) fn within(field: &str, v: &[f64], lo: f64, hi: f64) -> Result<()> {
     }
     Ok(())
 }
+
+/// No fitness an optimiser keeps is below its best: the best is the least
+/// of everything it was told.
+pub(crate) fn not_below(field: &str, f: &[f64], best: f64) -> Result<()> {
+    if let Some((k, x)) = f.iter().enumerate().find(|(_, x)| **x < best) {
+        return Err(bad(
+            field,
+            format!("entry {k} is {x}, below the best fitness {best} the optimiser keeps"),
+        ));
+    }
+    Ok(())
+}
