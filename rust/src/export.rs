@@ -343,7 +343,8 @@ fn margins_json(sim: &Simulator, p: &Params) -> Result<Value> {
                     "phase_margin_deg": finite(m.phase_margin),
                     "gain_margin_db": db(m.gain_margin),
                     "gain_reduction_db": db(m.gain_margin_low),
-                    "ms": finite(m.ms),
+                    // The sensitivity of an unstable loop measures nothing.
+                    "ms": if r.radius < 1.0 { finite(m.ms) } else { Value::Null },
                     "closed_loop_radius": finite(r.radius),
                     "stable": r.radius < 1.0,
                 }),
