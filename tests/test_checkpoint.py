@@ -146,6 +146,30 @@ def test_resume_after_a_config_edit_is_identical_or_refused(tmp_path):
         assert before == after, field
 
 
+def _interrupted_at_3(src, alg, population, seed):
+    """A short tune into ``src``, interrupted by Ctrl-C after iteration 3
+    (its checkpoint written)."""
+
+    def stop(p):
+        if p.iteration == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        g.tune(
+            alg,
+            contours=["star"],
+            config=g.SimConfig(duration=0.3),
+            iterations=8,
+            population=population,
+            seed=seed,
+            checkpoint=src,
+            checkpoint_every=0,
+            callback=stop,
+            progress=False,
+        )
+    return src
+
+
 def _edited(tmp_path, src, name, edit):
     import shutil
 
@@ -164,25 +188,7 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
     Each of these resumed with exit 0 before."""
     import subprocess
 
-    src = tmp_path / "src"
-
-    def stop(p):
-        if p.iteration == 3:
-            os.kill(os.getpid(), signal.SIGINT)
-
-    with pytest.raises(KeyboardInterrupt):
-        g.tune(
-            "pso",
-            contours=["star"],
-            config=g.SimConfig(duration=0.3),
-            iterations=8,
-            population=6,
-            seed=1,
-            checkpoint=src,
-            checkpoint_every=0,
-            callback=stop,
-            progress=False,
-        )
+    src = _interrupted_at_3(tmp_path / "src", "pso", population=6, seed=1)
 
     def best(value):
         def edit(cp, run, opt):
@@ -280,25 +286,7 @@ def test_an_edited_checkpoint_is_refused_on_both_command_lines(tmp_path, binary)
 def test_counters_and_positions_of_every_optimiser_are_checked(tmp_path, binary, alg, edits):
     import subprocess
 
-    src = tmp_path / "src"
-
-    def stop(p):
-        if p.iteration == 3:
-            os.kill(os.getpid(), signal.SIGINT)
-
-    with pytest.raises(KeyboardInterrupt):
-        g.tune(
-            alg,
-            contours=["star"],
-            config=g.SimConfig(duration=0.3),
-            iterations=8,
-            population=12 if alg == "iwo" else 6,
-            seed=2,
-            checkpoint=src,
-            checkpoint_every=0,
-            callback=stop,
-            progress=False,
-        )
+    src = _interrupted_at_3(tmp_path / "src", alg, population=12 if alg == "iwo" else 6, seed=2)
     for field, edit in edits.items():
         d = _edited(tmp_path, src, field, lambda cp, run, opt, e=edit: e(opt))
         with pytest.raises(g.ConfigError, match="checkpoint." + field.replace(".", r"\.")):

@@ -18,8 +18,9 @@ from typing import Any, Dict, Mapping, Optional, Tuple, Union
 import numpy as np
 
 from . import _core
-from .config import SimConfig, resolve_config
-from .results import ParamsLike, _params_vector
+from .config import SimConfig
+from .export import controller_inputs
+from .results import ParamsLike
 from .runs import TuningRun
 
 __all__ = ["Controller"]
@@ -67,23 +68,12 @@ class Controller:
         params: Union[ParamsLike, TuningRun],
         config: Union[SimConfig, Mapping[str, Any], None] = None,
     ) -> None:
-        if isinstance(params, TuningRun):
-            if config is not None:
-                raise TypeError("config: a TuningRun brings its own config; pass config=None")
-            if params.best is None:
-                raise _core.ParamsError(
-                    f"params: the run {params.path} has no best.json yet (resume it first)"
-                )
-            cfg = params.best_config or params.config
-            vector = _params_vector(params.best)
-        else:
-            if isinstance(params, (str, bytes, os.PathLike)):
-                raise TypeError(
-                    f"params: a Params or a vector of numbers (or g.load_run(path) for a run "
-                    f"directory), got {str(params)[:60]!r}"
-                )
-            cfg = resolve_config(config)
-            vector = _params_vector(params)
+        if isinstance(params, (str, bytes, os.PathLike)):
+            raise TypeError(
+                f"params: a Params or a vector of numbers (or g.load_run(path) for a run "
+                f"directory), got {str(params)[:60]!r}"
+            )
+        cfg, vector = controller_inputs(params, config)
         self.config: SimConfig = cfg
         self._s = _core.Stream(vector, cfg._sim)  # type: ignore[attr-defined]
 

@@ -12,7 +12,7 @@ Bode or Nyquist plot.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any, Dict, List, Mapping, Optional, Union
 
 import numpy as np
 import polars as pl
@@ -54,15 +54,14 @@ def _frequencies(w: Any) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
-def _raw(params: ParamsLike, config: Any, w: np.ndarray) -> tuple:
+def _raw(params: ParamsLike, cfg: SimConfig, w: np.ndarray) -> List[Dict[str, Any]]:
     if isinstance(params, (str, bytes, dict)):
         raise TypeError(
             "params: a Params (Params.from_dict for gains by name) or a vector of numbers, "
             f"got {str(params)[:60]!r}"
         )
-    cfg = resolve_config(config)
     v = _params_vector(params)
-    return cfg, _core.diagnose(v, cfg._sim, w)  # type: ignore[attr-defined]
+    return _core.diagnose(v, cfg._sim, w)  # type: ignore[attr-defined,no-any-return]
 
 
 def diagnose(
@@ -96,8 +95,7 @@ def diagnose(
     ts``); crossings are interpolated between them.
     """
     cfg = resolve_config(config)
-    w = _grid(cfg, points)
-    _, rows = _raw(params, cfg, w)
+    rows = _raw(params, cfg, _grid(cfg, points))
 
     def hz(x: float) -> Optional[float]:
         return None if not math.isfinite(x) else x / (2 * math.pi)
@@ -150,7 +148,7 @@ def loop_response(
     with ``"w"`` itself."""
     cfg = resolve_config(config)
     w = _grid(cfg, 2000) if w is None else _frequencies(w)
-    _, rows = _raw(params, cfg, w)
+    rows = _raw(params, cfg, w)
     out: Dict[str, np.ndarray] = {"w": np.asarray(w, dtype=np.float64)}
     for r in rows:
         out[r["loop"]] = np.asarray(r["re"]) + 1j * np.asarray(r["im"])

@@ -22,7 +22,7 @@ import json
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Union
+from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 from . import _core
 from .config import SimConfig, resolve_config
@@ -83,6 +83,24 @@ def _write(path: Path, text: str) -> None:
     _core.write_atomic(path, text.encode("utf-8"))
 
 
+def controller_inputs(
+    params: Union[ParamsLike, TuningRun],
+    config: Union[SimConfig, Mapping[str, Any], None],
+) -> Tuple[SimConfig, Any]:
+    """The config and parameter vector a controller is built from: a
+    finished :class:`TuningRun`'s best under its own config (``config`` must
+    then be None), or ``params`` under ``config``."""
+    if isinstance(params, TuningRun):
+        if config is not None:
+            raise TypeError("config: a TuningRun brings its own config; pass config=None")
+        if params.best is None:
+            raise _core.ParamsError(
+                f"params: the run {params.path} has no best.json yet (resume it first)"
+            )
+        return params.best_config or params.config, _params_vector(params.best)
+    return resolve_config(config), _params_vector(params)
+
+
 def export_controller(
     params: Union[ParamsLike, TuningRun],
     out_dir: Union[str, Path],
@@ -123,18 +141,7 @@ def export_controller(
     """
     if not isinstance(strict, bool):
         raise TypeError(f"strict: expected True or False, got {strict!r}")
-    if isinstance(params, TuningRun):
-        if config is not None:
-            raise TypeError("config: a TuningRun brings its own config; pass config=None")
-        if params.best is None:
-            raise _core.ParamsError(
-                f"params: the run {params.path} has no best.json yet (resume it first)"
-            )
-        cfg = params.best_config or params.config
-        vector = _params_vector(params.best)
-    else:
-        cfg = resolve_config(config)
-        vector = _params_vector(params)
+    cfg, vector = controller_inputs(params, config)
     # The paper's contours as the package keeps them: the simulator keeps
     # their sampled references, shared with evaluate() and the next export.
     curves = [contour(n, cfg.contour_variant)._curve for n in CONTOUR_NAMES]

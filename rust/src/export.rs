@@ -279,7 +279,6 @@ fn op_json(op: &FracOp) -> Value {
 /// `name` (a C identifier).
 pub fn export(sim: &Simulator, p: &Params, name: &str) -> Result<Export> {
     check_name(name)?;
-    sim.candidate(p)?;
     export_on(sim, p, name, &paper_scenarios(sim)?)
 }
 

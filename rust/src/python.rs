@@ -443,7 +443,6 @@ fn export_controller(
     let s: &PySimulator = &sim;
     let e = py
         .detach(|| {
-            crate::export::check_name(name)?;
             let scenarios = cs
                 .iter()
                 .zip(crate::contours::CONTOUR_NAMES)

@@ -9,7 +9,9 @@ import html
 import importlib.metadata
 import importlib.util
 import json
+import os
 import platform
+import shutil
 import sys
 import warnings
 from dataclasses import dataclass
@@ -25,6 +27,7 @@ from ..optim import split_vector
 from ..params import Params
 from ..results import simulate
 from ..study import RunResult, StudyOutcome, StudySpec, friedman
+from ..study.interrupt import _sigint_deferred
 from . import figures
 from .tables import display_name, margins_table, study_tables, to_html_table, to_markdown
 
@@ -141,11 +144,6 @@ def write_report(
     drops the ones not yet drawn if that fails or is interrupted. Without
     ``pmap`` they are drawn here one after another.
     """
-    import os
-    import shutil
-
-    from ..study.interrupt import _sigint_deferred
-
     require_report_extra()
     out = Path(out)
     stage = out / STAGE
