@@ -418,3 +418,61 @@ fn batch_rows_off_the_fast_path() {
         assert!(fast[2].is_err());
     }
 }
+
+/// Every controller law (the baselines beside the FOFPID) on the fast
+/// loops, alone and lane-batched, gives the reference loop's bits, on
+/// random vectors in the law's box and random configs.
+#[test]
+fn every_law_on_the_fast_loops_equals_reference_bitwise() {
+    use gantry_rs::controller::{Law, Layout};
+    let mut r = Lcg(2024);
+    for law in Law::ALL {
+        for case in 0..8 {
+            let mut cfg = random_config(&mut r);
+            cfg.controller = law;
+            cfg.tune_kc = r.next() < 0.3;
+            let sim = Simulator::new(&cfg).unwrap();
+            let layout = Layout::of(&cfg);
+            let (lo, hi) = layout.bounds();
+            let draw = |r: &mut Lcg| -> Vec<f64> {
+                lo.iter()
+                    .zip(&hi)
+                    .map(|(a, b)| a + (b - a) * r.next())
+                    .collect()
+            };
+            let name = r.pick(&CONTOUR_NAMES);
+            let sc = sim.scenarios(&[name, r.pick(&CONTOUR_NAMES)]).unwrap();
+            let v = draw(&mut r);
+            let p = sim.params(&v).unwrap();
+            let fast = single(&sim, &p).expect("every law fits the fast path");
+            let [a] = fast.run(&sc[0]);
+            let b = sim.run(&p, &sc[0], None).unwrap();
+            assert_eq!(bits(&a), bits(&b), "{law:?} case {case}: {cfg:?} {v:?}");
+            let rows = LANES + 3;
+            let pop: Vec<f64> = (0..rows).flat_map(|_| draw(&mut r)).collect();
+            // The batch runs on the lane loop (not the reference loop it
+            // falls back to).
+            let cands: Vec<Candidate> = pop
+                .chunks(v.len())
+                .take(LANES)
+                .map(|row| sim.candidate(&sim.params(row).unwrap()).unwrap())
+                .collect();
+            assert!(
+                LaneGroup::<3>::new(&sim.cfg, &sim.plant, std::array::from_fn(|l| &cands[l]))
+                    .is_some(),
+                "{law:?}: the lane loop takes the batch"
+            );
+            let fast: Vec<u64> = sim
+                .fitness_batch(&pop, v.len(), &sc)
+                .into_iter()
+                .map(|v| v.unwrap().to_bits())
+                .collect();
+            let refr: Vec<u64> = sim
+                .fitness_batch_reference(&pop, v.len(), &sc)
+                .into_iter()
+                .map(|v| v.unwrap().to_bits())
+                .collect();
+            assert_eq!(fast, refr, "{law:?} case {case}: {cfg:?}");
+        }
+    }
+}

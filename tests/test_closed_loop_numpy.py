@@ -178,17 +178,71 @@ class Fofpid:
         return min(max(u, -self.u_max), self.u_max)
 
 
+class FilteredDerivative:
+    """s / (1 + s Tf) by scipy's backward-difference discretisation, run in
+    direct form I from x_{-1} = x_0 (no kick at the first sample)."""
+
+    def __init__(self, tf, ts):
+        b, a, _ = signal.cont2discrete(([1.0, 0.0], [tf, 1.0]), ts, method="backward_diff")
+        b, a = np.ravel(b), np.ravel(a)
+        self.b, self.a = b / a[0], a / a[0]
+        self.x1 = None
+        self.y1 = 0.0
+
+    def step(self, x):
+        x1 = x if self.x1 is None else self.x1
+        y = self.b[0] * x + self.b[1] * x1 - self.a[1] * self.y1
+        self.x1, self.y1 = x, y
+        return y
+
+
+class Linear:
+    """The linear laws: u = sat(u_scale (kp e / e_scale + kd D e / de_scale
+    + I(ki e / e_scale)))."""
+
+    def __init__(self, kp, ki, kd, d, i, scale, cfg):
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.d, self.i = d, i
+        self.scale = scale
+        self.u_max = cfg.u_max
+
+    def step(self, e):
+        s = self.scale
+        c = self.kp * e / s.e_scale + self.kd * self.d.step(e) / s.de_scale
+        u = s.u_scale * (c + self.i.step(self.ki * e / s.e_scale))
+        return min(max(u, -self.u_max), self.u_max)
+
+
+def axis_law(law, g, scale, cfg):
+    """One axis of ``law`` from its gains in the law's documented order."""
+    if law == "fofpid":
+        return Fofpid(g, scale, cfg)
+    if law == "fuzzy-pid":
+        return Fofpid(list(g) + [1.0, 1.0], scale, cfg)
+    if law == "fopid":
+        kp, ki, kd, mu, lam = g
+        return Linear(kp, ki, kd, power(mu, cfg, cfg.ts), integral(lam, cfg, cfg.ts), scale, cfg)
+    assert law == "pid"
+    kp, ki, kd, tf = g
+    d = FilteredDerivative(tf * cfg.ts, cfg.ts)
+    return Linear(kp, ki, kd, d, Trapezoid(cfg.ts), scale, cfg)
+
+
+PER_AXIS = {"fofpid": 6, "pid": 4, "fopid": 5, "fuzzy-pid": 4}
+
+
 def closed_loop(v, cfg, rx, ry):
     """The trace of one run; stops (without recording) at the first sample
     whose error leaves +-abort_error."""
     ts = cfg.ts
     p = cfg.plant
     tx, tmm, tms, tss, tsm = (Siso(t.num, t.den, ts) for t in (p.x, p.mm, p.ms, p.ss, p.sm))
+    n = PER_AXIS[cfg.controller]
     axes = [
-        Fofpid(v[6 * a : 6 * a + 6], s, cfg)
+        axis_law(cfg.controller, v[n * a : n * a + n], s, cfg)
         for a, s in enumerate((cfg.axes.x, cfg.axes.ym, cfg.axes.ys))
     ]
-    kc = v[18] if len(v) == 19 else cfg.kc
+    kc = v[3 * n] if len(v) == 3 * n + 1 else cfg.kc
     cols = {k: [] for k in ("x", "ym", "ys", "ex", "eym", "eys", "esync", "ux", "uym", "uys")}
     for k in range(len(rx)):
         x = rx[0] + tx.output()
@@ -233,6 +287,10 @@ def compare(v, cfg, contour, rtol=1e-9):
     for name, want in ref.items():
         got = t[name].to_numpy()
         scale = max(1.0, float(np.max(np.abs(want))))
+        if name == "esync":
+            # y_M - y_S: the difference of two positions carries their
+            # rounding, so it is measured on their scale.
+            scale = max(scale, float(np.max(np.abs(ref["ym"]))))
         err = float(np.max(np.abs(got - want))) / scale
         worst = max(worst, err)
         assert err <= rtol, f"{name}: relative difference {err:.3g} (scale {scale:.3g})"
@@ -275,3 +333,38 @@ def test_divergence_stops_at_the_same_sample():
     res, _ = compare(GAINS[0], cfg, "star")
     assert res.metrics["diverged"]
     assert res.trace.height < 401
+
+
+# The baselines: each law's gains per axis (x, ym, ys), in its documented
+# order; orders below and above 1 for the FOPID. (With mu = 1.4 on ym the
+# saturating loop below chatters, and the two implementations' rounding,
+# equal to 1e-14 in open loop, grows to 1e-6 V in closed loop.)
+BASELINES = {
+    "pid": [0.9, 0.3, 0.2, 2.0, 1.2, 0.6, 0.4, 0.5, 1.5, 0.2, 0.3, 6.0],
+    "fopid": [0.9, 0.3, 0.2, 1.2, 1.3, 1.2, 0.6, 0.4, 0.8, 0.6, 1.5, 0.2, 0.3, 0.5, 0.9],
+    "fuzzy-pid": [1.2, 0.8, 1.1, 0.6, 1.4, 0.5, 0.9, 1.3, 0.7, 1.6, 1.5, 0.4],
+}
+
+
+@pytest.mark.parametrize("sync", ["parallel", "cross-coupled"])
+@pytest.mark.parametrize("law", sorted(BASELINES))
+def test_each_baseline_law_equals_its_independent_numpy_loop(law, sync):
+    cfg = g.SimConfig(duration=0.4, sync=sync, kc=-3.0, controller=law)
+    res, worst = compare(BASELINES[law], cfg, "heart")
+    assert worst < 1e-9
+    assert not res.metrics["diverged"] and res.trace.height == 401
+
+
+@pytest.mark.parametrize("law", sorted(BASELINES))
+def test_baselines_saturate_and_take_kc_under_the_exact_integrator(law):
+    cfg = g.SimConfig(
+        duration=0.4,
+        sync="cross-coupled",
+        controller=law,
+        u_max=0.5,
+        integral_mode="exact-integrator",
+        oustaloup={"realisation": "cascade"},
+        axes={"x": {"e_scale": 20.0}},
+    )
+    res, _ = compare(BASELINES[law] + [-6.5], cfg, "star")
+    assert float(res.trace["ux"].abs().max()) == pytest.approx(0.5)

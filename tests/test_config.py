@@ -115,8 +115,10 @@ def test_controller_law_is_a_config_field():
     assert c.controller == "fofpid"
     assert 'controller = "fofpid"' in c.to_toml()
     assert SimConfig.from_toml(c.to_toml()) == c
-    with pytest.raises(ConfigError, match="controller"):
-        SimConfig(controller="pid")
+    with pytest.raises(ConfigError, match="controller.*fuzzy-pid"):
+        SimConfig(controller="pd")
+    pid = SimConfig(controller="pid")
+    assert SimConfig.from_toml(pid.to_toml()) == pid and pid.dim == 12
 
 
 @pytest.mark.parametrize(

@@ -66,7 +66,12 @@ CASES = {
 def test_replaying_a_run_gives_its_voltages_bit_for_bit(law, case):
     cfg, contour = CASES[case]
     cfg = cfg.replace(controller=law)
-    p = g.Params.paper("GWO")
+    if law == "fofpid":
+        p = g.Params.paper("GWO")
+    else:
+        # A vector inside the law's own box.
+        lo, hi = (np.array(b) for b in cfg._sim.parameter_bounds())
+        p = lo + 0.4 * (hi - lo)
     res = g.simulate(p, contour, cfg)
     want = res.trace.select(OUT).to_numpy()
     c = g.Controller(p, cfg)

@@ -120,6 +120,26 @@ CASES = {
 }
 
 
+def _in_box(law, at, **config):
+    """A vector of ``law`` at fraction ``at`` of its box, and its config."""
+    cfg = g.SimConfig(controller=law, **config)
+    lo, hi = (np.array(b) for b in cfg._sim.parameter_bounds())
+    return lo + at * (hi - lo), cfg
+
+
+# The baseline laws, each under options its path has (anti-windup, kc).
+for _law, _at, _config, _contour in (
+    ("pid", 0.3, {"anti_windup": {"method": "back-calculation"}, "u_max": 3.0}, "star"),
+    ("fopid", 0.25, {"sync": "cross-coupled", "tune_kc": True}, "heart"),
+    ("fuzzy-pid", 0.5, {"sync": "master-slave"}, "circle"),
+):
+    CASES[f"law-{_law}"] = (
+        lambda law=_law, at=_at, config=_config: _in_box(law, at, **config)[0],
+        lambda law=_law, at=_at, config=_config: _in_box(law, at, **config)[1],
+        _contour,
+    )
+
+
 @pytest.fixture(scope="module", params=sorted(CASES))
 def case(request, tmp_path_factory):
     params, config, contour = CASES[request.param]
@@ -260,8 +280,12 @@ class JsonController:
     def _axis(self, a, st, e):
         ax = self.axes[a]
         de = self._op(ax["d_mu"], st["d_mu"], e)
-        c = self._flc(ax["ke_n"] * e, ax["kde_n"] * de)
-        ci = c + ax["aw"] * st["excess"] if ax["aw"] != 0.0 else c
+        en, den = ax["ke_n"] * e, ax["kde_n"] * de
+        if ax["fuzzy"]:
+            c = ii = self._flc(en, den)
+        else:
+            c, ii = en + den, ax["ki_n"] * e
+        ci = ii + ax["aw"] * st["excess"] if ax["aw"] != 0.0 else ii
         ic = self._op(ax["i_lambda"], st["i_lambda"], ci)
         v = ax["u_scale"] * (ax["alpha"] * c + ax["beta"] * ic)
         u = min(max(v, -ax["u_max"]), ax["u_max"])

@@ -467,7 +467,7 @@ def _abandoning_summary(results: List[Any]) -> str:
 #: The subcommands the core's command line runs (``gantry-tune``'s), with
 #: the line ``gantry-rs --help`` gives each.
 CORE_COMMANDS: Dict[str, str] = {
-    "tune": "tune the 18 (19) parameters from a run file; writes a run directory",
+    "tune": "tune the controller's parameters from a run file; writes a run directory",
     "resume": "continue an interrupted tuning run from its checkpoint",
     "simulate": "simulate one contour; writes its trace and metrics",
     "evaluate": "print the per-contour metrics of a run directory, parameters or preset",

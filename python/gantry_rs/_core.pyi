@@ -23,6 +23,7 @@ __all__ = [
     "Curve",
     "GAIN_BOUNDS",
     "GAIN_NAMES",
+    "LAW_GAINS",
     "GantryError",
     "INPUT_LABELS",
     "METRIC_NAMES",
@@ -89,6 +90,8 @@ TRACE_COLUMNS: List[str]
 GAIN_NAMES: List[str]
 AXIS_NAMES: List[str]
 GAIN_BOUNDS: List[float]
+#: Every controller law's gains per axis: ``[(law, [(gain, lower, upper), ...]), ...]``.
+LAW_GAINS: List[Tuple[str, List[Tuple[str, float, float]]]]
 CONTOUR_NAMES: List[str]
 CONVENTION_NAMES: List[str]
 PAPER_SCALES_LOG10: List[float]

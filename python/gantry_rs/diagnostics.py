@@ -60,7 +60,7 @@ def _raw(params: ParamsLike, cfg: SimConfig, w: np.ndarray) -> List[Dict[str, An
             "params: a Params (Params.from_dict for gains by name) or a vector of numbers, "
             f"got {str(params)[:60]!r}"
         )
-    v = _params_vector(params)
+    v = _params_vector(params, cfg)
     return _core.diagnose(v, cfg._sim, w)  # type: ignore[attr-defined,no-any-return]
 
 

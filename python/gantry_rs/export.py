@@ -97,8 +97,10 @@ def controller_inputs(
             raise _core.ParamsError(
                 f"params: the run {params.path} has no best.json yet (resume it first)"
             )
-        return params.best_config or params.config, _params_vector(params.best)
-    return resolve_config(config), _params_vector(params)
+        cfg = params.best_config or params.config
+        return cfg, _params_vector(params.best, cfg)
+    cfg = resolve_config(config)
+    return cfg, _params_vector(params, cfg)
 
 
 def export_controller(

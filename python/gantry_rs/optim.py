@@ -24,7 +24,7 @@ from . import _core
 from ._core import ConfigError, ParamsError
 from .config import Objective, SimConfig, _check_finite, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
-from .params import _DIM, _SCALE_ENTRIES, BOUNDS, Params, float_array
+from .params import _DIM, _SCALE_ENTRIES, BOUNDS, LAW_GAINS, Params, float_array
 from .results import _contours, evaluate
 
 __all__ = [
@@ -201,16 +201,18 @@ class _ScipyNames:
 
 def split_vector(
     x: Any, config: Union[SimConfig, Mapping[str, Any], None] = None
-) -> Tuple[Params, SimConfig]:
-    """The ``(Params, SimConfig)`` pair a vector of ``config``'s layout runs
+) -> Tuple[Any, SimConfig]:
+    """The ``(gains, SimConfig)`` pair a vector of ``config``'s layout runs
     as: ``p, c = split_vector(x, cfg); simulate(p, "circle", c)`` simulates it.
 
-    A vector of 18 (19) entries is ``Params.from_vector(x)`` and ``config``
-    itself. One of 27 (28) ends in the nine log10 scales (as
-    ``config.parameter_names`` lists them under ``tune_scales``, where that
-    length is required): they become the returned config's ``axes``
-    (converted by the core, so it runs the same bits as the vector did in
-    tuning), with ``tune_scales`` off, and the rest becomes the Params.
+    The gains are a :class:`Params` under the FOFPID (``controller =
+    "fofpid"``) and the gains' vector (numpy) under the other laws. A vector
+    of the law's gains [and kc] is taken as it is, with ``config`` itself.
+    One that ends in the nine log10 scales (as ``config.parameter_names``
+    lists them under ``tune_scales``, where that length is required): they
+    become the returned config's ``axes`` (converted by the core, so it runs
+    the same bits as the vector did in tuning), with ``tune_scales`` off,
+    and the rest becomes the gains.
     """
     cfg = resolve_config(config)
     v = float_array(x)
@@ -219,15 +221,26 @@ def split_vector(
             f"params: need a vector of {cfg.dim} values ({', '.join(cfg.parameter_names[-3:])} "
             f"last), got shape {v.shape}"
         )
-    if v.shape[0] < _DIM + _SCALE_ENTRIES:
-        return Params.from_vector(v, check_bounds=False), cfg
+    dim = 3 * len(LAW_GAINS[cfg.controller])
+    if v.shape[0] < dim + _SCALE_ENTRIES:
+        return law_gains(v, cfg), cfg
     n = v.shape[0] - _SCALE_ENTRIES
     s = _core.scales_from_log([float(t) for t in v[n:]])
     axes = {
         a: {"e_scale": s[3 * i], "de_scale": s[3 * i + 1], "u_scale": s[3 * i + 2]}
         for i, a in enumerate(("x", "ym", "ys"))
     }
-    return Params.from_vector(v[:n], check_bounds=False), cfg.replace(tune_scales=False, axes=axes)
+    return law_gains(v[:n], cfg), cfg.replace(tune_scales=False, axes=axes)
+
+
+def law_gains(v: Any, cfg: SimConfig) -> Any:
+    """A vector of ``cfg``'s law's gains [and kc] as the result types hold
+    it: a :class:`Params` under the FOFPID, the checked vector otherwise."""
+    if cfg.controller == "fofpid":
+        return Params.from_vector(v, check_bounds=False)
+    from .results import _params_vector
+
+    return _params_vector(v, cfg).copy()
 
 
 @dataclass(frozen=True)
@@ -236,7 +249,7 @@ class TuneResult(_ScipyNames):
 
     Attributes
     ----------
-    best : Params
+    best : Params, or the gains' vector under a law other than the FOFPID
     fitness : float
         eq. 29 fitness of ``best``.
     evaluations : int
@@ -272,7 +285,7 @@ class TuneResult(_ScipyNames):
     """
 
     algorithm: str
-    best: Params
+    best: Any
     fitness: float
     evaluations: int
     iterations: int
@@ -590,7 +603,7 @@ def _tune_result(
 ) -> TuneResult:
     best, run_cfg = split_vector(d["best_x"], cfg)
     names = cfg.parameter_names
-    n = len(best.to_vector())
+    n = len(best.to_vector() if isinstance(best, Params) else best)
     return TuneResult(
         algorithm=algorithm,
         best=best,

@@ -18,9 +18,14 @@ import numpy as np
 from . import _core
 from ._core import AXIS_NAMES, GAIN_BOUNDS, GAIN_NAMES, ParamsError
 
-__all__ = ["AxisGains", "Params", "PRESETS"]
+__all__ = ["AxisGains", "LAW_GAINS", "Params", "PRESETS"]
 
 BOUNDS: Tuple[float, float] = (GAIN_BOUNDS[0], GAIN_BOUNDS[1])
+#: Every controller law's gains per axis, in vector order: ``{law: {gain:
+#: (lower, upper)}}`` with the optimiser's box (the core's registry).
+LAW_GAINS: Dict[str, Dict[str, Tuple[float, float]]] = {
+    law: {name: (lo, hi) for name, lo, hi in gains} for law, gains in _core.LAW_GAINS
+}
 #: Gains per axis and entries of the vector without ``kc`` (the core's layout).
 _PER_AXIS = len(GAIN_NAMES)
 _DIM = len(AXIS_NAMES) * _PER_AXIS

@@ -12,7 +12,7 @@ from . import _core
 from ._core import ContourError, ParamsError
 from .config import SimConfig, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
-from .params import _DIM, _SCALE_ENTRIES, Params, float_array
+from .params import _SCALE_ENTRIES, LAW_GAINS, Params, float_array
 
 __all__ = [
     "SimResult",
@@ -135,18 +135,25 @@ class SimResult:
         return tracking_figure(self, path)
 
 
-def _params_vector(params: ParamsLike) -> np.ndarray:
-    """The vector of ``params``: 18 gains [, kc], optionally followed by the
-    nine log10 scales (a tuned vector, which runs under its own scales)."""
+def _params_vector(params: ParamsLike, cfg: Optional[SimConfig] = None) -> np.ndarray:
+    """The vector of ``params`` for ``cfg``'s controller law (FOFPID without
+    a config): its gains [, kc], optionally followed by the nine log10
+    scales (a tuned vector, which runs under its own scales)."""
+    law = cfg.controller if cfg is not None else "fofpid"
     if isinstance(params, Params):
+        if law != "fofpid":
+            raise ParamsError(
+                f"params: a Params holds FOFPID gains, and config.controller is {law!r}; "
+                f"pass a vector of {', '.join(LAW_GAINS[law])} per axis"
+            )
         return params.to_vector()
     arr = float_array(params)
-    dims = [_DIM, _DIM + 1, _DIM + _SCALE_ENTRIES, _DIM + _SCALE_ENTRIES + 1]
+    n = 3 * len(LAW_GAINS[law])
+    dims = [n, n + 1, n + _SCALE_ENTRIES, n + _SCALE_ENTRIES + 1]
     if arr.ndim != 1 or arr.shape[0] not in dims:
         want = " or ".join(map(str, dims))
-        raise ParamsError(
-            f"params: need Params or a vector of {want} values, got shape {arr.shape}"
-        )
+        what = "Params or a vector" if law == "fofpid" else f"a {law} vector"
+        raise ParamsError(f"params: need {what} of {want} values, got shape {arr.shape}")
     return np.ascontiguousarray(arr)
 
 
@@ -195,7 +202,7 @@ def simulate(
     config : SimConfig, a dict of fields, or None for the defaults.
     """
     cfg = resolve_config(config)
-    v = _params_vector(params)
+    v = _params_vector(params, cfg)
     curve = _contour(contour, cfg)
     cols, metrics = _core.simulate(v, curve._curve, cfg._sim)  # type: ignore[attr-defined]
     trace = pl.DataFrame({name: cols[name] for name in TRACE_COLUMNS})
@@ -228,7 +235,7 @@ def evaluate(
     if isinstance(params, np.ndarray) and params.ndim == 2:
         pop = np.ascontiguousarray(params, dtype=float)
         return _core.fitness_batch(pop, handles, sim, check_threads(threads))
-    v = _params_vector(params)
+    v = _params_vector(params, cfg)
     rows = _core.evaluate_contours(v, handles, sim, check_threads(threads))
     df = pl.DataFrame(
         [{"contour": c.name, **{k: r[k] for k in METRIC_KEYS}} for c, r in zip(curves, rows)],
@@ -306,5 +313,5 @@ def fitness(
     """The fitness of eq. 29: the mean contour objective (``config.objective``;
     the contour ITAE under the paper's), no contour errors computed."""
     cfg = resolve_config(config)
-    v = _params_vector(params)
+    v = _params_vector(params, cfg)
     return float(evaluate(v[None, :], contours, cfg)[0])

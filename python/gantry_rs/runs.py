@@ -33,8 +33,9 @@ class TuningRun:
     history : polars.DataFrame
         history.csv: iteration, evaluations, best, mean, std, abandoned,
         abandoned_work, best.<name> (as ``TuneResult.history``).
-    best : Params or None
-        From best.json (None while the run is unfinished).
+    best : Params, a vector, or None
+        From best.json (None while the run is unfinished): a Params under
+        the FOFPID, the gains' vector under another law.
     best_config : SimConfig or None
         The config ``best`` runs under: ``config``, or with ``tune_scales``
         that config holding the tuned scales (see ``split_vector``).
@@ -156,8 +157,20 @@ def _read_best(
         if missing:
             raise ConfigError(f"params: missing {missing[0]!r} (the run tuned the scales)")
         best, best_config = split_vector([params[n] for n in config.parameter_names], config)
-    else:
+    elif config.controller == "fofpid":
         best, best_config = Params.from_dict(params, check_bounds=False), config
+    else:
+        from .optim import law_gains
+
+        names = [n for n in config.parameter_names if n != "kc"]
+        names += ["kc"] if "kc" in params else []
+        missing = [n for n in names if n not in params]
+        if missing:
+            raise ConfigError(f"params: missing {missing[0]!r}")
+        extra = [k for k in params if k not in names]
+        if extra:
+            raise ConfigError(f"params: {extra[0]!r} is no {config.controller} parameter")
+        best, best_config = law_gains([params[n] for n in names], config), config
     fitness = doc.pop("fitness")
     if fitness in ("nan", "inf", "-inf"):
         fitness = float(fitness)  # how the writer stores a non-finite fitness

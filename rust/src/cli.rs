@@ -26,7 +26,7 @@ use std::sync::Arc;
 #[command(
     name = "gantry-tune",
     version,
-    about = "Tune, simulate, evaluate, identify and export the FOFPID gantry controller (gantry_rs)",
+    about = "Tune, simulate, evaluate, identify and export the gantry controllers: the FOFPID and its PID baselines (gantry_rs)",
     after_help = "Exit codes: 0 done, 2 bad config, arguments or a path that cannot be read \
                   or written, 130 interrupted (checkpoint written), 1 a failure of the program \
                   itself. gantry-rs (pip) runs these subcommands with the \
@@ -72,7 +72,7 @@ struct ParamsSource {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Tune the 18 (19) parameters; writes a run directory.
+    /// Tune the controller's parameters (the FOFPID's 18, 19 with kc); writes a run directory.
     Tune {
         /// The run file (TOML): simulation settings and an [optimizer]
         /// table (the config command's --print-default writes one).
@@ -602,13 +602,21 @@ fn load_params(
         };
         // The file is named: "--params: invalid JSON" alone does not say
         // which file, nor that it must be JSON.
-        return params_from_json(&read_text(&p, field)?, field).map_err(|e| {
+        return params_from_json(&read_text(&p, field)?, field, cfg.controller).map_err(|e| {
+            let first = crate::controller::Layout::of(cfg).name(0);
             Fail::Usage(format!(
-                "{field}: {}: {} (a parameters file is JSON: {{\"x.ke\": ..., ...}} or a best.json)",
+                "{field}: {}: {} (a parameters file is JSON: {{\"{first}\": ..., ...}} or a best.json)",
                 p.display(),
                 e.message
             ))
         });
+    }
+    if cfg.controller != crate::controller::Law::Fofpid {
+        return Err(Fail::Usage(format!(
+            "--preset: the paper's presets are FOFPID gains, and the config's controller is {:?}; \
+             give --params",
+            cfg.controller.name()
+        )));
     }
     let name = src.preset.as_deref().unwrap_or_default();
     let (p, reading) = crate::presets::paper_for(name, cfg)?;

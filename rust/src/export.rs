@@ -15,7 +15,7 @@
 
 use crate::config::Config;
 use crate::contours::CONTOUR_NAMES;
-use crate::controller::{AxisController, Fofpid, Layout, Params};
+use crate::controller::{AxisController, Fofpid, Law, Layout, Params};
 use crate::error::{Error, Result};
 use crate::fractional::FracOp;
 use crate::fuzzy::{Aggregation, TNorm, INPUT_PEAKS, OUTPUT_SINGLETONS};
@@ -247,7 +247,38 @@ fn label<T: Serialize>(v: &T) -> String {
     }
 }
 
-/// The three axes' FOFPIDs (x, master, slave).
+/// How the exported files name `law`, and its equations per axis.
+fn law_text(law: Law) -> (&'static str, &'static str) {
+    match law {
+        Law::Fofpid => (
+            "FOFPID",
+            "E = Ke e / e_scale, dE = Kde D^mu e / de_scale,\n * c = FLC(E, dE), \
+             u = sat(u_scale (alpha c + beta I^lambda c))",
+        ),
+        Law::FuzzyPid => (
+            "fuzzy PID",
+            "E = Ke e / e_scale, dE = Kde D e / de_scale,\n * c = FLC(E, dE), \
+             u = sat(u_scale (alpha c + beta I c))",
+        ),
+        Law::Fopid => (
+            "FOPID",
+            "c = kp e / e_scale + kd D^mu e / de_scale,\n * \
+             u = sat(u_scale (c + I^lambda (ki e / e_scale)))",
+        ),
+        Law::Pid => (
+            "PID",
+            "c = kp e / e_scale + kd D e / (1 + Tf D) / de_scale,\n * \
+             u = sat(u_scale (c + I (ki e / e_scale)))",
+        ),
+    }
+}
+
+/// The law the candidate's axes run.
+fn cand_law(cand: &Candidate) -> Law {
+    fofpids(cand)[0].law
+}
+
+/// The three axes' controllers (x, master, slave).
 fn fofpids(cand: &Candidate) -> [&Fofpid; 3] {
     cand.axes.each_ref().map(|a| match a {
         AxisController::Fofpid(f) => f,
@@ -373,6 +404,8 @@ fn description(
         .map(|(f, axis)| {
             json!({
                 "axis": axis,
+                "fuzzy": f.fuzzy,
+                "ki_n": f.ki_n,
                 "ke_n": f.ke_n,
                 "kde_n": f.kde_n,
                 "alpha": f.alpha,
@@ -421,7 +454,7 @@ fn header(name: &str, cfg: &Config, max_n: usize, p: &Params, effort: &EffortChe
         let _ = writeln!(gains, " *   {n:<20} {v:?}");
     }
     format!(
-        r#"/* {name}.h: the FOFPID gantry controller exported by gantry_rs {version}.
+        r#"/* {name}.h: the {title} gantry controller exported by gantry_rs {version}.
  *
  * One call per sample at ts = {ts:?} s: the measured positions in, the three
  * motor voltages out (x, Y master, Y slave), in the simulator's units
@@ -487,6 +520,7 @@ int {name}_step({name}_state *st, double rx, double ry, double x, double ym, dou
 #endif /* {up}_H */
 "#,
         version = env!("CARGO_PKG_VERSION"),
+        title = law_text(p.law).0,
         ts = cfg.ts,
         ts_hex = c_double(cfg.ts),
         umax = cfg.u_max,
@@ -564,10 +598,14 @@ fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
         tables.push_str(&td);
         tables.push_str(&ti);
         laws.push(format!(
-            "    /* {axis} */\n    {{ {ke_n} /* {ke_n_d:?} */, {kde_n} /* {kde_n_d:?} */,\n      \
+            "    /* {axis} */\n    {{ {fuzzy}, {ki_n} /* {ki_n_d:?} */,\n      \
+             {ke_n} /* {ke_n_d:?} */, {kde_n} /* {kde_n_d:?} */,\n      \
              {alpha} /* {alpha_d:?} */, {beta} /* {beta_d:?} */,\n      \
              {u_scale} /* {u_scale_d:?} */, {u_max} /* {u_max_d:?} */,\n      \
              {aw} /* {aw_d:?} */,\n      {d},\n      {i} }}",
+            fuzzy = f.fuzzy as i32,
+            ki_n = c_double(f.ki_n),
+            ki_n_d = f.ki_n,
             ke_n = c_double(f.ke_n),
             ke_n_d = f.ke_n,
             kde_n = c_double(f.kde_n),
@@ -610,9 +648,9 @@ fn source(name: &str, cand: &Candidate, cfg: &Config) -> String {
     let peaks: Vec<String> = INPUT_PEAKS.iter().map(|v| c_double(*v)).collect();
     let singletons: Vec<String> = OUTPUT_SINGLETONS.iter().map(|v| c_double(*v)).collect();
     format!(
-        r#"/* {name}.c: the FOFPID gantry controller exported by gantry_rs {version}
- * (see {name}.h). Each axis: E = Ke e / e_scale, dE = Kde D^mu e / de_scale,
- * c = FLC(E, dE), u = sat(u_scale (alpha c + beta I^lambda c)); sync {sync}. */
+        r#"/* {name}.c: the {title} gantry controller exported by gantry_rs {version}
+ * (see {name}.h). Each axis: {equations};
+ * sync {sync}. */
 #include <math.h>
 #include <stddef.h>
 
@@ -637,8 +675,10 @@ typedef struct {{
 }} frac_op;
 
 typedef struct {{
-    double ke_n; /* Ke / e_scale */
-    double kde_n; /* Kde / de_scale */
+    int fuzzy; /* 1: c = FLC(ke_n e, kde_n de); 0: c = ke_n e + kde_n de */
+    double ki_n; /* without the fuzzy controller: the integral's input is ki_n e */
+    double ke_n; /* Ke / e_scale (kp / e_scale) */
+    double kde_n; /* Kde / de_scale (kd / de_scale) */
     double alpha;
     double beta;
     double u_scale;
@@ -741,9 +781,18 @@ static double flc(double e, double de)
 static double axis_update(const axis_law *a, {name}_axis_state *st, double e)
 {{
     double de = frac_update(&a->d_mu, &st->d_mu, e);
-    double c = flc(a->ke_n * e, a->kde_n * de);
+    double en = a->ke_n * e;
+    double den = a->kde_n * de;
+    double c, ii;
+    if (a->fuzzy) {{
+        c = flc(en, den);
+        ii = c;
+    }} else {{
+        c = en + den;
+        ii = a->ki_n * e;
+    }}
     /* Anti-windup (back-calculation): the last excess into the integral. */
-    double ci = a->aw != 0.0 ? c + a->aw * st->excess : c;
+    double ci = a->aw != 0.0 ? ii + a->aw * st->excess : ii;
     double ic = frac_update(&a->i_lambda, &st->i_lambda, ci);
     double v = a->u_scale * (a->alpha * c + a->beta * ic);
     double u = v;
@@ -793,6 +842,8 @@ int {name}_step({name}_state *st, double rx, double ry, double x, double ym, dou
 }}
 "#,
         version = env!("CARGO_PKG_VERSION"),
+        title = law_text(cand_law(cand)).0,
+        equations = law_text(cand_law(cand)).1,
         sync = label(&cfg.sync),
         ts = c_double(cfg.ts),
         ts_d = cfg.ts,

@@ -406,6 +406,43 @@ impl FracOp {
         }
     }
 
+    /// The PID's filtered derivative `s / (1 + s tf)` (`tf >= 0` s),
+    /// discretised by the backward difference (implicit Euler, stable for
+    /// every `tf`): `(1 - q) / ts` (the integer stage, no kick at the first
+    /// sample) then the section `b0 / (1 - a q)`, `a = tf / (tf + ts)`, `b0
+    /// = 1 - a = ts / (tf + ts)`, run in the form the config asks for (its
+    /// parallel split has one term of the section's own sign: always well
+    /// conditioned). Its `q` is 1 and its `frac` 0.
+    pub fn filtered_derivative(tf: f64, cfg: &OustaloupConfig, ts: f64) -> FracOp {
+        let b0 = ts / (tf + ts);
+        let a = tf / (tf + ts);
+        let parallel = if cfg.realisation == Form::Parallel {
+            Parallel::new(1.0, &[(b0, 1.0, b0)])
+        } else {
+            None
+        };
+        FracOp {
+            q: 1.0,
+            int_order: 1,
+            frac: 0.0,
+            gain: 1.0,
+            sections: vec![Section {
+                b0,
+                b1: 0.0,
+                a1: -a,
+            }],
+            form: if parallel.is_some() {
+                Form::Parallel
+            } else {
+                Form::Cascade
+            },
+            fell_back: false,
+            parallel,
+            ts,
+            inv_ts: 1.0 / ts,
+        }
+    }
+
     /// Discrete frequency response at `w` rad/s (of the form that runs).
     pub fn response(&self, w: f64) -> Complex<f64> {
         let zinv = Complex::new(0.0, -w * self.ts).exp();

@@ -8,7 +8,9 @@
 //! slopes at the origin along each input (`kE`, `kdE`: exact for the min
 //! t-norm, whose surface is linear along each axis near the origin, and
 //! the first-order terms for the product t-norm), saturation and
-//! anti-windup off (the small-signal loop never saturates). The plant is
+//! anti-windup off (the small-signal loop never saturates). A linear law
+//! (PID, FOPID) is its own linearisation, `u = u_scale (kp/e_scale + kd/
+//! de_scale D + ki/e_scale I) e` with its own operators. The plant is
 //! the simulator's discrete model. The loop is broken at the controller's
 //! input; `L(z)` is the return ratio, `S = 1 / (1 + L)`.
 //!
@@ -189,11 +191,17 @@ pub fn fuzzy_slopes(f: &crate::fuzzy::Fuzzy) -> (f64, f64) {
 /// controller's input, output the voltage.
 pub fn controller(c: &AxisController) -> Ss {
     match c {
-        AxisController::Fofpid(f) => {
+        AxisController::Fofpid(f) if f.fuzzy => {
             let (se, sde) = fuzzy_slopes(&f.flc);
             let fuzzy = Ss::gain(se * f.ke_n).plus(&Ss::of_op(&f.d_mu).scaled(sde * f.kde_n));
             let out = Ss::gain(f.alpha).plus(&Ss::of_op(&f.i_lambda).scaled(f.beta));
             fuzzy.then(&out).scaled(f.scale.u_scale)
+        }
+        AxisController::Fofpid(f) => {
+            // u_scale (alpha (ke_n + kde_n D) + beta ki_n I).
+            let pd = Ss::gain(f.ke_n).plus(&Ss::of_op(&f.d_mu).scaled(f.kde_n));
+            let i = Ss::of_op(&f.i_lambda).scaled(f.beta * f.ki_n);
+            pd.scaled(f.alpha).plus(&i).scaled(f.scale.u_scale)
         }
     }
 }

@@ -748,7 +748,7 @@ fn population_rows(
 ) -> Res<(Vec<f64>, usize)> {
     let shape = population.shape().to_vec();
     let dim = shape[1];
-    let n = 3 * crate::controller::FOFPID_GAINS.len();
+    let n = 3 * crate::controller::Layout::of(&sim.sim.cfg).per_axis();
     let k = crate::controller::SCALE_ENTRIES;
     let dims = [n, n + 1, n + k, n + k + 1];
     if !dims.contains(&dim) {
@@ -1574,6 +1574,20 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GAIN_NAMES", controller::GAIN_NAMES.to_vec())?;
     m.add("AXIS_NAMES", controller::AXIS_NAMES.to_vec())?;
     m.add("GAIN_BOUNDS", controller::GAIN_BOUNDS.to_vec())?;
+    m.add(
+        "LAW_GAINS",
+        controller::Law::ALL
+            .iter()
+            .map(|l| {
+                let g: Vec<(&str, f64, f64)> = l
+                    .gains()
+                    .iter()
+                    .map(|s| (s.name, s.lower, s.upper))
+                    .collect();
+                (l.name(), g)
+            })
+            .collect::<Vec<_>>(),
+    )?;
     m.add("CONTOUR_NAMES", contours::CONTOUR_NAMES.to_vec())?;
     m.add("INPUT_LABELS", crate::fuzzy::INPUT_LABELS.to_vec())?;
     m.add("OUTPUT_LABELS", crate::fuzzy::OUTPUT_LABELS.to_vec())?;

@@ -922,9 +922,9 @@ pub fn scales_json(p: &Params) -> serde_json::Value {
         .map_or(serde_json::Value::Null, |a| serde_json::json!(a))
 }
 
-/// Read params by name from a JSON file: either `{"x.ke": ...}` or a
-/// best.json (`{"params": {...}}`).
-pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
+/// Read params of `law` by name from a JSON file: either `{"x.ke": ...}`
+/// or a best.json (`{"params": {...}}`).
+pub fn params_from_json(text: &str, field: &str, law: Law) -> Result<Params> {
     let v: serde_json::Value = serde_json::from_str(text)
         .map_err(|e| Error::params(field, format!("invalid JSON: {e}")))?;
     let obj = v.get("params").unwrap_or(&v);
@@ -932,12 +932,12 @@ pub fn params_from_json(text: &str, field: &str) -> Result<Params> {
         .as_object()
         .ok_or_else(|| Error::params(field, "expected an object of parameters by name"))?;
     let layout = Layout {
-        law: Law::Fofpid,
+        law,
         kc: None,
         scales: None,
     };
     let all = Layout {
-        law: Law::Fofpid,
+        law,
         kc: Some([0.0, 0.0]),
         scales: Some(Default::default()),
     };
@@ -1030,10 +1030,13 @@ mod tests {
     fn params_file_by_name() {
         let p = crate::presets::paper("GWO").unwrap();
         let j = params_json(&p).to_string();
-        assert_eq!(params_from_json(&j, "params").unwrap(), p);
+        assert_eq!(params_from_json(&j, "params", Law::Fofpid).unwrap(), p);
         let wrapped = serde_json::json!({"params": params_json(&p), "fitness": 1.0}).to_string();
-        assert_eq!(params_from_json(&wrapped, "params").unwrap(), p);
-        assert!(params_from_json("{\"x.ke\": 1}", "params").is_err());
+        assert_eq!(
+            params_from_json(&wrapped, "params", Law::Fofpid).unwrap(),
+            p
+        );
+        assert!(params_from_json("{\"x.ke\": 1}", "params", Law::Fofpid).is_err());
         // Tuned scales travel by name, all nine or none.
         let layout = Layout {
             law: Law::Fofpid,
@@ -1045,12 +1048,15 @@ mod tests {
         let q = Params::from_layout(&layout, &v).unwrap();
         let j = params_json(&q);
         assert_eq!(j["x.log10_de_scale"], 3.0);
-        assert_eq!(params_from_json(&j.to_string(), "params").unwrap(), q);
+        assert_eq!(
+            params_from_json(&j.to_string(), "params", Law::Fofpid).unwrap(),
+            q
+        );
         assert_eq!(scales_json(&q)["x"]["e_scale"], 100.0);
         assert_eq!(scales_json(&p), serde_json::Value::Null);
         let mut partial = j.clone();
         partial.as_object_mut().unwrap().remove("ys.log10_u_scale");
-        let e = params_from_json(&partial.to_string(), "params").unwrap_err();
+        let e = params_from_json(&partial.to_string(), "params", Law::Fofpid).unwrap_err();
         assert!(e.message.contains("ys.log10_u_scale"), "{e}");
     }
 

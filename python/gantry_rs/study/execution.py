@@ -24,7 +24,7 @@ from .. import _core
 from .._core import GantryError
 from .._progress import Bar
 from ..config import SimConfig
-from ..params import _DIM
+from ..params import BOUNDS
 from .interrupt import _sigint_deferred
 from .spec import StudySpec, initial_population
 
@@ -114,12 +114,15 @@ def run_task(
     cfg = SimConfig.from_toml(task["config"])
     dim = cfg.dim
     init = initial_population(task["seed"], task["population"], dim)
-    # The draw is in the gains' box [0.1, 1.9]; kc and the log10 scales, when
-    # tuned, take the same uniform draw mapped onto their own boxes.
+    # The draw is in the FOFPID gains' box [0.1, 1.9]; every entry with
+    # another box (kc and the log10 scales when tuned, a baseline law's
+    # gains) takes the same uniform draw mapped onto its own box.
     lower, upper = cfg._sim.parameter_bounds()  # type: ignore[attr-defined]
-    for j in range(_DIM, dim):
+    for j in range(dim):
         lo, hi = lower[j], upper[j]
-        init[:, j] = lo + (hi - lo) * (init[:, j] - 0.1) / 1.8
+        if (lo, hi) != BOUNDS:
+            # 1.8, the box's width as written (1.9 - 0.1 rounds below it).
+            init[:, j] = lo + (hi - lo) * (init[:, j] - BOUNDS[0]) / 1.8
     r = tune(
         task["algorithm"],
         contours=task["contours"],

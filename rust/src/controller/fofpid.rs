@@ -1,10 +1,16 @@
-//! FOFPID, the paper's axis law (eq. 13):
+//! The axis structure of every law (module docs of [`super`]): FOFPID, the
+//! paper's law (eq. 13):
 //! `E = sat(Ke e / e_scale)`, `dE = sat(Kde D^mu e / de_scale)`,
 //! `c = FLC(E, dE)`, `u = sat(u_scale (alpha c + beta I^lambda c))`;
-//! its plain form and its lane form. The loop multiplies by `Ke / e_scale`
-//! and `Kde / de_scale`, computed once, instead of dividing every sample.
+//! the integer-order fuzzy PID is the same with `mu = lambda = 1`; the
+//! linear laws (PID, FOPID) put the sum `kp e / e_scale + kd D e / de_scale`
+//! where the fuzzy controller was and integrate `ki e / e_scale`:
+//! `u = sat(u_scale (kp e / e_scale + kd D e / de_scale + I(ki e / e_scale)))`.
+//! Their plain form and their lane form. The loop multiplies by `Ke /
+//! e_scale` and `Kde / de_scale`, computed once, instead of dividing every
+//! sample.
 
-use super::{AxisController, GainSpec};
+use super::{AxisController, GainSpec, Law};
 use crate::config::{AxisScale, Config};
 use crate::error::Result;
 use crate::fractional::{integral_op, FracLanes, FracLanesState, FracOp, FracState};
@@ -72,6 +78,21 @@ const fn gain(name: &'static str, order: bool) -> GainSpec {
         lower: 0.1,
         upper: 1.9,
         order,
+        non_negative: false,
+    }
+}
+
+/// A linear law's gain: `[0.1, 1.9]^2 / 2`, what the FOFPID's box reaches
+/// on its linear part at the origin (an input factor times an output factor
+/// times the fuzzy controller's slope there, 1/2 along each input), so that
+/// the baselines and the FOFPID span the same linear gains.
+const fn linear_gain(name: &'static str) -> GainSpec {
+    GainSpec {
+        name,
+        lower: 0.005,
+        upper: 1.805,
+        order: false,
+        non_negative: false,
     }
 }
 
@@ -83,6 +104,39 @@ pub const FOFPID_GAINS: [GainSpec; 6] = [
     gain("beta", false),
     gain("mu", true),
     gain("lambda", true),
+];
+
+/// The PID's gains in vector order: the derivative filter's time constant in
+/// sample periods (`Tf / ts`), from nearly none to a corner at about
+/// `1 / (2 pi 10 ts)`.
+pub const PID_GAINS: [GainSpec; 4] = [
+    linear_gain("kp"),
+    linear_gain("ki"),
+    linear_gain("kd"),
+    GainSpec {
+        name: "tf_samples",
+        lower: 0.1,
+        upper: 10.0,
+        order: false,
+        non_negative: true,
+    },
+];
+
+/// The FOPID's gains in vector order (the orders' box as the FOFPID's).
+pub const FOPID_GAINS: [GainSpec; 5] = [
+    linear_gain("kp"),
+    linear_gain("ki"),
+    linear_gain("kd"),
+    gain("mu", true),
+    gain("lambda", true),
+];
+
+/// The integer-order fuzzy PID's gains in vector order.
+pub const FUZZY_PID_GAINS: [GainSpec; 4] = [
+    gain("ke", false),
+    gain("kde", false),
+    gain("alpha", false),
+    gain("beta", false),
 ];
 
 /// FOFPID's gains of one axis by name.
@@ -109,9 +163,16 @@ impl AxisGains {
     }
 }
 
-/// One axis's FOFPID (paper eq. 13), built from its gains and the config.
+/// One axis's controller of any law (module docs), built from its gains and
+/// the config. For the linear laws `ke_n`, `kde_n` and `ki_n` hold `kp /
+/// e_scale`, `kd / de_scale` and `ki / e_scale`, and `alpha = beta = 1`.
 #[derive(Debug, Clone)]
 pub struct Fofpid {
+    pub law: Law,
+    /// The fuzzy controller runs (FOFPID, fuzzy PID); else the sum.
+    pub fuzzy: bool,
+    /// The linear laws' integral gain `ki / e_scale` (0 for the fuzzy ones).
+    pub ki_n: f64,
     pub ke: f64,
     pub kde: f64,
     pub alpha: f64,
@@ -127,8 +188,8 @@ pub struct Fofpid {
     pub flc: Fuzzy,
     /// Back-calculation's coefficient `(ts / T_t) / (u_scale beta h0)`,
     /// `h0` the integral operator's response to a unit input at its first
-    /// sample: the integral's input is `c + aw (u_{k-1} - v_{k-1})`; 0
-    /// without anti-windup.
+    /// sample: the integral's input (`c`, or `ki_n e` for a linear law) is
+    /// that plus `aw (u_{k-1} - v_{k-1})`; 0 without anti-windup.
     pub aw: f64,
 }
 
@@ -142,6 +203,72 @@ pub struct FofpidState {
 }
 
 impl Fofpid {
+    /// `law`'s controller from its gains in the law's order.
+    pub fn of_law(law: Law, v: &[f64], scale: AxisScale, cfg: &Config, axis: &str) -> Result<Self> {
+        match law {
+            Law::Fofpid => Self::new(&AxisGains::from_slice(v), scale, cfg, axis),
+            Law::FuzzyPid => {
+                let g = AxisGains {
+                    ke: v[0],
+                    kde: v[1],
+                    alpha: v[2],
+                    beta: v[3],
+                    mu: 1.0,
+                    lambda: 1.0,
+                };
+                let mut f = Self::new(&g, scale, cfg, axis)?;
+                f.law = law;
+                Ok(f)
+            }
+            Law::Fopid => {
+                let d = FracOp::new(v[3], &cfg.oustaloup, cfg.ts, &format!("{axis}.mu"))?;
+                let i = integral_op(
+                    v[4],
+                    cfg.integral_mode,
+                    &cfg.oustaloup,
+                    cfg.ts,
+                    &format!("{axis}.lambda"),
+                )?;
+                Self::linear(law, [v[0], v[1], v[2]], d, i, scale, cfg, axis)
+            }
+            Law::Pid => {
+                let d = FracOp::filtered_derivative(v[3] * cfg.ts, &cfg.oustaloup, cfg.ts);
+                let i = FracOp::new(-1.0, &cfg.oustaloup, cfg.ts, &format!("{axis}.ki"))?;
+                Self::linear(law, [v[0], v[1], v[2]], d, i, scale, cfg, axis)
+            }
+        }
+    }
+
+    /// A linear law: gains `(kp, ki, kd)`, derivative `d`, integral `i`.
+    fn linear(
+        law: Law,
+        [kp, ki, kd]: [f64; 3],
+        d_mu: FracOp,
+        i_lambda: FracOp,
+        scale: AxisScale,
+        cfg: &Config,
+        axis: &str,
+    ) -> Result<Self> {
+        let aw = back_calculation(&i_lambda, scale.u_scale, 1.0, cfg, axis)?;
+        Ok(Fofpid {
+            law,
+            fuzzy: false,
+            ki_n: ki / scale.e_scale,
+            ke: kp,
+            kde: kd,
+            alpha: 1.0,
+            beta: 1.0,
+            scale,
+            ke_n: kp / scale.e_scale,
+            kde_n: kd / scale.de_scale,
+            u_max: cfg.u_max,
+            d_mu,
+            i_lambda,
+            flc: Fuzzy::new(cfg.fuzzy),
+            aw,
+        })
+    }
+
     pub fn new(g: &AxisGains, scale: AxisScale, cfg: &Config, axis: &str) -> Result<Self> {
         let i_lambda = integral_op(
             g.lambda,
@@ -150,23 +277,11 @@ impl Fofpid {
             cfg.ts,
             &format!("{axis}.lambda"),
         )?;
-        let aw = if cfg.anti_windup.is_on() {
-            let h0 = i_lambda.step(&mut i_lambda.state(), 1.0);
-            let aw = (cfg.ts / cfg.anti_windup.tracking_time) / (scale.u_scale * g.beta * h0);
-            if !(aw.is_finite() && aw > 0.0) {
-                return Err(crate::error::Error::config(
-                    "anti_windup",
-                    format!(
-                        "{axis}: the integral's first-sample response {h0:?} gives no usable \
-                         back-calculation gain"
-                    ),
-                ));
-            }
-            aw
-        } else {
-            0.0
-        };
+        let aw = back_calculation(&i_lambda, scale.u_scale, g.beta, cfg, axis)?;
         Ok(Fofpid {
+            law: Law::Fofpid,
+            fuzzy: true,
+            ki_n: 0.0,
             ke: g.ke,
             kde: g.kde,
             alpha: g.alpha,
@@ -181,7 +296,36 @@ impl Fofpid {
             aw,
         })
     }
+}
 
+/// The back-calculation coefficient of an integral path `u_scale beta I`
+/// ([`Fofpid::aw`]); 0 without anti-windup.
+fn back_calculation(
+    i_lambda: &FracOp,
+    u_scale: f64,
+    beta: f64,
+    cfg: &Config,
+    axis: &str,
+) -> Result<f64> {
+    Ok(if cfg.anti_windup.is_on() {
+        let h0 = i_lambda.step(&mut i_lambda.state(), 1.0);
+        let aw = (cfg.ts / cfg.anti_windup.tracking_time) / (u_scale * beta * h0);
+        if !(aw.is_finite() && aw > 0.0) {
+            return Err(crate::error::Error::config(
+                "anti_windup",
+                format!(
+                    "{axis}: the integral's first-sample response {h0:?} gives no usable \
+                         back-calculation gain"
+                ),
+            ));
+        }
+        aw
+    } else {
+        0.0
+    })
+}
+
+impl Fofpid {
     pub fn state(&self) -> FofpidState {
         FofpidState {
             d: self.d_mu.state(),
@@ -196,11 +340,16 @@ impl Fofpid {
         let de = self.d_mu.step(&mut st.d, e);
         let en = self.ke_n * e;
         let den = self.kde_n * de;
-        let c = self.flc.eval(en, den);
-        let ci = if self.aw != 0.0 {
-            c + self.aw * st.excess
+        let (c, ii) = if self.fuzzy {
+            let c = self.flc.eval(en, den);
+            (c, c)
         } else {
-            c
+            (en + den, self.ki_n * e)
+        };
+        let ci = if self.aw != 0.0 {
+            ii + self.aw * st.excess
+        } else {
+            ii
         };
         let ic = self.i_lambda.step(&mut st.i, ci);
         let v = self.scale.u_scale * (self.alpha * c + self.beta * ic);
@@ -224,6 +373,9 @@ impl Fofpid {
 /// fuzzy configuration and sample time.
 #[derive(Debug, Clone, Copy)]
 pub struct ControllerLanes<const L: usize> {
+    /// Every lane runs the fuzzy controller (else every lane the sum).
+    fuzzy: bool,
+    ki_n: [f64; L],
     ke_n: [f64; L],
     kde_n: [f64; L],
     alpha: [f64; L],
@@ -265,8 +417,9 @@ impl<const L: usize> ControllerLanes<L> {
         }
     }
 
-    /// `None` when an axis runs another law, or an operator does not fit the
-    /// lane form (too many sections): the reference loop takes such runs.
+    /// `None` when the lanes do not all run the fuzzy controller or all the
+    /// sum, or an operator does not fit the lane form (too many sections):
+    /// the reference loop takes such runs.
     pub fn new(controllers: [&AxisController; L]) -> Option<ControllerLanes<L>> {
         let mut fofpid = Vec::with_capacity(L);
         for c in controllers {
@@ -275,7 +428,13 @@ impl<const L: usize> ControllerLanes<L> {
             }
         }
         let axes: [&Fofpid; L] = fofpid.try_into().ok()?;
+        let fuzzy = axes.first()?.fuzzy;
+        if axes.iter().any(|a| a.fuzzy != fuzzy) {
+            return None;
+        }
         Some(ControllerLanes {
+            fuzzy,
+            ki_n: axes.map(|a| a.ki_n),
             ke_n: axes.map(|a| a.ke_n),
             kde_n: axes.map(|a| a.kde_n),
             alpha: axes.map(|a| a.alpha),
@@ -323,13 +482,26 @@ impl<const L: usize> ControllerLanes<L> {
             en[l] = self.ke_n[l] * e[l];
             den[l] = self.kde_n[l] * de[l];
         }
-        let c = self.flc.eval_lanes(&en, &den);
-        let mut ci = c;
+        // The integral's input: c itself, or a linear law's `ki_n e`.
+        let (c, ii) = if self.fuzzy {
+            let c = self.flc.eval_lanes(&en, &den);
+            (c, c)
+        } else {
+            let mut c = [0.0; L];
+            let mut ii = [0.0; L];
+            for l in 0..L {
+                c[l] = en[l] + den[l];
+                ii[l] = self.ki_n[l] * e[l];
+            }
+            (c, ii)
+        };
+        let mut ci = ii;
         if AW {
             for l in 0..L {
-                // A lane without anti-windup keeps c itself (not c + 0 x).
-                let with = c[l] + self.aw[l] * st.excess[l];
-                ci[l] = choose(branch_free, mask(self.aw[l] != 0.0), with, c[l]);
+                // A lane without anti-windup keeps its input itself (not
+                // x + 0 y).
+                let with = ii[l] + self.aw[l] * st.excess[l];
+                ci[l] = choose(branch_free, mask(self.aw[l] != 0.0), with, ii[l]);
             }
         }
         let ic = self.i.step(branch_free, &mut st.i, ci);

@@ -6,13 +6,18 @@
 //! vector (per axis, axes X, YM, YS; then `kc` when it is tuned). Everything
 //! that names, counts or bounds parameters (the tuning problem, run files,
 //! the bindings and through them Python, the CLI and the report) reads them
-//! from here. FOFPID (the paper's eq. 13) is the first law.
+//! from here. FOFPID (the paper's eq. 13) is the paper's law; the three
+//! baselines it is compared against (integer-order PID with a filtered
+//! derivative, fractional-order PID, integer-order fuzzy PID) run on the
+//! same axis structure ([`Fofpid`]), so every path (the reference loop, the
+//! lane loop, the streaming controller, the export, the linearisation)
+//! runs all four.
 
 mod fofpid;
 
 pub use fofpid::{
     AntiWindup, AntiWindupMethod, AxisGains, ControllerLanes, ControllerLanesState, Fofpid,
-    FofpidState, FOFPID_GAINS,
+    FofpidState, FOFPID_GAINS, FOPID_GAINS, FUZZY_PID_GAINS, PID_GAINS,
 };
 
 use crate::config::{Axes, AxisScale, Config, ScaleBounds, MAX_LOG_SCALE, SCALE_NAMES};
@@ -28,6 +33,8 @@ pub struct GainSpec {
     pub upper: f64,
     /// A fractional order: must lie in (-2, 2) whatever the box.
     pub order: bool,
+    /// Must be at least 0 whatever the box (a filter time constant).
+    pub non_negative: bool,
 }
 
 /// The controller laws an axis can run (`controller` in the config).
@@ -37,23 +44,58 @@ pub enum Law {
     /// Fractional-order fuzzy PID (paper eq. 13).
     #[default]
     Fofpid,
+    /// Integer-order PID with a first-order filter on the derivative:
+    /// `u = sat(u_scale (kp e / e_scale + ki I e / e_scale + kd D_f e /
+    /// de_scale))`, `D_f = s / (1 + s Tf)`, `Tf = tf_samples ts`.
+    Pid,
+    /// Fractional-order PID without the fuzzy controller (the paper's
+    /// operators): `u = sat(u_scale (kp e / e_scale + ki I^lambda e /
+    /// e_scale + kd D^mu e / de_scale))`.
+    Fopid,
+    /// FOFPID with integer orders (`mu = lambda = 1`): the fuzzy PI + PD.
+    FuzzyPid,
 }
 
 impl Law {
     /// Every law, in registry order.
-    pub const ALL: [Law; 1] = [Law::Fofpid];
+    pub const ALL: [Law; 4] = [Law::Fofpid, Law::Pid, Law::Fopid, Law::FuzzyPid];
 
     pub fn name(self) -> &'static str {
         match self {
             Law::Fofpid => "fofpid",
+            Law::Pid => "pid",
+            Law::Fopid => "fopid",
+            Law::FuzzyPid => "fuzzy-pid",
         }
+    }
+
+    /// The law spelt `name` (as [`Law::name`] gives it).
+    pub fn from_name(name: &str) -> Result<Law> {
+        Law::ALL
+            .into_iter()
+            .find(|l| l.name() == name)
+            .ok_or_else(|| {
+                let all: Vec<&str> = Law::ALL.iter().map(|l| l.name()).collect();
+                Error::config(
+                    "controller",
+                    format!("unknown law {name:?}; valid: {}", all.join(", ")),
+                )
+            })
     }
 
     /// The gains of one axis, in vector order.
     pub fn gains(self) -> &'static [GainSpec] {
         match self {
             Law::Fofpid => &FOFPID_GAINS,
+            Law::Pid => &PID_GAINS,
+            Law::Fopid => &FOPID_GAINS,
+            Law::FuzzyPid => &FUZZY_PID_GAINS,
         }
+    }
+
+    /// Whether the law runs the fuzzy controller.
+    pub fn fuzzy(self) -> bool {
+        matches!(self, Law::Fofpid | Law::FuzzyPid)
     }
 }
 
@@ -211,6 +253,12 @@ impl Params {
                         format!("fractional order must be inside (-2, 2), got {q:?}"),
                     ));
                 }
+                if spec.non_negative && q < 0.0 {
+                    return Err(Error::params(
+                        layout.name(a * per + g),
+                        format!("must be at least 0, got {q:?}"),
+                    ));
+                }
                 axis[g] = q;
             }
         }
@@ -356,14 +404,9 @@ impl AxisController {
         cfg: &Config,
         axis: &str,
     ) -> Result<AxisController> {
-        match law {
-            Law::Fofpid => Ok(AxisController::Fofpid(Fofpid::new(
-                &AxisGains::from_slice(gains),
-                scale,
-                cfg,
-                axis,
-            )?)),
-        }
+        Ok(AxisController::Fofpid(Fofpid::of_law(
+            law, gains, scale, cfg, axis,
+        )?))
     }
 
     pub fn state(&self) -> AxisState {

@@ -22,6 +22,16 @@ impl Candidate {
     /// The controllers of `p` under `cfg`: `p`'s own scales when it has
     /// them, else the config's `axes`.
     pub fn new(cfg: &Config, p: &Params) -> Result<Candidate> {
+        if p.law != cfg.controller {
+            return Err(crate::error::Error::params(
+                "params",
+                format!(
+                    "{} gains under a config whose controller is {:?}",
+                    p.law.name(),
+                    cfg.controller.name()
+                ),
+            ));
+        }
         let s = p.scales().unwrap_or(cfg.axes);
         Ok(Candidate {
             axes: [
