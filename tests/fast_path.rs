@@ -476,3 +476,38 @@ fn every_law_on_the_fast_loops_equals_reference_bitwise() {
         }
     }
 }
+
+/// A plant set's batch (each plant's lane groups, the members combined)
+/// gives the reference loop's bits, under each aggregate and random configs.
+#[test]
+fn plant_set_batches_equal_reference_bitwise() {
+    use gantry_rs::plantset::Aggregate;
+    let mut r = Lcg(77);
+    for case in 0..9 {
+        let mut cfg = random_config(&mut r);
+        cfg.plant_set.perturbed = 1 + (r.next() * 4.0) as usize;
+        cfg.plant_set.seed = case;
+        cfg.plant_set.nominal = r.next() < 0.5;
+        cfg.plant_set.aggregate = r.pick(&[Aggregate::Mean, Aggregate::Worst, Aggregate::Cvar]);
+        cfg.plant_set.cvar_level = r.pick(&[0.0, 0.5, 0.9]);
+        let sim = Simulator::new(&cfg).unwrap();
+        assert!(!sim.plants.is_empty());
+        let sc = sim.scenarios(&[r.pick(&CONTOUR_NAMES), "star"]).unwrap();
+        let rows = LANES + 5;
+        let pop: Vec<f64> = (0..rows * 18).map(|_| 0.1 + 1.8 * r.next()).collect();
+        let bits = |v: Vec<gantry_rs::Result<f64>>| -> Vec<u64> {
+            v.into_iter().map(|x| x.unwrap().to_bits()).collect()
+        };
+        let fast = bits(sim.fitness_batch(&pop, 18, &sc));
+        assert_eq!(
+            fast,
+            bits(sim.fitness_batch_reference(&pop, 18, &sc)),
+            "case {case}"
+        );
+        assert_eq!(
+            sim.fitness(&pop[..18], &sc).unwrap().to_bits(),
+            fast[0],
+            "case {case}: one row"
+        );
+    }
+}

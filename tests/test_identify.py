@@ -357,10 +357,18 @@ def test_robust_tuning_refuses_what_it_cannot_do():
         (dict(plants=g.Plant()), "^plants"),
         (dict(plants=[g.Plant(), "x"]), r"^plants\[1\]"),
         (dict(plants=[g.Plant()], aggregate="median"), "^aggregate"),
-        (dict(plants=[g.Plant()], config=SHORT.replace(tune_kc=True)), "tune_kc"),
     ):
         with pytest.raises(g.ConfigError, match=match):
             g.tune_robust("gwo", **kw)
+
+
+def test_robust_tuning_tunes_kc_and_the_scales_too():
+    cfg = SHORT.replace(tune_kc=True, tune_scales=True, sync="cross-coupled")
+    plants = [_perturbed(s) for s in (0.9, 1.1)]
+    r = g.tune_robust("gwo", plants, "worst", config=cfg, iterations=2, population=5)
+    assert len(r.result.x) == cfg.dim == 28
+    each = [g.fitness(r.result.x, config=cfg.replace(plant=p)) for p in plants]
+    assert r.per_plant.tolist() == each and r.fitness == max(each)
 
 
 def test_the_binary_updates_a_run_file_in_place(binary, tmp_path):

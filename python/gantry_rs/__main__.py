@@ -388,6 +388,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             population=population,
             config=config,
             early_abandoning=not args.no_early_abandoning,
+            controllers=(
+                tuple(c.strip().lower() for c in args.controllers.split(","))
+                if args.controllers is not None
+                else None
+            ),
         )
     except (ValueError, GantryError) as e:
         raise UsageError(f"--{e}") from None  # the field is the option's name
@@ -396,8 +401,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     _check_study_dir(Path(args.out))
     out = _output_dir(args.out)
     n_alg, n_seed = len(spec.algorithms), len(spec.seeds)
+    laws = f"{len(spec.laws)} controller laws x " if len(spec.laws) > 1 else ""
     print(
-        f"reproduce: {n_alg} algorithm{'s' if n_alg > 1 else ''} x {n_seed} "
+        f"reproduce: {laws}{n_alg} algorithm{'s' if n_alg > 1 else ''} x {n_seed} "
         f"seed{'s' if n_seed > 1 else ''}, "
         f"{spec.evaluations} evaluations each (population {population} x {iterations} "
         "iterations + 1), "
@@ -558,6 +564,12 @@ def _main(argv: List[str]) -> int:
         default="pso,iwo,gwo,bbo",
         help="comma-separated, from pso,iwo,gwo,bbo (the paper's, the default) and de,cmaes "
         "(yardsticks)",
+    )
+    r.add_argument(
+        "--controllers",
+        help="comma-separated controller laws to tune beside the config's (fofpid by "
+        "default), from fofpid,pid,fopid,fuzzy-pid: each with every algorithm, seed and the "
+        "same budget; the report adds a table of law x algorithm (docs/controllers.md)",
     )
     r.add_argument(
         "--scheduler",

@@ -34,6 +34,7 @@ __all__ = [
     "Realism",
     "AntiWindup",
     "Plant",
+    "PlantSet",
     "TransferFunction",
 ]
 
@@ -401,6 +402,86 @@ class AntiWindup(_Named):
     tracking_time: float = _AW["tracking_time"]
 
 
+_PS = _DEFAULTS["plant_set"]
+
+
+@dataclass(frozen=True)
+class PlantSet(_Named):
+    """The plants a tuning must do well on (docs/robustness.md): off (the
+    config's ``plant`` alone) unless it has members. Its members, in order:
+    the config's ``plant`` when ``nominal``, the ``plants`` given (each a
+    :class:`Plant` or its dict, e.g. ``GantryIdentification.sample_plants``'s
+    draws), then ``perturbed`` seeded draws around the config's plant (each
+    model's gain and poles scaled within ``gain_spread`` and
+    ``pole_spread``, as :func:`gantry_rs.perturbed_plants` draws them).
+
+    The fitness is then each member's own fitness (eq. 29 on that plant)
+    combined by ``aggregate``: ``"mean"``, ``"worst"``, or ``"cvar"`` (the
+    mean of the ``ceil((1 - cvar_level) K)`` largest of the ``K``: the mean
+    at level 0, the worst as the level nears 1). Traces and metrics stay on
+    the config's ``plant``.
+    """
+
+    aggregate: str = _PS["aggregate"]
+    cvar_level: float = _PS["cvar_level"]
+    nominal: bool = _PS["nominal"]
+    plants: Tuple[Plant, ...] = ()
+    perturbed: int = _PS["perturbed"]
+    gain_spread: float = _PS["gain_spread"]
+    pole_spread: float = _PS["pole_spread"]
+    seed: int = _PS["seed"]
+
+    def __post_init__(self) -> None:
+        ps = self.plants
+        if isinstance(ps, (Plant, Mapping, str, bytes)) or not hasattr(ps, "__iter__"):
+            raise PlantError(
+                f"plant_set.plants: expected a list of Plant (or dicts), got {type(ps).__name__}"
+            )
+        out = []
+        for i, p in enumerate(ps):
+            if isinstance(p, Plant):
+                out.append(p)
+            elif isinstance(p, Mapping):
+                valid = [f.name for f in dataclasses.fields(Plant)]
+                unknown = [k for k in p if k not in valid]
+                if unknown:
+                    raise PlantError(
+                        f"plant_set.plants[{i}].{unknown[0]}: unknown model; valid: "
+                        f"{', '.join(valid)}"
+                    )
+                out.append(Plant(**p))
+            elif isinstance(p, SimConfig):
+                out.append(p.plant)
+            else:
+                raise PlantError(
+                    f"plant_set.plants[{i}]: expected a Plant, a dict or a SimConfig, got "
+                    f"{type(p).__name__}"
+                )
+        object.__setattr__(self, "plants", tuple(out))
+        for name in ("perturbed", "seed"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+                raise ConfigError(f"plant_set.{name}: expected a whole number >= 0, got {v!r}")
+            object.__setattr__(self, name, int(v))
+
+    @property
+    def is_on(self) -> bool:
+        """Whether the set has members of its own (and so is used)."""
+        return bool(self.plants) or self.perturbed > 0
+
+    @property
+    def size(self) -> int:
+        """How many plants the fitness runs on (1 when the set is off)."""
+        if not self.is_on:
+            return 1
+        return int(self.nominal) + len(self.plants) + self.perturbed
+
+    def to_dict(self) -> Dict[str, Any]:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["plants"] = [p.to_dict() for p in self.plants]
+        return d
+
+
 _NESTED = {
     "oustaloup": Oustaloup,
     "fuzzy": Fuzzy,
@@ -410,6 +491,7 @@ _NESTED = {
     "objective": Objective,
     "realism": Realism,
     "anti_windup": AntiWindup,
+    "plant_set": PlantSet,
 }
 
 
@@ -490,6 +572,7 @@ class SimConfig(_Named):
     objective: Objective = field(default_factory=Objective)
     realism: Realism = field(default_factory=Realism)
     anti_windup: AntiWindup = field(default_factory=AntiWindup)
+    plant_set: PlantSet = field(default_factory=PlantSet)
 
     def __post_init__(self) -> None:
         for name, cls in _NESTED.items():
@@ -515,7 +598,7 @@ class SimConfig(_Named):
             elif not isinstance(v, cls):
                 raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {v!r}")
         _check_kinds(self)
-        for name in ("oustaloup", "fuzzy", "objective", "anti_windup"):
+        for name in ("oustaloup", "fuzzy", "objective", "anti_windup", "plant_set"):
             _check_kinds(getattr(self, name), f"{name}.")
         kb = self.kc_bounds
         if not isinstance(kb, (tuple, list)) or len(kb) != 2:
@@ -543,7 +626,7 @@ class SimConfig(_Named):
         d: Dict[str, Any] = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, Plant):
+            if isinstance(v, (Plant, PlantSet)):
                 d[f.name] = v.to_dict()
             elif dataclasses.is_dataclass(v):
                 d[f.name] = dataclasses.asdict(v)

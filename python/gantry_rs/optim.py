@@ -24,8 +24,8 @@ from . import _core
 from ._core import ConfigError, ParamsError
 from .config import Objective, SimConfig, _check_finite, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs
-from .params import _DIM, _SCALE_ENTRIES, BOUNDS, LAW_GAINS, Params, float_array
-from .results import _contours, evaluate
+from .params import _SCALE_ENTRIES, LAW_GAINS, Params, float_array
+from .results import _contours, evaluate, fitness
 
 __all__ = [
     "Progress",
@@ -233,6 +233,11 @@ def split_vector(
     return law_gains(v[:n], cfg), cfg.replace(tune_scales=False, axes=axes)
 
 
+def _gains_vector(best: Any) -> np.ndarray:
+    """The vector of a result's ``best``: a Params's, or the vector itself."""
+    return best.to_vector() if isinstance(best, Params) else np.asarray(best, dtype=float)
+
+
 def law_gains(v: Any, cfg: SimConfig) -> Any:
     """A vector of ``cfg``'s law's gains [and kc] as the result types hold
     it: a :class:`Params` under the FOFPID, the checked vector otherwise."""
@@ -334,9 +339,9 @@ class TuneResult(_ScipyNames):
     # scipy.optimize.OptimizeResult's names.
     @property
     def x(self) -> np.ndarray:
-        """The best vector: ``best.to_vector()``, then the log10 scales when
-        they were tuned."""
-        return np.asarray(list(self.best.to_vector()) + list(self.log_scales or ()))
+        """The best vector: the gains (``best.to_vector()`` for a Params)
+        [and kc], then the log10 scales when they were tuned."""
+        return np.asarray(list(_gains_vector(self.best)) + list(self.log_scales or ()))
 
 
 @dataclass(frozen=True)
@@ -398,10 +403,12 @@ def tune(
     early_abandoning: bool = True,
     objective: Union[str, Objective, Mapping[str, Any], None] = None,
     progress: Optional[bool] = None,
+    plants: Any = None,
     **settings: Any,
 ) -> TuneResult:
-    """Tune the FOFPID gains with one of 'pso', 'iwo', 'gwo', 'bbo' (the
-    paper's) or 'de', 'cmaes' (the yardsticks).
+    """Tune the controller's gains (the config's law: the FOFPID's by
+    default) with one of 'pso', 'iwo', 'gwo', 'bbo' (the paper's) or 'de',
+    'cmaes' (the yardsticks).
 
     Parameters
     ----------
@@ -459,14 +466,24 @@ def tune(
     progress : a one-line progress bar on stderr (the budget done, the best
         fitness, the time left). None (the default): on when stderr is a
         terminal; False: never; True: always.
+    plants : tune on a plant set (robust tuning, docs/robustness.md),
+        replacing ``config.plant_set``: a :class:`PlantSet`, or a list of
+        plants (:class:`Plant` or dicts) whose mean fitness is minimised
+        (the config's own plant is not a member then). The fitness is each
+        member's fitness (eq. 29 on that plant) combined by the set's
+        aggregate; ``result.metrics`` stay on the config's plant. Works with
+        ``tune_kc``, ``tune_scales`` and ``checkpoint`` (the set is part of
+        the run's config.toml); early abandoning is off on a plant set.
     **settings : the algorithm's own settings (see :func:`algorithms`).
 
     Ctrl-C raises KeyboardInterrupt between iterations (after writing the
     checkpoint, when there is one).
     """
-    cfg = with_objective(resolve_config(config), objective)
+    cfg = with_plants(with_objective(resolve_config(config), objective), plants)
     _check_budget(iterations, seed, max_evaluations, target, time_limit)
-    bar = _bar(algorithm, iterations, max_evaluations, progress)
+    k = cfg.plant_set.size
+    label = f"{algorithm} x {k} plants" if cfg.plant_set.is_on else algorithm
+    bar = _bar(label, iterations, max_evaluations, progress)
     try:
         return _tune(
             algorithm,
@@ -592,6 +609,28 @@ def with_objective(
     )
 
 
+def with_plants(cfg: SimConfig, plants: Any) -> SimConfig:
+    """``cfg`` with its plant set replaced by ``plants``: a
+    :class:`PlantSet` (or its dict), a list of plants (their mean, without
+    the config's own), or None (``cfg`` unchanged)."""
+    from .config import Plant, PlantSet
+
+    if plants is None:
+        return cfg
+    if isinstance(plants, PlantSet):
+        return cfg.replace(plant_set=plants)
+    if isinstance(plants, Mapping):
+        return cfg.replace(plant_set=dict(plants))
+    if isinstance(plants, (Plant, str, bytes)) or not hasattr(plants, "__iter__"):
+        raise ConfigError(
+            f"plants: need a PlantSet or a non-empty list of Plant, got {type(plants).__name__}"
+        )
+    members = list(plants)
+    if not members:
+        raise ConfigError("plants: need a PlantSet or a non-empty list of Plant, got []")
+    return cfg.replace(plant_set=PlantSet(plants=tuple(members), nominal=False))
+
+
 def _flag(v: Any, name: str) -> bool:
     if not isinstance(v, (bool, np.bool_)):
         raise ConfigError(f"{name}: must be True or False, got {v!r}")
@@ -603,7 +642,7 @@ def _tune_result(
 ) -> TuneResult:
     best, run_cfg = split_vector(d["best_x"], cfg)
     names = cfg.parameter_names
-    n = len(best.to_vector() if isinstance(best, Params) else best)
+    n = len(_gains_vector(best))
     return TuneResult(
         algorithm=algorithm,
         best=best,
@@ -767,22 +806,25 @@ def _bounds(bounds: Any) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
-#: How :func:`tune_robust` combines one candidate's fitness on several plants.
-AGGREGATES = ("mean", "worst")
+#: How :func:`tune_robust` (and a :class:`PlantSet`) combines one
+#: candidate's fitness on several plants.
+AGGREGATES = ("mean", "worst", "cvar")
 
 
 @dataclass(frozen=True)
 class RobustResult:
     """Result of :func:`tune_robust`.
 
-    ``best``: the gains; ``fitness``: their aggregate fitness over the tuning
-    plants (``aggregate``: their mean or their worst); ``per_plant``: their
-    fitness (eq. 29) on each of those plants, in order; ``evaluations``:
-    candidates evaluated, each on every plant; ``history``, ``stop`` and
-    ``elapsed`` as in :class:`OptimizeResult`; ``config``: the settings every
-    plant ran under (its own ``plant`` aside)."""
+    ``best``: the gains (a :class:`Params` under the FOFPID, the vector
+    under another law); ``fitness``: their aggregate fitness over the tuning
+    plants (``aggregate``: their mean, their worst or their CVaR);
+    ``per_plant``: their fitness (eq. 29) on each of those plants, in order;
+    ``evaluations``: candidates evaluated, each on every plant;
+    ``history``, ``stop`` and ``elapsed`` as in :class:`TuneResult`;
+    ``config``: the config the run tuned under (its ``plant_set`` the
+    plants); ``result``: that :class:`TuneResult` itself."""
 
-    best: Params
+    best: Any
     fitness: float
     per_plant: np.ndarray
     aggregate: str
@@ -792,6 +834,7 @@ class RobustResult:
     stop: str
     elapsed: float
     config: SimConfig
+    result: Any = None
 
     def __repr__(self) -> str:
         return (
@@ -814,32 +857,33 @@ def tune_robust(
     callback: Optional[Callable[[Progress], Any]] = None,
     initial: Optional[np.ndarray] = None,
     progress: Optional[bool] = None,
-    **settings: Any,
+    cvar_level: float = 0.0,
+    **kwargs: Any,
 ) -> RobustResult:
-    """Tune the 18 gains for several plants at once: each candidate's fitness
-    (eq. 29, the mean ITAE over ``contours``) is computed on every plant and
-    the optimiser minimises their mean (``aggregate="mean"``) or their worst
-    (``"worst"``). ``plants``: :class:`Plant` objects (or dicts), e.g. the
-    identified plant and some of ``GantryIdentification.sample_plants``; the
-    other settings are ``config``'s. The budget, ``seed``, ``callback`` and
-    ``settings`` are :func:`tune`'s, and a budget counts candidates (each
-    costs one run per plant and contour). With one plant the run is the same
-    as ``tune(..., early_abandoning=False)`` (tested). ``tune_kc`` and
-    ``tune_scales`` are not supported here yet. ``progress``: a progress
-    bar on stderr, as :func:`tune`'s (on a terminal by default).
+    """Tune the gains for several plants at once: :func:`tune` with
+    ``plants=PlantSet(plants=plants, nominal=False, aggregate=aggregate)``
+    (the core's plant set: every candidate runs on every plant in one lane
+    batch). Each candidate's fitness (eq. 29 over ``contours``) on every
+    plant is combined by ``aggregate``: their mean (``"mean"``), their
+    worst (``"worst"``) or their CVaR at ``cvar_level`` (``"cvar"``).
+    ``plants``: :class:`Plant` objects (or dicts), e.g. the identified
+    plant and some of ``GantryIdentification.sample_plants``; the other
+    settings are ``config``'s, ``tune_kc`` and ``tune_scales`` included.
+    The budget, ``seed``, ``callback`` and the rest (``checkpoint``,
+    ``threads``, the algorithm's settings) are :func:`tune`'s, and a budget
+    counts candidates (each costs one run per plant and contour). With one
+    plant the run is the same as ``tune`` on that plant (tested).
+    ``progress``: a progress bar on stderr, as :func:`tune`'s (on a
+    terminal by default).
     """
-    from .config import Plant
+    from .config import Plant, PlantSet
 
     cfg = resolve_config(config)
     if aggregate not in AGGREGATES:
         raise ConfigError(f"aggregate: must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
-    if cfg.tune_kc or cfg.tune_scales:
-        raise ConfigError(
-            "config.tune_kc, config.tune_scales: tune_robust tunes the 18 gains only; turn them off"
-        )
     if isinstance(plants, (Plant, Mapping)) or not isinstance(plants, Sequence) or not plants:
         raise ConfigError(f"plants: need a non-empty list of Plant, got {plants!r}")
-    configs = []
+    members = []
     for i, p in enumerate(plants):
         if isinstance(p, Mapping):
             unknown = [k for k in p if k not in ("x", "mm", "ms", "ss", "sm")]
@@ -848,41 +892,38 @@ def tune_robust(
             p = Plant(**p)
         if not isinstance(p, Plant):
             raise ConfigError(f"plants[{i}]: expected a Plant or a dict, got {type(p).__name__}")
-        configs.append(cfg.replace(plant=p))
-    reduce = np.mean if aggregate == "mean" else np.max
-
-    def objective(pop: np.ndarray) -> np.ndarray:
-        per = np.stack([evaluate(pop, contours, c) for c in configs])  # type: ignore[arg-type]
-        return reduce(per, axis=0)  # type: ignore[no-any-return]
-
-    lo, hi = BOUNDS
-    bar = _bar(f"{algorithm} x {len(configs)} plants", iterations, max_evaluations, progress)
-    try:
-        res = optimize(
-            objective,
-            [(lo, hi)] * _DIM,
-            algorithm,
-            iterations=iterations,
-            population=population,
-            seed=seed,
-            max_evaluations=max_evaluations,
-            callback=_chain(bar, callback),
-            initial=initial,
-            **settings,
-        )
-    finally:
-        bar.close()
-    best = Params.from_vector(res.x)
-    per_plant = np.array([float(evaluate(res.x[None, :], contours, c)[0]) for c in configs])
+        members.append(p)
+    chosen = PlantSet(
+        plants=tuple(members), nominal=False, aggregate=aggregate, cvar_level=cvar_level
+    )
+    r = tune(
+        algorithm,
+        contours,
+        cfg,
+        iterations=iterations,
+        population=population,
+        seed=seed,
+        max_evaluations=max_evaluations,
+        callback=callback,
+        initial=initial,
+        progress=progress,
+        plants=chosen,
+        **kwargs,
+    )
+    alone = PlantSet()
+    per_plant = np.array(
+        [fitness(r.x, contours, cfg.replace(plant=p, plant_set=alone)) for p in members]
+    )
     return RobustResult(
-        best=best,
-        fitness=res.fitness,
+        best=r.best,
+        fitness=r.fitness,
         per_plant=per_plant,
         aggregate=aggregate,
-        evaluations=res.evaluations,
-        iterations=res.iterations,
-        history=res.history,
-        stop=res.stop,
-        elapsed=res.elapsed,
-        config=cfg,
+        evaluations=r.evaluations,
+        iterations=r.iterations,
+        history=r.history,
+        stop=r.stop,
+        elapsed=r.elapsed,
+        config=cfg.replace(plant_set=chosen),
+        result=r,
     )

@@ -224,9 +224,12 @@ def evaluate(
     fitness of eq. 29 under ``config.objective`` (the mean ``itae`` under
     the paper's).
 
-    With a 2-D array (population, 18|19) returns the fitness of each row as a
-    numpy array, computed in parallel with rayon (``threads`` sets the pool
-    size; default: all cores). Results do not depend on the thread count.
+    With a 2-D array (population, the config's vector length) returns the
+    fitness of each row as a numpy array, computed in parallel with rayon
+    (``threads`` sets the pool size; default: all cores). Results do not
+    depend on the thread count. Under a plant set (``config.plant_set``)
+    that fitness is the set's (each member's combined, docs/robustness.md);
+    the metrics table stays on the config's own plant.
     """
     cfg = resolve_config(config)
     curves = _contours(contours, cfg)
@@ -311,7 +314,8 @@ def fitness(
     config: Union[SimConfig, Mapping[str, Any], None] = None,
 ) -> float:
     """The fitness of eq. 29: the mean contour objective (``config.objective``;
-    the contour ITAE under the paper's), no contour errors computed."""
+    the contour ITAE under the paper's), no contour errors computed; under a
+    plant set each member's combined (docs/robustness.md)."""
     cfg = resolve_config(config)
     v = _params_vector(params, cfg)
     return float(evaluate(v[None, :], contours, cfg)[0])

@@ -19,7 +19,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from .config import Plant, SimConfig, resolve_config
+from .config import Plant, PlantSet, SimConfig, resolve_config
 from .contours import CONTOUR_NAMES
 from .results import ParamsLike, evaluate
 
@@ -128,9 +128,12 @@ def robustness(
     show = sys.stderr.isatty() if progress is None else bool(progress)
     frames = []
     line = ""
+    # Each run is on one plant: a plant set in the config (robust tuning)
+    # has no part in it.
+    alone = cfg.replace(plant_set=PlantSet()) if cfg.plant_set.is_on else cfg
     try:
         for k, plant in enumerate(plants):
-            frames.append(_one(params, names, cfg.replace(plant=plant), k))
+            frames.append(_one(params, names, alone.replace(plant=plant), k))
             if show:
                 line = f"\r  robustness: plant {k + 1}/{len(plants)} x {len(names)} contours"
                 sys.stderr.write(line)

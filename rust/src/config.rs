@@ -207,6 +207,8 @@ pub struct Config {
     pub realism: Realism,
     /// Anti-windup of the controllers' integral paths; off by default.
     pub anti_windup: AntiWindup,
+    /// The plants the fitness combines (robust tuning); off by default.
+    pub plant_set: crate::plantset::PlantSetConfig,
 }
 
 impl Default for Config {
@@ -236,6 +238,7 @@ impl Default for Config {
             objective: Objective::default(),
             realism: Realism::default(),
             anti_windup: AntiWindup::default(),
+            plant_set: Default::default(),
         }
     }
 }
@@ -294,6 +297,7 @@ impl Config {
         self.objective.validate()?;
         self.realism.validate()?;
         self.anti_windup.validate(self.ts)?;
+        self.plant_set.validate()?;
         Ok(())
     }
 

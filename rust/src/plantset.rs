@@ -10,10 +10,181 @@
 //! at the origin, a complex pair keeps its damping ratio): the bandwidth of
 //! the motor and its load changes, its structure does not. A model that is
 //! zero (the paper's cross-coupling models) stays zero.
+//!
+//! [`PlantSetConfig`] (the config's `[plant_set]`) makes the tuning robust:
+//! the fitness is then each member plant's own fitness (eq. 29 on that
+//! plant) combined over the set ([`Aggregate`]).
 
 use crate::error::{Error, Result};
 use crate::optim::Rng;
 use crate::plant::{PlantConfig, TransferFunction};
+use serde::{Deserialize, Serialize};
+
+/// How a plant set's per-plant fitnesses combine into the fitness.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Aggregate {
+    /// Their mean, summed in member order.
+    #[default]
+    Mean,
+    /// The largest.
+    Worst,
+    /// The conditional value at risk at `cvar_level`: the mean of the
+    /// `ceil((1 - level) K)` largest of the `K` (the members' order breaking
+    /// ties, summed in member order): the mean at level 0, the largest as
+    /// the level nears 1.
+    Cvar,
+}
+
+/// The plants a tuning must do well on (the config's `[plant_set]`): off
+/// (the config's `plant` alone) unless it has members. Its members, in
+/// order: the config's `plant` when `nominal`, the `plants` given, then
+/// `perturbed` draws of [`perturbed`] around the config's `plant` (spreads
+/// `gain_spread` and `pole_spread`, seed `seed`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantSetConfig {
+    pub aggregate: Aggregate,
+    /// CVaR's level in [0, 1) (with `aggregate = "cvar"`).
+    pub cvar_level: f64,
+    /// The config's own plant is the set's first member.
+    pub nominal: bool,
+    /// Plants given as they are (an identification's draws, say).
+    pub plants: Vec<PlantConfig>,
+    /// How many seeded perturbations of the config's plant join the set.
+    pub perturbed: usize,
+    pub gain_spread: f64,
+    pub pole_spread: f64,
+    pub seed: u64,
+}
+
+impl Default for PlantSetConfig {
+    fn default() -> Self {
+        PlantSetConfig {
+            aggregate: Aggregate::Mean,
+            cvar_level: 0.0,
+            nominal: true,
+            plants: Vec::new(),
+            perturbed: 0,
+            gain_spread: 0.2,
+            pole_spread: 0.2,
+            seed: 0,
+        }
+    }
+}
+
+impl PlantSetConfig {
+    /// Whether the set is on: it has plants of its own (given or drawn).
+    pub fn is_on(&self) -> bool {
+        !self.plants.is_empty() || self.perturbed > 0
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let l = self.cvar_level;
+        if !(l.is_finite() && (0.0..1.0).contains(&l)) {
+            return Err(Error::config(
+                "plant_set.cvar_level",
+                format!("must be in [0, 1), got {l:?}"),
+            ));
+        }
+        let n = self.plants.len() + self.perturbed + self.nominal as usize;
+        if n > MAX_PLANTS {
+            return Err(Error::config(
+                "plant_set",
+                format!("at most {MAX_PLANTS} plants, got {n}"),
+            ));
+        }
+        for (i, p) in self.plants.iter().enumerate() {
+            p.validate().map_err(|e| {
+                Error::plant(
+                    format!(
+                        "plant_set.plants[{i}].{}",
+                        e.field.trim_start_matches("plant.")
+                    ),
+                    e.message,
+                )
+            })?;
+        }
+        if self.perturbed > 0 {
+            for (field, v) in [
+                ("plant_set.gain_spread", self.gain_spread),
+                ("plant_set.pole_spread", self.pole_spread),
+            ] {
+                if !(v.is_finite() && (0.0..=0.9).contains(&v)) {
+                    return Err(Error::config(
+                        field,
+                        format!("a relative spread must be in [0, 0.9], got {v:?}"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The members around `base` (the config's plant), in order; empty when
+    /// the set is off.
+    pub fn members(&self, base: &PlantConfig) -> Result<Vec<PlantConfig>> {
+        if !self.is_on() {
+            return Ok(Vec::new());
+        }
+        let mut out = Vec::new();
+        if self.nominal {
+            out.push(base.clone());
+        }
+        out.extend(self.plants.iter().cloned());
+        if self.perturbed > 0 {
+            out.extend(
+                perturbed(
+                    base,
+                    self.perturbed,
+                    self.gain_spread,
+                    self.pole_spread,
+                    self.seed,
+                )
+                .map_err(|e| Error::plant(format!("plant_set.{}", e.field), e.message))?,
+            );
+        }
+        Ok(out)
+    }
+
+    /// The per-plant fitnesses `f` (member order) combined (a NaN makes it
+    /// NaN).
+    pub fn aggregate(&self, f: &[f64]) -> f64 {
+        aggregate(self.aggregate, self.cvar_level, f)
+    }
+}
+
+/// `f` combined by `how` (CVaR at `level`); see [`Aggregate`].
+pub fn aggregate(how: Aggregate, level: f64, f: &[f64]) -> f64 {
+    if f.is_empty() || f.iter().any(|v| v.is_nan()) {
+        return f64::NAN;
+    }
+    let k = f.len();
+    let mean_of = |keep: &[bool], m: usize| {
+        let mut sum = 0.0;
+        for (v, &kept) in f.iter().zip(keep) {
+            if kept {
+                sum += v;
+            }
+        }
+        sum / m as f64
+    };
+    match how {
+        Aggregate::Mean => mean_of(&vec![true; k], k),
+        Aggregate::Worst => f.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        Aggregate::Cvar => {
+            let m = (((1.0 - level) * k as f64).ceil() as usize).clamp(1, k);
+            // The m largest, the earlier member first among equals.
+            let mut order: Vec<usize> = (0..k).collect();
+            order.sort_by(|&a, &b| f[b].total_cmp(&f[a]).then(a.cmp(&b)));
+            let mut keep = vec![false; k];
+            for &i in &order[..m] {
+                keep[i] = true;
+            }
+            mean_of(&keep, m)
+        }
+    }
+}
 
 /// The most plants one set holds.
 pub const MAX_PLANTS: usize = 10_000;
@@ -82,6 +253,52 @@ fn scaled(tf: &TransferFunction, g: f64, f: f64) -> TransferFunction {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cvar_runs_from_the_mean_to_the_worst() {
+        let f = [3.0, 9.5, 1.25, 9.5, 7.0, 0.1, 2.0];
+        let mean = aggregate(Aggregate::Mean, 0.0, &f);
+        assert_eq!(mean.to_bits(), (f.iter().sum::<f64>() / 7.0).to_bits());
+        assert_eq!(
+            aggregate(Aggregate::Cvar, 0.0, &f).to_bits(),
+            mean.to_bits()
+        );
+        assert_eq!(aggregate(Aggregate::Worst, 0.0, &f), 9.5);
+        assert_eq!(aggregate(Aggregate::Cvar, 0.99, &f), 9.5);
+        // ceil(0.5 * 7) = 4 largest: 9.5, 9.5, 7, 3.
+        assert_eq!(
+            aggregate(Aggregate::Cvar, 0.5, &f),
+            (3.0 + 9.5 + 9.5 + 7.0) / 4.0
+        );
+        assert!(aggregate(Aggregate::Worst, 0.0, &[1.0, f64::NAN]).is_nan());
+        assert_eq!(
+            aggregate(Aggregate::Worst, 0.0, &[1.0, f64::INFINITY]),
+            f64::INFINITY
+        );
+        let one = [4.5];
+        for how in [Aggregate::Mean, Aggregate::Worst, Aggregate::Cvar] {
+            assert_eq!(aggregate(how, 0.7, &one), 4.5);
+        }
+    }
+
+    #[test]
+    fn the_set_is_its_members_in_order() {
+        let base = PlantConfig::default();
+        let mut set = PlantSetConfig::default();
+        assert!(!set.is_on() && set.members(&base).unwrap().is_empty());
+        set.perturbed = 3;
+        set.seed = 5;
+        let m = set.members(&base).unwrap();
+        assert_eq!(m.len(), 4);
+        assert_eq!(m[0], base);
+        assert_eq!(m[1..], perturbed(&base, 3, 0.2, 0.2, 5).unwrap()[..]);
+        set.nominal = false;
+        set.plants = vec![m[2].clone()];
+        let n = set.members(&base).unwrap();
+        assert_eq!((n.len(), &n[0]), (4, &m[2]));
+        set.cvar_level = 1.0;
+        assert_eq!(set.validate().unwrap_err().field, "plant_set.cvar_level");
+    }
 
     #[test]
     fn poles_scale_and_the_gain_moves_as_drawn() {

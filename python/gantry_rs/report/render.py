@@ -180,6 +180,7 @@ def _render(
     pmap: Optional[Callable[..., Iterable[Any]]],
 ) -> Tuple[Report, List[Path]]:
     """The report written into ``out`` (the stage): it and every file written."""
+    from .families import families_sentence, families_table
     from .verdict import compared_ate, sentences, summary_table, verdict_data
 
     out = Path(out)
@@ -188,7 +189,9 @@ def _render(
     figs.mkdir(parents=True, exist_ok=True)
     tabs.mkdir(parents=True, exist_ok=True)
     cfg = spec.config
-    results = outcome.results
+    # The config's own law is the one set beside the paper; the others are
+    # the families table's.
+    results = [r for r in outcome.results if r.controller == cfg.controller]
     best_run: Dict[str, RunResult] = {}
     for r in results:
         if r.algorithm not in best_run or r.fitness < best_run[r.algorithm].fitness:
@@ -238,12 +241,16 @@ def _render(
                 p.cancel()
         raise
     tables["margins"] = margins_table({a: e.coefficients() for a, e in exports.items()})
+    if len(spec.laws) > 1:
+        tables["families"] = families_table(outcome.results, spec.contours, cfg)
     for name, df in tables.items():
         _write(tabs / f"{name}.csv", df.write_csv())
         _write(tabs / f"{name}.md", to_markdown(df) + "\n")
 
     controllers = {a: e.source for a, e in exports.items()}
     said = sentences(tables["summary"], cfg, seeds, _objective_text(cfg), spec.evaluations)
+    if "families" in tables:
+        said.append(families_sentence(tables["families"]))
 
     meta = {
         "algorithms": list(spec.algorithms),
@@ -252,7 +259,8 @@ def _render(
         "population": spec.population,
         "evaluation budget per run": spec.evaluations,
         "contours": list(spec.contours),
-        "runs finished": len(results),
+        "controllers": list(spec.laws),
+        "runs finished": len(outcome.results),
         "runs reused from an earlier invocation": outcome.skipped,
         "runs failed": [f"{k}: {e}" for k, e in outcome.failed],
         "study wall time (s)": round(outcome.wall, 2),
@@ -553,6 +561,30 @@ def _document(
                     "(docs/diagnostics.md).",
                 ),
             ],
+        ),
+        *(
+            [
+                (
+                    "Controller families",
+                    [
+                        (
+                            "table",
+                            "families",
+                            tables["families"],
+                            "Each law (docs/controllers.md) tuned by each optimiser with the same "
+                            "budget and seeds (each seed's starting draw mapped onto the law's "
+                            "boxes): the median final fitness over the seeds and its ratio to "
+                            "the FOFPID's under the same optimiser, the "
+                            "two-sided rank-sum p-value against the FOFPID's fitnesses (two "
+                            f"seeds or more), and of the runs' best gains the mean {ate_label}, "
+                            "the largest sync error (µm), the worst axis's RMS du (V/sample) and "
+                            "how many chatter.",
+                        )
+                    ],
+                )
+            ]
+            if "families" in tables
+            else []
         ),
         (
             "Table 5 analog",

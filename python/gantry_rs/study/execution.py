@@ -40,10 +40,36 @@ class RunResult:
     history: Dict[str, List[float]]
     elapsed: float
     key: str
+    #: The controller law tuned (docs/controllers.md).
+    controller: str = "fofpid"
+    #: The best gains' metrics (:func:`best_summary`), from the run itself.
+    summary: Optional[Dict[str, Any]] = None
 
     @classmethod
     def from_dict(cls, d: Dict[str, Any]) -> RunResult:
-        return cls(**{k: d[k] for k in cls.__dataclass_fields__})
+        optional = {"controller": "fofpid", "summary": None}
+        return cls(
+            **{k: d[k] for k in cls.__dataclass_fields__ if k not in optional},
+            **{k: d.get(k, v) for k, v in optional.items()},
+        )
+
+
+def best_summary(metrics: Any) -> Dict[str, Any]:
+    """Of a run's best gains, from their metrics table (one row per contour
+    and the average): the average ATE and contour error, the largest sync
+    error, the worst axis's RMS du on any contour (V/sample), and whether
+    they chatter on one."""
+    import polars as pl
+
+    per = metrics.filter(pl.col("contour") != "average")
+    avg = metrics.filter(pl.col("contour") == "average").row(0, named=True)
+    return {
+        "ate": float(avg["ate"]),
+        "contour_error_mean": float(avg["contour_error_mean"]),
+        "max_sync": float(per["max_sync"].max()),
+        "du_rms_worst": max(float(per[c].max()) for c in ("du_rms_x", "du_rms_ym", "du_rms_ys")),
+        "chatter": bool(per["chatter"].any()),
+    }
 
 
 PROGRESS_TOPIC = "gantry-rs-progress"
@@ -61,9 +87,24 @@ def _pool_worker_init(events: Any) -> None:
 
 
 def _run_label(task: Dict[str, Any]) -> str:
-    """A run's name on the progress line and in its progress events ("gwo s0"):
-    the events and the line's bookkeeping must name a run alike."""
-    return f"{task['algorithm']} s{task['seed']}"
+    """A run's name on the progress line and in its progress events ("gwo s0",
+    "pid gwo s0"): the events and the line's bookkeeping must name a run
+    alike."""
+    law = f"{task['controller']} " if "controller" in task else ""
+    return f"{law}{task['algorithm']} s{task['seed']}"
+
+
+def _run_title(task: Dict[str, Any]) -> str:
+    """A run's name in the log ("gwo seed 0", "pid gwo seed 0")."""
+    law = f"{task['controller']} " if "controller" in task else ""
+    return f"{law}{task['algorithm']} seed {task['seed']}"
+
+
+def _run_name(task: Dict[str, Any]) -> str:
+    """A run's name in file names and failure lists ("gwo-seed0",
+    "pid-gwo-seed0")."""
+    law = f"{task['controller']}-" if "controller" in task else ""
+    return f"{law}{task['algorithm']}-seed{task['seed']}"
 
 
 def _event_progress(
@@ -153,12 +194,14 @@ def run_task(
             },
             elapsed=r.elapsed,
             key=task["key"],
+            controller=cfg.controller,
+            summary=best_summary(r.metrics),
         )
     )
 
 
 def _result_path(out: Path, task: Dict[str, Any]) -> Path:
-    return out / "runs" / f"{task['algorithm']}-seed{task['seed']}.json"
+    return out / "runs" / f"{_run_name(task)}.json"
 
 
 def _load_cached(out: Path, task: Dict[str, Any]) -> Optional[RunResult]:
@@ -182,6 +225,11 @@ def _load_cached(out: Path, task: Dict[str, Any]) -> Optional[RunResult]:
             and isinstance(r.history, dict)
             and all(isinstance(v, list) for v in r.history.values())
             and isinstance(r.evaluations, int)
+            and (
+                r.summary is None
+                or isinstance(r.summary, dict)
+                and all(isinstance(v, (int, float)) for v in r.summary.values())
+            )
         )
     except (KeyError, TypeError, GantryError):
         ok = False
@@ -251,14 +299,14 @@ def run_study(
         _save(out, t, r)
         results[t["key"]] = RunResult.from_dict(r)
         log(
-            f"[{done}/{len(tasks)}] {t['algorithm']} seed {t['seed']}: fitness {r['fitness']:.4f} "
+            f"[{done}/{len(tasks)}] {_run_title(t)}: fitness {r['fitness']:.4f} "
             f"({r['evaluations']} evaluations, {r['elapsed']:.1f} s)"
         )
 
     if todo and scheduler == "inline":
         tty = sys.stderr.isatty()
         for t in todo:
-            bar = Bar(f"{t['algorithm']} seed {t['seed']}", t["budget"], tty)
+            bar = Bar(_run_title(t), t["budget"], tty)
             try:
                 r = run_task(t, bar)
             finally:
@@ -455,8 +503,8 @@ def _run_pool(todo, pool: LocalPool, report, failed, log, idle=()) -> None:
                             finished.discard(run)
                         futures[pool.submit_one(run_task, t, None, events)] = (t, attempt + 1)
                         continue
-                    failed.append((f"{t['algorithm']}-seed{t['seed']}", repr(e)))
-                    log(f"FAILED {t['algorithm']} seed {t['seed']} (after one retry): {e!r}")
+                    failed.append((_run_name(t), repr(e)))
+                    log(f"FAILED {_run_title(t)} (after one retry): {e!r}")
                     continue
                 report(t, r)
     finally:
@@ -532,7 +580,7 @@ def _run_dask(todo, scheduler, report, failed, log) -> None:
             try:
                 report(t, f.result())
             except Exception as e:  # a task failed twice: report it, keep the rest
-                failed.append((f"{t['algorithm']}-seed{t['seed']}", repr(e)))
-                log(f"FAILED {t['algorithm']} seed {t['seed']} (after one retry): {e!r}")
+                failed.append((_run_name(t), repr(e)))
+                log(f"FAILED {_run_title(t)} (after one retry): {e!r}")
     finally:
         client.close()

@@ -1,6 +1,6 @@
-"""What a study runs: its algorithms, seeds and budget, one task per
-(algorithm, seed), each task's key, and the arithmetic that gives every
-algorithm the same evaluation budget and start."""
+"""What a study runs: its controller laws, algorithms, seeds and budget, one
+task per (law, algorithm, seed), each task's key, and the arithmetic that
+gives every algorithm (and law) the same evaluation budget and start."""
 
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from .. import _core
 from .._core import ConfigError
 from ..config import SimConfig
 from ..contours import CONTOUR_NAMES
+from ..params import LAW_GAINS
 
 ALGORITHMS = tuple(_core.ALGORITHMS)
 #: The paper's four (the study's default); DE and CMA-ES are yardsticks.
@@ -41,6 +42,11 @@ class StudySpec:
     #: Stop evaluations that can no longer change the search (exact: the
     #: same results; see ``tune``).
     early_abandoning: bool = True
+    #: The controller laws tuned beside the config's own (docs/controllers.md);
+    #: None: the config's alone. Each runs every algorithm and seed with the
+    #: same budget (each seed's draw mapped onto the law's boxes); the report
+    #: compares the config's law with the paper and every law with the others.
+    controllers: Optional[Tuple[str, ...]] = None
 
     def __post_init__(self) -> None:
         if self.iterations < 1:
@@ -62,28 +68,49 @@ class StudySpec:
         twice = sorted({a for a in self.algorithms if self.algorithms.count(a) > 1})
         if twice:
             raise ConfigError(f"algorithms: {twice[0]!r} is listed twice")
+        if self.controllers is not None:
+            laws = self.controllers
+            bad = [c for c in laws if c not in LAW_GAINS]
+            if bad:
+                raise ConfigError(
+                    f"controllers: unknown law {bad[0]!r}; valid: {', '.join(LAW_GAINS)}"
+                )
+            twice = sorted({c for c in laws if laws.count(c) > 1})
+            if twice:
+                raise ConfigError(f"controllers: {twice[0]!r} is listed twice")
+
+    @property
+    def laws(self) -> Tuple[str, ...]:
+        """The laws tuned, the config's first."""
+        main = self.config.controller
+        return (main,) + tuple(c for c in (self.controllers or ()) if c != main)
 
     @property
     def evaluations(self) -> int:
         return self.budget if self.budget is not None else self.population * (self.iterations + 1)
 
     def tasks(self) -> List[Dict[str, Any]]:
-        """One JSON-serialisable task per (algorithm, seed)."""
-        cfg = self.config.to_toml()
+        """One JSON-serialisable task per (law, algorithm, seed): the
+        config's law's first (a task of another law says its law)."""
         out = []
-        for seed in self.seeds:
-            for a in self.algorithms:
-                t = {
-                    "algorithm": a,
-                    "seed": int(seed),
-                    "population": self.population,
-                    "budget": self.evaluations,
-                    "contours": list(self.contours),
-                    "config": cfg,
-                    "early_abandoning": bool(self.early_abandoning),
-                }
-                t["key"] = task_key(t)
-                out.append(t)
+        for law in self.laws:
+            main = law == self.config.controller
+            cfg = (self.config if main else self.config.replace(controller=law)).to_toml()
+            for seed in self.seeds:
+                for a in self.algorithms:
+                    t = {
+                        "algorithm": a,
+                        "seed": int(seed),
+                        "population": self.population,
+                        "budget": self.evaluations,
+                        "contours": list(self.contours),
+                        "config": cfg,
+                        "early_abandoning": bool(self.early_abandoning),
+                    }
+                    if not main:
+                        t["controller"] = law
+                    t["key"] = task_key(t)
+                    out.append(t)
         return out
 
 

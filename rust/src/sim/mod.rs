@@ -41,22 +41,62 @@ pub enum Fitness {
     Abandoned(f64),
 }
 
-/// Config plus the discretised plant; cheap to share across threads.
+/// Config plus the discretised plant (and the plant set's members, when
+/// the config has one); cheap to share across threads.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     pub cfg: Config,
     pub plant: DiscretePlant,
+    /// The plant set's members, discretised (empty when the set is off).
+    /// The fitness is then each member's own fitness combined by the set's
+    /// aggregate; traces and metrics stay on `plant`.
+    pub plants: Vec<DiscretePlant>,
 }
 
 impl Simulator {
     pub fn new(cfg: &Config) -> Result<Simulator> {
         cfg.validate()?;
+        let plants = cfg
+            .plant_set
+            .members(&cfg.plant)?
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                p.discretise_checked(cfg.ts, cfg.plant_realisation)
+                    .map_err(|e| {
+                        crate::error::Error::plant(
+                            format!("plant_set member {i}: {}", e.field),
+                            e.message,
+                        )
+                    })
+            })
+            .collect::<Result<Vec<_>>>()?;
         Ok(Simulator {
             cfg: cfg.clone(),
             plant: cfg
                 .plant
                 .discretise_checked(cfg.ts, cfg.plant_realisation)?,
+            plants,
         })
+    }
+
+    /// The plants the fitness runs on: the set's members, or the config's
+    /// plant alone.
+    fn fitness_plants(&self) -> &[DiscretePlant] {
+        if self.plants.is_empty() {
+            std::slice::from_ref(&self.plant)
+        } else {
+            &self.plants
+        }
+    }
+
+    /// Per-plant fitnesses combined: the value itself without a set.
+    fn combine(&self, f: &[f64]) -> f64 {
+        if self.plants.is_empty() {
+            f[0]
+        } else {
+            self.cfg.plant_set.aggregate(f)
+        }
     }
 
     /// Scenarios for the named paper contours.
@@ -99,14 +139,18 @@ impl Simulator {
     }
 
     /// Fitness of eq. 29 (under the config's objective) by the reference
-    /// loop.
+    /// loop; with a plant set, each member's combined.
     pub fn fitness_reference(&self, v: &[f64], scenarios: &[Scenario]) -> Result<f64> {
         let p = self.params(v)?;
-        let mut sum = 0.0;
-        for sc in scenarios {
-            sum += self.run(&p, sc, None)?.objective;
+        let mut per = Vec::with_capacity(self.fitness_plants().len());
+        for plant in self.fitness_plants() {
+            let mut sum = 0.0;
+            for sc in scenarios {
+                sum += reference::run(&self.cfg, plant, &p, sc, None)?.objective;
+            }
+            per.push(sum / scenarios.len() as f64);
         }
-        Ok(sum / scenarios.len() as f64)
+        Ok(self.combine(&per))
     }
 
     /// Fitness of every row of a row-major `(rows, dim)` population, in
@@ -144,7 +188,12 @@ impl Simulator {
         limits: &[f64],
     ) -> Vec<Result<Fitness>> {
         let whole = |v: Vec<Result<f64>>| v.into_iter().map(|r| r.map(Fitness::Value)).collect();
-        if dim == 0 || scenarios.is_empty() || limits.len() != pop.len() / dim {
+        // A plant set's rows are evaluated whole (no abandoning yet).
+        if dim == 0
+            || scenarios.is_empty()
+            || limits.len() != pop.len() / dim
+            || !self.plants.is_empty()
+        {
             return whole(self.fitness_batch(pop, dim, scenarios));
         }
         match self.max_order() {
@@ -221,11 +270,12 @@ impl Simulator {
         })
     }
 
-    /// The highest order of the five plant models.
+    /// The highest order of the five plant models (of every plant the
+    /// fitness runs on).
     fn max_order(&self) -> usize {
-        let p = &self.plant;
-        [p.x.n, p.mm.n, p.ms.n, p.ss.n, p.sm.n]
-            .into_iter()
+        self.fitness_plants()
+            .iter()
+            .flat_map(|p| [p.x.n, p.mm.n, p.ms.n, p.ss.n, p.sm.n])
             .max()
             .unwrap_or(0)
     }
@@ -249,12 +299,14 @@ impl Simulator {
     }
 
     /// [`Simulator::batch`] for plant order `N`. The work items are the
-    /// (row, contour) pairs, contour by contour, run [`LANES`] at a time (a
-    /// group needs no padding unless rows x contours is not a multiple of
-    /// `LANES`; the last group repeats its last pair, whose result is
-    /// dropped). Each row's contour terms are then summed in contour order
-    /// and divided by their number, as [`Simulator::fitness_reference`]
-    /// does. A row whose filters do not fit the lane form runs on the
+    /// (row, contour) pairs of each plant, plant by plant and contour by
+    /// contour, run [`LANES`] at a time (the lanes of a group share one
+    /// plant; a group needs no padding unless rows x contours is not a
+    /// multiple of `LANES`, and the last group of a plant repeats its last
+    /// pair, whose result is dropped). Each row's contour terms on a plant
+    /// are then summed in contour order and divided by their number, as
+    /// [`Simulator::fitness_reference`] does, and its plants' values
+    /// combined. A row whose filters do not fit the lane form runs on the
     /// reference loop; a row with invalid parameters gives its error.
     fn batch_n<const N: usize>(
         &self,
@@ -276,15 +328,21 @@ impl Simulator {
             })
             .collect();
         let m = fast.len();
-        // Pair p = j * m + i: contour j of fast row i.
+        let plants = self.fitness_plants();
+        // Pair p = j * m + i: contour j of fast row i; each plant's pairs
+        // cut into groups of LANES.
         let pairs: Vec<(usize, usize)> = (0..scenarios.len())
             .flat_map(|j| (0..m).map(move |i| (i, j)))
             .collect();
-        let terms: Vec<[f64; LANES]> = map_chunks(&pairs, LANES, par, |g| {
+        let groups: Vec<(usize, &[(usize, usize)])> = (0..plants.len())
+            .flat_map(|k| pairs.chunks(LANES).map(move |g| (k, g)))
+            .collect();
+        let terms: Vec<[f64; LANES]> = map_chunks(&groups, 1, par, |one| {
+            let (k, g) = one[0];
             let pick = |l: usize| g[l.min(g.len() - 1)];
             let group = LaneGroup::<N>::new(
                 &self.cfg,
-                &self.plant,
+                &plants[k],
                 std::array::from_fn(|l| fast[pick(l).0]),
             );
             match group {
@@ -296,20 +354,27 @@ impl Simulator {
                 None => [f64::INFINITY; LANES],
             }
         });
-        let mut sums = vec![0.0f64; m];
-        for j in 0..scenarios.len() {
-            for (i, sum) in sums.iter_mut().enumerate() {
-                let p = j * m + i;
-                *sum += terms[p / LANES][p % LANES];
+        let per_plant = pairs.len().div_ceil(LANES);
+        let count = scenarios.len() as f64;
+        let mut fit = vec![Vec::with_capacity(plants.len()); m];
+        for k in 0..plants.len() {
+            let mut sums = vec![0.0f64; m];
+            for j in 0..scenarios.len() {
+                for (i, sum) in sums.iter_mut().enumerate() {
+                    let p = j * m + i;
+                    *sum += terms[k * per_plant + p / LANES][p % LANES];
+                }
+            }
+            for (f, sum) in fit.iter_mut().zip(sums) {
+                f.push(sum / count);
             }
         }
-        let count = scenarios.len() as f64;
         let rows: Vec<(usize, &[f64])> = pop.chunks(dim).enumerate().collect();
         map_chunks(&rows, 1, par, |r| {
             let (row, v) = r[0];
             match (&cands[row], index[row]) {
                 (Err(e), _) => Err(e.clone()),
-                (Ok(_), Some(i)) => Ok(sums[i] / count),
+                (Ok(_), Some(i)) => Ok(self.combine(&fit[i])),
                 (Ok(_), None) => self.fitness_reference(v, scenarios),
             }
         })
