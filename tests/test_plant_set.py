@@ -39,7 +39,7 @@ def _combine(how, level, f):
         return total / len(f)
     if how == "worst":
         return max(f)
-    m = min(max(math.ceil((1 - level) * len(f)), 1), len(f))
+    m = min(max(len(f) - math.floor(level * len(f)), 1), len(f))
     keep = sorted(range(len(f)), key=lambda i: (-f[i], i))[:m]
     total = 0.0
     for i in sorted(keep):
@@ -195,3 +195,43 @@ def test_an_interrupted_plant_set_run_resumes_to_the_uninterrupted_one(tmp_path,
     run = g.load_run(part)
     assert run.fitness == whole.fitness and run.config.plant_set == cfg.plant_set
     assert run.history["best"].to_list() == whole.history["best"].to_list()
+
+
+def test_a_printed_config_takes_appended_member_tables(binary, tmp_path):
+    """The written config leaves an empty plants list out, so that
+    [[plant_set.plants]] tables can be appended to it (as the default run
+    file's comment says)."""
+    text = subprocess.run(
+        [str(binary), "config", "--print-default"], capture_output=True, text=True, check=True
+    ).stdout
+    member = (
+        "\n[[plant_set.plants]]\n[plant_set.plants.x]\nnum = [1.5e7]\n"
+        "den = [1.0, 80.0, 150.0, 0.0]\n"
+    )
+    for base in (text, SHORT.to_toml()):
+        cfg = g.SimConfig.from_toml(base.split("[optimizer]")[0] + member)
+        assert len(cfg.plant_set.plants) == 1 and cfg.plant_set.plants[0].x.num == (1.5e7,)
+        assert cfg.plant_set.size == 2
+
+
+def test_a_plant_set_is_checked_when_it_is_made():
+    for kw, match in [
+        ({"cvar_level": 1.0}, "plant_set.cvar_level"),
+        ({"aggregate": "median"}, "aggregate"),
+        ({"gain_spread": 1.5}, "plant_set.gain_spread"),
+        ({"pole_spread": float("nan")}, "pole_spread"),
+        ({"nominal": "no"}, "plant_set.nominal"),
+        ({"nominal": False}, "plant_set.nominal: false leaves the set without a plant"),
+        ({"perturbed": 10**9}, "plant_set.perturbed: at most 10000"),
+        ({"seed": 2**64}, "plant_set.seed: at most"),
+        ({"plants": [{"x": (1, 2)}]}, r"plant_set.plants\[0\].x"),
+    ]:
+        with pytest.raises((g.ConfigError, g.PlantError), match=match):
+            g.PlantSet(**kw)
+    # CVaR keeps the K - floor(level K) largest: 3 of 10 at level 0.7.
+    cfg = SHORT.replace(plant_set={"perturbed": 9, "aggregate": "cvar", "cvar_level": 0.7})
+    v = _population(cfg, rows=1)[0]
+    f = [g.fitness(v, CONTOURS, c) for c in _members(cfg)]
+    assert g.fitness(v, CONTOURS, cfg) == _combine("cvar", 0.7, f)
+    top3 = sorted(f)[-3:]
+    assert _combine("cvar", 0.7, f) == pytest.approx(sum(top3) / 3, rel=1e-15)

@@ -111,9 +111,9 @@ def test_bad_scale_entries_name_the_entry():
     v[22] = np.nan
     with pytest.raises(ParamsError, match=r"ym\.log10_de_scale"):
         g.simulate(v, "circle", cfg)
-    with pytest.raises(ParamsError, match="18 or 19 or 27 or 28"):
+    with pytest.raises(ParamsError, match=r"18 values \(19 with kc; 27 or 28 with the nine log10"):
         g.simulate(v[:24], "circle", cfg)
-    with pytest.raises(ParamsError, match="18 or 19 or 27 or 28"):
+    with pytest.raises(ParamsError, match=r"18 values \(19 with kc; 27 or 28"):
         g.simulate(np.full(20, 1.0), "circle", SimConfig(**SHORT))
     with pytest.raises(ParamsError, match="27 values"):
         g.split_vector(v[:19], cfg)

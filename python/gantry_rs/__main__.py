@@ -374,6 +374,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         )
         args.workers = cores
     config = _config(args.config, args.conventions, "paper")
+    if config.controller != "fofpid":
+        raise UsageError(
+            f"--config: the report compares the FOFPID with the paper, and the config's "
+            f'controller is {config.controller!r}; keep controller = "fofpid" and tune the '
+            f"others beside it with --controllers {config.controller}"
+        )
     if args.tune_scales:
         config = config.replace(tune_scales=True)
     if args.objective is not None:

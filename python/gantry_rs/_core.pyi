@@ -64,6 +64,7 @@ __all__ = [
     "set_plant_table",
     "table4_reading",
     "MAX_THREADS",
+    "MAX_PLANTS",
     "identification_data_check",
     "read_input",
     "write_atomic",
@@ -155,6 +156,8 @@ def config_to_toml(json: str) -> str: ...
 def config_from_toml(text: str) -> str: ...
 
 MAX_THREADS: int
+#: Most plants one plant set holds.
+MAX_PLANTS: int
 
 def table4_reading(json: str) -> str: ...
 def identification_data_check(n: int, y: npt.NDArray[np.float64], when: str) -> None: ...
@@ -187,8 +190,8 @@ def simulate(
 def diagnose(params: _F64, sim: Simulator, w: _F64) -> List[Dict[str, Any]]: ...
 def perturbed_plants(sim: Simulator, n: int, gain: float, poles: float, seed: int) -> List[str]: ...
 def export_controller(
-    params: _F64, paper_curves: List[Curve], sim: Simulator, name: str
-) -> Tuple[str, str, str, str, Optional[str]]: ...
+    params: _F64, paper_curves: List[Curve], sim: Simulator, name: Optional[str]
+) -> Tuple[str, str, str, str, Optional[str], str]: ...
 def evaluate_contours(
     params: _F64,
     curves: List[Curve],

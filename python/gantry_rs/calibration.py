@@ -755,8 +755,9 @@ def paper_case(algorithm: str) -> Tuple[Params, SimConfig]:
 def table4_reading(config: SimConfig) -> str:
     """How the paper's Table 4 is read under ``config``: as
     :data:`PAPER_HYPOTHESIS` reads it under ``SimConfig.preset("paper")``
-    (with or without ``tune_scales``, and whatever the objective, realism
-    and anti-windup: they change what is tuned or simulated, not what the
-    gains mean), literally otherwise. The core decides (the command line's
+    (with or without ``tune_scales`` or ``tune_kc``, and whatever the
+    objective, realism, anti-windup, controller law or plant set: they
+    change what is tuned or simulated, not what the paper's gains mean),
+    literally otherwise. The core decides (the command line's
     ``--preset`` reads Table 4 the same way)."""
     return _core.table4_reading(resolve_config(config).to_json())

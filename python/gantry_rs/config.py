@@ -417,8 +417,8 @@ class PlantSet(_Named):
 
     The fitness is then each member's own fitness (eq. 29 on that plant)
     combined by ``aggregate``: ``"mean"``, ``"worst"``, or ``"cvar"`` (the
-    mean of the ``ceil((1 - cvar_level) K)`` largest of the ``K``: the mean
-    at level 0, the worst as the level nears 1). Traces and metrics stay on
+    mean of the ``K - floor(cvar_level K)`` largest of the ``K``: the mean
+    at level 0, the worst once the level reaches ``1 - 1/K``). Traces and metrics stay on
     the config's ``plant``.
     """
 
@@ -449,7 +449,12 @@ class PlantSet(_Named):
                         f"plant_set.plants[{i}].{unknown[0]}: unknown model; valid: "
                         f"{', '.join(valid)}"
                     )
-                out.append(Plant(**p))
+                try:
+                    out.append(Plant(**p))
+                except PlantError as e:
+                    msg = str(e)
+                    msg = msg[len("plant.") :] if msg.startswith("plant.") else msg
+                    raise PlantError(f"plant_set.plants[{i}].{msg}") from None
             elif isinstance(p, SimConfig):
                 out.append(p.plant)
             else:
@@ -458,11 +463,21 @@ class PlantSet(_Named):
                     f"{type(p).__name__}"
                 )
         object.__setattr__(self, "plants", tuple(out))
-        for name in ("perturbed", "seed"):
+        for name, most in (("perturbed", _core.MAX_PLANTS), ("seed", 2**64 - 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
                 raise ConfigError(f"plant_set.{name}: expected a whole number >= 0, got {v!r}")
+            if v > most:
+                shown = str(v) if v < 10**30 else f"an integer of {len(str(v))} digits"
+                raise ConfigError(f"plant_set.{name}: at most {most}, got {shown}")
             object.__setattr__(self, name, int(v))
+        # Anything but the defaults is checked now, by the core (a config
+        # holding it), not first when it is used.
+        if any(
+            getattr(self, f.name) != (f.default if f.name != "plants" else ())
+            for f in dataclasses.fields(self)
+        ):
+            SimConfig(plant_set=self)
 
     @property
     def is_on(self) -> bool:
@@ -596,7 +611,9 @@ class SimConfig(_Named):
                         raise ConfigError(f"{name}: {e}") from None
                 object.__setattr__(self, name, v)
             elif not isinstance(v, cls):
-                raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {v!r}")
+                shown = repr(v)
+                shown = shown if len(shown) <= 80 else shown[:77] + "..."
+                raise ConfigError(f"{name}: expected {cls.__name__} or dict, got {shown}")
         _check_kinds(self)
         for name in ("oustaloup", "fuzzy", "objective", "anti_windup", "plant_set"):
             _check_kinds(getattr(self, name), f"{name}.")

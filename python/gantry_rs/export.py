@@ -107,7 +107,7 @@ def export_controller(
     params: Union[ParamsLike, TuningRun],
     out_dir: Union[str, Path],
     config: Union[SimConfig, Mapping[str, Any], None] = None,
-    name: str = "gantry_fofpid",
+    name: Optional[str] = None,
     strict: bool = False,
 ) -> ControllerExport:
     """Write the controller of ``params`` under ``config`` as C99 and JSON.
@@ -125,6 +125,7 @@ def export_controller(
         realisation, the integral mode, the fuzzy inference, the sync
         architecture and ``kc``, the scales and the saturation.
     name : the C symbols' prefix and the files' stem; a C identifier.
+        None: ``gantry_<law>`` (``gantry_fofpid``, ``gantry_pid``, ...).
     strict : refuse (raise :class:`ParamsError`, write nothing) a controller
         that chatters or diverges on the paper's contours; by default it is
         written with a :class:`ChatterWarning`.
@@ -147,7 +148,7 @@ def export_controller(
     # The paper's contours as the package keeps them: the simulator keeps
     # their sampled references, shared with evaluate() and the next export.
     curves = [contour(n, cfg.contour_variant)._curve for n in CONTOUR_NAMES]
-    *texts, why = _core.export_controller(vector, curves, cfg._sim, name)  # type: ignore[attr-defined]
+    *texts, why, name = _core.export_controller(vector, curves, cfg._sim, name)  # type: ignore[attr-defined]
     if why is not None:
         if strict:
             raise _core.ParamsError(f"params: strict export refuses a {why}; nothing written")

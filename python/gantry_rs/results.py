@@ -9,7 +9,7 @@ import numpy as np
 import polars as pl
 
 from . import _core
-from ._core import ContourError, ParamsError
+from ._core import AXIS_NAMES, ContourError, ParamsError
 from .config import SimConfig, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
 from .params import _SCALE_ENTRIES, LAW_GAINS, Params, float_array
@@ -147,13 +147,25 @@ def _params_vector(params: ParamsLike, cfg: Optional[SimConfig] = None) -> np.nd
                 f"pass a vector of {', '.join(LAW_GAINS[law])} per axis"
             )
         return params.to_vector()
+    if isinstance(params, Mapping) and law != "fofpid":
+        # Gains by name (Params.from_dict is the FOFPID's).
+        names = [f"{a}.{g}" for a in AXIS_NAMES for g in LAW_GAINS[law]]
+        unknown = [k for k in params if k not in names and k != "kc"]
+        if unknown:
+            raise ParamsError(f"{unknown[0]}: no {law} parameter (need {', '.join(names)})")
+        missing = [k for k in names if k not in params]
+        if missing:
+            raise ParamsError(f"{missing[0]}: missing (need all of {', '.join(names)})")
+        params = [params[k] for k in names] + ([params["kc"]] if "kc" in params else [])
     arr = float_array(params)
     n = 3 * len(LAW_GAINS[law])
     dims = [n, n + 1, n + _SCALE_ENTRIES, n + _SCALE_ENTRIES + 1]
     if arr.ndim != 1 or arr.shape[0] not in dims:
-        want = " or ".join(map(str, dims))
         what = "Params or a vector" if law == "fofpid" else f"a {law} vector"
-        raise ParamsError(f"params: need {what} of {want} values, got shape {arr.shape}")
+        raise ParamsError(
+            f"params: need {what} of {n} values ({n + 1} with kc; {n + _SCALE_ENTRIES} or "
+            f"{n + _SCALE_ENTRIES + 1} with the nine log10 scales), got shape {arr.shape}"
+        )
     return np.ascontiguousarray(arr)
 
 

@@ -188,9 +188,10 @@ enum Cmd {
         /// Output directory (created if missing).
         #[arg(long, value_name = "DIR", default_value = "controller")]
         out: PathBuf,
-        /// The C symbols' prefix and the files' stem.
-        #[arg(long, default_value = "gantry_fofpid")]
-        name: String,
+        /// The C symbols' prefix and the files' stem (default: gantry_<law>,
+        /// gantry_fofpid for the FOFPID).
+        #[arg(long)]
+        name: Option<String>,
         /// Refuse (exit 2, nothing written) a controller that chatters or
         /// diverges on the paper's contours; without it, a warning.
         #[arg(long)]
@@ -499,7 +500,14 @@ fn dispatch(cmd: Cmd, top: RunFlags, stop: Arc<AtomicBool>, name: &str) -> Resul
             out,
             name: stem,
             strict,
-        } => export(name, config.as_deref(), &source, &out, &stem, strict),
+        } => export(
+            name,
+            config.as_deref(),
+            &source,
+            &out,
+            stem.as_deref(),
+            strict,
+        ),
         Cmd::Config { print_default } => {
             if print_default {
                 say!("{}", DEFAULT_RUN_FILE.trim_end());
@@ -604,10 +612,16 @@ fn load_params(
         // which file, nor that it must be JSON.
         return params_from_json(&read_text(&p, field)?, field, cfg.controller).map_err(|e| {
             let first = crate::controller::Layout::of(cfg).name(0);
-            Fail::Usage(format!(
-                "{field}: {}: {} (a parameters file is JSON: {{\"{first}\": ..., ...}} or a best.json)",
-                p.display(),
+            // A parameter's own check names the parameter.
+            let what = if e.field == field {
                 e.message
+            } else {
+                format!("{}: {}", e.field, e.message)
+            };
+            Fail::Usage(format!(
+                "{field}: {}: {what} (a parameters file is JSON: {{\"{first}\": ..., ...}} or a \
+                 best.json)",
+                p.display(),
             ))
         });
     }
@@ -839,13 +853,17 @@ fn export(
     config: Option<&Path>,
     src: &ParamsSource,
     out: &Path,
-    name: &str,
+    name: Option<&str>,
     strict: bool,
 ) -> Result<(), Fail> {
     crate::rundir::check_out_dir(out, "--out")?;
     let rc = config_for(config, src, prog)?;
     let p = load_params(src, &rc.sim, prog)?;
     let sim = Simulator::new(&rc.sim)?;
+    let name = name
+        .map(str::to_string)
+        .unwrap_or_else(|| crate::export::default_name(p.law));
+    let name = name.as_str();
     let e = crate::export::export(&sim, &p, name)?;
     if let Some(why) = &e.effort.not_deployable {
         if strict {
@@ -1021,5 +1039,17 @@ fn evaluate(
     let mut avg = sum.map(|s| s / k);
     avg[6] = sum[6];
     row("average", avg, any_div, any_chatter);
+    let set = &rc.sim.plant_set;
+    if set.is_on() {
+        // The table is the config's own plant; the fitness a tuning saw is
+        // the set's.
+        let f = sim.fitness(&p.to_vector(), &scenarios)?;
+        say!(
+            "plant set: fitness {f:.4} ({} over {} plants; the table above is on the config's \
+             plant)",
+            set.aggregate.name(),
+            sim.plants.len()
+        );
+    }
     Ok(())
 }

@@ -306,6 +306,12 @@ fn op_json(op: &FracOp) -> Value {
     v
 }
 
+/// The files' stem and symbols' prefix when none is given: `gantry_<law>`
+/// (`gantry_fofpid`, `gantry_pid`, `gantry_fopid`, `gantry_fuzzy_pid`).
+pub fn default_name(law: Law) -> String {
+    format!("gantry_{}", law.name().replace('-', "_"))
+}
+
 /// Export the controller of `p` under `sim`'s config with symbols prefixed
 /// `name` (a C identifier).
 pub fn export(sim: &Simulator, p: &Params, name: &str) -> Result<Export> {

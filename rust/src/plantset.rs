@@ -30,10 +30,21 @@ pub enum Aggregate {
     /// The largest.
     Worst,
     /// The conditional value at risk at `cvar_level`: the mean of the
-    /// `ceil((1 - level) K)` largest of the `K` (the members' order breaking
+    /// `K - floor(level K)` largest of the `K` (the members' order breaking
     /// ties, summed in member order): the mean at level 0, the largest as
     /// the level nears 1.
     Cvar,
+}
+
+impl Aggregate {
+    /// Its name in a config.
+    pub fn name(self) -> &'static str {
+        match self {
+            Aggregate::Mean => "mean",
+            Aggregate::Worst => "worst",
+            Aggregate::Cvar => "cvar",
+        }
+    }
 }
 
 /// The plants a tuning must do well on (the config's `[plant_set]`): off
@@ -49,7 +60,10 @@ pub struct PlantSetConfig {
     pub cvar_level: f64,
     /// The config's own plant is the set's first member.
     pub nominal: bool,
-    /// Plants given as they are (an identification's draws, say).
+    /// Plants given as they are (an identification's draws, say); left out
+    /// of a written config when empty, so that `[[plant_set.plants]]`
+    /// tables can be appended to it.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub plants: Vec<PlantConfig>,
     /// How many seeded perturbations of the config's plant join the set.
     pub perturbed: usize,
@@ -87,11 +101,28 @@ impl PlantSetConfig {
                 format!("must be in [0, 1), got {l:?}"),
             ));
         }
+        if self.perturbed > MAX_PLANTS {
+            return Err(Error::config(
+                "plant_set.perturbed",
+                format!("at most {MAX_PLANTS}, got {}", self.perturbed),
+            ));
+        }
         let n = self.plants.len() + self.perturbed + self.nominal as usize;
         if n > MAX_PLANTS {
             return Err(Error::config(
                 "plant_set",
-                format!("at most {MAX_PLANTS} plants, got {n}"),
+                format!(
+                    "at most {MAX_PLANTS} members, got {n} (the nominal plant, {} given, {} \
+                     perturbed)",
+                    self.plants.len(),
+                    self.perturbed
+                ),
+            ));
+        }
+        if !self.nominal && !self.is_on() {
+            return Err(Error::config(
+                "plant_set.nominal",
+                "false leaves the set without a plant; give plants or perturbed (or keep it true)",
             ));
         }
         for (i, p) in self.plants.iter().enumerate() {
@@ -105,17 +136,15 @@ impl PlantSetConfig {
                 )
             })?;
         }
-        if self.perturbed > 0 {
-            for (field, v) in [
-                ("plant_set.gain_spread", self.gain_spread),
-                ("plant_set.pole_spread", self.pole_spread),
-            ] {
-                if !(v.is_finite() && (0.0..=0.9).contains(&v)) {
-                    return Err(Error::config(
-                        field,
-                        format!("a relative spread must be in [0, 0.9], got {v:?}"),
-                    ));
-                }
+        for (field, v) in [
+            ("plant_set.gain_spread", self.gain_spread),
+            ("plant_set.pole_spread", self.pole_spread),
+        ] {
+            if !(v.is_finite() && (0.0..=0.9).contains(&v)) {
+                return Err(Error::config(
+                    field,
+                    format!("a relative spread must be in [0, 0.9], got {v:?}"),
+                ));
             }
         }
         Ok(())
@@ -173,7 +202,11 @@ pub fn aggregate(how: Aggregate, level: f64, f: &[f64]) -> f64 {
         Aggregate::Mean => mean_of(&vec![true; k], k),
         Aggregate::Worst => f.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         Aggregate::Cvar => {
-            let m = (((1.0 - level) * k as f64).ceil() as usize).clamp(1, k);
+            // K - floor(level K): ceil((1 - level) K) without the rounding
+            // of 1 - level (1 - 0.7 is 0.30000000000000004).
+            let m = k
+                .saturating_sub((level * k as f64).floor() as usize)
+                .clamp(1, k);
             // The m largest, the earlier member first among equals.
             let mut order: Vec<usize> = (0..k).collect();
             order.sort_by(|&a, &b| f[b].total_cmp(&f[a]).then(a.cmp(&b)));

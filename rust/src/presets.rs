@@ -129,6 +129,13 @@ pub fn table4_reading(cfg: &Config) -> Result<&'static str> {
     c.objective = Default::default();
     c.realism = Default::default();
     c.anti_windup = Default::default();
+    // Neither the law tuned nor the plants a tuning combines change how the
+    // paper's FOFPID gains read on its plant.
+    c.controller = Default::default();
+    c.plant_set = Default::default();
+    let d = Config::default();
+    c.tune_kc = d.tune_kc;
+    c.kc_bounds = d.kc_bounds;
     Ok(if c == conventions("paper")? {
         "mu-lambda"
     } else {
@@ -169,6 +176,8 @@ mod tests {
         let mut tuned = paper_cfg.clone();
         tuned.tune_scales = true;
         tuned.anti_windup.method = crate::controller::AntiWindupMethod::BackCalculation;
+        tuned.plant_set.perturbed = 2;
+        tuned.controller = crate::controller::Law::Pid;
         assert_eq!(table4_reading(&tuned).unwrap(), "mu-lambda");
         let (q, reading) = paper_for("gwo", &Config::default()).unwrap();
         assert_eq!((reading, q), ("literal", printed));

@@ -436,9 +436,13 @@ fn export_controller(
     params: PyReadonlyArray1<'_, f64>,
     paper_curves: Vec<PyRef<'_, PyCurve>>,
     sim: PyRef<'_, PySimulator>,
-    name: &str,
-) -> Res<(String, String, String, String, Option<String>)> {
+    name: Option<&str>,
+) -> Res<(String, String, String, String, Option<String>, String)> {
     let p = params_from(&sim.sim, slice1(&params, "params")?)?;
+    let name = name
+        .map(str::to_string)
+        .unwrap_or_else(|| crate::export::default_name(p.law));
+    let name = name.as_str();
     let cs: Vec<&PyCurve> = paper_curves.iter().map(|c| &**c).collect();
     let s: &PySimulator = &sim;
     let e = py
@@ -457,6 +461,7 @@ fn export_controller(
         e.json,
         e.replay,
         e.effort.not_deployable,
+        name.to_string(),
     ))
 }
 
@@ -1431,7 +1436,7 @@ fn tune_gantry<'py>(
     let dim = problem.dim();
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
     let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
-    run.set_early_abandoning(early_abandoning);
+    run.set_early_abandoning(early_abandoning && problem.abandons());
     let mut eval = |pop: &[f64], limits: Option<&[f64]>| -> Res<Scores> {
         Ok(py.detach(|| in_pool(&pool, || problem.score(pop, limits))))
     };
@@ -1597,6 +1602,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(config_to_toml, m)?)?;
     m.add_function(wrap_pyfunction!(table4_reading, m)?)?;
     m.add("MAX_THREADS", MAX_THREADS)?;
+    m.add("MAX_PLANTS", crate::plantset::MAX_PLANTS)?;
     m.add_function(wrap_pyfunction!(identification_data_check, m)?)?;
     m.add_function(wrap_pyfunction!(read_input, m)?)?;
     m.add_function(wrap_pyfunction!(write_atomic, m)?)?;

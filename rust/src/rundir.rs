@@ -200,7 +200,7 @@ impl RunConfig {
             None,
         )?;
         let mut run = Run::new(opt, problem.dim(), self.budget());
-        run.set_early_abandoning(self.optimizer.early_abandoning);
+        run.set_early_abandoning(self.optimizer.early_abandoning && problem.abandons());
         Ok(run)
     }
 }
@@ -720,8 +720,8 @@ impl DiskRun {
         let lock = RunLock::take(&dir)?;
         let config = dir.read_config()?;
         let mut run = dir.read_checkpoint(&config)?;
-        run.set_early_abandoning(config.optimizer.early_abandoning);
         let problem = config.problem()?;
+        run.set_early_abandoning(config.optimizer.early_abandoning && problem.abandons());
         let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
         run.check(&bounds, &config.budget())?;
         if run.optimizer().settings() != config.settings {
@@ -945,7 +945,29 @@ pub fn params_from_json(text: &str, field: &str, law: Law) -> Result<Params> {
     let mut vec = Vec::with_capacity(all.dim());
     for n in layout.names() {
         let x = obj.get(&n).and_then(|x| x.as_f64()).ok_or_else(|| {
-            Error::params(field, format!("missing or non-numeric parameter {n:?}"))
+            // Another law's gains, whole: say so rather than what is missing.
+            let other = Law::ALL.into_iter().find(|&l| {
+                l != law
+                    && Layout {
+                        law: l,
+                        kc: None,
+                        scales: None,
+                    }
+                    .names()
+                    .iter()
+                    .all(|m| obj.contains_key(m))
+            });
+            match other {
+                Some(l) => Error::params(
+                    field,
+                    format!(
+                        "the file holds {} gains, and the config's controller is {:?}",
+                        l.name(),
+                        law.name()
+                    ),
+                ),
+                None => Error::params(field, format!("missing or non-numeric parameter {n:?}")),
+            }
         })?;
         vec.push(x);
     }

@@ -21,6 +21,7 @@ from typing import Any, Callable, Dict, Iterable, List, Optional, Tuple
 import polars as pl
 
 from .. import _core
+from .._core import ConfigError
 from ..config import SimConfig
 from ..export import ChatterWarning, export_controller
 from ..optim import split_vector
@@ -145,6 +146,12 @@ def write_report(
     ``pmap`` they are drawn here one after another.
     """
     require_report_extra()
+    if spec.config.controller != "fofpid":
+        raise ConfigError(
+            f"controller: the report compares the FOFPID with the paper; the study's config "
+            f'runs {spec.config.controller!r} (keep controller = "fofpid" and tune the '
+            "other laws beside it with controllers=...)"
+        )
     out = Path(out)
     stage = out / STAGE
     shutil.rmtree(stage, ignore_errors=True)  # what a killed report left
@@ -335,11 +342,19 @@ def _fitness_label(cfg: Any) -> str:
 
 
 def _objective_text(cfg: Any) -> str:
-    return {
+    text = {
         "itae": "what the optimisers minimised",
         "effort": "ITAE plus the effort terms, what the optimisers minimised",
         "constrained": "ITAE plus effort terms and penalties, what the optimisers minimised",
     }[cfg.objective.kind]
+    ps = cfg.plant_set
+    if ps.is_on:
+        how = {"mean": "the mean", "worst": "the worst", "cvar": f"the CVaR at {ps.cvar_level:g}"}
+        text += (
+            f", {how[ps.aggregate]} over a plant set of {ps.size} (the tables below are on the "
+            "nominal plant)"
+        )
+    return text
 
 
 def _tuned_for(cfg: Any) -> str:

@@ -88,10 +88,13 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
 
     Under ``SimConfig.preset("paper")`` the gains are read as that preset's
     calibration read them (``gantry_rs.paper_case``); under any other config
-    as Table 4 labels them."""
+    as Table 4 labels them. They are FOFPID gains: under a config of
+    another law they run as the FOFPID, the config's other settings kept."""
     from ..calibration import read_table4, table4_reading
 
     cfg = config or SimConfig()
+    if cfg.controller != "fofpid":
+        cfg = cfg.replace(controller="fofpid")
     reading = table4_reading(cfg)
     frames = [
         evaluate(read_table4(p, reading), config=cfg).with_columns(  # type: ignore[union-attr]

@@ -110,7 +110,7 @@ def sentences(
     if seeds == 1:
         what = (
             "the lowest average ITAE over the contours"
-            if config.objective.kind == "itae"
+            if config.objective.kind == "itae" and not config.plant_set.is_on
             else "the lowest final fitness"
         )
         head = (
