@@ -5,6 +5,7 @@ import json
 
 import gantry_rs as g
 import numpy as np
+import polars as pl
 import pytest
 from gantry_rs import study
 from gantry_rs.__main__ import main
@@ -189,3 +190,31 @@ def test_tune_returns_each_laws_vector_and_its_run_directory_reads_back(law, tmp
     assert run.fitness == r.fitness
     u = g.Controller(run).run(g.simulate(r.best, "star", cfg).trace)
     assert u.shape[1] == 3
+
+
+def test_reproduce_held_out_shows_which_gains_survive(tmp_path, capsys):
+    out = tmp_path / "rep"
+    args = ["reproduce", "--quick", "--algorithms", "gwo,pso", "--scheduler", "inline"]
+    assert main([*args, "--held-out", "2", "--out", str(out)]) == 0
+    table = pl.read_csv(out / "tables" / "held_out.csv")
+    assert table["algorithm"].to_list() == ["GWO", "PSO"]
+    html = (out / "report.html").read_text()
+    assert "Which gains survive" in html and "held-out plants" in html
+    # Each row is the exported controller's own robustness on the same set.
+    for row in table.iter_rows(named=True):
+        doc = json.loads(
+            (out / "controllers" / row["algorithm"].lower() / "gantry_fofpid.json").read_text()
+        )
+        cfg = g.SimConfig.from_dict(doc["config"])
+        v = [x for _, x in doc["parameters"]]
+        want = g.robustness(v, cfg, n=2, gain=0.2, poles=0.2, seed=0, progress=False)
+        s = want.summary.row(0, named=True)
+        assert row["runs"] == s["runs"] == 8
+        assert row["ate_worst"] == pytest.approx(s["ate_worst"], rel=1e-12)
+        assert row["chattered"] == s["chattered"]
+    # Off by default; refused out of range.
+    plain = tmp_path / "plain"
+    assert main([*args, "--out", str(plain)]) == 0
+    assert not (plain / "tables" / "held_out.csv").exists()
+    assert main([*args, "--held-out", "-1", "--out", str(tmp_path / "x")]) == 2
+    assert "--held-out: must be from 0 to 10000" in capsys.readouterr().err

@@ -364,6 +364,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise UsageError(f"--seeds: must be >= 1, got {args.seeds}")
     if args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    if not 0 <= args.held_out <= 10000:
+        raise UsageError(f"--held-out: must be from 0 to 10000, got {args.held_out}")
     cores = os.cpu_count() or 1
     if args.workers > cores and args.scheduler is None:
         # More processes than cores only share them (21 on two cores took
@@ -429,7 +431,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if not outcome.results:
             print("no run finished; nothing to report", file=sys.stderr)
             return 1
-        rep = write_report(spec, outcome, out, pmap=pmap)
+        rep = write_report(spec, outcome, out, pmap=pmap, held_out=args.held_out)
         t3 = time.perf_counter()
     import textwrap
 
@@ -570,6 +572,15 @@ def _main(argv: List[str]) -> int:
         default="pso,iwo,gwo,bbo",
         help="comma-separated, from pso,iwo,gwo,bbo (the paper's, the default) and de,cmaes "
         "(yardsticks)",
+    )
+    r.add_argument(
+        "--held-out",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run each algorithm's best on N held-out perturbed plants (gain and poles within "
+        "20 %%, seed 0) and add the report's 'Which gains survive' section (default 0: off; "
+        "about 2 s per algorithm at N = 20)",
     )
     r.add_argument(
         "--controllers",

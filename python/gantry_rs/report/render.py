@@ -126,8 +126,13 @@ def write_report(
     outcome: StudyOutcome,
     out: Path,
     pmap: Optional[Callable[..., Iterable[Any]]] = None,
+    held_out: int = 0,
 ) -> Report:
     """Write every table (CSV and Markdown), figure (PNG) and the reports.
+
+    ``held_out``: run each algorithm's best on that many held-out perturbed
+    plants (the "Which gains survive" section; 0, the default, leaves it
+    out: about 2 s of simulation per algorithm and 20 plants).
 
     The report opens with its answer (who won, the tuned results and the
     paper's own gains against Table 5 as ratios, a chart), then a contents
@@ -146,6 +151,8 @@ def write_report(
     ``pmap`` they are drawn here one after another.
     """
     require_report_extra()
+    if isinstance(held_out, bool) or not isinstance(held_out, int) or not 0 <= held_out <= 10000:
+        raise ConfigError(f"held_out: must be a whole number from 0 to 10000, got {held_out!r}")
     if spec.config.controller != "fofpid":
         raise ConfigError(
             f"controller: the report compares the FOFPID with the paper; the study's config "
@@ -157,7 +164,7 @@ def write_report(
     shutil.rmtree(stage, ignore_errors=True)  # what a killed report left
     stage.mkdir(parents=True)
     try:
-        rep, written = _render(spec, outcome, stage, pmap)
+        rep, written = _render(spec, outcome, stage, pmap, held_out)
         rel = [p.relative_to(stage) for p in written]
         with _sigint_deferred():
             for r in rel:
@@ -185,9 +192,11 @@ def _render(
     outcome: StudyOutcome,
     out: Path,
     pmap: Optional[Callable[..., Iterable[Any]]],
+    held_out: int = 0,
 ) -> Tuple[Report, List[Path]]:
     """The report written into ``out`` (the stage): it and every file written."""
     from .families import families_sentence, families_table
+    from .survival import held_out_job, held_out_sentence, held_out_table
     from .verdict import compared_ate, sentences, summary_table, verdict_data
 
     out = Path(out)
@@ -223,6 +232,17 @@ def _render(
     jobs.append(("learning", fig_paths["learning"], results, spec.evaluations, _fitness_label(cfg)))
     jobs.append(("contours", fig_paths["contours"], cfg.contour_variant))
     pending = [_draw(jobs, pmap)]
+    # Each best on the held-out plants, on the workers beside the figures.
+    survive_jobs = [
+        (display_name(a), list(map(float, r.best)), cfg.to_toml(), held_out, list(spec.contours))
+        for a, r in best_run.items()
+    ]
+    survive: Any = None
+    if held_out:
+        if pmap is not None and hasattr(pmap, "submit"):
+            survive = pmap.submit(held_out_job, survive_jobs)
+        else:
+            survive = [held_out_job(j) for j in survive_jobs]
     try:
         fr = friedman(results)
         tables = study_tables(spec, results, best, fr, configs)
@@ -241,15 +261,19 @@ def _render(
         for p in pending:
             if p is not None:
                 p.result()
+        if survive is not None and not isinstance(survive, list):
+            survive = survive.result()
     except BaseException:
         # Ctrl-C or a failure here: drop the figures not yet drawn.
-        for p in pending:
-            if p is not None:
+        for p in pending + ([survive] if survive is not None else []):
+            if p is not None and not isinstance(p, list):
                 p.cancel()
         raise
     tables["margins"] = margins_table({a: e.coefficients() for a, e in exports.items()})
     if len(spec.laws) > 1:
         tables["families"] = families_table(outcome.results, spec.contours, cfg)
+    if survive:
+        tables["held_out"] = held_out_table(survive)
     for name, df in tables.items():
         _write(tabs / f"{name}.csv", df.write_csv())
         _write(tabs / f"{name}.md", to_markdown(df) + "\n")
@@ -258,6 +282,8 @@ def _render(
     said = sentences(tables["summary"], cfg, seeds, _objective_text(cfg), spec.evaluations)
     if "families" in tables:
         said.append(families_sentence(tables["families"]))
+    if "held_out" in tables:
+        said.append(held_out_sentence(tables["held_out"]))
 
     meta = {
         "algorithms": list(spec.algorithms),
@@ -576,6 +602,28 @@ def _document(
                     "(docs/diagnostics.md).",
                 ),
             ],
+        ),
+        *(
+            [
+                (
+                    "Which gains survive",
+                    [
+                        (
+                            "table",
+                            "held_out",
+                            tables["held_out"],
+                            "Each algorithm's best gains on a held-out set of perturbed plants "
+                            "(each of the five models' gain and poles scaled by a factor drawn "
+                            "within 20 %, seed 0; docs/robustness.md), on every contour: the "
+                            "mean, 95th percentile and worst ATE (µm), the largest sync error "
+                            "(µm), the worst axis's RMS du (V/sample), and how many of the runs "
+                            "diverged or chattered. The tables above are on the nominal plant.",
+                        )
+                    ],
+                )
+            ]
+            if "held_out" in tables
+            else []
         ),
         *(
             [
