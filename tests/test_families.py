@@ -218,3 +218,13 @@ def test_reproduce_held_out_shows_which_gains_survive(tmp_path, capsys):
     assert not (plain / "tables" / "held_out.csv").exists()
     assert main([*args, "--held-out", "-1", "--out", str(tmp_path / "x")]) == 2
     assert "--held-out: must be from 0 to 10000" in capsys.readouterr().err
+
+
+def test_the_loops_figure_draws_each_controllers_return_ratios(tmp_path):
+    pytest.importorskip("matplotlib")
+    from gantry_rs.report import figures
+
+    p, cfg = g.paper_case("GWO")
+    path = tmp_path / "loops.png"
+    figures.fig_loops(path, {"GWO": (list(p.to_vector()), cfg.to_toml())})
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000

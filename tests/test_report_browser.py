@@ -80,7 +80,7 @@ def test_report_renders_at_1280_px(report, tmp_path):
     assert m, r.stderr[-2000:]
     seen = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert seen["width"] == 1280
-    assert seen["images"] == 3 + 4 and seen["decoded"] == seen["images"], seen
+    assert seen["images"] == 4 + 4 and seen["decoded"] == seen["images"], seen
     assert seen["scrollWidth"] <= seen["width"], seen
     assert seen["wide"] == [], seen
 

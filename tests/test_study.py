@@ -325,6 +325,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
         "figures/summary.png",
         "tables/summary.csv",
         "figures/fig09_learning_curves.png",
+        "figures/loops.png",
         "tables/table4_gains.csv",
         "tables/table5_metrics.csv",
         "tables/published_gains.csv",
@@ -429,7 +430,7 @@ def test_reproduce_quick_end_to_end(tmp_path, capsys):
     assert runs["evaluations"].to_list() == [110] * 8, "equal budgets, IWO included"
     parser = _Images()
     parser.feed((out / "report.html").read_text())
-    assert len(parser.srcs) == 3 + 4  # summary, learning, contours; one per contour
+    assert len(parser.srcs) == 4 + 4  # summary, loops, learning, contours; one per contour
     assert all(s.startswith("data:image/png;base64,") for s in parser.srcs)
     meta = json.loads((out / "study.json").read_text())
     assert meta["evaluation budget per run"] == 110

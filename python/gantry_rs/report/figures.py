@@ -571,3 +571,59 @@ def fig_summary(path: Path, rows: Sequence[Dict], ate_label: str) -> None:
     fig.subplots_adjust(left=0.08, right=0.99, bottom=0.2, top=0.9, wspace=0.25)
     save_png(fig, path, 80)
     plt.close(fig)
+
+
+def fig_loops(path: Path, entries: Dict[str, Tuple[Sequence[float], str]]) -> None:
+    """Each algorithm's best gains as linearised loops (``loop_response``):
+    the Bode magnitude and the Nyquist plot of the X loop and the Y
+    master's. ``entries``: ``{algorithm: (vector, config as TOML)}``."""
+    from ..config import SimConfig
+    from ..diagnostics import loop_response
+
+    plt = _plt()
+    fig, axs = plt.subplots(2, 2, figsize=(10, 7))
+    # Per loop, the algorithms whose curve never enters the Nyquist window.
+    outside: Dict[int, list] = {0: [], 1: []}
+    for k, (alg, (v, toml)) in enumerate(entries.items()):
+        cfg = SimConfig.from_toml(toml)
+        r = loop_response(list(v), cfg)
+        hz = r["w"] / (2 * np.pi)
+        for col, loop in enumerate(("x", "ym")):
+            L = r[loop]
+            colour = f"C{k}"
+            axs[0, col].semilogx(hz, 20 * np.log10(np.abs(L)), color=colour, lw=1, label=alg)
+            axs[1, col].plot(L.real, L.imag, color=colour, lw=1, label=alg)
+            inside = (L.real > -4) & (L.real < 2) & (np.abs(L.imag) < 3)
+            if not inside.any():
+                outside[col].append(f"{alg}: |L| >= {np.abs(L).min():.0f}")
+    for col, loop in enumerate(("X", "Y master")):
+        if outside[col]:
+            axs[1, col].text(
+                0.03,
+                0.97,
+                "outside this window at every frequency:\n" + "\n".join(outside[col]),
+                transform=axs[1, col].transAxes,
+                va="top",
+                fontsize=8,
+            )
+        top, bottom = axs[0, col], axs[1, col]
+        top.axhline(0.0, color="0.3", lw=0.8)
+        top.set_title(f"{loop} loop: |L| (return ratio)", fontsize=10, **_TOP)
+        top.set_xlabel("frequency (Hz)", fontsize=9)
+        top.set_ylabel("|L| (dB)", fontsize=9)
+        bottom.plot([-1], [0], "k+", ms=10, mew=1.5)
+        circle = np.exp(1j * np.linspace(0, 2 * np.pi, 200))
+        bottom.plot(circle.real, circle.imag, color="0.6", lw=0.6, ls="--")
+        bottom.set_xlim(-4, 2)
+        bottom.set_ylim(-3, 3)
+        bottom.set_aspect("equal")
+        bottom.set_title(f"{loop} loop: Nyquist near -1 (+), unit circle dashed", fontsize=10)
+        bottom.set_xlabel("Re L", fontsize=9)
+        bottom.set_ylabel("Im L", fontsize=9)
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3, which="both")
+            ax.tick_params(labelsize=8)
+    axs[0, 0].legend(fontsize=8, frameon=False)
+    fig.tight_layout()
+    save_png(fig, path, 80)
+    plt.close(fig)

@@ -62,6 +62,7 @@ _FIGURES: Dict[str, Callable[..., None]] = {
     "learning": figures.fig_learning,
     "compare": _compare,
     "summary": figures.fig_summary,
+    "loops": figures.fig_loops,
 }
 
 
@@ -226,6 +227,10 @@ def _render(
     for name in spec.contours:
         path = fig_paths[f"compare_{name}"] = figs / f"tracking_{name}.png"
         jobs.append(("compare", path, name, {a: (best[a], configs[a]) for a in best}))
+    fig_paths["loops"] = figs / "loops.png"
+    toml = cfg.to_toml()
+    loop_entries = {display_name(a): (list(map(float, r.best)), toml) for a, r in best_run.items()}
+    jobs.append(("loops", fig_paths["loops"], loop_entries))
     fig_paths["learning"] = figs / "fig09_learning_curves.png"
     fig_paths["contours"] = figs / "fig08_contours.png"
     seeds = len({r.seed for r in results})
@@ -234,7 +239,7 @@ def _render(
     pending = [_draw(jobs, pmap)]
     # Each best on the held-out plants, on the workers beside the figures.
     survive_jobs = [
-        (display_name(a), list(map(float, r.best)), cfg.to_toml(), held_out, list(spec.contours))
+        (display_name(a), list(map(float, r.best)), toml, held_out, list(spec.contours))
         for a, r in best_run.items()
     ]
     survive: Any = None
@@ -600,6 +605,15 @@ def _document(
                     "stable. A Y loop with no crossover has |L| > 1 up to Nyquist: unstable as "
                     "a linear loop, held in a limit cycle by saturation, which is the chatter "
                     "(docs/diagnostics.md).",
+                ),
+                (
+                    "figure",
+                    figs["loops"],
+                    "The same loops' return ratios (gantry_rs.loop_response): the Bode "
+                    "magnitude and the Nyquist plot of the X loop and the Y master's, each "
+                    "algorithm's best gains. A magnitude above 0 dB up to the right edge "
+                    "(Nyquist) is a loop with no gain crossover; a Nyquist curve close to "
+                    "-1 is a small margin.",
                 ),
             ],
         ),
