@@ -586,7 +586,10 @@ def fig_loops(path: Path, entries: Dict[str, Tuple[Sequence[float], str]]) -> No
     outside: Dict[int, list] = {0: [], 1: []}
     for k, (alg, (v, toml)) in enumerate(entries.items()):
         cfg = SimConfig.from_toml(toml)
-        r = loop_response(list(v), cfg)
+        # 400 log-spaced frequencies up to just below Nyquist draw as smooth
+        # a curve as 2000, in a fifth of the time.
+        w = np.geomspace(0.1, 0.999 * np.pi / cfg.ts, 400)
+        r = loop_response(list(v), cfg, w)
         hz = r["w"] / (2 * np.pi)
         for col, loop in enumerate(("x", "ym")):
             L = r[loop]
@@ -624,6 +627,6 @@ def fig_loops(path: Path, entries: Dict[str, Tuple[Sequence[float], str]]) -> No
             ax.grid(alpha=0.3, which="both")
             ax.tick_params(labelsize=8)
     axs[0, 0].legend(fontsize=8, frameon=False)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, bottom=0.07, top=0.95, wspace=0.25, hspace=0.3)
     save_png(fig, path, 80)
     plt.close(fig)

@@ -411,11 +411,21 @@ class LocalPool:
         # terminate_workers() for this; earlier ones keep them here).
         procs = list((getattr(executor, "_processes", None) or {}).values())
         executor.shutdown(wait=False, cancel_futures=True)
+        # A worker the executor started meanwhile is stopped too.
+        procs += [
+            p for p in (getattr(executor, "_processes", None) or {}).values() if p not in procs
+        ]
         for p in procs:
             if p.is_alive():
                 p.terminate()
         for p in procs:
             p.join(5.0)
+        # One still there after 5 s (a loaded machine, a worker not yet
+        # through its start) is killed: it holds nothing of the study's.
+        for p in procs:
+            if p.is_alive():
+                p.kill()
+                p.join(5.0)
 
     def close(self, wait: bool = True) -> None:
         """Shut the pool down: with ``wait``, once the work submitted has

@@ -454,6 +454,12 @@ impl<const L: usize> ControllerLanes<L> {
         self.aw.iter().any(|&a| a != 0.0)
     }
 
+    /// Whether the lanes run the fuzzy controller (their loop runs
+    /// [`ControllerLanes::step_with`] with `FUZZY` so).
+    pub fn fuzzy(&self) -> bool {
+        self.fuzzy
+    }
+
     /// One sample of every lane; `branch_free` as in [`FracLanes::step`].
     /// Without anti-windup (on no lane).
     #[inline(always)]
@@ -463,18 +469,25 @@ impl<const L: usize> ControllerLanes<L> {
         st: &mut ControllerLanesState<L>,
         e: [f64; L],
     ) -> [f64; L] {
-        self.step_with::<false>(branch_free, st, e)
+        if self.fuzzy {
+            self.step_with::<false, true>(branch_free, st, e)
+        } else {
+            self.step_with::<false, false>(branch_free, st, e)
+        }
     }
 
     /// [`ControllerLanes::step`], with the back-calculation of each lane
-    /// whose coefficient is not 0 when `AW`.
+    /// whose coefficient is not 0 when `AW`; `FUZZY` must be
+    /// [`ControllerLanes::fuzzy`] (a constant, so that the fuzzy laws' loop
+    /// has no branch for the linear ones: it cost a sixth of its speed).
     #[inline(always)]
-    pub fn step_with<const AW: bool>(
+    pub fn step_with<const AW: bool, const FUZZY: bool>(
         &self,
         branch_free: bool,
         st: &mut ControllerLanesState<L>,
         e: [f64; L],
     ) -> [f64; L] {
+        debug_assert_eq!(FUZZY, self.fuzzy);
         let de = self.d.step(branch_free, &mut st.d, e);
         let mut en = [0.0; L];
         let mut den = [0.0; L];
@@ -482,26 +495,25 @@ impl<const L: usize> ControllerLanes<L> {
             en[l] = self.ke_n[l] * e[l];
             den[l] = self.kde_n[l] * de[l];
         }
-        // The integral's input: c itself, or a linear law's `ki_n e`.
-        let (c, ii) = if self.fuzzy {
-            let c = self.flc.eval_lanes(&en, &den);
-            (c, c)
+        // The integral's input `ci`: c itself, or a linear law's `ki_n e`.
+        let mut c = en;
+        let mut ci;
+        if FUZZY {
+            c = self.flc.eval_lanes(&en, &den);
+            ci = c;
         } else {
-            let mut c = [0.0; L];
-            let mut ii = [0.0; L];
+            ci = [0.0; L];
             for l in 0..L {
                 c[l] = en[l] + den[l];
-                ii[l] = self.ki_n[l] * e[l];
+                ci[l] = self.ki_n[l] * e[l];
             }
-            (c, ii)
-        };
-        let mut ci = ii;
+        }
         if AW {
             for l in 0..L {
                 // A lane without anti-windup keeps its input itself (not
                 // x + 0 y).
-                let with = ii[l] + self.aw[l] * st.excess[l];
-                ci[l] = choose(branch_free, mask(self.aw[l] != 0.0), with, ii[l]);
+                let with = ci[l] + self.aw[l] * st.excess[l];
+                ci[l] = choose(branch_free, mask(self.aw[l] != 0.0), with, ci[l]);
             }
         }
         let ic = self.i.step(branch_free, &mut st.i, ci);
@@ -568,7 +580,7 @@ mod tests {
                     }
                 });
                 let u = if aw {
-                    lanes.step_with::<true>(branch_free, &mut st, e)
+                    lanes.step_with::<true, true>(branch_free, &mut st, e)
                 } else {
                     lanes.step(branch_free, &mut st, e)
                 };

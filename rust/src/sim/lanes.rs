@@ -184,27 +184,34 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         // reference; lanes on several gather theirs.
         // Realism runs its own copy (gathering, as lanes on several contours
         // do), so that the loop without it is not slowed by its tests.
+        // The linear laws (no fuzzy controller) run one copy, the gathering
+        // one with the realism tests, which holds every case.
         let one = scs.iter().all(|s| std::ptr::eq(*s, scs[0]));
         let real = self.realism.is_on() || self.bank.anti_windup();
+        let fuzzy = self.bank.fuzzy();
         #[cfg(target_arch = "x86_64")]
         if self.isa == Isa::Avx2 && Isa::Avx2.available() {
             // SAFETY: the CPU reports AVX2.
             return unsafe {
-                if real {
-                    self.run_avx2::<ALL_METRICS, false, CUT, true>(scs, cut)
+                if !fuzzy {
+                    self.run_avx2::<ALL_METRICS, false, CUT, true, false>(scs, cut)
+                } else if real {
+                    self.run_avx2::<ALL_METRICS, false, CUT, true, true>(scs, cut)
                 } else if one {
-                    self.run_avx2::<ALL_METRICS, true, CUT, false>(scs, cut)
+                    self.run_avx2::<ALL_METRICS, true, CUT, false, true>(scs, cut)
                 } else {
-                    self.run_avx2::<ALL_METRICS, false, CUT, false>(scs, cut)
+                    self.run_avx2::<ALL_METRICS, false, CUT, false, true>(scs, cut)
                 }
             };
         }
-        if real {
-            self.run_baseline::<ALL_METRICS, false, CUT, true>(scs, cut)
+        if !fuzzy {
+            self.run_baseline::<ALL_METRICS, false, CUT, true, false>(scs, cut)
+        } else if real {
+            self.run_baseline::<ALL_METRICS, false, CUT, true, true>(scs, cut)
         } else if one {
-            self.run_baseline::<ALL_METRICS, true, CUT, false>(scs, cut)
+            self.run_baseline::<ALL_METRICS, true, CUT, false, true>(scs, cut)
         } else {
-            self.run_baseline::<ALL_METRICS, false, CUT, false>(scs, cut)
+            self.run_baseline::<ALL_METRICS, false, CUT, false, true>(scs, cut)
         }
     }
 
@@ -217,12 +224,13 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         const ONE_CONTOUR: bool,
         const CUT: bool,
         const REAL: bool,
+        const FUZZY: bool,
     >(
         &self,
         scs: [&Scenario; C],
         cut: Option<&Cut<C>>,
     ) -> ([Metrics; C], [Option<usize>; C]) {
-        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT, REAL>(scs, cut)
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT, REAL, FUZZY>(scs, cut)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -234,12 +242,13 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         const ONE_CONTOUR: bool,
         const CUT: bool,
         const REAL: bool,
+        const FUZZY: bool,
     >(
         &self,
         scs: [&Scenario; C],
         cut: Option<&Cut<C>>,
     ) -> ([Metrics; C], [Option<usize>; C]) {
-        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT, REAL>(scs, cut)
+        self.run_loop::<ALL_METRICS, ONE_CONTOUR, CUT, REAL, FUZZY>(scs, cut)
     }
 
     /// The loop; with `ONE_CONTOUR` every lane is on `scs[0]`; with `CUT`
@@ -253,6 +262,7 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
         const ONE_CONTOUR: bool,
         const CUT: bool,
         const REAL: bool,
+        const FUZZY: bool,
     >(
         &self,
         scs: [&Scenario; C],
@@ -366,9 +376,9 @@ impl<const N: usize, const C: usize, const B: usize> Lanes<N, C, B> {
                 e[2 * C + l] = s[l].in_s;
             }
             let u = if REAL {
-                self.bank.step_with::<true>(branch_free, &mut bs, e)
+                self.bank.step_with::<true, FUZZY>(branch_free, &mut bs, e)
             } else {
-                self.bank.step(branch_free, &mut bs, e)
+                self.bank.step_with::<false, FUZZY>(branch_free, &mut bs, e)
             };
             let ux: [f64; C] = std::array::from_fn(|l| u[l]);
             let um: [f64; C] = std::array::from_fn(|l| u[C + l]);
