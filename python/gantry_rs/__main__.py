@@ -580,7 +580,7 @@ def _main(argv: List[str]) -> int:
         metavar="N",
         help="run each algorithm's best on N held-out perturbed plants (gain and poles within "
         "20 %%, seed 0) and add the report's 'Which gains survive' section (default 0: off; "
-        "about 2 s per algorithm at N = 20)",
+        "a few seconds per algorithm at N = 20)",
     )
     r.add_argument(
         "--controllers",

@@ -133,7 +133,7 @@ def write_report(
 
     ``held_out``: run each algorithm's best on that many held-out perturbed
     plants (the "Which gains survive" section; 0, the default, leaves it
-    out: about 2 s of simulation per algorithm and 20 plants).
+    out: a few seconds of simulation per algorithm at 20 plants).
 
     The report opens with its answer (who won, the tuned results and the
     paper's own gains against Table 5 as ratios, a chart), then a contents
