@@ -22,10 +22,18 @@ import polars as pl
 
 from . import _core
 from ._core import ConfigError, ParamsError
-from .config import Objective, SimConfig, _check_finite, check_threads, resolve_config
+from .config import (
+    Objective,
+    Plant,
+    PlantSet,
+    SimConfig,
+    _check_finite,
+    check_threads,
+    resolve_config,
+)
 from .contours import CONTOUR_NAMES, Nurbs
 from .params import _SCALE_ENTRIES, LAW_GAINS, Params, float_array
-from .results import _contours, evaluate, fitness
+from .results import _contours, _params_vector, evaluate, fitness
 
 __all__ = [
     "Progress",
@@ -243,8 +251,6 @@ def law_gains(v: Any, cfg: SimConfig) -> Any:
     it: a :class:`Params` under the FOFPID, the checked vector otherwise."""
     if cfg.controller == "fofpid":
         return Params.from_vector(v, check_bounds=False)
-    from .results import _params_vector
-
     return _params_vector(v, cfg).copy()
 
 
@@ -613,8 +619,6 @@ def with_plants(cfg: SimConfig, plants: Any) -> SimConfig:
     """``cfg`` with its plant set replaced by ``plants``: a
     :class:`PlantSet` (or its dict), a list of plants (their mean, without
     the config's own), or None (``cfg`` unchanged)."""
-    from .config import Plant, PlantSet
-
     if plants is None:
         return cfg
     if isinstance(plants, PlantSet):
@@ -876,8 +880,6 @@ def tune_robust(
     ``progress``: a progress bar on stderr, as :func:`tune`'s (on a
     terminal by default).
     """
-    from .config import Plant, PlantSet
-
     cfg = resolve_config(config)
     if aggregate not in AGGREGATES:
         raise ConfigError(f"aggregate: must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")

@@ -95,14 +95,8 @@ def families_table(
                     "chattering": sum(x["chatter"] for x in m),
                 }
             )
-    floats = (
-        "fitness_median",
-        "fitness_ratio",
-        "ranksum_p",
-        "ate_compared",
-        "max_sync",
-        "du_rms_worst",
-    )
+    # Every column but the counts is a float (a null one too).
+    floats = [c for c in FAMILY_COLUMNS if c not in ("runs", "chattering")]
     return pl.DataFrame(rows, schema_overrides={c: pl.Float64 for c in floats})
 
 

@@ -197,7 +197,7 @@ def _render(
 ) -> Tuple[Report, List[Path]]:
     """The report written into ``out`` (the stage): it and every file written."""
     from .families import families_sentence, families_table
-    from .survival import held_out_job, held_out_sentence, held_out_table
+    from .survival import held_out_job, held_out_sentence
     from .verdict import compared_ate, sentences, summary_table, verdict_data
 
     out = Path(out)
@@ -278,7 +278,7 @@ def _render(
     if len(spec.laws) > 1:
         tables["families"] = families_table(outcome.results, spec.contours, cfg)
     if survive:
-        tables["held_out"] = held_out_table(survive)
+        tables["held_out"] = pl.DataFrame(survive)
     for name, df in tables.items():
         _write(tabs / f"{name}.csv", df.write_csv())
         _write(tabs / f"{name}.md", to_markdown(df) + "\n")

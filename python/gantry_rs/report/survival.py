@@ -28,11 +28,6 @@ def held_out_job(job: Tuple[str, List[float], str, int, Sequence[str]]) -> Dict[
     return {"algorithm": alg, **r.summary.row(0, named=True)}
 
 
-def held_out_table(rows: List[Dict[str, Any]]) -> pl.DataFrame:
-    """The rows as a table, in the order given."""
-    return pl.DataFrame(rows)
-
-
 def held_out_sentence(df: pl.DataFrame) -> str:
     """The verdict's sentence: how the best controllers fare off the
     nominal plant."""
