@@ -8,6 +8,7 @@ use gantry_rs::metrics::{divergence_penalty, Sums, PENALTY_FLOOR};
 use gantry_rs::objective::{Objective, ObjectiveKind};
 use gantry_rs::optim::functions::{Function, Shifted};
 use gantry_rs::optim::{build, Algorithm, Bounds, Budget, Optimizer, Problem, Run, Settings};
+use gantry_rs::plantset::{Aggregate, PlantSetConfig};
 use gantry_rs::sim::lanes::CUT_EVERY;
 use gantry_rs::sim::Fitness;
 use gantry_rs::tuning::GantryProblem;
@@ -328,5 +329,163 @@ fn a_user_objective_gives_the_same_search_evaluated_whole() {
             work, abandoned as f64,
             "{a:?}: a whole evaluation is all its work"
         );
+    }
+}
+
+/// Plant sets of every aggregate: the nominal plant and draws around it
+/// (one set without the nominal plant).
+fn plant_sets() -> Vec<PlantSetConfig> {
+    let set = |aggregate, cvar_level, perturbed, nominal| PlantSetConfig {
+        aggregate,
+        cvar_level,
+        perturbed,
+        nominal,
+        gain_spread: 0.3,
+        pole_spread: 0.3,
+        seed: 5,
+        ..PlantSetConfig::default()
+    };
+    vec![
+        set(Aggregate::Mean, 0.0, 3, true),
+        set(Aggregate::Worst, 0.0, 3, true),
+        set(Aggregate::Cvar, 0.5, 4, false),
+        set(Aggregate::Cvar, 0.0, 2, true),
+    ]
+}
+
+#[test]
+fn on_a_plant_set_rows_within_their_limits_keep_their_bits_and_stopped_rows_reach_them() {
+    let mut r = Lcg(17);
+    let mut seen = [0usize; 3];
+    for (i, set) in plant_sets().into_iter().enumerate() {
+        let objective = objectives()[i % 3];
+        let cfg = Config {
+            objective,
+            plant_set: set.clone(),
+            ..short(Sync::CrossCoupled, 225_000.0)
+        };
+        let sim = Simulator::new(&cfg).unwrap();
+        assert!(sim.plants.len() > 1);
+        let scs = sim.scenarios(&["star", "circle", "bow"]).unwrap();
+        let rows = 21;
+        let pop = population(&mut r, rows);
+        let plain: Vec<f64> = sim
+            .fitness_batch(&pop, 18, &scs)
+            .into_iter()
+            .map(|v| v.unwrap())
+            .collect();
+        // Half the rows' limits spread over the values, half near their
+        // own (where a bound taken member by member would stop too soon).
+        let mut limits = spread_limits(&plain, &mut r);
+        for (row, l) in limits.iter_mut().enumerate().skip(1) {
+            if row % 2 == 0 {
+                *l = plain[row] * (0.7 + 0.4 * r.next());
+            }
+        }
+        limits[0] = f64::INFINITY;
+        let within = sim.fitness_batch_within(&pop, 18, &scs, &limits);
+        for (row, w) in within.iter().enumerate() {
+            match *w.as_ref().unwrap() {
+                Fitness::Value(v) => {
+                    assert_eq!(v.to_bits(), plain[row].to_bits(), "{set:?} row {row}");
+                    seen[if v < limits[row] { 0 } else { 1 }] += 1;
+                }
+                Fitness::Abandoned(work) => {
+                    assert!(
+                        plain[row] >= limits[row],
+                        "{set:?} row {row}: {} < {}",
+                        plain[row],
+                        limits[row]
+                    );
+                    assert!(work > 0.0 && work < 1.0, "row {row}: work {work}");
+                    seen[2] += 1;
+                }
+            }
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let one = pool.install(|| sim.fitness_batch_within(&pop, 18, &scs, &limits));
+        assert_eq!(format!("{one:?}"), format!("{within:?}"), "{set:?}");
+    }
+    assert!(seen.iter().all(|&n| n > 0), "vacuous: {seen:?}");
+}
+
+#[test]
+fn limits_at_zero_at_the_value_and_just_above_it_on_a_plant_set() {
+    // The worst case over the nominal plant and two draws: a limit of 0
+    // stops each row at the first check of its first member, and a limit
+    // just above the row's final value never stops it.
+    let cfg = Config {
+        plant_set: plant_sets()[1].clone(),
+        ..short(Sync::CrossCoupled, 225_000.0)
+    };
+    let sim = Simulator::new(&cfg).unwrap();
+    let scs = sim.scenarios(&["star", "circle"]).unwrap();
+    let pop = population(&mut Lcg(2), 6);
+    let plain: Vec<f64> = sim
+        .fitness_batch(&pop, 18, &scs)
+        .into_iter()
+        .map(|v| v.unwrap())
+        .collect();
+    let total: usize = scs.iter().map(|s| s.n()).sum::<usize>() * sim.plants.len();
+    let zero = sim.fitness_batch_within(&pop, 18, &scs, &[0.0; 6]);
+    for w in &zero {
+        assert_eq!(
+            w.as_ref().unwrap(),
+            &Fitness::Abandoned(CUT_EVERY as f64 / total as f64)
+        );
+    }
+    let above: Vec<f64> = plain.iter().map(|v| v.next_up()).collect();
+    for (w, v) in sim
+        .fitness_batch_within(&pop, 18, &scs, &above)
+        .iter()
+        .zip(&plain)
+    {
+        assert_eq!(w.as_ref().unwrap(), &Fitness::Value(*v));
+    }
+    // At the value itself the row is stopped, or run to its end at its
+    // limit: never given a value below it.
+    for (w, v) in sim
+        .fitness_batch_within(&pop, 18, &scs, &plain)
+        .iter()
+        .zip(&plain)
+    {
+        match w.as_ref().unwrap() {
+            Fitness::Value(x) => assert_eq!(x, v),
+            Fitness::Abandoned(work) => assert!(*work <= 1.0),
+        }
+    }
+}
+
+#[test]
+fn tuning_on_a_plant_set_with_and_without_abandoning_is_the_same_search() {
+    for (i, set) in plant_sets().into_iter().enumerate() {
+        let a = [
+            Algorithm::Pso,
+            Algorithm::Gwo,
+            Algorithm::De,
+            Algorithm::Iwo,
+        ][i];
+        let cfg = Config {
+            objective: objectives()[i % 3],
+            plant_set: set.clone(),
+            ..short(Sync::CrossCoupled, 225_000.0)
+        };
+        let p = GantryProblem::named(&cfg, &["star", "circle"]).unwrap();
+        let budget = Budget::evaluations(110);
+        let off = tune_run(&p, a, false, budget.clone());
+        let on = tune_run(&p, a, true, budget);
+        assert_eq!(off.best(), on.best(), "{a:?} {set:?}");
+        assert_eq!(
+            history_without_means(&off),
+            history_without_means(&on),
+            "{a:?} {set:?}"
+        );
+        let abandoned: usize = on.history.iter().map(|r| r.abandoned).sum();
+        let work: f64 = on.history.iter().map(|r| r.abandoned_work).sum();
+        assert!(abandoned > 0, "{a:?} {set:?}: nothing abandoned");
+        assert!(work < abandoned as f64, "{a:?}: nothing stopped early");
     }
 }

@@ -104,3 +104,23 @@ def test_run_directories_record_the_setting(tmp_path):
 def test_the_setting_must_be_a_bool(bad):
     with pytest.raises(ConfigError, match="early_abandoning"):
         g.tune("pso", contours=["star"], config=SHORT, iterations=1, early_abandoning=bad)
+
+
+@pytest.mark.parametrize(
+    "plants",
+    [
+        g.PlantSet(perturbed=3, seed=2),
+        g.PlantSet(perturbed=3, seed=2, aggregate="worst"),
+        g.PlantSet(perturbed=4, seed=2, aggregate="cvar", cvar_level=0.5),
+    ],
+)
+def test_on_a_plant_set_on_and_off_give_the_same_search(plants):
+    off = _tune("gwo", False, plants=plants)
+    on = _tune("gwo", True, plants=plants)
+    np.testing.assert_array_equal(off.x, on.x)
+    assert off.fitness == on.fitness
+    cols = ["iteration", "evaluations", "best"]
+    assert off.history.select(cols).equals(on.history.select(cols))
+    assert off.history["abandoned"].sum() == 0
+    assert on.history["abandoned"].sum() > 0
+    assert on.history["abandoned_work"].sum() < on.history["abandoned"].sum()

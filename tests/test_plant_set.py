@@ -40,10 +40,11 @@ def _combine(how, level, f):
     if how == "worst":
         return max(f)
     m = min(max(len(f) - math.floor(level * len(f)), 1), len(f))
-    keep = sorted(range(len(f)), key=lambda i: (-f[i], i))[:m]
+    if m == len(f):
+        return _combine("mean", 0.0, f)
     total = 0.0
-    for i in sorted(keep):
-        total += f[i]
+    for v in sorted(f, reverse=True)[:m]:
+        total += v
     return total / m
 
 

@@ -479,7 +479,8 @@ def tune(
         member's fitness (eq. 29 on that plant) combined by the set's
         aggregate; ``result.metrics`` stay on the config's plant. Works with
         ``tune_kc``, ``tune_scales`` and ``checkpoint`` (the set is part of
-        the run's config.toml); early abandoning is off on a plant set.
+        the run's config.toml); early abandoning works on a set too (a row
+        stops once the aggregate of its members' bounds reaches its limit).
     **settings : the algorithm's own settings (see :func:`algorithms`).
 
     Ctrl-C raises KeyboardInterrupt between iterations (after writing the

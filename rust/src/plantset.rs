@@ -30,9 +30,9 @@ pub enum Aggregate {
     /// The largest.
     Worst,
     /// The conditional value at risk at `cvar_level`: the mean of the
-    /// `K - floor(level K)` largest of the `K` (the members' order breaking
-    /// ties, summed in member order): the mean at level 0, the largest as
-    /// the level nears 1.
+    /// `K - floor(level K)` largest of the `K` (summed from the largest
+    /// down; all `K` are the mean, summed in member order): the mean at
+    /// level 0, the largest as the level nears 1.
     Cvar,
 }
 
@@ -184,39 +184,52 @@ impl PlantSetConfig {
 }
 
 /// `f` combined by `how` (CVaR at `level`); see [`Aggregate`].
+///
+/// Each aggregate is monotone in every member's value in IEEE arithmetic
+/// (raising one member never lowers the result), which makes a lower bound
+/// of each member's value a lower bound of the aggregate: what early
+/// abandoning on a set relies on. The mean sums in member order; CVaR
+/// below level `1/K` is that mean; above it CVaR sums its members from the
+/// largest down, since a sum over whichever members are largest, taken in
+/// member order, could round the other way.
 pub fn aggregate(how: Aggregate, level: f64, f: &[f64]) -> f64 {
     if f.is_empty() || f.iter().any(|v| v.is_nan()) {
         return f64::NAN;
     }
     let k = f.len();
-    let mean_of = |keep: &[bool], m: usize| {
+    let mean = || {
         let mut sum = 0.0;
-        for (v, &kept) in f.iter().zip(keep) {
-            if kept {
-                sum += v;
-            }
+        for v in f {
+            sum += v;
         }
-        sum / m as f64
+        sum / k as f64
     };
     match how {
-        Aggregate::Mean => mean_of(&vec![true; k], k),
+        Aggregate::Mean => mean(),
         Aggregate::Worst => f.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         Aggregate::Cvar => {
-            // K - floor(level K): ceil((1 - level) K) without the rounding
-            // of 1 - level (1 - 0.7 is 0.30000000000000004).
-            let m = k
-                .saturating_sub((level * k as f64).floor() as usize)
-                .clamp(1, k);
-            // The m largest, the earlier member first among equals.
-            let mut order: Vec<usize> = (0..k).collect();
-            order.sort_by(|&a, &b| f[b].total_cmp(&f[a]).then(a.cmp(&b)));
-            let mut keep = vec![false; k];
-            for &i in &order[..m] {
-                keep[i] = true;
+            let m = cvar_count(level, k);
+            if m == k {
+                return mean();
             }
-            mean_of(&keep, m)
+            // The m largest, from the largest down.
+            let mut sorted = f.to_vec();
+            sorted.sort_by(|a, b| b.total_cmp(a));
+            let mut sum = 0.0;
+            for v in &sorted[..m] {
+                sum += v;
+            }
+            sum / m as f64
         }
     }
+}
+
+/// How many of `k` members CVaR at `level` keeps: `K - floor(level K)`,
+/// which is `ceil((1 - level) K)` without the rounding of `1 - level`
+/// (`1 - 0.7` is 0.30000000000000004).
+pub fn cvar_count(level: f64, k: usize) -> usize {
+    k.saturating_sub((level * k as f64).floor() as usize)
+        .clamp(1, k.max(1))
 }
 
 /// The most plants one set holds.
@@ -298,11 +311,14 @@ mod tests {
         );
         assert_eq!(aggregate(Aggregate::Worst, 0.0, &f), 9.5);
         assert_eq!(aggregate(Aggregate::Cvar, 0.99, &f), 9.5);
-        // ceil(0.5 * 7) = 4 largest: 9.5, 9.5, 7, 3.
+        // ceil(0.5 * 7) = 4 largest, from the largest down: 9.5, 9.5, 7, 3.
         assert_eq!(
             aggregate(Aggregate::Cvar, 0.5, &f),
-            (3.0 + 9.5 + 9.5 + 7.0) / 4.0
+            (9.5 + 9.5 + 7.0 + 3.0) / 4.0
         );
+        assert_eq!(cvar_count(0.7, 10), 3);
+        assert_eq!(cvar_count(0.0, 10), 10);
+        assert_eq!(cvar_count(0.95, 10), 1);
         assert!(aggregate(Aggregate::Worst, 0.0, &[1.0, f64::NAN]).is_nan());
         assert_eq!(
             aggregate(Aggregate::Worst, 0.0, &[1.0, f64::INFINITY]),
@@ -311,6 +327,37 @@ mod tests {
         let one = [4.5];
         for how in [Aggregate::Mean, Aggregate::Worst, Aggregate::Cvar] {
             assert_eq!(aggregate(how, 0.7, &one), 4.5);
+        }
+    }
+
+    #[test]
+    fn every_aggregate_is_monotone_in_each_member() {
+        // Raising members never lowers the aggregate, rounding included:
+        // the bound early abandoning takes on a set. Values of mixed
+        // magnitudes so that the order of a sum matters.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..20_000 {
+            let k = 1 + (next() * 9.0) as usize;
+            let v: Vec<f64> = (0..k)
+                .map(|_| next() * 10f64.powf(8.0 * next() - 4.0))
+                .collect();
+            let b: Vec<f64> = v
+                .iter()
+                .map(|&x| if next() < 0.5 { x * next() } else { x })
+                .collect();
+            let level = next();
+            for how in [Aggregate::Mean, Aggregate::Worst, Aggregate::Cvar] {
+                assert!(
+                    aggregate(how, level, &b) <= aggregate(how, level, &v),
+                    "{how:?} at {level}: {b:?} against {v:?}"
+                );
+            }
         }
     }
 

@@ -1436,7 +1436,7 @@ fn tune_gantry<'py>(
     let dim = problem.dim();
     let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec()).map_err(to_py)?;
     let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
-    run.set_early_abandoning(early_abandoning && problem.abandons());
+    run.set_early_abandoning(early_abandoning);
     let mut eval = |pop: &[f64], limits: Option<&[f64]>| -> Res<Scores> {
         Ok(py.detach(|| in_pool(&pool, || problem.score(pop, limits))))
     };

@@ -200,7 +200,7 @@ impl RunConfig {
             None,
         )?;
         let mut run = Run::new(opt, problem.dim(), self.budget());
-        run.set_early_abandoning(self.optimizer.early_abandoning && problem.abandons());
+        run.set_early_abandoning(self.optimizer.early_abandoning);
         Ok(run)
     }
 }
@@ -721,7 +721,7 @@ impl DiskRun {
         let config = dir.read_config()?;
         let mut run = dir.read_checkpoint(&config)?;
         let problem = config.problem()?;
-        run.set_early_abandoning(config.optimizer.early_abandoning && problem.abandons());
+        run.set_early_abandoning(config.optimizer.early_abandoning);
         let bounds = Bounds::new(problem.lower().to_vec(), problem.upper().to_vec())?;
         run.check(&bounds, &config.budget())?;
         if run.optimizer().settings() != config.settings {

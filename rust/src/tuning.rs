@@ -39,14 +39,6 @@ impl GantryProblem {
     }
 }
 
-impl GantryProblem {
-    /// Whether early abandoning applies: not on a plant set, whose rows
-    /// are evaluated whole (a run asked to abandon runs without it).
-    pub fn abandons(&self) -> bool {
-        self.sim.plants.is_empty()
-    }
-}
-
 impl Problem for GantryProblem {
     fn dim(&self) -> usize {
         self.lower.len()
@@ -101,7 +93,7 @@ pub fn tune(
 ) -> Result<Run> {
     let p = GantryProblem::named(cfg, contours)?;
     let mut run = start(&p, settings, budget, seed, None)?;
-    run.set_early_abandoning(p.abandons());
+    run.set_early_abandoning(true);
     while run.step(&p).is_some() {}
     Ok(run)
 }

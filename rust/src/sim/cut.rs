@@ -1,26 +1,40 @@
 //! The schedule of a population's fitness runs under early abandoning:
-//! each row runs its contours in order, and the threads take the next rows
-//! ready for a contour, a lane group at a time, as they become free.
+//! each row runs its members' contours in order (member by member, contour
+//! by contour), and the threads take the next rows ready for a contour, a
+//! lane group at a time (the lanes of a group on one member's plant), as
+//! they become free.
 //!
-//! A row's contour `j` runs with `prior`, the sum (in contour order) of its
-//! contours before `j`, so a lane can bound the row's fitness from below as
-//! it goes ([`Cut`](super::lanes::Cut)); after each contour the row's
-//! bound is the sum so far over the number of contours. A row stops at the
-//! first bound that reaches its limit. Which rows share a group, and in what
-//! order groups run, change only the speed: a lane's results depend on its
-//! own row alone, and so does every decision to stop it.
+//! A row's fitness is its members' values combined (the config's plant
+//! alone: that value), each member's value the mean of its contour terms.
+//! Every aggregate is monotone in each member's value
+//! ([`crate::plantset::aggregate`]), so the aggregate of lower bounds on the
+//! members' values bounds the row's fitness from below: a member done at its
+//! value, the member running at `(prior + contour bound) / count` (`prior`
+//! the sum of its contours before this one, as [`Cut`](super::lanes::Cut)
+//! takes it), the members to come at 0. A lane compares its member's bound
+//! with the job's `threshold`: the least member value at which the row's
+//! bound reaches its limit (the limit itself for one plant), so that the
+//! lane's test is the row's. A row stops at the first bound that reaches
+//! its limit. Which rows share a group, and in what order groups run,
+//! change only the speed: a lane's results depend on its own row alone, and
+//! so does every decision to stop it.
 
 use super::scenario::Scenario;
 use std::collections::VecDeque;
 use std::sync::{Condvar, Mutex, MutexGuard};
 
-/// One row's run on one of its contours.
+/// One row's run on one of its contours on one member's plant.
 #[derive(Debug, Clone, Copy)]
 pub struct Job {
     pub row: usize,
+    /// The member (0 for the config's plant alone).
+    pub member: usize,
     pub contour: usize,
-    /// The row's ITAE sum over its contours before this one.
+    /// The member's sum of contour terms before this contour.
     pub prior: f64,
+    /// The member value at and above which the row's fitness reaches its
+    /// limit (NaN: none does).
+    pub threshold: f64,
 }
 
 /// What a lane group returns: per lane, the contour ITAE (`None` if the lane
@@ -28,35 +42,49 @@ pub struct Job {
 pub type GroupResult<const C: usize> = ([Option<f64>; C], [usize; C]);
 
 struct State {
-    ready: VecDeque<Job>,
+    /// The jobs ready to run, per member.
+    ready: Vec<VecDeque<Job>>,
     /// Rows being run by some thread.
     running: usize,
+    /// Per row, its members' sums of contour terms (row-major).
     sums: Vec<f64>,
+    /// Per row, lower bounds on its members' values (row-major): a member
+    /// done at its value, the others at their sum so far over the count.
+    bounds: Vec<f64>,
     /// Fraction of its samples a stopped row ran.
     stopped: Vec<Option<f64>>,
     /// A thread panicked with a group in hand: the others stop taking work.
     failed: bool,
 }
 
-/// The rows to run, their limits and contours.
-pub struct Schedule<'a> {
+/// The rows to run, their limits, contours and members.
+pub struct Schedule<'a, A: Fn(&[f64]) -> f64> {
     scenarios: &'a [Scenario],
     limits: &'a [f64],
-    /// Samples before each contour, over a row's contours in order.
+    members: usize,
+    /// The row's fitness from its members' values.
+    aggregate: A,
+    /// Samples before each contour, over a member's contours in order.
     offset: Vec<usize>,
+    /// Samples over a member's contours.
     total: usize,
     state: Mutex<State>,
     changed: Condvar,
 }
 
-impl<'a> Schedule<'a> {
-    /// `rows` rows of which those in `fast` run; `limits[row]` per row.
+impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
+    /// `rows` rows of which those in `fast` run; `limits[row]` per row; each
+    /// row's fitness `aggregate` of its `members` values (`members` = 1 and
+    /// the value itself for the config's plant alone).
     pub fn new(
         fast: &[usize],
         rows: usize,
         scenarios: &'a [Scenario],
         limits: &'a [f64],
-    ) -> Schedule<'a> {
+        members: usize,
+        aggregate: A,
+    ) -> Schedule<'a, A> {
+        let members = members.max(1);
         let mut offset = Vec::with_capacity(scenarios.len());
         let mut total = 0;
         for sc in scenarios {
@@ -66,27 +94,74 @@ impl<'a> Schedule<'a> {
         // Tightest limits first: the likeliest to stop early.
         let mut order = fast.to_vec();
         order.sort_by(|&a, &b| limits[a].total_cmp(&limits[b]).then(a.cmp(&b)));
-        Schedule {
+        let mut ready = vec![VecDeque::new(); members];
+        let bounds = vec![0.0; rows * members];
+        let this = Schedule {
             scenarios,
             limits,
+            members,
+            aggregate,
             offset,
             total,
             state: Mutex::new(State {
-                ready: order
-                    .into_iter()
-                    .map(|row| Job {
-                        row,
-                        contour: 0,
-                        prior: 0.0,
-                    })
-                    .collect(),
+                ready: Vec::new(),
                 running: 0,
-                sums: vec![0.0; rows],
+                sums: vec![0.0; rows * members],
+                bounds,
                 stopped: vec![None; rows],
                 failed: false,
             }),
             changed: Condvar::new(),
+        };
+        {
+            let mut st = this.lock();
+            for row in order {
+                let threshold = this.threshold(row, 0, &st.bounds);
+                ready[0].push_back(Job {
+                    row,
+                    member: 0,
+                    contour: 0,
+                    prior: 0.0,
+                    threshold,
+                });
+            }
+            st.ready = ready;
         }
+        this
+    }
+
+    /// The least value of member `k` at which row `row`'s fitness bound,
+    /// its other members at `bounds`, reaches the row's limit; NaN if no
+    /// value does. The aggregate is monotone in member `k`, so a binary
+    /// search over the non-negative doubles (ordered as their bits) finds
+    /// it; one plant needs none: the threshold is the limit.
+    fn threshold(&self, row: usize, k: usize, bounds: &[f64]) -> f64 {
+        let limit = self.limits[row];
+        if self.members == 1 {
+            return limit;
+        }
+        let mut b = bounds[row * self.members..(row + 1) * self.members].to_vec();
+        let mut reaches = |t: f64| {
+            b[k] = t;
+            (self.aggregate)(&b) >= limit
+        };
+        let (mut lo, mut hi) = (0u64, f64::INFINITY.to_bits());
+        if reaches(0.0) {
+            return 0.0;
+        }
+        if !reaches(f64::INFINITY) {
+            return f64::NAN;
+        }
+        // reaches(lo) is false, reaches(hi) is true.
+        while hi - lo > 1 {
+            let mid = lo + (hi - lo) / 2;
+            if reaches(f64::from_bits(mid)) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        f64::from_bits(hi)
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -95,22 +170,30 @@ impl<'a> Schedule<'a> {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// The next group of up to `size` jobs, or `None` once every row is
-    /// done. Waits while fewer than `size` rows are ready and others are
-    /// running (they will make more ready, or finish the batch).
+    /// The next group of up to `size` jobs, all on one member, or `None`
+    /// once every row is done. Waits while no member has `size` rows ready
+    /// and others are running (they will make more ready, or finish the
+    /// batch).
     fn take(&self, size: usize) -> Option<Vec<Job>> {
         let mut st = self.lock();
         loop {
             if st.failed {
                 return None;
             }
-            if st.ready.len() >= size || (!st.ready.is_empty() && st.running == 0) {
-                let n = st.ready.len().min(size);
-                let group: Vec<Job> = st.ready.drain(..n).collect();
+            let full = st.ready.iter().position(|q| q.len() >= size);
+            let any = st.ready.iter().position(|q| !q.is_empty());
+            let pick = match (full, any) {
+                (Some(k), _) => Some(k),
+                (None, Some(k)) if st.running == 0 => Some(k),
+                _ => None,
+            };
+            if let Some(k) = pick {
+                let n = st.ready[k].len().min(size);
+                let group: Vec<Job> = st.ready[k].drain(..n).collect();
                 st.running += n;
                 return Some(group);
             }
-            if st.ready.is_empty() && st.running == 0 {
+            if any.is_none() && st.running == 0 {
                 return None;
             }
             st = self.changed.wait(st).unwrap_or_else(|e| e.into_inner());
@@ -118,34 +201,47 @@ impl<'a> Schedule<'a> {
     }
 
     /// Record a group's results: each row either stops, moves on to its
-    /// next contour, or is done.
+    /// next contour (or its next member's first), or is done.
     fn record<const C: usize>(&self, group: &[Job], result: &GroupResult<C>) {
         let count = self.scenarios.len() as f64;
+        let last = self.scenarios.len() - 1;
+        let km = self.members;
         let mut st = self.lock();
         for (l, job) in group.iter().enumerate() {
-            let row = job.row;
-            let j = job.contour;
+            let (row, k, j) = (job.row, job.member, job.contour);
+            // Samples of the row's jobs before this one.
+            let before = k * self.total + self.offset[j];
             match result.0[l] {
-                Some(itae) => {
-                    let sum = job.prior + itae;
-                    st.sums[row] = sum;
-                    if j + 1 == self.scenarios.len() {
+                Some(term) => {
+                    let sum = job.prior + term;
+                    st.sums[row * km + k] = sum;
+                    st.bounds[row * km + k] = super::lanes::Cut::<C>::bound(sum, 0.0, count);
+                    if j == last && k + 1 == km {
                         continue;
                     }
-                    if super::lanes::Cut::<C>::bound(sum, 0.0, count) >= self.limits[row] {
-                        let done = self.offset[j] + self.scenarios[j].n();
-                        st.stopped[row] = Some(done as f64 / self.total as f64);
-                    } else {
-                        st.ready.push_back(Job {
-                            row,
-                            contour: j + 1,
-                            prior: sum,
-                        });
+                    let bound = (self.aggregate)(&st.bounds[row * km..(row + 1) * km]);
+                    if bound >= self.limits[row] {
+                        let done = before + self.scenarios[j].n();
+                        st.stopped[row] = Some(done as f64 / (km * self.total) as f64);
+                        continue;
                     }
+                    let (member, contour, prior) = if j == last {
+                        (k + 1, 0, 0.0)
+                    } else {
+                        (k, j + 1, sum)
+                    };
+                    let threshold = self.threshold(row, member, &st.bounds);
+                    st.ready[member].push_back(Job {
+                        row,
+                        member,
+                        contour,
+                        prior,
+                        threshold,
+                    });
                 }
                 None => {
-                    let done = self.offset[j] + result.1[l];
-                    st.stopped[row] = Some(done as f64 / self.total as f64);
+                    let done = before + result.1[l];
+                    st.stopped[row] = Some(done as f64 / (km * self.total) as f64);
                 }
             }
         }
@@ -155,10 +251,10 @@ impl<'a> Schedule<'a> {
     }
 
     /// Run every row to its end or its limit with `run_group` (a group of
-    /// at most `C` jobs, on the lane loop) on the current rayon pool's
-    /// threads. Returns each row's ITAE sum over its contours (in contour
-    /// order; complete for rows that did not stop) and, for stopped rows,
-    /// the fraction of their samples that ran.
+    /// at most `C` jobs on one member, on the lane loop) on the current
+    /// rayon pool's threads. Returns each row's members' sums of contour
+    /// terms (row-major, in contour order; complete for rows that did not
+    /// stop) and, for stopped rows, the fraction of their samples that ran.
     pub fn run<const C: usize>(
         self,
         run_group: impl Fn(&[Job]) -> GroupResult<C> + Sync,
@@ -187,9 +283,9 @@ impl<'a> Schedule<'a> {
 /// Held while a thread runs a group: if it unwinds instead of recording the
 /// group, the schedule is marked failed and the waiting threads are woken,
 /// so the panic reaches the caller instead of leaving them waiting.
-struct Held<'s, 'a>(&'s Schedule<'a>);
+struct Held<'s, 'a, A: Fn(&[f64]) -> f64 + Sync>(&'s Schedule<'a, A>);
 
-impl Drop for Held<'_, '_> {
+impl<A: Fn(&[f64]) -> f64 + Sync> Drop for Held<'_, '_, A> {
     fn drop(&mut self) {
         self.0.lock().failed = true;
         self.0.changed.notify_all();

@@ -188,12 +188,7 @@ impl Simulator {
         limits: &[f64],
     ) -> Vec<Result<Fitness>> {
         let whole = |v: Vec<Result<f64>>| v.into_iter().map(|r| r.map(Fitness::Value)).collect();
-        // A plant set's rows are evaluated whole (no abandoning yet).
-        if dim == 0
-            || scenarios.is_empty()
-            || limits.len() != pop.len() / dim
-            || !self.plants.is_empty()
-        {
+        if dim == 0 || scenarios.is_empty() || limits.len() != pop.len() / dim {
             return whole(self.fitness_batch(pop, dim, scenarios));
         }
         match self.max_order() {
@@ -205,13 +200,14 @@ impl Simulator {
     }
 
     /// [`Simulator::fitness_batch_within`] for plant order `N`. Each row
-    /// runs its contours in order, [`LANES`] rows side by side; the threads
-    /// take the next [`LANES`] rows ready for a contour as they become free
-    /// (a row is ready for its next contour once the previous one has ended
-    /// without reaching its limit), so no thread waits for a whole
-    /// contour's worth of rows. Which rows share a group changes only the
-    /// speed: a lane's results, and when it stops, depend on its own row
-    /// alone.
+    /// runs its members' contours in order (member by member), [`LANES`]
+    /// rows side by side on one member's plant; the threads take the next
+    /// [`LANES`] rows ready for a contour as they become free (a row is
+    /// ready for its next contour once the previous one has ended without
+    /// reaching its limit), so no thread waits for a whole contour's worth
+    /// of rows. On a plant set the bound is the aggregate of the members'
+    /// bounds ([`cut`]). Which rows share a group changes only the speed: a
+    /// lane's results, and when it stops, depend on its own row alone.
     fn batch_cut_n<const N: usize>(
         &self,
         pop: &[f64],
@@ -221,10 +217,12 @@ impl Simulator {
     ) -> Vec<Result<Fitness>> {
         let cands = self.candidates(pop, dim, true);
         let rows = cands.len();
+        let plants = self.fitness_plants();
+        let km = plants.len();
         let fast: Vec<usize> = (0..rows)
             .filter(|&i| matches!(&cands[i], Ok(c) if fits_lanes(c)))
             .collect();
-        let schedule = cut::Schedule::new(&fast, rows, scenarios, limits);
+        let schedule = cut::Schedule::new(&fast, rows, scenarios, limits, km, |f| self.combine(f));
         let run_group = |group: &[cut::Job]| {
             let pick = |l: usize| &group[l.min(group.len() - 1)];
             let cand = |l: usize| match &cands[pick(l).row] {
@@ -233,11 +231,13 @@ impl Simulator {
             };
             let cut = Cut::<LANES> {
                 prior: std::array::from_fn(|l| pick(l).prior),
-                limit: std::array::from_fn(|l| limits[pick(l).row]),
+                limit: std::array::from_fn(|l| pick(l).threshold),
                 count: scenarios.len() as f64,
             };
             let scs = std::array::from_fn(|l| &scenarios[pick(l).contour]);
-            match LaneGroup::<N>::new(&self.cfg, &self.plant, std::array::from_fn(cand)) {
+            // A group's jobs are on one member (the schedule takes them so).
+            let plant = &plants[group[0].member];
+            match LaneGroup::<N>::new(&self.cfg, plant, std::array::from_fn(cand)) {
                 Some(lanes) => lanes.run_fitness_cut(scs, &cut),
                 // Every candidate here fits; a group that did not would be a
                 // bug, and is ranked last rather than aborting.
@@ -252,7 +252,13 @@ impl Simulator {
             match (&cands[row], stopped[row]) {
                 (Err(e), _) => Err(e.clone()),
                 (Ok(_), Some(work)) => Ok(Fitness::Abandoned(work)),
-                (Ok(c), None) if fits_lanes(c) => Ok(Fitness::Value(sums[row] / count)),
+                (Ok(c), None) if fits_lanes(c) => {
+                    let per: Vec<f64> = sums[row * km..(row + 1) * km]
+                        .iter()
+                        .map(|s| s / count)
+                        .collect();
+                    Ok(Fitness::Value(self.combine(&per)))
+                }
                 (Ok(_), None) => self.fitness_reference(v, scenarios).map(Fitness::Value),
             }
         })
