@@ -5,6 +5,7 @@ its worst case), then each best run on a fresh set of ``--n`` plants
 (seed 0, the held-out set of ``benches/held_out.py``).
 
     python benches/robust_tuning.py [--objective constrained] [--train 8] [--n 20]
+        [--no-early-abandoning]
 
 Prints, per algorithm and tuning, the nominal worst-contour ATE and worst
 axis RMS du, the held-out mean, 95th percentile and worst ATE, the worst
@@ -29,6 +30,11 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--spread", type=float, default=0.2)
     ap.add_argument("--algorithms", default="pso,iwo,gwo,bbo")
+    ap.add_argument(
+        "--no-early-abandoning",
+        action="store_true",
+        help="evaluate every row whole (the same results; compares the tuning times)",
+    )
     args = ap.parse_args()
     base = g.SimConfig.preset("paper")
     train = g.PlantSet(
@@ -60,6 +66,7 @@ def main() -> None:
                 objective=args.objective,
                 plants=plants,
                 progress=False,
+                early_abandoning=not args.no_early_abandoning,
             )
             took = time.perf_counter() - t
             cfg = r.config.replace(plant_set=g.PlantSet())
