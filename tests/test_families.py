@@ -212,10 +212,14 @@ def test_reproduce_held_out_shows_which_gains_survive(tmp_path, capsys):
         assert row["runs"] == s["runs"] == 8
         assert row["ate_worst"] == pytest.approx(s["ate_worst"], rel=1e-12)
         assert row["chattered"] == s["chattered"]
-    # Off by default; refused out of range.
+    # On by default at 20 plants; 0 leaves it out; refused out of range.
+    default = tmp_path / "default"
+    assert main([*args, "--out", str(default)]) == 0
+    assert pl.read_csv(default / "tables" / "held_out.csv")["plants"].to_list() == [20, 20]
     plain = tmp_path / "plain"
-    assert main([*args, "--out", str(plain)]) == 0
+    assert main([*args, "--held-out", "0", "--out", str(plain)]) == 0
     assert not (plain / "tables" / "held_out.csv").exists()
+    assert "Which gains survive" not in (plain / "report.html").read_text()
     assert main([*args, "--held-out", "-1", "--out", str(tmp_path / "x")]) == 2
     assert "--held-out: must be from 0 to 10000" in capsys.readouterr().err
 

@@ -52,6 +52,33 @@ def test_on_the_nominal_plant_robustness_is_evaluate():
     assert s["plants"] == 2 and s["runs"] == 4 and len(repr(r)) < 300
 
 
+@pytest.mark.parametrize("realism", [None, {"noise_std": 0.5, "delay": 1}])
+def test_each_run_is_the_traced_evaluate_on_its_plant(realism):
+    """The set runs on the reference loop without traces, in chunks of
+    plants; each run equals ``g.evaluate`` (traced, one plant at a time) bit
+    for bit, across a chunk boundary, with the realism options on, and
+    with a plant set in the config (left out)."""
+    p, cfg = g.paper_case("GWO")
+    if realism:
+        cfg = cfg.replace(realism=realism)
+    plants = g.perturbed_plants(cfg, n=11, gain=0.3, poles=0.3, seed=5)
+    contours = ["star", "bow"]
+    tuned = cfg.replace(plant_set=g.PlantSet(perturbed=2))
+    r = g.robustness(p, tuned, plants=plants, contours=contours)
+    assert r.runs["plant"].to_list() == [k for k in range(11) for _ in contours]
+    for k, plant in enumerate(plants):
+        want = g.evaluate(p, contours, cfg.replace(plant=plant))
+        for c in contours:
+            row = r.runs.filter((pl.col("plant") == k) & (pl.col("contour") == c)).row(
+                0, named=True
+            )
+            w = want.filter(pl.col("contour") == c).row(0, named=True)
+            for key in ("ate", "itae", "max_sync", "saturation_fraction", "diverged", "chatter"):
+                assert row[key] == w[key], (k, c, key)
+            assert row["du_rms_max"] == max(w[f"du_rms_{a}"] for a in ("x", "ym", "ys"))
+    assert len(set(r.runs["ate"].to_list())) == 22
+
+
 def test_a_spread_set_is_worse_somewhere_than_the_nominal_plant():
     p, cfg = g.paper_case("PSO")
     nominal = g.evaluate(p, ["circle"], cfg).row(0, named=True)
@@ -78,6 +105,13 @@ def test_bad_arguments_are_named():
         g.robustness(g.Params.paper("GWO"), plants=[])
     with pytest.raises(TypeError, match=r"plants\[0\]: need a Plant"):
         g.robustness(g.Params.paper("GWO"), plants=["x"])
+    # The core names a member range past the set.
+    cfg = g.SimConfig()
+    v = p.to_vector()
+    star = [g.contours.contour("star")._curve]
+    with pytest.raises(g.ConfigError, match=r"members: 0\.\.2 is not within the 1 plants"):
+        g._core.member_metrics(v, star, cfg._sim, 0, 2)
+    assert g._core.member_metrics(v, star, cfg._sim, 0, 1).shape == (1, 1, len(g.METRIC_KEYS))
 
 
 def test_a_diverged_run_counts_as_infinite():

@@ -576,11 +576,11 @@ def _main(argv: List[str]) -> int:
     r.add_argument(
         "--held-out",
         type=int,
-        default=0,
+        default=20,
         metavar="N",
         help="run each algorithm's best on N held-out perturbed plants (gain and poles within "
-        "20 %%, seed 0) and add the report's 'Which gains survive' section (default 0: off; "
-        "a few seconds per algorithm at N = 20)",
+        "20 %%, seed 0) for the report's 'Which gains survive' section (default 20; 0 leaves "
+        "it out)",
     )
     r.add_argument(
         "--controllers",

@@ -51,6 +51,7 @@ __all__ = [
     "export_controller",
     "fitness_batch",
     "metrics_batch",
+    "member_metrics",
     "frac_filter",
     "frac_form",
     "frac_response",
@@ -210,6 +211,14 @@ def metrics_batch(
     sim: Simulator,
     threads: Optional[int] = None,
     contour: bool = False,
+) -> _F64: ...
+def member_metrics(
+    params: _F64,
+    curves: List[Curve],
+    sim: Simulator,
+    start: int,
+    stop: int,
+    threads: Optional[int] = None,
 ) -> _F64: ...
 def chatter_reason(du_rms: List[float], saturation: float) -> Optional[str]: ...
 def open_loop(

@@ -21,12 +21,15 @@ import polars as pl
 from . import _core
 from .config import Plant, PlantSet, SimConfig, resolve_config
 from .contours import CONTOUR_NAMES
-from .results import ParamsLike, evaluate
+from .results import ParamsLike, _contours, _params_vector
 
 __all__ = ["perturbed_plants", "robustness", "Robustness"]
 
 #: The most plants one set holds (the core's limit).
 MAX_PLANTS = 10_000
+
+#: Plants run per call into the core (the progress bar's and Ctrl-C's step).
+_CHUNK = 8
 
 
 def perturbed_plants(
@@ -126,16 +129,22 @@ def robustness(
             raise TypeError(f"plants[{k}]: need a Plant, got {type(plant).__name__}")
     names = [contours] if isinstance(contours, str) else list(contours)
     show = sys.stderr.isatty() if progress is None else bool(progress)
+    # The plants as the members of a set (a plant set in the config, from
+    # robust tuning, has no part in it), run on the reference loop without
+    # traces: the contour errors are not needed.
+    held = cfg.replace(plant_set=PlantSet(plants=plants, nominal=False))
+    v = _params_vector(params, held)
+    curves = _contours(names, held)
+    handles = [c._curve for c in curves]
     frames = []
     line = ""
-    # Each run is on one plant: a plant set in the config (robust tuning)
-    # has no part in it.
-    alone = cfg.replace(plant_set=PlantSet()) if cfg.plant_set.is_on else cfg
     try:
-        for k, plant in enumerate(plants):
-            frames.append(_one(params, names, alone.replace(plant=plant), k))
+        for start in range(0, len(plants), _CHUNK):
+            stop = min(start + _CHUNK, len(plants))
+            m = _core.member_metrics(v, handles, held._sim, start, stop)  # type: ignore[attr-defined]
+            frames.append(_runs(m, start, [c.name for c in curves]))
             if show:
-                line = f"\r  robustness: plant {k + 1}/{len(plants)} x {len(names)} contours"
+                line = f"\r  robustness: plant {stop}/{len(plants)} x {len(names)} contours"
                 sys.stderr.write(line)
                 sys.stderr.flush()
     finally:
@@ -145,19 +154,30 @@ def robustness(
     return _summarise(frames, len(plants))
 
 
-def _one(params: ParamsLike, names: List[str], cfg: SimConfig, k: int) -> pl.DataFrame:
-    df = evaluate(params, names, cfg)
-    assert isinstance(df, pl.DataFrame)
-    return df.filter(pl.col("contour") != "average").select(
-        pl.lit(k).alias("plant"),
-        "contour",
-        "ate",
-        "itae",
-        "max_sync",
-        pl.max_horizontal("du_rms_x", "du_rms_ym", "du_rms_ys").alias("du_rms_max"),
-        "saturation_fraction",
-        "diverged",
-        "chatter",
+_COL = {name: i for i, name in enumerate(_core.METRIC_NAMES)}
+
+
+def _runs(m: np.ndarray, first: int, contours: List[str]) -> pl.DataFrame:
+    """The runs of a (plants, contours, metrics) array, plant ``first``
+    first: one row per plant and contour."""
+    k, c, _ = m.shape
+    flat = m.reshape(k * c, -1)
+
+    def col(name: str) -> np.ndarray:
+        return flat[:, _COL[name]]
+
+    return pl.DataFrame(
+        {
+            "plant": np.repeat(np.arange(first, first + k, dtype=np.int64), c),
+            "contour": contours * k,
+            "ate": col("ate"),
+            "itae": col("itae"),
+            "max_sync": col("max_sync"),
+            "du_rms_max": np.max(flat[:, [_COL[f"du_rms_{a}"] for a in ("x", "ym", "ys")]], axis=1),
+            "saturation_fraction": col("saturation_fraction"),
+            "diverged": col("diverged") != 0,
+            "chatter": col("chatter") != 0,
+        }
     )
 
 

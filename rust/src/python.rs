@@ -792,7 +792,6 @@ fn metrics_batch<'py>(
     threads: Option<usize>,
     contour: bool,
 ) -> Res<Bound<'py, numpy::PyArray3<f64>>> {
-    use crate::metrics::MetricValue::{Flag, Num, Time};
     use rayon::prelude::*;
     let (pop, dim) = population_rows(&population, &sim)?;
     let rows = pop.len() / dim;
@@ -824,17 +823,53 @@ fn metrics_batch<'py>(
                 })
             })
             .map_err(to_py)?;
-        for m in &part {
-            out.extend(m.named().iter().map(|(_, v)| match *v {
-                Num(x) => x,
-                Flag(b) => f64::from(u8::from(b)),
-                Time(t) => t.unwrap_or(f64::NAN),
-            }));
-        }
+        out.extend(part.iter().flat_map(metric_row));
         py.check_signals()?;
     }
     let arr = numpy::PyArray1::from_vec(py, out);
     arr.reshape([rows, scs.len(), nm])
+        .map_err(|e| ConfigError::new_err(format!("metrics: {e}")))
+}
+
+/// A run's metrics as numbers in `METRIC_NAMES` order (`diverged` as 0 or
+/// 1, `diverged_at` NaN when the run did not diverge).
+fn metric_row(m: &Metrics) -> impl Iterator<Item = f64> {
+    use crate::metrics::MetricValue::{Flag, Num, Time};
+    m.named().into_iter().map(|(_, v)| match v {
+        Num(x) => x,
+        Flag(b) => f64::from(u8::from(b)),
+        Time(t) => t.unwrap_or(f64::NAN),
+    })
+}
+
+/// Every metric (without the contour errors) of `params` on each contour
+/// on the plant set's members `start..stop` (the config's plant alone is
+/// member 0 without a set), as an array (members, contours,
+/// len(METRIC_NAMES)) as [`metrics_batch`] gives it; in parallel over
+/// members and contours on the reference loop.
+#[pyfunction]
+#[pyo3(signature = (params, curves, sim, start, stop, threads=None))]
+fn member_metrics<'py>(
+    py: Python<'py>,
+    params: PyReadonlyArray1<'py, f64>,
+    curves: Vec<PyRef<'py, PyCurve>>,
+    sim: PyRef<'py, PySimulator>,
+    start: usize,
+    stop: usize,
+    threads: Option<usize>,
+) -> Res<Bound<'py, numpy::PyArray3<f64>>> {
+    let p = params_from(&sim.sim, slice1(&params, "params")?)?;
+    let cs = nonempty_curves(&curves)?;
+    let pool = build_pool(threads)?;
+    let s: &PySimulator = &sim;
+    let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
+    let ms = py
+        .detach(|| in_pool(&pool, || s.sim.member_metrics(&p, &scs, start..stop)))
+        .map_err(to_py)?;
+    let nm = crate::metrics::METRIC_NAMES.len();
+    let out: Vec<f64> = ms.iter().flat_map(metric_row).collect();
+    numpy::PyArray1::from_vec(py, out)
+        .reshape([stop - start, scs.len(), nm])
         .map_err(|e| ConfigError::new_err(format!("metrics: {e}")))
 }
 
@@ -1621,6 +1656,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(evaluate_contours, m)?)?;
     m.add_function(wrap_pyfunction!(fitness_batch, m)?)?;
     m.add_function(wrap_pyfunction!(metrics_batch, m)?)?;
+    m.add_function(wrap_pyfunction!(member_metrics, m)?)?;
     m.add_function(wrap_pyfunction!(chatter_reason, m)?)?;
     m.add_function(wrap_pyfunction!(open_loop, m)?)?;
     m.add_function(wrap_pyfunction!(frac_form, m)?)?;

@@ -30,7 +30,11 @@ from ..results import simulate
 from ..study import RunResult, StudyOutcome, StudySpec, friedman
 from ..study.interrupt import _sigint_deferred
 from . import figures
+from .families import families_sentence, families_table
+from .survival import PLANTS as HELD_OUT_PLANTS
+from .survival import held_out_job, held_out_sentence
 from .tables import display_name, margins_table, study_tables, to_html_table, to_markdown
+from .verdict import compared_ate, sentences, summary_table, verdict_data
 
 
 def _installed(module: str) -> bool:
@@ -127,13 +131,13 @@ def write_report(
     outcome: StudyOutcome,
     out: Path,
     pmap: Optional[Callable[..., Iterable[Any]]] = None,
-    held_out: int = 0,
+    held_out: int = HELD_OUT_PLANTS,
 ) -> Report:
     """Write every table (CSV and Markdown), figure (PNG) and the reports.
 
     ``held_out``: run each algorithm's best on that many held-out perturbed
-    plants (the "Which gains survive" section; 0, the default, leaves it
-    out: a few seconds of simulation per algorithm at 20 plants).
+    plants (the "Which gains survive" section; 20 by default, 0 leaves it
+    out).
 
     The report opens with its answer (who won, the tuned results and the
     paper's own gains against Table 5 as ratios, a chart), then a contents
@@ -196,9 +200,6 @@ def _render(
     held_out: int = 0,
 ) -> Tuple[Report, List[Path]]:
     """The report written into ``out`` (the stage): it and every file written."""
-    from .families import families_sentence, families_table
-    from .survival import held_out_job, held_out_sentence
-    from .verdict import compared_ate, sentences, summary_table, verdict_data
 
     out = Path(out)
     figs = out / "figures"

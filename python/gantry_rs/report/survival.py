@@ -1,6 +1,7 @@
 """Which gains survive: each algorithm's best controller on a held-out,
 seeded set of perturbed plants (docs/robustness.md), for the report's
-section of that name (``reproduce --held-out N``)."""
+section of that name (on by default at :data:`PLANTS` plants;
+``reproduce --held-out N`` sets how many, 0 leaves it out)."""
 
 from __future__ import annotations
 
@@ -8,20 +9,22 @@ from typing import Any, Dict, List, Sequence, Tuple
 
 import polars as pl
 
+from ..config import SimConfig
+from ..robustness import robustness
+
 #: The held-out set's relative spread in gain and poles, and its seed: the
 #: set of ``benches/held_out.py`` and docs/robustness.md.
 SPREAD = 0.2
 SEED = 0
+#: How many held-out plants the report runs each best on by default.
+PLANTS = 20
 
 
 def held_out_job(job: Tuple[str, List[float], str, int, Sequence[str]]) -> Dict[str, Any]:
     """One algorithm's row: ``(algorithm, best vector, its config as TOML,
     plants, contours)``; a picklable top-level function for a worker."""
-    from ..config import PlantSet, SimConfig
-    from ..robustness import robustness
-
     alg, v, toml, n, contours = job
-    cfg = SimConfig.from_toml(toml).replace(plant_set=PlantSet())
+    cfg = SimConfig.from_toml(toml)
     r = robustness(
         v, cfg, contours=list(contours), n=n, gain=SPREAD, poles=SPREAD, seed=SEED, progress=False
     )

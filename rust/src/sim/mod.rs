@@ -119,6 +119,39 @@ impl Simulator {
         reference::run(&self.cfg, &self.plant, p, sc, trace)
     }
 
+    /// The metrics (contour errors NaN: no trace) of `p` on each of
+    /// `scenarios` on the fitness's plants `members` (the plant set's
+    /// members, or the config's plant alone as member 0), member by member,
+    /// in parallel on the reference loop: what a held-out robustness check
+    /// reads. A range past the members is refused, naming it.
+    pub fn member_metrics(
+        &self,
+        p: &Params,
+        scenarios: &[Scenario],
+        members: std::ops::Range<usize>,
+    ) -> Result<Vec<Metrics>> {
+        use rayon::prelude::*;
+        let plants = self.fitness_plants();
+        if members.start > members.end || members.end > plants.len() {
+            return Err(crate::error::Error::config(
+                "members",
+                format!(
+                    "{}..{} is not within the {} plants",
+                    members.start,
+                    members.end,
+                    plants.len()
+                ),
+            ));
+        }
+        let jobs: Vec<(&DiscretePlant, &Scenario)> = plants[members]
+            .iter()
+            .flat_map(|pl| scenarios.iter().map(move |sc| (pl, sc)))
+            .collect();
+        jobs.par_iter()
+            .map(|(pl, sc)| reference::run(&self.cfg, pl, p, sc, None))
+            .collect()
+    }
+
     /// Fitness of eq. 29: mean contour objective (the paper's ITAE unless
     /// the config's `objective` says otherwise) over `scenarios`, the contours
     /// run side by side on the fast loop where the config allows; the same
