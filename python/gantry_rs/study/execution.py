@@ -410,6 +410,10 @@ class LocalPool:
         # would otherwise go on to its end (Python 3.14 has
         # terminate_workers() for this; earlier ones keep them here).
         procs = list((getattr(executor, "_processes", None) or {}).values())
+        # The executor's own thread also joins the workers: until it has
+        # ended, a worker it reaped can still look alive here (each join
+        # sees the other's waitpid fail), so it is waited for below.
+        manager = getattr(executor, "_executor_manager_thread", None)
         executor.shutdown(wait=False, cancel_futures=True)
         # A worker the executor started meanwhile is stopped too.
         procs += [
@@ -426,6 +430,8 @@ class LocalPool:
             if p.is_alive():
                 p.kill()
                 p.join(5.0)
+        if manager is not None:
+            manager.join(5.0)
 
     def close(self, wait: bool = True) -> None:
         """Shut the pool down: with ``wait``, once the work submitted has
