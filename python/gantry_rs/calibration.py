@@ -37,7 +37,8 @@ from .config import AxisScale, Plant, SimConfig, TransferFunction, resolve_confi
 from .contours import CONTOUR_NAMES
 from .optim import optimize
 from .params import Params
-from .results import _contours
+from .plots import fig_published, save_png
+from .results import _contours, simulate
 
 __all__ = [
     "READINGS",
@@ -475,8 +476,6 @@ def fig_ratios(cells: pl.DataFrame, path: Any, title: str = "") -> None:
     fig.colorbar(im, ax=axs, shrink=0.8, label="log10 ratio")
     if title:
         fig.suptitle(title)
-    from .report.figures import save_png
-
     save_png(fig, path, 90)
     plt.close(fig)
 
@@ -486,8 +485,6 @@ def fig_tracking(result: CalibrationResult, path: Any, fit: Optional[Fit] = None
     for each gain set and contour, the tracking and contour errors over time,
     titled with their means beside the published ATE (dashed). Needs
     matplotlib (``pip install 'gantry_rs[report]'``)."""
-    from .report.figures import fig_published
-
     f = fit or result.best
     h = f.hypothesis
     runs = gain_runs(
@@ -501,8 +498,6 @@ def gain_runs(
 ) -> Dict[str, Dict[str, Any]]:
     """Each gain set, its table read as ``reading`` says, simulated on each
     contour under ``config``: algorithm -> contour -> :class:`SimResult`."""
-    from .results import simulate
-
     return {
         a: {c: simulate(read_table4(p, reading), c, config) for c in contours}
         for a, p in gains.items()

@@ -33,6 +33,7 @@ from .config import (
 )
 from .contours import CONTOUR_NAMES, Nurbs
 from .params import _SCALE_ENTRIES, LAW_GAINS, Params, float_array
+from .plots import learning_figure
 from .results import _contours, _params_vector, evaluate, fitness
 
 __all__ = [
@@ -324,8 +325,6 @@ class TuneResult(_ScipyNames):
         (an iteration whose evaluations were all abandoned early has none);
         a pyplot figure (``plt.show()`` shows it), saved to ``path`` when
         given."""
-        from .report.figures import learning_figure
-
         itae = self.config is None or self.config.objective.kind == "itae"
         return learning_figure(
             self.history,

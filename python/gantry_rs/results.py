@@ -13,6 +13,7 @@ from ._core import AXIS_NAMES, ContourError, ParamsError
 from .config import SimConfig, check_threads, resolve_config
 from .contours import CONTOUR_NAMES, Nurbs, contour
 from .params import _SCALE_ENTRIES, LAW_GAINS, Params, float_array
+from .plots import tracking_figure
 
 __all__ = [
     "SimResult",
@@ -130,9 +131,7 @@ class SimResult:
         pyplot figure with six axes (``plt.show()`` shows it; in a script
         that draws many, ``plt.close(fig)`` frees each), saved to ``path``
         when given. Needs matplotlib (``pip install 'gantry_rs[report]'``)."""
-        from .report.figures import tracking_figure
-
-        return tracking_figure(self, path)
+        return tracking_figure(self, verdict(self.metrics), path)
 
 
 def _params_vector(params: ParamsLike, cfg: Optional[SimConfig] = None) -> np.ndarray:

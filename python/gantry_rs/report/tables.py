@@ -11,18 +11,14 @@ import numpy as np
 import polars as pl
 
 from .. import paper
+from ..calibration import PAPER_HYPOTHESIS, read_table4, table4_reading
 from ..config import SimConfig
 from ..params import PRESETS, Params
+from ..plots import display_name
 from ..results import deployable, evaluate
 from ..study import RunResult, StudySpec, pairwise_ranksums, summary_statistics
 
 NAMES_T4 = ("ke", "mu", "kde", "lambda", "beta", "alpha")  # Table 4's column order
-
-
-def display_name(algorithm: str) -> str:
-    """An algorithm's name as tables and figures print it (the paper's own
-    four in capitals, as its tables; CMA-ES hyphenated)."""
-    return {"cmaes": "CMA-ES"}.get(algorithm.lower(), algorithm.upper())
 
 
 AXES = ("x", "ym", "ys")
@@ -33,7 +29,6 @@ def compared_ate(config: SimConfig) -> str:
     recovered conventions they read Table 5's ATE (and TESD) as the mean
     (and SD) of the contour error, ``contour_error_mean``; otherwise the
     ATE itself."""
-    from ..calibration import PAPER_HYPOTHESIS, table4_reading
 
     recovered = table4_reading(config) != "literal"
     return "contour_error_mean" if recovered and PAPER_HYPOTHESIS.ate == "contour" else "ate"
@@ -90,7 +85,6 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
     calibration read them (``gantry_rs.paper_case``); under any other config
     as Table 4 labels them. They are FOFPID gains: under a config of
     another law they run as the FOFPID, the config's other settings kept."""
-    from ..calibration import read_table4, table4_reading
 
     cfg = config or SimConfig()
     if cfg.controller != "fofpid":
@@ -128,7 +122,6 @@ def table4(best: Dict[str, Params], reading: str = "literal") -> pl.DataFrame:
     paper's; the paper's read as ``reading`` says (under the recovered
     conventions its mu and lambda exchanged, the source then
     ``paper (mu-lambda)``), so that the two rows mean the same."""
-    from ..calibration import read_table4
 
     rows = []
     label = "paper" if reading == "literal" else f"paper ({reading})"
@@ -378,7 +371,6 @@ def study_tables(
     """Every table of the report, written to ``tables/`` by the caller.
     ``configs``: the config each algorithm's best runs under (with tuned
     scales, its own); by default the study's."""
-    from ..calibration import table4_reading
 
     cfg = spec.config
     configs = configs or {a: cfg for a in best}
