@@ -26,7 +26,7 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=32)
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
-    p, cfg = g.paper_case("IWO")
+    p, cfg = g.calibration.paper_case("IWO")
     pop = np.ascontiguousarray(np.tile(np.asarray(p.to_vector()), (a.rows, 1)))
     handles = [c._curve for c in _contours(list(g.CONTOUR_NAMES), cfg)]
     threads = os.cpu_count() or 1

@@ -28,7 +28,7 @@ METRICS = ("itae", "ate", "tesd", "contour_error_mean", "max_sync")
 def per_contour(d: str, cfg: g.SimConfig) -> pl.DataFrame:
     rows = []
     for r in runs(d):
-        p, c = g.split_vector(r["best"], cfg)
+        p, c = g.optim.split_vector(r["best"], cfg)
         tr = g.simulate(p, "circle", c).trace
         rms = {k: float(np.sqrt(np.mean(tr[k].to_numpy() ** 2))) for k in ("ux", "uym", "uys")}
         for row in g.evaluate(p, config=c).iter_rows(named=True):

@@ -2,7 +2,7 @@
 fuzzy inferences: the real controller (gantry_rs.Controller) around the X
 plant discretised by scipy (zero-order hold), a sinusoid of 1e-3 um on the
 reference, the first harmonic of the position over the second half of 30
-periods, against L / (1 + L) from gantry_rs.loop_response.
+periods, against L / (1 + L) from gantry_rs.diagnostics.loop_response.
 
     python benches/diagnostics_sweep.py [--gains PSO]
 
@@ -46,7 +46,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--gains", default="PSO", help="the paper's gains to use (PSO)")
     args = ap.parse_args()
-    p, cfg = g.paper_case(args.gains)
+    p, cfg = g.calibration.paper_case(args.gains)
     ws = np.array([20.0, 80.0, 150.0, 300.0, 1000.0])
     print(f"X loop of the paper's {args.gains} gains; |measured / linear - 1|")
     print(f"{'w (rad/s)':>10} {'product t-norm':>16} {'min t-norm':>12}")
@@ -54,7 +54,7 @@ def main() -> None:
         diffs = []
         for fuzzy in ({"t_norm": "product", "aggregation": "sum"}, {}):
             c = cfg.replace(fuzzy=fuzzy) if fuzzy else cfg
-            lin = g.loop_response(p, c, ws)["x"][k]
+            lin = g.diagnostics.loop_response(p, c, ws)["x"][k]
             diffs.append(abs(sweep(p, c, w) / (lin / (1 + lin)) - 1))
         print(f"{w:>10.0f} {diffs[0]:>16.2e} {diffs[1]:>12.4f}")
 

@@ -34,7 +34,7 @@ COLS = [
     "saturation_fraction",
     "chatter",
 ]
-REALISM = g.Realism(
+REALISM = g.config.Realism(
     encoder_resolution=1.0,
     noise_std=2.17,
     cogging=(0.054, 0.054, 0.054),

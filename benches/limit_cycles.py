@@ -24,7 +24,7 @@ def _line(name: str, params: g.Params, cfg: g.SimConfig) -> None:
         for axis in ("ux", "uym", "uys"):
             u = r.trace[axis].to_numpy()[int(2.0 / cfg.ts) :]
             du = float(np.sqrt(np.mean(np.diff(u) ** 2)))
-            if du <= g.CHATTER_DU_RMS:
+            if du <= g.results.CHATTER_DU_RMS:
                 continue
             f = np.fft.rfftfreq(len(u), cfg.ts)
             a = np.abs(np.fft.rfft(u - u.mean()))
@@ -40,7 +40,7 @@ def main(out: str) -> None:
     for path in sorted((Path(out) / "runs").glob("*-seed0.json")):
         best = json.loads(path.read_text())["best"]
         _line(path.stem.split("-")[0].upper(), g.Params.from_vector(best), cfg)
-    p, pcfg = g.paper_case("GWO")
+    p, pcfg = g.calibration.paper_case("GWO")
     _line("paper GWO", p, pcfg)
 
 

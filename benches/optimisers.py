@@ -55,7 +55,7 @@ def main() -> None:
     args = ap.parse_args()
     from scipy.stats import mannwhitneyu
 
-    runners = {a: (lambda fn, a=a, **k: ours(a, fn, **k)) for a in g.ALGORITHMS}
+    runners = {a: (lambda fn, a=a, **k: ours(a, fn, **k)) for a in g.optim.ALGORITHMS}
     if args.variants:
         for key, (a, st) in VARIANTS.items():
             runners[key] = lambda fn, a=a, st=st, **k: ours(a, fn, **k, **st)

@@ -39,7 +39,7 @@ def main() -> None:
     runs["nominal"] = (nominal.best, time.perf_counter() - t0)
     for agg in ("mean", "worst"):
         t0 = time.perf_counter()
-        r = g.tune_robust(a.algorithm, tuning, aggregate=agg, config=base, seed=a.seed)
+        r = g.optim.tune_robust(a.algorithm, tuning, aggregate=agg, config=base, seed=a.seed)
         runs[f"robust ({agg})"] = (r.best, time.perf_counter() - t0)
     print(
         f"{a.algorithm}, paper budget; tuned on the identified plant alone or on it and "

@@ -5,7 +5,7 @@
     python benches/tune_scales.py A B [--conventions paper | --config FILE]
 
 Each run's best is evaluated on the four contours under its own scales
-(`gantry_rs.split_vector`); the script prints, per contour, the medians of
+(`gantry_rs.optim.split_vector`); the script prints, per contour, the medians of
 ITAE, ATE, TESD and max sync on both sides with a Mann-Whitney U p-value,
 the median fitness per algorithm, and, for the tuned side, which Y carriage
 is the weak one (the smaller u_scale / e_scale) with its RMS voltage on the
@@ -31,7 +31,7 @@ def runs(d: str):
 def per_contour(d: str, cfg: g.SimConfig) -> pl.DataFrame:
     rows = []
     for r in runs(d):
-        p, c = g.split_vector(r["best"], cfg)
+        p, c = g.optim.split_vector(r["best"], cfg)
         for row in g.evaluate(p, config=c).iter_rows(named=True):
             rows.append({"alg": r["algorithm"], "fitness": r["fitness"], **row})
     return pl.DataFrame(rows)
@@ -68,7 +68,7 @@ def main() -> None:
     for r in runs(a.tuned):
         v = np.asarray(r["best"][-9:]).reshape(3, 3)
         weak = "master" if v[1, 2] - v[1, 0] < v[2, 2] - v[2, 0] else "slave"
-        p, c = g.split_vector(r["best"], tuned_cfg)
+        p, c = g.optim.split_vector(r["best"], tuned_cfg)
         tr = g.simulate(p, "circle", c).trace
         rms = {k: float(np.sqrt(np.mean(tr[k].to_numpy() ** 2))) for k in ("uym", "uys")}
         print(

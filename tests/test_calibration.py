@@ -8,7 +8,7 @@ import math
 import gantry_rs as g
 import numpy as np
 import pytest
-from gantry_rs import AxisScale, Params, SimConfig, TransferFunction
+from gantry_rs import Params, SimConfig
 from gantry_rs.calibration import (
     PAPER_SCALES_LOG10,
     Hypothesis,
@@ -17,6 +17,7 @@ from gantry_rs.calibration import (
     read_table4,
     simulate_cells,
 )
+from gantry_rs.config import AxisScale, TransferFunction
 
 SHORT = SimConfig(duration=2.0)
 GAINS = {a: Params.paper(a) for a in ("PSO", "IWO", "BBO", "GWO")}
@@ -226,7 +227,7 @@ def test_paper_preset_and_paper_case_are_the_recorded_fit():
     # The coupling is omitted: zero slave-to-master and master-to-slave models.
     assert cfg.plant.ms.num == (0.0,) and cfg.plant.sm.num == (0.0,)
     assert cfg.plant.mm == SimConfig().plant.mm
-    p, c = g.paper_case("IWO")
+    p, c = g.calibration.paper_case("IWO")
     assert c == cfg
     assert p == read_table4(Params.paper("IWO"), "mu-lambda")
     # paper_case reproduces the calibration's own cell for that algorithm.
@@ -262,7 +263,7 @@ def test_presets_under_the_paper_conventions_read_table4_its_way(tmp_path):
 
     t = presets_table(SimConfig.preset("paper"))
     assert set(t["reading"]) == {"mu-lambda"}
-    p, c = g.paper_case("GWO")
+    p, c = g.calibration.paper_case("GWO")
     m = g.simulate(p, "star", c).metrics
     row = t.filter((t["algorithm"] == "GWO") & (t["contour"] == "star")).row(0, named=True)
     assert row["itae"] == m["itae"] and row["contour_error_std"] == m["contour_error_std"]

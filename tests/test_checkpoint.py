@@ -104,7 +104,7 @@ def interrupted_at(tmp_path, name, algorithm, stop_at, **kw):
     return d
 
 
-@pytest.mark.parametrize("algorithm", g.ALGORITHMS)
+@pytest.mark.parametrize("algorithm", g.optim.ALGORITHMS)
 @pytest.mark.parametrize("stop_at", [0, 3])
 def test_every_algorithm_resumes_to_the_uninterrupted_run(tmp_path, algorithm, stop_at):
     whole = g.tune(algorithm, **SMALL)

@@ -204,7 +204,7 @@ def test_a_preset_is_read_as_the_configs_conventions_read_table4(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "mu and lambda exchanged" in r.stderr
     star = next(line.split() for line in r.stdout.splitlines() if line.startswith("star"))
-    p, c = g.paper_case("GWO")
+    p, c = g.calibration.paper_case("GWO")
     want = g.evaluate(p, contours=["star"], config=c)
     assert float(star[1]) == pytest.approx(want["itae"][0], rel=1e-9, abs=1e-4)
     assert float(star[2]) == pytest.approx(want["ate"][0], rel=1e-9, abs=1e-4)

@@ -139,7 +139,7 @@ def test_typos_in_nested_settings_name_the_field(kw, field):
     [
         (lambda: SimConfig(duraton=1.0), ["SimConfig", "'duraton'", "'duration'"]),
         (lambda: SimConfig().replace(kcc=0.5), ["'kcc'", "'kc'"]),
-        (lambda: g.Objective(kind="itae", du_wieght=1.0), ["Objective", "'du_weight'"]),
+        (lambda: g.config.Objective(kind="itae", du_wieght=1.0), ["Objective", "'du_weight'"]),
         (lambda: SimConfig(zzz=1), ["'zzz'", "fields: ts, duration"]),
     ],
 )

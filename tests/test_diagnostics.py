@@ -62,7 +62,7 @@ def _sweep(params, cfg, axis, w, amplitude=1e-3, periods=30):
 
 @pytest.mark.parametrize(
     "params,loops",
-    [(g.paper_case("PSO")[0], ("x",)), (STABLE, ("x", "ym", "ys"))],
+    [(g.calibration.paper_case("PSO")[0], ("x",)), (STABLE, ("x", "ym", "ys"))],
     ids=["paper-PSO-x", "stable-vector"],
 )
 def test_the_linear_loop_is_the_small_signal_loop(params, loops):
@@ -71,7 +71,7 @@ def test_the_linear_loop_is_the_small_signal_loop(params, loops):
     cfg = g.SimConfig.preset("paper").replace(fuzzy=SMOOTH)
     assert cfg.sync == "parallel" and cfg.plant.ms.num == (0.0,) and cfg.plant.sm.num == (0.0,)
     ws = np.array([20.0, 80.0, 150.0, 300.0, 1000.0])
-    lin = g.loop_response(params, cfg, ws)
+    lin = g.diagnostics.loop_response(params, cfg, ws)
     for k, w in enumerate(ws):
         for name in loops:
             measured = _sweep(params, cfg, "x" if name == "x" else "y", w)[name]
@@ -84,7 +84,7 @@ def test_the_stability_verdict_is_the_small_signal_growth():
     the linear X loop is stable, Y is not, and a reference of 1e-12 um
     grows in the real controller's loop at the rate the largest
     closed-loop pole says."""
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     cfg = cfg.replace(fuzzy=SMOOTH)
     d = g.diagnose(p, cfg)
     rows = {r["loop"]: r for r in d.iter_rows(named=True)}
@@ -112,7 +112,7 @@ def test_margins_of_the_paper_gains_say_why_they_chatter():
     margin on Y: |L| > 1 up to Nyquist, the phase crossing at 120-150 Hz,
     where the simulated loops sustain their limit cycles."""
     for name in ("PSO", "IWO", "GWO", "BBO"):
-        p, cfg = g.paper_case(name)
+        p, cfg = g.calibration.paper_case(name)
         d = g.diagnose(p, cfg)
         assert d.columns[0] == "loop" and d["loop"].to_list() == list(g.diagnostics.LOOPS)
         ym = d.row(1, named=True)
@@ -129,15 +129,15 @@ def test_bad_arguments_are_named():
     with pytest.raises(g.ConfigError, match="points: must be an integer from 2"):
         g.diagnose(p, points=2**70)
     with pytest.raises(g.ConfigError, match="w: must be real numbers"):
-        g.loop_response(p, w=["1", "2"])
+        g.diagnostics.loop_response(p, w=["1", "2"])
     with pytest.raises(g.ConfigError, match="w: must be one-dimensional"):
-        g.loop_response(p, w=[[1.0, 2.0], [3.0, 4.0]])
+        g.diagnostics.loop_response(p, w=[[1.0, 2.0], [3.0, 4.0]])
     with pytest.raises(TypeError, match="params: a Params"):
         g.diagnose("PSO")
     with pytest.raises(g.ConfigError, match="w: frequencies must increase"):
-        g.loop_response(p, w=[10.0, 5.0])
+        g.diagnostics.loop_response(p, w=[10.0, 5.0])
     with pytest.raises(g.ConfigError, match=r"w: frequencies must be in \(0, 3141"):
-        g.loop_response(p, w=[10.0, 1e4])
+        g.diagnostics.loop_response(p, w=[10.0, 1e4])
     with pytest.raises(g.ParamsError):
         g.diagnose([1.0] * 17)
     t = g.diagnose(p)
@@ -148,7 +148,7 @@ def test_a_crossing_in_a_phase_lead_band_is_far_from_minus_one():
     """A Y loop with 70 dB less gain crosses |L| = 1 three times, once where
     the derivative's lead puts L in the upper half-plane: that crossing is
     149 degrees from -1, not a margin of -149 (which hid the least one)."""
-    p, c = g.paper_case("PSO")
+    p, c = g.calibration.paper_case("PSO")
     axes = {k: dict(v) for k, v in c.to_dict()["axes"].items()}
     for side in ("ym", "ys"):
         axes[side]["u_scale"] *= 10 ** (-70 / 20)
@@ -156,7 +156,7 @@ def test_a_crossing_in_a_phase_lead_band_is_far_from_minus_one():
     row = g.diagnose(p, cc).filter(pl.col("loop") == "ym").row(0, named=True)
     assert row["stable"] and 0 <= row["phase_margin_deg"] <= 180
     w = np.logspace(-1, math.log10(math.pi / cc.ts), 20000)
-    lm = g.loop_response(p, cc, w)["ym"]
+    lm = g.diagnostics.loop_response(p, cc, w)["ym"]
     cross = np.nonzero(np.diff(np.sign(np.abs(lm) - 1)))[0]
     least = min(180 - abs(np.degrees(np.angle(lm[k]))) for k in cross)
     assert row["phase_margin_deg"] == pytest.approx(least, abs=0.5)

@@ -42,7 +42,7 @@ def _effort_from_trace(res: g.SimResult, u_max: float) -> dict:
     return out
 
 
-def _objective_from_trace(res: g.SimResult, obj: g.Objective, u_max: float) -> float:
+def _objective_from_trace(res: g.SimResult, obj: g.config.Objective, u_max: float) -> float:
     """The contour term J_c of docs/objectives.md from the trace."""
     m = res.metrics
     if m["diverged"]:
@@ -86,7 +86,7 @@ CASES = [
 
 @pytest.mark.parametrize("cfg", CASES, ids=["paper", "saturating", "diverging"])
 def test_effort_metrics_equal_values_recomputed_from_the_trace(cfg: g.SimConfig) -> None:
-    vectors = [g.paper_case("GWO")[0].to_vector(), *_random_vectors(3, 1)]
+    vectors = [g.calibration.paper_case("GWO")[0].to_vector(), *_random_vectors(3, 1)]
     seen_sat = seen_div = 0
     for v in vectors:
         for name in ("circle", "heart"):
@@ -99,7 +99,8 @@ def test_effort_metrics_equal_values_recomputed_from_the_trace(cfg: g.SimConfig)
             seen_div += m["diverged"]
             du = [m[f"du_rms_{a}"] for a in AXES]
             assert m["chatter"] == (
-                max(du) > g.CHATTER_DU_RMS or m["saturation_fraction"] > g.CHATTER_SATURATION
+                max(du) > g.results.CHATTER_DU_RMS
+                or m["saturation_fraction"] > g.results.CHATTER_SATURATION
             )
     if cfg.u_max < 10:
         assert seen_sat > 0, "vacuous: nothing saturated"
@@ -110,15 +111,15 @@ def test_effort_metrics_equal_values_recomputed_from_the_trace(cfg: g.SimConfig)
 @pytest.mark.parametrize(
     "objective",
     [
-        g.Objective(kind="itae"),
-        g.Objective(kind="effort", du_weight=300.0, u_weight=5.0),
-        g.Objective(kind="constrained", max_sync=20.0, u_weight=1.0),
+        g.config.Objective(kind="itae"),
+        g.config.Objective(kind="effort", du_weight=300.0, u_weight=5.0),
+        g.config.Objective(kind="constrained", max_sync=20.0, u_weight=1.0),
     ],
     ids=lambda o: o.kind,
 )
 def test_fitness_on_the_lane_loop_equals_the_objective_recomputed(objective) -> None:
     cfg = PAPER.replace(duration=2.0, u_max=4.0, abort_error=20_000.0, objective=objective)
-    pop = np.vstack([g.paper_case("IWO")[0].to_vector(), _random_vectors(6, 7)])
+    pop = np.vstack([g.calibration.paper_case("IWO")[0].to_vector(), _random_vectors(6, 7)])
     contours = ["circle", "star"]
     fast = g.evaluate(pop, contours, cfg)  # the lane loop
     for row, f in zip(pop, fast):
@@ -131,7 +132,7 @@ def test_fitness_on_the_lane_loop_equals_the_objective_recomputed(objective) -> 
         assert list(per["objective"][:2]) == pytest.approx(terms, rel=1e-11)
         assert per["objective"][2] == pytest.approx(f, rel=1e-12)
     if objective.kind == "itae":
-        itae = g.evaluate(pop, contours, cfg.replace(objective=g.Objective()))
+        itae = g.evaluate(pop, contours, cfg.replace(objective=g.config.Objective()))
         assert np.array_equal(fast, itae)
 
 
@@ -180,23 +181,23 @@ def test_objective_config_is_validated_and_round_trips() -> None:
 
 def test_deployable_names_the_reason() -> None:
     chatter = g.simulate(*_paper("GWO"))
-    ok, why = g.deployable(chatter.metrics)
+    ok, why = g.results.deployable(chatter.metrics)
     assert not ok and "du_ym" in why and "V/sample" in why
     smooth = g.simulate(np.full(18, 0.1), "circle", PAPER)
-    assert g.deployable(smooth.metrics) == (True, "")
+    assert g.results.deployable(smooth.metrics) == (True, "")
     row = g.evaluate(np.full(18, 0.1), ["circle"], PAPER).row(0, named=True)
-    assert g.deployable(row) == (True, "")
+    assert g.results.deployable(row) == (True, "")
     with pytest.raises(TypeError, match="du_rms_x"):
-        g.deployable({"diverged": False})
+        g.results.deployable({"diverged": False})
 
 
 def _paper(alg: str):
-    p, cfg = g.paper_case(alg)
+    p, cfg = g.calibration.paper_case(alg)
     return p, "circle", cfg
 
 
 def test_export_warns_for_a_chattering_controller_and_strict_refuses(tmp_path) -> None:
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     with pytest.warns(ChatterWarning, match="du_ym"):
         e = g.export_controller(p, tmp_path / "loud", cfg)
     assert e.not_deployable and "du_ym" in e.not_deployable
@@ -218,7 +219,7 @@ def test_export_warns_for_a_chattering_controller_and_strict_refuses(tmp_path) -
 
 
 def test_cli_export_strict_exits_2_on_a_chattering_run(tmp_path) -> None:
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     run = tmp_path / "run"
     g.tune("gwo", ["circle"], cfg, max_evaluations=40, seed=0, checkpoint=run)
     cmd = [sys.executable, "-m", "gantry_rs", "export", str(run), "--out"]
@@ -239,10 +240,10 @@ def test_the_average_row_of_a_chattering_contour_is_not_deployable() -> None:
     avg = df.row(2, named=True)
     assert df["chatter"][2] == any(df["chatter"][:2])
     if avg["chatter"]:
-        ok, why = g.deployable(avg)
+        ok, why = g.results.deployable(avg)
         assert not ok and why
     with pytest.raises(TypeError, match="mapping"):
-        g.deployable(df)
+        g.results.deployable(df)
 
 
 def test_huge_weights_still_prefer_a_run_that_ends() -> None:

@@ -127,9 +127,9 @@ def test_files_that_never_end_are_refused_at_once(binary, tmp_path):
             assert r.returncode == 2, (args, r.returncode, r.stderr)
             assert said in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
     with pytest.raises(g.GantryError, match="not a regular file"):
-        g.identify("/dev/zero")
+        g.identify.identify("/dev/zero")
     with pytest.raises(g.GantryError, match="not a regular file"):
-        g.identify_gantry("/dev/zero", good, good)
+        g.identify.identify_gantry("/dev/zero", good, good)
     with pytest.raises(g.ConfigError, match="not a regular file"):
         g._core.read_input("/dev/zero", "--config", "config")
 
@@ -138,7 +138,7 @@ def test_both_sides_read_a_bom_and_crlf_csv_alike(binary, tmp_path):
     """The binary refused a UTF-8 BOM CSV that Python accepted."""
     plain = _good_csv(tmp_path / "plain.csv")
     odd = _good_csv(tmp_path / "odd.csv", bom=True, crlf=True)
-    a, b = g.identify(plain), g.identify(odd)
+    a, b = g.identify.identify(plain), g.identify.identify(odd)
     assert a.tf.num == b.tf.num and a.tf.den == b.tf.den
     outs = []
     for f in (plain, odd):
@@ -157,7 +157,7 @@ def test_bad_csv_content_is_one_line_naming_the_place(binary, tmp_path):
     late = tmp_path / "late.csv"
     late.write_text("\n".join(lines) + "\n")
     with pytest.raises(g.GantryError, match=r'line 251: column "u": cannot read "abc"'):
-        g.identify(late)
+        g.identify.identify(late)
     r = subprocess.run([binary, "identify", str(late)], capture_output=True, text=True)
     assert r.returncode == 2 and "line 251" in r.stderr and '"abc"' in r.stderr, r.stderr
     empty = tmp_path / "empty.csv"
@@ -165,7 +165,7 @@ def test_bad_csv_content_is_one_line_naming_the_place(binary, tmp_path):
     for r in _both(binary, "identify", str(empty)):
         assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     with pytest.raises(g.GantryError):
-        g.identify(empty)
+        g.identify.identify(empty)
     wide = tmp_path / "wide.csv"
     wide.write_text("x" * 10_000_000 + ",u,y\n0,1,2\n")
     for r in _both(binary, "identify", str(wide)):
@@ -201,7 +201,7 @@ def test_writes_are_atomic_and_alike_on_both_sides(binary, tmp_path):
     import os
     import stat
 
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     import warnings
 
     with warnings.catch_warnings():
@@ -416,7 +416,7 @@ def test_calibrate_and_tune_robust_check_their_arguments_first():
     with pytest.raises(g.ConfigError, match=r"candidates\[0\]: need a Hypothesis"):
         calibrate(gains, TABLE5, candidates=["paper"])
     with pytest.raises(g.ConfigError, match=r"plants\[0\]\.xx: unknown model"):
-        g.tune_robust("gwo", [{"xx": None}], contours=["circle"], iterations=1, population=4)
+        g.optim.tune_robust("gwo", [{"xx": None}], contours=["circle"], iterations=1, population=4)
 
 
 @pytest.mark.parametrize(
@@ -469,12 +469,12 @@ def test_one_csv_reader_says_the_same_on_both_sides(binary, tmp_path):
         assert r.returncode == 2, r.stderr
         rust = r.stderr.strip().removeprefix("error: data: ")
         with pytest.raises(g.GantryError) as e:
-            g.identify(f)
+            g.identify.identify(f)
         assert str(e.value).removeprefix("t: ") == rust
     for r in _both(binary, "identify", str(good), "--columns", "t,t,t"):
         assert r.returncode == 2 and "both name the column" in r.stderr, r.stderr
     with pytest.raises(g.GantryError, match="both name the column"):
-        g.identify(good, columns={"u": "t"})
+        g.identify.identify(good, columns={"u": "t"})
 
 
 def test_a_study_does_not_write_into_someone_elses_directory(tmp_path, binary):

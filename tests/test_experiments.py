@@ -52,7 +52,7 @@ def test_the_cells_are_the_simulators_and_the_factors_follow(fit) -> None:
 
 def test_the_ideal_loop_is_the_preset_without_realism(fit) -> None:
     ideal = fit.cells.filter(fit.cells["loop"] == "ideal")
-    p, cfg = g.paper_case("IWO")
+    p, cfg = g.calibration.paper_case("IWO")
     m = g.simulate(p, "star", cfg).metrics
     row = ideal.filter(
         (ideal["algorithm"] == "IWO") & (ideal["contour"] == "star") & (ideal["metric"] == "tesd")

@@ -21,7 +21,7 @@ INPUTS = ("rx", "ry", "x", "ym", "ys")
 OUTPUTS = ("ux", "uym", "uys")
 
 
-def _compile(export: g.ControllerExport) -> Path:
+def _compile(export: g.export.ControllerExport) -> Path:
     """The exported replay program, built with the exported controller."""
     cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
     # The Rust toolchain links with the system's C compiler, so one is here.
@@ -81,9 +81,9 @@ CASES = {
     "branches": (
         lambda: np.r_[g.Params.paper("PSO").to_vector(), -3.0],
         lambda: g.SimConfig(
-            oustaloup=g.Oustaloup(realisation="cascade"),
+            oustaloup=g.config.Oustaloup(realisation="cascade"),
             integral_mode="exact-integrator",
-            fuzzy=g.Fuzzy(t_norm="product", aggregation="sum"),
+            fuzzy=g.config.Fuzzy(t_norm="product", aggregation="sum"),
             sync="master-slave",
             tune_kc=True,
         ),
@@ -449,8 +449,8 @@ def test_the_binary_refuses_a_bad_name(tmp_path, binary):
 
 
 def test_the_description_carries_the_loops_margins(tmp_path):
-    p, cfg = g.paper_case("PSO")
-    with pytest.warns(g.ChatterWarning):
+    p, cfg = g.calibration.paper_case("PSO")
+    with pytest.warns(g.export.ChatterWarning):
         doc = g.export_controller(p, tmp_path, cfg).coefficients()
     loops = doc["margins"]["loops"]
     table = g.diagnose(p, cfg, points=1000)

@@ -228,7 +228,7 @@ def test_the_loops_figure_draws_each_controllers_return_ratios(tmp_path):
     pytest.importorskip("matplotlib")
     from gantry_rs.report import figures
 
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     path = tmp_path / "loops.png"
     figures.fig_loops(path, {"GWO": (list(p.to_vector()), cfg.to_toml())})
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000

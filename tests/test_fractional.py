@@ -112,22 +112,22 @@ def test_both_forms_match_scipy_bilinear(f):
     ref = scipy_filter(f, x)
     for form in ("parallel", "cascade"):
         cfg = g.SimConfig(oustaloup={"realisation": form})
-        assert g.fractional_form(f, cfg) == form
+        assert g.config.fractional_form(f, cfg) == form
         ours = _core.frac_filter(f, x, cfg._sim)
         np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
 
 
 def test_fractional_form_is_reported():
-    assert g.fractional_form(0.5) == "parallel"
-    assert g.fractional_form(-1.6, integral=True) == "parallel"
-    assert g.fractional_form(1.0) == "none"
-    assert g.fractional_form(0.5, {"oustaloup": {"realisation": "cascade"}}) == "cascade"
+    assert g.config.fractional_form(0.5) == "parallel"
+    assert g.config.fractional_form(-1.6, integral=True) == "parallel"
+    assert g.config.fractional_form(1.0) == "none"
+    assert g.config.fractional_form(0.5, {"oustaloup": {"realisation": "cascade"}}) == "cascade"
     for method in ("matched", "zoh"):
-        assert g.fractional_form(0.7, {"oustaloup": {"method": method}}) == "parallel"
+        assert g.config.fractional_form(0.7, {"oustaloup": {"method": method}}) == "parallel"
     with pytest.raises(g.ConfigError, match="realisation"):
         g.SimConfig(oustaloup={"realisation": "serial"})
     with pytest.raises(g.ConfigError, match="q"):
-        g.fractional_form("half")
+        g.config.fractional_form("half")
 
 
 def test_integer_split_time_domain():

@@ -70,7 +70,7 @@ def test_scenarios_are_kept_per_simulator_and_curve():
     g.simulate(P, "star", cfg)
     assert cfg._sim.cached_scenarios() == 1
     # A copy of the curve is another curve: its own scenario, the same result.
-    copy = g.Nurbs(star.degree, star.points, star.knots, star.weights, name="copy")
+    copy = g.contours.Nurbs(star.degree, star.points, star.knots, star.weights, name="copy")
     c = g.simulate(P, copy, cfg).metrics
     assert cfg._sim.cached_scenarios() == 2
     assert c == a
@@ -92,4 +92,4 @@ def test_config_and_curve_survive_pickling():
 
 def test_curve_handle_validates():
     with pytest.raises(g.ContourError, match="knots"):
-        g.Nurbs(2, [[0, 0], [1, 1], [2, 0]], [0, 0, 0, 1, 1])
+        g.contours.Nurbs(2, [[0, 0], [1, 1], [2, 0]], [0, 0, 0, 1, 1])

@@ -321,7 +321,9 @@ def _perturbed(scale):
     p = g.Plant()
     return g.Plant(
         **{
-            k: g.TransferFunction(tuple(v * scale for v in getattr(p, k).num), getattr(p, k).den)
+            k: g.config.TransferFunction(
+                tuple(v * scale for v in getattr(p, k).num), getattr(p, k).den
+            )
             for k in KEYS
         }
     )
@@ -330,7 +332,7 @@ def _perturbed(scale):
 def test_robust_tuning_on_one_plant_is_tune():
     kw = dict(iterations=4, population=8, seed=3)
     a = g.tune("gwo", config=SHORT, early_abandoning=False, **kw)
-    b = g.tune_robust("gwo", [SHORT.plant], config=SHORT, **kw)
+    b = g.optim.tune_robust("gwo", [SHORT.plant], config=SHORT, **kw)
     assert b.fitness == a.fitness and b.evaluations == a.evaluations
     np.testing.assert_array_equal(b.best.to_vector(), a.best.to_vector())
     assert b.per_plant.tolist() == [a.fitness]
@@ -339,7 +341,9 @@ def test_robust_tuning_on_one_plant_is_tune():
 @pytest.mark.parametrize("aggregate, reduce", [("mean", np.mean), ("worst", np.max)])
 def test_robust_tuning_minimises_the_aggregate_over_the_plants(aggregate, reduce):
     plants = [_perturbed(s) for s in (0.8, 1.0, 1.25)]
-    r = g.tune_robust("pso", plants, aggregate, config=SHORT, iterations=3, population=6, seed=1)
+    r = g.optim.tune_robust(
+        "pso", plants, aggregate, config=SHORT, iterations=3, population=6, seed=1
+    )
     # The reported fitness is the aggregate of the best's fitness on each
     # plant, each computed independently by gantry_rs.fitness.
     each = [g.fitness(r.best, config=SHORT.replace(plant=p)) for p in plants]
@@ -359,13 +363,13 @@ def test_robust_tuning_refuses_what_it_cannot_do():
         (dict(plants=[g.Plant()], aggregate="median"), "^aggregate"),
     ):
         with pytest.raises(g.ConfigError, match=match):
-            g.tune_robust("gwo", **kw)
+            g.optim.tune_robust("gwo", **kw)
 
 
 def test_robust_tuning_tunes_kc_and_the_scales_too():
     cfg = SHORT.replace(tune_kc=True, tune_scales=True, sync="cross-coupled")
     plants = [_perturbed(s) for s in (0.9, 1.1)]
-    r = g.tune_robust("gwo", plants, "worst", config=cfg, iterations=2, population=5)
+    r = g.optim.tune_robust("gwo", plants, "worst", config=cfg, iterations=2, population=5)
     assert len(r.result.x) == cfg.dim == 28
     each = [g.fitness(r.result.x, config=cfg.replace(plant=p)) for p in plants]
     assert r.per_plant.tolist() == each and r.fitness == max(each)
@@ -501,7 +505,7 @@ def test_data_with_no_information_is_refused_by_name_on_both_sides(tmp_path):
     spans more than a fit can square is refused before any fit, by the
     Python fitter and by the command line (it claimed an exact fit, or spun
     for ever), and a strided column is fitted rather than refused."""
-    tf = g.TransferFunction((1.41e7,), (1.0, 76.1, 144.73, 0.0))
+    tf = g.config.TransferFunction((1.41e7,), (1.0, 76.1, 144.73, 0.0))
     t = np.arange(2000) * 1e-3
     u = prbs(2000)
     y = g._core.open_loop(list(tf.num), list(tf.den), 1e-3, u)

@@ -12,6 +12,8 @@ from pathlib import Path
 from typing import Dict, List, Set
 
 import gantry_rs
+import numpy as np
+import pytest
 
 PACKAGE = Path(gantry_rs.__file__).parent
 ROOT = PACKAGE.parent
@@ -132,3 +134,43 @@ def test_each_module_imports_on_its_own():
     )
     assert r.returncode == 0, r.stderr[-3000:]
     assert r.stdout.startswith("ok")
+
+
+def test_the_top_level_is_the_everyday_work_and_moved_names_say_where_they_went():
+    import warnings
+
+    import gantry_rs as g
+
+    assert len(g.__all__) <= 25 and len(set(g.__all__)) == len(g.__all__)
+    for name in g.__all__:
+        assert hasattr(g, name), name
+    # A submodule is itself, not a function of its name that hides it.
+    import gantry_rs.identify
+    import gantry_rs.plants
+
+    assert isinstance(gantry_rs.identify, type(g)) and g.identify.identify.__name__ == "identify"
+    assert g.plants.robustness is g.robustness
+    for name in ("study", "report", "paper", "calibration"):
+        assert getattr(g, name).__name__ == f"gantry_rs.{name}"
+    # Each moved name still resolves, to the object its new home holds, with
+    # a warning naming that home.
+    for name, home in g._MOVED.items():
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always")
+            old = getattr(g, name)
+        assert old is getattr(getattr(g, home), name), name
+        assert [str(x.message) for x in w] == [f"gantry_rs.{name} is now gantry_rs.{home}.{name}"]
+        assert w[0].category is DeprecationWarning and w[0].filename == __file__
+        assert name not in dir(g)
+    with pytest.raises(AttributeError, match="has no attribute 'nonsense'"):
+        g.nonsense  # noqa: B018
+    # The function gantry_rs.identify was, called as before.
+    n, ts = 2000, 1e-3
+    u = g.identify.prbs(n, 50, 1.0, seed=1)
+    y = g._core.open_loop([2000.0], [1.0, 80.0, 0.0], ts, u)
+    t = np.arange(n) * ts
+    with pytest.warns(DeprecationWarning, match=r"gantry_rs.identify.identify\(\.\.\.\)"):
+        old = g.identify(t, u, y, structure="integrator+1", offset="none")
+    new = g.identify.identify(t, u, y, structure="integrator+1", offset="none")
+    assert old.tf == new.tf
+    np.testing.assert_allclose(new.tf.num, [2000.0], rtol=1e-6)

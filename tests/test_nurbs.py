@@ -5,7 +5,8 @@ import math
 import gantry_rs as g
 import numpy as np
 import pytest
-from gantry_rs import ContourError, Nurbs, contours
+from gantry_rs import ContourError, contours
+from gantry_rs.contours import Nurbs
 from geomdl import NURBS
 from hypothesis import given, settings
 from hypothesis import strategies as st

@@ -75,7 +75,9 @@ def test_config_parameter_layout_comes_from_the_core():
     assert with_kc.parameter_names == tuple(g.Params.names(True))
     lo, hi = with_kc._sim.parameter_bounds()
     assert (lo[18], hi[18]) == tuple(with_kc.kc_bounds)
-    assert g.ALGORITHMS == ("pso", "iwo", "gwo", "bbo", "de", "cmaes")
-    assert g.METRIC_KEYS[0] == "itae" and len(g.METRIC_KEYS) == 33
-    assert {"du_rms_ym", "saturation_fraction", "chatter", "objective"} <= set(g.METRIC_KEYS)
-    assert "contour_error_std" in g.METRIC_KEYS
+    assert g.optim.ALGORITHMS == ("pso", "iwo", "gwo", "bbo", "de", "cmaes")
+    assert g.results.METRIC_KEYS[0] == "itae" and len(g.results.METRIC_KEYS) == 33
+    assert {"du_rms_ym", "saturation_fraction", "chatter", "objective"} <= set(
+        g.results.METRIC_KEYS
+    )
+    assert "contour_error_std" in g.results.METRIC_KEYS

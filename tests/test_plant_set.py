@@ -25,7 +25,9 @@ def _members(cfg):
     ps = cfg.plant_set
     plants = ([cfg.plant] if ps.nominal else []) + list(ps.plants)
     if ps.perturbed:
-        plants += g.perturbed_plants(cfg, ps.perturbed, ps.gain_spread, ps.pole_spread, ps.seed)
+        plants += g.plants.perturbed_plants(
+            cfg, ps.perturbed, ps.gain_spread, ps.pole_spread, ps.seed
+        )
     alone = g.PlantSet()
     return [cfg.replace(plant=p, plant_set=alone) for p in plants]
 
@@ -110,9 +112,9 @@ def test_a_set_of_one_plant_tunes_as_the_nominal_plant_bit_for_bit(extra):
 
 
 def test_tuning_on_a_set_minimises_its_aggregate_and_tune_robust_is_that_path():
-    plants = g.perturbed_plants(SHORT, 3, 0.2, 0.2, seed=5)
+    plants = g.plants.perturbed_plants(SHORT, 3, 0.2, 0.2, seed=5)
     kw = dict(iterations=3, population=6, seed=1, progress=False)
-    r = g.tune_robust("pso", plants, "worst", CONTOURS, SHORT, **kw)
+    r = g.optim.tune_robust("pso", plants, "worst", CONTOURS, SHORT, **kw)
     chosen = g.PlantSet(plants=plants, nominal=False, aggregate="worst")
     t = g.tune("pso", CONTOURS, SHORT, plants=chosen, **kw)
     assert r.fitness == t.fitness and r.result.x.tobytes() == t.x.tobytes()

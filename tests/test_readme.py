@@ -43,7 +43,7 @@ def test_readme_example_prints_the_reports_ate(tmp_path, monkeypatch):
 
 
 def test_reprs_are_short(tmp_path):
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     res = g.simulate(p, "circle", cfg)
     tuned = g.tune("pso", contours=["circle"], population=4, iterations=2, seed=0)
     objects = [res, tuned, p, cfg, g.SimConfig(), g.SimConfig(ts=5e-4, u_max=3.0), tuned.best]
@@ -59,7 +59,7 @@ def test_reprs_are_short(tmp_path):
 
 def test_plots_have_the_expected_axes(tmp_path):
     pytest.importorskip("matplotlib")
-    p, cfg = g.paper_case("IWO")
+    p, cfg = g.calibration.paper_case("IWO")
     res = g.simulate(p, "heart", cfg)
     fig = res.plot(tmp_path / "heart.png")
     titles = [ax.get_title() for ax in fig.axes]
@@ -87,12 +87,14 @@ def test_progress_bar_on_request_only(capfd):
     with pytest.raises(TypeError, match="progress"):
         g.tune("gwo", contours=["circle"], population=4, iterations=1, progress="yes")
     p = g.Plant()
-    g.tune_robust("gwo", [p, p], contours=["circle"], population=4, iterations=2, progress=True)
+    g.optim.tune_robust(
+        "gwo", [p, p], contours=["circle"], population=4, iterations=2, progress=True
+    )
     assert "gwo x 2 plants [" in capfd.readouterr().err
 
 
 def test_contour_names_are_case_insensitive():
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     a = g.simulate(p, "Star", cfg.replace(duration=1.0))
     b = g.simulate(p, " star ", cfg.replace(duration=1.0))
     assert a.metrics == b.metrics and a.contour.name == "star"

@@ -12,14 +12,14 @@ import pytest
 from gantry_rs import _core
 
 PAPER = g.SimConfig.preset("paper").replace(duration=2.0)
-GWO = g.paper_case("GWO")[0]
+GWO = g.calibration.paper_case("GWO")[0]
 
 
 def _with(cfg: g.SimConfig, **realism) -> g.SimConfig:
     return cfg.replace(realism=dataclasses.replace(cfg.realism, **realism))
 
 
-def _open_loop(tf: g.TransferFunction, cfg: g.SimConfig, u: np.ndarray) -> np.ndarray:
+def _open_loop(tf: g.config.TransferFunction, cfg: g.SimConfig, u: np.ndarray) -> np.ndarray:
     return _core.open_loop(
         list(tf.num), list(tf.den), cfg.ts, np.ascontiguousarray(u), cfg.plant_realisation
     )
@@ -158,7 +158,7 @@ def test_a_profile_and_coulomb_friction_enter_at_the_plant_input() -> None:
 
 @pytest.mark.parametrize("alg", ["PSO", "IWO", "BBO", "GWO"])
 def test_anti_windup_never_destabilises_the_paper_gains(alg: str) -> None:
-    p, cfg = g.paper_case(alg)
+    p, cfg = g.calibration.paper_case(alg)
     for u_max in (1.0, 3.0):
         for tt in (0.001, 0.01, 0.1):
             c = cfg.replace(

@@ -12,7 +12,9 @@ import sys
 import gantry_rs as g
 import numpy as np
 import pytest
-from gantry_rs import GantryError, Nurbs, Params, SimConfig, TransferFunction
+from gantry_rs import GantryError, Params, SimConfig
+from gantry_rs.config import TransferFunction
+from gantry_rs.contours import Nurbs
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -448,7 +450,7 @@ OPT_KWARGS = st.fixed_dictionaries(
 
 
 @HYPO
-@given(st.sampled_from(g.ALGORITHMS), OPT_KWARGS, st.lists(st.tuples(ANY, ANY), max_size=3))
+@given(st.sampled_from(g.optim.ALGORITHMS), OPT_KWARGS, st.lists(st.tuples(ANY, ANY), max_size=3))
 def test_arbitrary_optimize_calls_give_a_named_error_or_a_valid_result(algorithm, kw, bounds):
     # Keep a valid run short: the budget is what makes a run cheap.
     if isinstance(kw.get("iterations"), int) and kw["iterations"] > 5:

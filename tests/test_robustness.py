@@ -16,10 +16,10 @@ MODELS = ("x", "mm", "ms", "ss", "sm")
 def test_a_plant_set_scales_each_models_gain_and_poles_as_drawn():
     cfg = g.SimConfig.preset("paper")
     base = cfg.plant
-    a = g.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=3)
-    assert len(a) == 30 and a == g.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=3)
-    assert a != g.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=4)
-    assert g.perturbed_plants(cfg, n=40, gain=0.25, poles=0.15, seed=3)[:30] == a
+    a = g.plants.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=3)
+    assert len(a) == 30 and a == g.plants.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=3)
+    assert a != g.plants.perturbed_plants(cfg, n=30, gain=0.25, poles=0.15, seed=4)
+    assert g.plants.perturbed_plants(cfg, n=40, gain=0.25, poles=0.15, seed=3)[:30] == a
     for p in a:
         for m in MODELS:
             b, q = getattr(base, m), getattr(p, m)
@@ -34,12 +34,12 @@ def test_a_plant_set_scales_each_models_gain_and_poles_as_drawn():
             f = rq[nz] / rb[nz]
             assert np.allclose(f, f[0].real, rtol=1e-9) and 0.85 <= f[0].real <= 1.15
             assert np.allclose(rq[~nz], 0.0)
-    same = g.perturbed_plants(cfg, n=3, gain=0.0, poles=0.0)
+    same = g.plants.perturbed_plants(cfg, n=3, gain=0.0, poles=0.0)
     assert all(p == base for p in same)
 
 
 def test_on_the_nominal_plant_robustness_is_evaluate():
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     r = g.robustness(p, cfg, n=2, gain=0.0, poles=0.0, contours=["star", "heart"])
     nominal = g.evaluate(p, ["star", "heart"], cfg)
     assert r.runs.height == 4 and r.runs["plant"].to_list() == [0, 0, 1, 1]
@@ -58,10 +58,10 @@ def test_each_run_is_the_traced_evaluate_on_its_plant(realism):
     plants; each run equals ``g.evaluate`` (traced, one plant at a time) bit
     for bit, across a chunk boundary, with the realism options on, and
     with a plant set in the config (left out)."""
-    p, cfg = g.paper_case("GWO")
+    p, cfg = g.calibration.paper_case("GWO")
     if realism:
         cfg = cfg.replace(realism=realism)
-    plants = g.perturbed_plants(cfg, n=11, gain=0.3, poles=0.3, seed=5)
+    plants = g.plants.perturbed_plants(cfg, n=11, gain=0.3, poles=0.3, seed=5)
     contours = ["star", "bow"]
     tuned = cfg.replace(plant_set=g.PlantSet(perturbed=2))
     r = g.robustness(p, tuned, plants=plants, contours=contours)
@@ -80,7 +80,7 @@ def test_each_run_is_the_traced_evaluate_on_its_plant(realism):
 
 
 def test_a_spread_set_is_worse_somewhere_than_the_nominal_plant():
-    p, cfg = g.paper_case("PSO")
+    p, cfg = g.calibration.paper_case("PSO")
     nominal = g.evaluate(p, ["circle"], cfg).row(0, named=True)
     r = g.robustness(p, cfg, n=8, gain=0.3, poles=0.3, seed=1, contours=["circle"])
     assert r.summary["ate_worst"][0] > nominal["ate"]
@@ -89,13 +89,13 @@ def test_a_spread_set_is_worse_somewhere_than_the_nominal_plant():
 
 def test_bad_arguments_are_named():
     with pytest.raises(g.PlantError, match=r"gain: a relative spread must be in \[0, 0.9\]"):
-        g.perturbed_plants(gain=1.5)
+        g.plants.perturbed_plants(gain=1.5)
     with pytest.raises(g.PlantError, match="n: must be a whole number from 1 to 10000"):
-        g.perturbed_plants(n=0)
+        g.plants.perturbed_plants(n=0)
     with pytest.raises(g.PlantError, match="seed: must be a whole number"):
-        g.perturbed_plants(seed=-1)
+        g.plants.perturbed_plants(seed=-1)
     with pytest.raises(g.PlantError, match="seed: must be a whole number"):
-        g.perturbed_plants(seed=2**64)
+        g.plants.perturbed_plants(seed=2**64)
     p = g.Params.paper("GWO")
     with pytest.raises(TypeError, match="n: draw a plant set, so cannot be given with plants="):
         g.robustness(p, plants=[g.SimConfig().plant], n=999)
@@ -111,13 +111,17 @@ def test_bad_arguments_are_named():
     star = [g.contours.contour("star")._curve]
     with pytest.raises(g.ConfigError, match=r"members: 0\.\.2 is not within the 1 plants"):
         g._core.member_metrics(v, star, cfg._sim, 0, 2)
-    assert g._core.member_metrics(v, star, cfg._sim, 0, 1).shape == (1, 1, len(g.METRIC_KEYS))
+    assert g._core.member_metrics(v, star, cfg._sim, 0, 1).shape == (
+        1,
+        1,
+        len(g.results.METRIC_KEYS),
+    )
 
 
 def test_a_diverged_run_counts_as_infinite():
     """Its ATE covers only the samples before the abort: averaged in, a
     diverging controller looked the most accurate."""
-    p, c = g.paper_case("BBO")
+    p, c = g.calibration.paper_case("BBO")
     r = g.robustness(p, c.replace(abort_error=20.0), n=2, contours=["star"])
     s = r.summary.row(0, named=True)
     assert s["diverged"] == 2 and math.isinf(s["ate_mean"]) and math.isinf(s["ate_worst"])

@@ -27,7 +27,7 @@ def test_load_finished_run(binary, tmp_path):
     assert isinstance(run.best, g.Params)
     assert run.fitness == run.history["best"][-1]
     assert set(run.traces) == {"circle", "star"}
-    assert run.traces["star"].columns == list(g.TRACE_COLUMNS)
+    assert run.traces["star"].columns == list(g.results.TRACE_COLUMNS)
     assert run.metrics["contour"].to_list() == ["circle", "star"]
     # The stored results agree with this package's own simulation.
     m = g.evaluate(run.best, ["circle", "star"], run.config)

@@ -15,9 +15,9 @@ SHORT = SimConfig(duration=2.0)
 
 def test_trace_columns_and_metric_keys():
     r = g.simulate(GWO, "star", SHORT)
-    assert r.trace.columns == list(g.TRACE_COLUMNS)
+    assert r.trace.columns == list(g.results.TRACE_COLUMNS)
     assert r.trace.height == round(2.0 / 1e-3) + 1
-    assert set(r.metrics) == set(g.METRIC_KEYS)
+    assert set(r.metrics) == set(g.results.METRIC_KEYS)
     assert r.metrics["diverged"] is False and r.metrics["diverged_at"] is None
 
 
@@ -125,7 +125,7 @@ def test_evaluate_table_and_fitness():
     df = g.evaluate(GWO, config=SHORT)
     assert isinstance(df, pl.DataFrame)
     assert df["contour"].to_list() == [*g.CONTOUR_NAMES, "average"]
-    assert set(g.METRIC_KEYS) <= set(df.columns)
+    assert set(g.results.METRIC_KEYS) <= set(df.columns)
     avg = df.filter(pl.col("contour") == "average")["itae"][0]
     per = df.filter(pl.col("contour") != "average")["itae"].to_numpy()
     assert avg == pytest.approx(per.mean(), rel=1e-14)
@@ -254,6 +254,6 @@ def test_transfer_function_to_python_control_and_back():
     tf = SimConfig().plant.mm
     sys = tf.to_control()
     assert isinstance(sys, control.TransferFunction)
-    back = g.TransferFunction.from_any(sys)
+    back = g.config.TransferFunction.from_any(sys)
     np.testing.assert_allclose(back.num, tf.num)
     np.testing.assert_allclose(back.den, tf.den)

@@ -22,7 +22,7 @@ from gantry_rs.study import RunResult, StudySpec, execution
 FAST = g.SimConfig(duration=1.0)
 
 
-@pytest.mark.parametrize("alg", g.ALGORITHMS)
+@pytest.mark.parametrize("alg", g.optim.ALGORITHMS)
 @pytest.mark.parametrize("population,iterations", [(10, 10), (12, 25)])
 def test_a_budget_alone_is_spent_exactly_and_ends_the_schedules(alg, population, iterations):
     budget = population * (iterations + 1)

@@ -55,7 +55,7 @@ def test_a_vector_with_scales_runs_as_a_config_holding_them():
     assert fast[1] != fast[0]
     # The tuned vector carries its scales under any config.
     assert g.simulate(v, "circle", SHORT).metrics == b.metrics
-    p, c = g.split_vector(v, SHORT)
+    p, c = g.optim.split_vector(v, SHORT)
     assert g.simulate(p, "circle", c).metrics == b.metrics
     # Without the scales, the config's own axes apply.
     assert g.simulate(gains, "circle", tuned).metrics == g.simulate(gains, "circle", SHORT).metrics
@@ -77,7 +77,7 @@ def test_tune_returns_the_config_its_best_runs_under():
     assert g.fitness(r.x, ["circle", "star"], cfg) == r.fitness
     assert g.fitness(r.best, ["circle", "star"], r.config) == r.fitness
     assert "best.x.log10_e_scale" in r.history.columns
-    p, c = g.split_vector(r.x, cfg)
+    p, c = g.optim.split_vector(r.x, cfg)
     assert p == r.best and c == r.config
     # Deterministic for any thread count.
     r1 = g.tune("gwo", ["circle", "star"], cfg, population=8, max_evaluations=48, seed=3, threads=1)
@@ -116,7 +116,7 @@ def test_bad_scale_entries_name_the_entry():
     with pytest.raises(ParamsError, match=r"18 values \(19 with kc; 27 or 28"):
         g.simulate(np.full(20, 1.0), "circle", SimConfig(**SHORT))
     with pytest.raises(ParamsError, match="27 values"):
-        g.split_vector(v[:19], cfg)
+        g.optim.split_vector(v[:19], cfg)
 
 
 def test_a_run_directory_keeps_the_tuned_scales(tmp_path):

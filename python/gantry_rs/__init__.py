@@ -7,11 +7,34 @@ Quick start::
     res = g.simulate(g.Params.paper("GWO"), "star")
     print(res.metrics)
 
+The top level holds the everyday work: a config, a controller's
+parameters, simulating, tuning, checking and exporting a controller. The
+rest lives in submodules: ``config`` (the config's parts), ``params``,
+``contours``, ``identify`` (plant identification), ``plants`` (plant sets
+and held-out robustness), ``diagnostics``, ``export``, ``optim``,
+``results``, ``runs``, ``study`` and ``report`` (the paper's study),
+``calibration`` and ``paper`` (the paper's own numbers and conventions).
+
 See README.md and docs/ for the conventions this package pins where the paper
 is silent.
 """
 
-from . import contours
+import importlib as _importlib
+import warnings as _warnings
+from typing import Any as _Any
+
+from . import (  # noqa: F401  (the submodules, as attributes)
+    config,
+    contours,
+    diagnostics,
+    export,
+    identify,
+    optim,
+    params,
+    plants,
+    results,
+    runs,
+)
 from ._core import (
     CONTOUR_NAMES,
     ConfigError,
@@ -21,124 +44,102 @@ from ._core import (
     PlantError,
     __version__,
 )
-from .calibration import CalibrationResult, Hypothesis, calibrate, paper_case
-from .config import (
-    AntiWindup,
-    Axes,
-    AxisScale,
-    Fuzzy,
-    Objective,
-    Oustaloup,
-    Plant,
-    PlantSet,
-    Realism,
-    ScaleBounds,
-    SimConfig,
-    TransferFunction,
-    fractional_form,
-)
-from .contours import Nurbs
+from .config import Plant, PlantSet, SimConfig
 from .control import Controller
-from .diagnostics import diagnose, loop_response
-from .export import ChatterWarning, ControllerExport, export_controller
-from .identify import (
-    GantryIdentification,
-    Identification,
-    IdentificationError,
-    identify,
-    identify_gantry,
-)
-from .optim import (
-    ALGORITHMS,
-    OptimizeResult,
-    Progress,
-    RobustResult,
-    TuneResult,
-    algorithms,
-    optimize,
-    resume,
-    split_vector,
-    tune,
-    tune_robust,
-)
-from .params import AxisGains, Params
-from .results import (
-    CHATTER_DU_RMS,
-    CHATTER_SATURATION,
-    METRIC_KEYS,
-    TRACE_COLUMNS,
-    SimResult,
-    deployable,
-    evaluate,
-    fitness,
-    simulate,
-)
-from .robustness import Robustness, perturbed_plants, robustness
-from .runs import TuningRun, load_run
+from .diagnostics import diagnose
+from .export import export_controller
+from .optim import TuneResult, algorithms, optimize, resume, tune
+from .params import Params
+from .plants import robustness
+from .results import SimResult, evaluate, fitness, simulate
+from .runs import load_run
 
 __all__ = [
     "__version__",
     "CONTOUR_NAMES",
-    "METRIC_KEYS",
-    "CHATTER_DU_RMS",
-    "CHATTER_SATURATION",
-    "TRACE_COLUMNS",
     "GantryError",
     "ConfigError",
     "ContourError",
     "ParamsError",
     "PlantError",
     "SimConfig",
-    "fractional_form",
-    "Oustaloup",
-    "Fuzzy",
-    "AxisScale",
-    "Axes",
-    "ScaleBounds",
-    "Objective",
-    "Realism",
-    "AntiWindup",
     "Plant",
     "PlantSet",
-    "TransferFunction",
     "Params",
-    "AxisGains",
-    "Nurbs",
-    "contours",
-    "identify",
-    "identify_gantry",
-    "Identification",
-    "GantryIdentification",
-    "IdentificationError",
-    "SimResult",
     "simulate",
-    "Controller",
-    "diagnose",
-    "loop_response",
-    "perturbed_plants",
-    "robustness",
-    "Robustness",
+    "SimResult",
     "evaluate",
     "fitness",
-    "deployable",
-    "ALGORITHMS",
-    "algorithms",
+    "Controller",
     "tune",
-    "tune_robust",
-    "RobustResult",
-    "resume",
     "optimize",
-    "split_vector",
+    "resume",
+    "algorithms",
     "TuneResult",
-    "OptimizeResult",
-    "Progress",
     "load_run",
-    "TuningRun",
-    "calibrate",
-    "Hypothesis",
-    "CalibrationResult",
-    "paper_case",
+    "diagnose",
+    "robustness",
     "export_controller",
-    "ControllerExport",
-    "ChatterWarning",
 ]
+
+#: Names that left the top level, and the submodule that holds each now.
+_MOVED = {
+    **dict.fromkeys(
+        (
+            "AntiWindup",
+            "Axes",
+            "AxisScale",
+            "Fuzzy",
+            "Objective",
+            "Oustaloup",
+            "Realism",
+            "ScaleBounds",
+            "TransferFunction",
+            "fractional_form",
+        ),
+        "config",
+    ),
+    "AxisGains": "params",
+    "Nurbs": "contours",
+    **dict.fromkeys(
+        ("identify_gantry", "Identification", "GantryIdentification", "IdentificationError"),
+        "identify",
+    ),
+    "loop_response": "diagnostics",
+    **dict.fromkeys(("perturbed_plants", "Robustness"), "plants"),
+    **dict.fromkeys(
+        ("ALGORITHMS", "OptimizeResult", "Progress", "RobustResult", "split_vector", "tune_robust"),
+        "optim",
+    ),
+    **dict.fromkeys(
+        ("CHATTER_DU_RMS", "CHATTER_SATURATION", "METRIC_KEYS", "TRACE_COLUMNS", "deployable"),
+        "results",
+    ),
+    "TuningRun": "runs",
+    **dict.fromkeys(("calibrate", "Hypothesis", "CalibrationResult", "paper_case"), "calibration"),
+    **dict.fromkeys(("ChatterWarning", "ControllerExport"), "export"),
+}
+
+
+#: Submodules imported when first named (``g.study``, ``g.report``, ...).
+_LAZY = ("calibration", "control", "paper", "plots", "report", "study")
+
+
+def __getattr__(name: str) -> _Any:
+    """A submodule not yet imported is imported; a name that left the top
+    level still resolves, with a DeprecationWarning that says where it
+    lives now."""
+    if name in _LAZY:
+        return _importlib.import_module(f"{__name__}.{name}")
+    home = _MOVED.get(name)
+    if home is None:
+        raise AttributeError(f"module 'gantry_rs' has no attribute {name!r}")
+    _warnings.warn(
+        f"gantry_rs.{name} is now gantry_rs.{home}.{name}", DeprecationWarning, stacklevel=2
+    )
+    return getattr(_importlib.import_module(f"{__name__}.{home}"), name)
+
+
+def __dir__() -> list:
+    public = {n for n in globals() if not n.startswith("_")}
+    return sorted(set(__all__) | public | set(_LAZY))

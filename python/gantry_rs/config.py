@@ -413,7 +413,7 @@ class PlantSet(_Named):
     :class:`Plant` or its dict, e.g. ``GantryIdentification.sample_plants``'s
     draws), then ``perturbed`` seeded draws around the config's plant (each
     model's gain and poles scaled within ``gain_spread`` and
-    ``pole_spread``, as :func:`gantry_rs.perturbed_plants` draws them).
+    ``pole_spread``, as :func:`gantry_rs.plants.perturbed_plants` draws them).
 
     The fitness is then each member's own fitness (eq. 29 on that plant)
     combined by ``aggregate``: ``"mean"``, ``"worst"``, or ``"cvar"`` (the
@@ -739,7 +739,7 @@ class SimConfig(_Named):
         coupling models omitted. The fit misses the published cells by a
         typical factor of 2.45 on its training contours and 3.05 on the
         held-out ones, so it is not a reproduction; see docs/reproduction.md.
-        Use it with the gains read the same way: ``gantry_rs.paper_case``.
+        Use it with the gains read the same way: ``gantry_rs.calibration.paper_case``.
         The study (``python -m gantry_rs reproduce``) and ``presets`` run
         under it by default; ``SimConfig()`` stays the specification's.
 

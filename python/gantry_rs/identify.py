@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 import os
 import sys
+import types
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
@@ -30,7 +32,9 @@ import numpy as np
 
 from . import _core
 from ._core import GantryError
-from .config import Plant, TransferFunction
+from .config import Plant, TransferFunction, resolve_config
+from .optim import tune
+from .results import fitness
 
 __all__ = [
     "IdentificationError",
@@ -932,10 +936,6 @@ def tune_identified(
     contours) and the ratio to the fitness on the identified plant."""
     import polars as pl
 
-    from .config import resolve_config
-    from .optim import tune
-    from .results import fitness
-
     base = resolve_config(config)
     cfg = base.replace(plant=ident.plant)
     result = tune(algorithm, config=cfg, seed=seed, **tune_args)
@@ -952,3 +952,20 @@ def tune_identified(
         )
         rows.append({"plant": name, "fitness": float(f), "ratio": float(f) / result.fitness})
     return result, pl.DataFrame(rows)
+
+
+class _CallableModule(types.ModuleType):
+    """This module, callable as the function it was named after: before the
+    top level's names moved into submodules, ``gantry_rs.identify`` was the
+    function :func:`identify` (and hid this module)."""
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        warnings.warn(
+            "gantry_rs.identify.identify(...) is now gantry_rs.identify.identify(...)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return identify(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

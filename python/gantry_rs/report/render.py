@@ -610,7 +610,7 @@ def _document(
                 (
                     "figure",
                     figs["loops"],
-                    "The same loops' return ratios (gantry_rs.loop_response): the Bode "
+                    "The same loops' return ratios (gantry_rs.diagnostics.loop_response): the Bode "
                     "magnitude and the Nyquist plot of the X loop and the Y master's, each "
                     "algorithm's best gains. A magnitude above 0 dB up to the right edge "
                     "(Nyquist) is a loop with no gain crossover; a Nyquist curve close to "

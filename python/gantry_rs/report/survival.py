@@ -10,7 +10,7 @@ from typing import Any, Dict, List, Sequence, Tuple
 import polars as pl
 
 from ..config import SimConfig
-from ..robustness import robustness
+from ..plants import robustness
 
 #: The held-out set's relative spread in gain and poles, and its seed: the
 #: set of ``benches/held_out.py`` and docs/robustness.md.

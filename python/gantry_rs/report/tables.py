@@ -82,7 +82,7 @@ def presets_table(config: Optional[SimConfig] = None) -> pl.DataFrame:
     """The paper's Table 4 gains run in this simulator, beside its Table 5.
 
     Under ``SimConfig.preset("paper")`` the gains are read as that preset's
-    calibration read them (``gantry_rs.paper_case``); under any other config
+    calibration read them (``gantry_rs.calibration.paper_case``); under any other config
     as Table 4 labels them. They are FOFPID gains: under a config of
     another law they run as the FOFPID, the config's other settings kept."""
 
