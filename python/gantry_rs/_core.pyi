@@ -12,6 +12,7 @@ _Curve = Tuple[int, List[List[float]], List[float], List[float]]
 
 __all__ = [
     "ALGORITHMS",
+    "AskTell",
     "PAPER_ALGORITHMS",
     "AXIS_NAMES",
     "CHATTER_DU_RMS",
@@ -293,6 +294,32 @@ def cli_main(argv: List[str]) -> int: ...
 def set_plant_table(path: str, model: str, num: List[float], den: List[float]) -> None: ...
 
 PRESET_NAMES: List[str]
+
+@final
+@final
+class AskTell:
+    """A run driven by its caller (``gantry_rs.optim.AskTell`` wraps it)."""
+
+    def __new__(
+        cls,
+        lower: List[float],
+        upper: List[float],
+        algorithm: str,
+        settings_json: str,
+        iterations: Optional[int],
+        seed: int,
+        max_evaluations: Optional[int] = None,
+        target: Optional[float] = None,
+        time_limit: Optional[float] = None,
+        initial: Optional[_F64] = None,
+    ) -> Self: ...
+    def ask(self) -> _F64: ...
+    def tell(self, values: _F64) -> None: ...
+    def stop(self) -> str: ...
+    def result(self) -> Dict[str, Any]: ...
+    def to_json(self) -> str: ...
+    @staticmethod
+    def from_json(text: str) -> AskTell: ...
 
 @final
 class OutputLock:

@@ -774,7 +774,12 @@ def optimize(
         _initial(initial, len(lower)),
         _wrap_callback(callback),
     )
-    names = [f"x{i}" for i in range(len(lower))]
+    return _optimize_result(d)
+
+
+def _optimize_result(d: Dict[str, Any]) -> OptimizeResult:
+    """An :class:`OptimizeResult` from the core's result dict."""
+    names = [f"x{i}" for i in range(int(d["dim"]))]
     return OptimizeResult(
         x=np.asarray(d["best_x"]),
         fitness=float(d["best"]),
@@ -786,6 +791,106 @@ def optimize(
         elapsed=float(d["elapsed"]),
         schedule=d.get("schedule"),
     )
+
+
+class AskTell:
+    """A search driven by its caller, in pycma's shape: ask for a batch,
+    evaluate it however you like (a hardware rig, a cluster, another
+    simulator), tell the values back::
+
+        es = g.optim.AskTell([(-5, 5)] * 4, "gwo", max_evaluations=2000, seed=1)
+        while not es.stop():
+            X = es.ask()
+            es.tell(X, [f(x) for x in X])
+        print(es.result.x, es.result.fitness)
+
+    The arguments are :func:`optimize`'s without ``fn`` and ``callback``;
+    the same seed and settings give the same search, bit for bit, as
+    :func:`optimize` (the core's one run does both). ``ask()`` gives the
+    rows the budget still allows, shape (rows, dim); asked again before
+    ``tell``, it gives the same batch. ``tell(X, values)`` takes that batch
+    and a value per row (NaN counts as +inf). ``stop()`` is the stop reason
+    (``"iterations"``, ``"max_evaluations"``, ``"target"``,
+    ``"time_limit"``), or ``""`` while the search goes on. ``result`` is
+    the :class:`OptimizeResult` so far. ``to_json()`` saves the whole state
+    (optimiser, random stream, a batch asked and not told) and
+    :meth:`AskTell.from_json` goes on from it as the saved search would
+    have."""
+
+    def __init__(
+        self,
+        bounds: Any,
+        algorithm: str,
+        iterations: Optional[int] = None,
+        population: Optional[int] = None,
+        seed: int = 0,
+        max_evaluations: Optional[int] = None,
+        initial: Optional[np.ndarray] = None,
+        target: Optional[float] = None,
+        time_limit: Optional[float] = None,
+        **settings: Any,
+    ) -> None:
+        lower, upper = _bounds(bounds)
+        _check_budget(iterations, seed, max_evaluations, target, time_limit)
+        self._h = _core.AskTell(  # type: ignore[attr-defined]
+            lower.tolist(),
+            upper.tolist(),
+            algorithm.lower(),
+            _settings_json(algorithm, population, settings),
+            None if iterations is None else int(iterations),
+            int(seed),
+            max_evaluations,
+            target,
+            time_limit,
+            _initial(initial, len(lower)),
+        )
+        self._asked: Optional[np.ndarray] = None
+
+    def ask(self) -> np.ndarray:
+        X = self._h.ask()
+        self._asked = X
+        return X.copy()
+
+    def tell(self, solutions: Any, values: Any) -> None:
+        if self._asked is None:
+            raise RuntimeError("tell: nothing asked; call ask() first")
+        X = np.asarray(solutions, dtype=float)
+        if X.shape != self._asked.shape or not np.array_equal(X, self._asked):
+            raise ParamsError(
+                f"solutions: must be the batch the last ask() gave, shape {self._asked.shape}; "
+                f"got shape {X.shape}" + ("" if X.shape != self._asked.shape else " with changes")
+            )
+        try:
+            v = np.ascontiguousarray(values, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ParamsError(f"values: must be numbers, got {values!r}") from None
+        self._h.tell(v)
+        self._asked = None
+
+    def stop(self) -> str:
+        return self._h.stop()
+
+    @property
+    def result(self) -> OptimizeResult:
+        return _optimize_result(self._h.result())
+
+    def to_json(self) -> str:
+        return self._h.to_json()
+
+    @classmethod
+    def from_json(cls, text: str) -> AskTell:
+        es = cls.__new__(cls)
+        es._h = _core.AskTell.from_json(text)  # type: ignore[attr-defined]
+        es._asked = None
+        return es
+
+    def __repr__(self) -> str:
+        r = self.result
+        state = self.stop() or "running"
+        return (
+            f"AskTell({state}: best {r.fitness:.6g} after {r.evaluations} evaluations, "
+            f"{r.iterations} iterations)"
+        )
 
 
 def _bounds(bounds: Any) -> tuple[np.ndarray, np.ndarray]:

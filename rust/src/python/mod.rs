@@ -1,6 +1,8 @@
 //! Python bindings (feature `python`): conversion, GIL release and error
 //! mapping only. All numerics live in the pure-Rust modules.
 
+mod ask_tell;
+
 use crate::config::Config;
 use crate::contours::{self, Variant};
 use crate::controller::{self, Params};
@@ -1596,6 +1598,7 @@ fn simd_isa() -> &'static str {
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
+    m.add_class::<ask_tell::PyAskTell>()?;
     m.add("GantryError", py.get_type::<GantryError>())?;
     m.add("ConfigError", py.get_type::<ConfigError>())?;
     m.add("ContourError", py.get_type::<ContourError>())?;
