@@ -105,3 +105,51 @@ def test_verdict_sentences_follow_the_summary():
     assert "tune with --objective" not in said[-1]
     good = sentences(_summary([_row("GWO", 300.0, du=0.01, ok="yes")]), cfg, 1, "x")
     assert good[-1].startswith("Every tuned controller could go to a drive")
+
+
+def _held_out_row(alg, **kw):
+    row = {
+        "algorithm": alg,
+        "plants": 20,
+        "runs": 80,
+        "ate_mean": 12.0,
+        "ate_p95": 20.0,
+        "ate_worst": 50.0,
+        "max_sync_worst": 700.0,
+        "du_rms_worst": 1.5,
+        "diverged": 0,
+        "chattered": 80,
+        "ate_worst_not_diverged": 50.0,
+        "ate_worst_nominal": 9.5,
+        "max_sync_worst_nominal": 70.0,
+    }
+    row.update(kw)
+    return row
+
+
+def test_the_held_out_sentence_names_who_holds_up_and_counts_divergence():
+    import polars as pl
+    from gantry_rs.report.survival import held_out_sentence
+
+    df = pl.DataFrame(
+        [
+            _held_out_row("PSO", ate_worst=float("inf"), ate_worst_not_diverged=145.1, diverged=4),
+            _held_out_row("GWO"),
+            _held_out_row("BBO", ate_worst_not_diverged=128.0, ate_worst=128.0, chattered=60),
+        ]
+    )
+    s = held_out_sentence(df)
+    assert s.startswith("On 20 held-out plants (each model's gain and poles within 20 %, seed 0")
+    assert "eq. 30's tracking error, not the contour error above" in s
+    # The fewest diverged runs, then the smallest worst ATE, holds up best;
+    # the one with diverged runs is at the other end, its count given.
+    assert "GWO's gains hold up best: their worst ATE goes from 9.5 µm on the nominal" in s
+    assert "plant to 50.0 µm and their worst sync error from 70 to 700 µm" in s
+    assert "at the other end PSO's worst ATE goes from 9.5 µm" in s
+    assert "to 145.1 µm" in s and "4 of its 80 runs diverging" in s and "inf" not in s
+    assert s.endswith("chatter on 60 to 80 of their 80 runs (which gains survive).")
+    one = held_out_sentence(
+        pl.DataFrame([_held_out_row("GWO", plants=1, runs=4, ate_worst_not_diverged=float("nan"))])
+    )
+    assert one.startswith("On 1 held-out plant (") and "GWO's runs all diverge (4 of 4)" in one
+    assert "hold up best" not in one

@@ -125,3 +125,38 @@ def test_a_diverged_run_counts_as_infinite():
     r = g.robustness(p, c.replace(abort_error=20.0), n=2, contours=["star"])
     s = r.summary.row(0, named=True)
     assert s["diverged"] == 2 and math.isinf(s["ate_mean"]) and math.isinf(s["ate_worst"])
+
+
+def test_plants_may_be_a_plant_set_or_dicts_and_bad_ones_are_named():
+    p, cfg = g.calibration.paper_case("GWO")
+    drawn = g.plants.perturbed_plants(cfg, 3, 0.2, 0.2, seed=4)
+    by_list = g.robustness(p, cfg, plants=drawn, contours="star")
+    as_set = g.PlantSet(perturbed=3, seed=4, nominal=False)
+    by_set = g.robustness(p, cfg, plants=as_set, contours="star")
+    assert by_set.runs.equals(by_list.runs)
+    # A set with the nominal plant first: one run more, the first the
+    # nominal plant's.
+    with_nominal = g.robustness(p, cfg, plants=g.PlantSet(perturbed=3, seed=4), contours="star")
+    assert with_nominal.summary["plants"][0] == 4
+    nominal = g.robustness(p, cfg, plants=cfg.plant, contours="star")
+    assert with_nominal.runs.row(0) == nominal.runs.row(0)
+    dicts = g.robustness(p, cfg, plants=[d.to_dict() for d in drawn], contours="star")
+    assert dicts.runs.equals(by_list.runs)
+    for bad, match in [
+        (5, "plants: need a Plant, a list of them .or of their dicts. or a PlantSet, got int"),
+        ("abc", "plants: need a Plant, .* got str"),
+        ([cfg.plant, 3], r"plants\[1\]: need a Plant \(or its dict\), got int"),
+    ]:
+        with pytest.raises(TypeError, match=match):
+            g.robustness(p, cfg, plants=bad)
+    with pytest.raises(g.PlantError, match=r"^plants\[0\]\.x"):
+        g.robustness(p, cfg, plants=[{"x": (1.0, 2.0)}])
+    with pytest.raises(g.PlantError, match="plants: at most 10000, got 10001"):
+        g.robustness(p, cfg, plants=[cfg.plant] * 10001)
+    for bad in (5, None):
+        with pytest.raises(TypeError, match="contours: need a contour name or a list of them"):
+            g.robustness(p, cfg, contours=bad)
+    # The core's limit message leaves the nominal plant out when it is not
+    # a member.
+    with pytest.raises(g.ConfigError, match=r"at most 10000 members, got 10001 \(10001 given"):
+        g.PlantSet(plants=[cfg.plant] * 10001, nominal=False)

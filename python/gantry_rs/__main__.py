@@ -580,7 +580,8 @@ def _main(argv: List[str]) -> int:
         metavar="N",
         help="run each algorithm's best on N held-out perturbed plants (gain and poles within "
         "20 %%, seed 0) for the report's 'Which gains survive' section (default 20; 0 leaves "
-        "it out)",
+        "it out; at most 10000; each plant costs about as much as one nominal evaluation of "
+        "the four contours per algorithm)",
     )
     r.add_argument(
         "--controllers",

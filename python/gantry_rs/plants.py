@@ -88,7 +88,7 @@ class Robustness:
 def robustness(
     params: ParamsLike,
     config: Union[SimConfig, Mapping[str, Any], None] = None,
-    plants: Union[Plant, Sequence[Plant], None] = None,
+    plants: Union[Plant, Sequence[Union[Plant, Mapping[str, Any]]], PlantSet, None] = None,
     contours: Union[str, Sequence[str]] = CONTOUR_NAMES,
     n: Optional[int] = None,
     gain: Optional[float] = None,
@@ -98,7 +98,10 @@ def robustness(
 ) -> Robustness:
     """``params`` under ``config`` on every plant of ``plants`` and every
     contour (one name or several), everything else in ``config`` (the
-    realism options included) as it is. Without ``plants``, the set is
+    realism options included) as it is; a plant set in ``config`` (robust
+    tuning's) has no part in it. ``plants``: a :class:`Plant`, a list of
+    them (or of their dicts), or a :class:`PlantSet` (its members, as
+    ``tune(plants=...)`` takes it). Without ``plants``, the set is
     :func:`perturbed_plants` of ``config`` with ``n`` (20), ``gain`` (0.2),
     ``poles`` (0.2) and ``seed`` (0); those four draw a set, so they cannot
     be given with ``plants``. ``progress``: a bar on a terminal (None: when
@@ -119,39 +122,68 @@ def robustness(
             raise TypeError(
                 f"{', '.join(given)}: draw a plant set, so cannot be given with plants="
             )
-    if isinstance(plants, Plant):
-        plants = [plants]
-    plants = list(plants)
-    if not plants:
-        raise _core.PlantError("plants: need at least one plant")
-    for k, plant in enumerate(plants):
-        if not isinstance(plant, Plant):
-            raise TypeError(f"plants[{k}]: need a Plant, got {type(plant).__name__}")
-    names = [contours] if isinstance(contours, str) else list(contours)
+    plant_set = _as_set(plants)
+    if isinstance(contours, str):
+        names = [contours]
+    elif isinstance(contours, (bytes, Mapping)) or not hasattr(contours, "__iter__"):
+        raise TypeError(
+            f"contours: need a contour name or a list of them, got {type(contours).__name__}"
+        )
+    else:
+        names = list(contours)
+    count = plant_set.size
     show = sys.stderr.isatty() if progress is None else bool(progress)
-    # The plants as the members of a set (a plant set in the config, from
-    # robust tuning, has no part in it), run on the reference loop without
+    # The plants as the members of a set, run on the reference loop without
     # traces: the contour errors are not needed.
-    held = cfg.replace(plant_set=PlantSet(plants=plants, nominal=False))
+    held = cfg.replace(plant_set=plant_set)
     v = _params_vector(params, held)
     curves = _contours(names, held)
     handles = [c._curve for c in curves]
     frames = []
     line = ""
     try:
-        for start in range(0, len(plants), _CHUNK):
-            stop = min(start + _CHUNK, len(plants))
+        for start in range(0, count, _CHUNK):
+            stop = min(start + _CHUNK, count)
             m = _core.member_metrics(v, handles, held._sim, start, stop)  # type: ignore[attr-defined]
             frames.append(_runs(m, start, [c.name for c in curves]))
             if show:
-                line = f"\r  robustness: plant {stop}/{len(plants)} x {len(names)} contours"
+                line = f"\r  robustness: plant {stop}/{count} x {len(names)} contours"
                 sys.stderr.write(line)
                 sys.stderr.flush()
     finally:
         if show and line:
             sys.stderr.write("\r" + " " * len(line) + "\r")
             sys.stderr.flush()
-    return _summarise(frames, len(plants))
+    return _summarise(frames, count)
+
+
+def _as_set(plants: Any) -> PlantSet:
+    """``robustness``'s ``plants`` as a plant set, its errors naming
+    ``plants``."""
+    if isinstance(plants, PlantSet):
+        return plants
+    if isinstance(plants, Plant):
+        plants = [plants]
+    if isinstance(plants, (str, bytes, Mapping)) or not hasattr(plants, "__iter__"):
+        raise TypeError(
+            "plants: need a Plant, a list of them (or of their dicts) or a PlantSet, got "
+            f"{type(plants).__name__}"
+        )
+    plants = list(plants)
+    if not plants:
+        raise _core.PlantError("plants: need at least one plant")
+    if len(plants) > MAX_PLANTS:
+        raise _core.PlantError(f"plants: at most {MAX_PLANTS}, got {len(plants)}")
+    for k, plant in enumerate(plants):
+        if not isinstance(plant, (Plant, Mapping)):
+            raise TypeError(f"plants[{k}]: need a Plant (or its dict), got {type(plant).__name__}")
+    try:
+        return PlantSet(plants=plants, nominal=False)
+    except (_core.PlantError, _core.ConfigError) as e:
+        text = str(e)
+        if text.startswith("plant_set."):
+            text = text[len("plant_set.") :]
+        raise type(e)(text) from None
 
 
 _COL = {name: i for i, name in enumerate(_core.METRIC_NAMES)}

@@ -1,7 +1,7 @@
 //! gantry_rs: simulation and metaheuristic tuning of a fractional-order fuzzy
 //! PID controlled, synchronized dual-drive gantry (Mao, Chen and Kao 2024).
 //!
-//! The crate is pure Rust; the Python bindings live in `python.rs` behind the
+//! The crate is pure Rust; the Python bindings live in `python/` behind the
 //! `python` feature.
 
 #![allow(clippy::needless_range_loop)]

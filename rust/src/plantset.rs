@@ -112,8 +112,12 @@ impl PlantSetConfig {
             return Err(Error::config(
                 "plant_set",
                 format!(
-                    "at most {MAX_PLANTS} members, got {n} (the nominal plant, {} given, {} \
-                     perturbed)",
+                    "at most {MAX_PLANTS} members, got {n} ({}{} given, {} perturbed)",
+                    if self.nominal {
+                        "the nominal plant, "
+                    } else {
+                        ""
+                    },
                     self.plants.len(),
                     self.perturbed
                 ),

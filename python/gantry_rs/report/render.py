@@ -630,9 +630,12 @@ def _document(
                             "Each algorithm's best gains on a held-out set of perturbed plants "
                             "(each of the five models' gain and poles scaled by a factor drawn "
                             "within 20 %, seed 0; docs/robustness.md), on every contour: the "
-                            "mean, 95th percentile and worst ATE (µm), the largest sync error "
-                            "(µm), the worst axis's RMS du (V/sample), and how many of the runs "
-                            "diverged or chattered. The tables above are on the nominal plant.",
+                            "mean, 95th percentile and worst ATE (eq. 30's tracking error, µm; "
+                            "a diverged run counts as infinite), the worst ATE of the runs "
+                            "that did not diverge, the largest sync error (µm), the worst "
+                            "axis's RMS du (V/sample), how many of the runs diverged or "
+                            "chattered; then the same gains' worst ATE and sync error on the "
+                            "nominal plant, to compare with.",
                         )
                     ],
                 )
