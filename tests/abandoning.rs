@@ -96,6 +96,36 @@ fn spread_limits(plain: &[f64], r: &mut Lcg) -> Vec<f64> {
         .collect()
 }
 
+/// Each row of `within` against its plain value: a row run to its end has
+/// the plain value's bits, a stopped row's plain value reached its limit.
+/// Counts rows run below their limit, at or above it, and stopped.
+fn check_rows(
+    within: &[gantry_rs::Result<Fitness>],
+    plain: &[f64],
+    limits: &[f64],
+    seen: &mut [usize; 3],
+    case: &str,
+) {
+    for (row, w) in within.iter().enumerate() {
+        match *w.as_ref().unwrap() {
+            Fitness::Value(v) => {
+                assert_eq!(v.to_bits(), plain[row].to_bits(), "{case} row {row}");
+                seen[if v < limits[row] { 0 } else { 1 }] += 1;
+            }
+            Fitness::Abandoned(work) => {
+                assert!(
+                    plain[row] >= limits[row],
+                    "{case} row {row}: {} < {}",
+                    plain[row],
+                    limits[row]
+                );
+                assert!(work > 0.0 && work < 1.0, "{case} row {row}: work {work}");
+                seen[2] += 1;
+            }
+        }
+    }
+}
+
 #[test]
 fn rows_within_their_limits_keep_their_bits_and_stopped_rows_reach_them() {
     let mut r = Lcg(11);
@@ -126,24 +156,7 @@ fn rows_within_their_limits_keep_their_bits_and_stopped_rows_reach_them() {
         limits[1] = 0.0;
         let within = sim.fitness_batch_within(&pop, 18, &scs, &limits);
         let total: usize = scs.iter().map(|s| s.n()).sum();
-        for (i, w) in within.iter().enumerate() {
-            match *w.as_ref().unwrap() {
-                Fitness::Value(v) => {
-                    assert_eq!(v.to_bits(), plain[i].to_bits(), "row {i}");
-                    seen[if v < limits[i] { 0 } else { 1 }] += 1;
-                }
-                Fitness::Abandoned(work) => {
-                    assert!(
-                        plain[i] >= limits[i],
-                        "row {i}: {} < {}",
-                        plain[i],
-                        limits[i]
-                    );
-                    assert!(work > 0.0 && work < 1.0, "row {i}: work {work}");
-                    seen[2] += 1;
-                }
-            }
-        }
+        check_rows(&within, &plain, &limits, &mut seen, "");
         assert!(matches!(within[0], Ok(Fitness::Value(_))));
         // A limit of 0 stops the row at its first check.
         assert_eq!(
@@ -384,24 +397,7 @@ fn on_a_plant_set_rows_within_their_limits_keep_their_bits_and_stopped_rows_reac
         }
         limits[0] = f64::INFINITY;
         let within = sim.fitness_batch_within(&pop, 18, &scs, &limits);
-        for (row, w) in within.iter().enumerate() {
-            match *w.as_ref().unwrap() {
-                Fitness::Value(v) => {
-                    assert_eq!(v.to_bits(), plain[row].to_bits(), "{set:?} row {row}");
-                    seen[if v < limits[row] { 0 } else { 1 }] += 1;
-                }
-                Fitness::Abandoned(work) => {
-                    assert!(
-                        plain[row] >= limits[row],
-                        "{set:?} row {row}: {} < {}",
-                        plain[row],
-                        limits[row]
-                    );
-                    assert!(work > 0.0 && work < 1.0, "row {row}: work {work}");
-                    seen[2] += 1;
-                }
-            }
-        }
+        check_rows(&within, &plain, &limits, &mut seen, &format!("{set:?}"));
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .build()

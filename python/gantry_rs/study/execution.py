@@ -532,12 +532,15 @@ def _run_pool(todo, pool: LocalPool, report, failed, log, idle=()) -> None:
 CONNECT_TIMEOUT = 20.0
 
 
-def _connect(Client: Any, address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
+def _connect(Client: Any, address: str, timeout: Optional[float] = None) -> Any:
     """A Dask client of the scheduler at ``address``, or ``ConnectionError``
-    naming it. The connection is made on a helper thread with a deadline: a
+    naming it. The connection is made on a helper thread with a deadline
+    (``timeout``, :data:`CONNECT_TIMEOUT` when None, read at the call): a
     listener that is not a Dask scheduler (a web server, say) accepts the
     connection and then never answers, and Dask's own handshake waited for
     it without end."""
+    if timeout is None:
+        timeout = CONNECT_TIMEOUT
     box: Dict[str, Any] = {}
 
     def connect() -> None:
