@@ -385,6 +385,15 @@ pub fn parse_toml(text: &str) -> Result<toml::Table> {
     })
 }
 
+/// One of the config's named choices (a contour variant, a t-norm, a
+/// realisation, ...) from its name as a run file spells it, or a config
+/// error naming `field`, the valid names and the nearest one: the one
+/// parser of every such name, from a run file or from Python.
+pub fn parse_name<T: serde::de::DeserializeOwned>(field: &str, name: &str) -> Result<T> {
+    serde_json::from_value(serde_json::Value::String(name.to_string()))
+        .map_err(|e| serde_error(field.to_string(), e.to_string()))
+}
+
 /// Map a serde error at `path` to a config error; for an unknown key, name
 /// the nearest valid one.
 pub(crate) fn serde_error(path: String, msg: String) -> Error {
@@ -508,6 +517,16 @@ mod tests {
         assert!(e.to_string().contains("did you mean `method`?"), "{e}");
         let e = Config::from_toml("sync = \"paralel\"\n").unwrap_err();
         assert!(e.to_string().contains("did you mean `parallel`?"), "{e}");
+        let t: crate::fuzzy::TNorm = parse_name("fuzzy.t_norm", "product").unwrap();
+        assert_eq!(t, crate::fuzzy::TNorm::Product);
+        let e = parse_name::<crate::fuzzy::TNorm>("fuzzy.t_norm", "prodcut").unwrap_err();
+        assert_eq!(e.field, "fuzzy.t_norm");
+        assert!(
+            e.to_string().contains("`min`, `product`")
+                || e.to_string().contains("`min` or `product`"),
+            "{e}"
+        );
+        assert!(e.to_string().contains("did you mean `product`?"), "{e}");
     }
 
     #[test]

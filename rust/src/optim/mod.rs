@@ -526,6 +526,20 @@ pub enum StopReason {
     Stopped,
 }
 
+impl StopReason {
+    /// Its name in results: "iterations", "max_evaluations", "target",
+    /// "time_limit" or "callback" (a caller's stop).
+    pub fn name(self) -> &'static str {
+        match self {
+            StopReason::Iterations => "iterations",
+            StopReason::MaxEvaluations => "max_evaluations",
+            StopReason::Target => "target",
+            StopReason::TimeLimit => "time_limit",
+            StopReason::Stopped => "callback",
+        }
+    }
+}
+
 /// A run in progress: drive it with [`Run::step`] until it returns `None`.
 /// Serialisable (optimiser and RNG state included), so a run can be
 /// checkpointed between iterations and resumed bit-identically.

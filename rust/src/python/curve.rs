@@ -101,15 +101,8 @@ impl PyCurve {
 /// `(degree, points, knots, weights)` of a paper contour.
 #[pyfunction]
 pub(crate) fn contour_definition(name: &str, variant: &str) -> Res<CurveArg> {
-    let v = match variant {
-        "corrected" => Variant::Corrected,
-        "published" => Variant::Published,
-        other => {
-            return Err(ContourError::new_err(format!(
-                "variant: unknown contour variant {other:?}; valid: corrected, published"
-            )))
-        }
-    };
+    let v: Variant = crate::config::parse_name("variant", variant)
+        .map_err(|e| ContourError::new_err(e.to_string()))?;
     let c = contours::contour(name, v).map_err(to_py)?;
     Ok((c.degree, c.points, c.knots, c.weights))
 }

@@ -28,15 +28,8 @@ pub(crate) fn open_loop<'py>(
     u: PyReadonlyArray1<'py, f64>,
     realisation: &str,
 ) -> Res<Bound<'py, PyArray1<f64>>> {
-    let choice = match realisation {
-        "modal" => plant::RealisationChoice::Modal,
-        "companion" => plant::RealisationChoice::Companion,
-        other => {
-            return Err(ConfigError::new_err(format!(
-                "realisation: expected \"modal\" or \"companion\", got {other:?}"
-            )))
-        }
-    };
+    let choice: plant::RealisationChoice =
+        crate::config::parse_name("realisation", realisation).map_err(to_py)?;
     let tf = TransferFunction::new(num, den);
     let y = plant::open_loop(&tf, ts, choice, slice1(&u, "u")?).map_err(to_py)?;
     Ok(vec1(py, y))
@@ -164,24 +157,9 @@ pub(crate) fn fuzzy_eval<'py>(
     aggregation: &str,
     plain: bool,
 ) -> Res<Bound<'py, PyArray1<f64>>> {
-    let t = match t_norm {
-        "min" => TNorm::Min,
-        "product" => TNorm::Product,
-        o => {
-            return Err(ConfigError::new_err(format!(
-                "fuzzy.t_norm: must be 'min' or 'product', got {o:?}"
-            )))
-        }
-    };
-    let a = match aggregation {
-        "max" => Aggregation::Max,
-        "sum" => Aggregation::Sum,
-        o => {
-            return Err(ConfigError::new_err(format!(
-                "fuzzy.aggregation: must be 'max' or 'sum', got {o:?}"
-            )))
-        }
-    };
+    let t: TNorm = crate::config::parse_name("fuzzy.t_norm", t_norm).map_err(to_py)?;
+    let a: Aggregation =
+        crate::config::parse_name("fuzzy.aggregation", aggregation).map_err(to_py)?;
     let (es, ds) = (slice1(&e, "e")?, slice1(&de, "de")?);
     if es.len() != ds.len() {
         return Err(ParamsError::new_err(format!(

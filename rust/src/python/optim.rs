@@ -82,14 +82,7 @@ pub(crate) fn new_run(
 }
 
 pub(crate) fn stop_name(s: Option<StopReason>) -> &'static str {
-    match s {
-        Some(StopReason::Iterations) => "iterations",
-        Some(StopReason::MaxEvaluations) => "max_evaluations",
-        Some(StopReason::Target) => "target",
-        Some(StopReason::TimeLimit) => "time_limit",
-        Some(StopReason::Stopped) => "callback",
-        None => "running",
-    }
+    s.map_or("running", StopReason::name)
 }
 
 /// The Python callback `(iteration, evaluations, best, best_x) -> bool | None`,
