@@ -169,7 +169,10 @@ def test_the_top_level_is_the_everyday_work_and_moved_names_say_where_they_went(
     u = g.identify.prbs(n, 50, 1.0, seed=1)
     y = g._core.open_loop([2000.0], [1.0, 80.0, 0.0], ts, u)
     t = np.arange(n) * ts
-    with pytest.warns(DeprecationWarning, match=r"gantry_rs.identify.identify\(\.\.\.\)"):
+    with pytest.warns(
+        DeprecationWarning,
+        match=r"^gantry_rs\.identify\(\.\.\.\) is now gantry_rs\.identify\.identify\(\.\.\.\)$",
+    ):
         old = g.identify(t, u, y, structure="integrator+1", offset="none")
     new = g.identify.identify(t, u, y, structure="integrator+1", offset="none")
     assert old.tf == new.tf

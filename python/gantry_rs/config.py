@@ -36,6 +36,7 @@ __all__ = [
     "Plant",
     "PlantSet",
     "TransferFunction",
+    "fractional_form",
 ]
 
 

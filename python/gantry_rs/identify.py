@@ -961,7 +961,7 @@ class _CallableModule(types.ModuleType):
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         warnings.warn(
-            "gantry_rs.identify.identify(...) is now gantry_rs.identify.identify(...)",
+            "gantry_rs.identify(...) is now gantry_rs.identify.identify(...)",
             DeprecationWarning,
             stacklevel=2,
         )

@@ -45,6 +45,7 @@ __all__ = [
     "tune",
     "resume",
     "optimize",
+    "AskTell",
     "split_vector",
     "algorithms",
     "ALGORITHMS",
@@ -812,10 +813,11 @@ class AskTell:
     and a value per row (NaN counts as +inf). ``stop()`` is the stop reason
     (``"iterations"``, ``"max_evaluations"``, ``"target"``,
     ``"time_limit"``), or ``""`` while the search goes on. ``result`` is
-    the :class:`OptimizeResult` so far. ``to_json()`` saves the whole state
-    (optimiser, random stream, a batch asked and not told) and
-    :meth:`AskTell.from_json` goes on from it as the saved search would
-    have."""
+    the :class:`OptimizeResult` so far. ``to_json()`` saves the run's
+    checkpoint (optimiser, random stream, elapsed time; with a batch asked
+    and not told, the run before that ask) and :meth:`AskTell.from_json`
+    goes on from it as the saved search would have: its first ``ask()``
+    gives the batch asked before the save. It pickles the same way."""
 
     def __init__(
         self,
@@ -832,11 +834,12 @@ class AskTell:
     ) -> None:
         lower, upper = _bounds(bounds)
         _check_budget(iterations, seed, max_evaluations, target, time_limit)
+        sj = _settings_json(algorithm, population, settings)
         self._h = _core.AskTell(  # type: ignore[attr-defined]
             lower.tolist(),
             upper.tolist(),
             algorithm.lower(),
-            _settings_json(algorithm, population, settings),
+            sj,
             None if iterations is None else int(iterations),
             int(seed),
             max_evaluations,
@@ -854,17 +857,28 @@ class AskTell:
     def tell(self, solutions: Any, values: Any) -> None:
         if self._asked is None:
             raise RuntimeError("tell: nothing asked; call ask() first")
-        X = np.asarray(solutions, dtype=float)
-        if X.shape != self._asked.shape or not np.array_equal(X, self._asked):
-            raise ParamsError(
-                f"solutions: must be the batch the last ask() gave, shape {self._asked.shape}; "
-                f"got shape {X.shape}" + ("" if X.shape != self._asked.shape else " with changes")
-            )
+        asked = self._asked
         try:
-            v = np.ascontiguousarray(values, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ParamsError(f"values: must be numbers, got {values!r}") from None
-        self._h.tell(v)
+            X = np.asarray(solutions, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise ParamsError(
+                f"solutions: must be the batch the last ask() gave, shape {asked.shape}"
+            ) from None
+        if X.shape != asked.shape or not np.array_equal(X, asked):
+            raise ParamsError(
+                f"solutions: must be the batch the last ask() gave, shape {asked.shape}; "
+                f"got shape {X.shape}" + ("" if X.shape != asked.shape else " with changes")
+            )
+        v = np.asarray(values)
+        if v.dtype.kind not in "fiu":
+            raise ParamsError(
+                f"values: must be real numbers, one per row asked, got {values!r:.80}"
+            )
+        if v.shape != (len(asked),):
+            raise ParamsError(
+                f"values: expected shape ({len(asked)},), one per row asked, got shape {v.shape}"
+            )
+        self._h.tell(np.ascontiguousarray(v, dtype=float))
         self._asked = None
 
     def stop(self) -> str:
@@ -883,6 +897,10 @@ class AskTell:
         es._h = _core.AskTell.from_json(text)  # type: ignore[attr-defined]
         es._asked = None
         return es
+
+    def __reduce__(self) -> Any:
+        # Pickled (and deep-copied) through its saved state.
+        return (AskTell.from_json, (self.to_json(),))
 
     def __repr__(self) -> str:
         r = self.result

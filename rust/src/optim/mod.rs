@@ -159,6 +159,9 @@ pub struct Bounds {
     pub upper: Vec<f64>,
 }
 
+/// The largest magnitude a bound may have ([`Bounds::new`]).
+pub const MAX_BOUND: f64 = 1e300;
+
 impl Bounds {
     pub fn new(lower: Vec<f64>, upper: Vec<f64>) -> Result<Bounds> {
         if lower.len() != upper.len() || lower.is_empty() {
@@ -176,6 +179,14 @@ impl Bounds {
                 return Err(Error::params(
                     "bounds",
                     format!("dimension {i}: need finite lower < upper, got [{l}, {u}]"),
+                ));
+            }
+            // The algorithms add multiples of the width to points in the
+            // box: within +-1e300, none of that overflows to infinity.
+            if l.abs() > MAX_BOUND || u.abs() > MAX_BOUND {
+                return Err(Error::params(
+                    "bounds",
+                    format!("dimension {i}: each bound must be within +-1e300, got [{l}, {u}]"),
                 ));
             }
         }

@@ -2,28 +2,28 @@
 //! itself (pycma's `CMAEvolutionStrategy` shape), one iteration per
 //! `ask` and `tell`, with the run's budget, stop rules and history.
 
-use super::{budget_from, new_run, run_result, stop_name, to_py, Res};
-use crate::optim::{Bounds, Run, Settings};
+use super::{budget_from, new_run, run_result, stop_name, to_py, ParamsError, Res};
+use crate::optim::{Bounds, Run, Settings, StopReason};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use serde::{Deserialize, Serialize};
 
 /// A run driven by its caller. Asked twice before being told, it gives the
 /// same batch (the optimiser moves on only when told).
+///
+/// Its saved state is the run's own checkpoint ([`Run::to_json`], checked
+/// again by [`Run::from_json`] when restored): with a batch asked and not
+/// told, the run as it was before that ask, whose next ask gives the same
+/// batch (an optimiser's ask is a function of its state). Nothing of the
+/// batch itself is stored, so nothing of it can be tampered with.
 #[pyclass(name = "AskTell", module = "gantry_rs._core")]
 pub struct PyAskTell {
-    state: State,
-}
-
-#[derive(Serialize, Deserialize)]
-struct State {
     run: Run,
-    settings: Settings,
-    /// The batch asked and not yet told: its rows (row-major) and how
-    /// many the budget lets be evaluated.
-    pending: Option<(Vec<f64>, usize)>,
+    /// The run before the batch asked and not told (its history left out:
+    /// an ask leaves the history as it was), and that batch: its rows
+    /// (row-major) and how many the budget lets be evaluated.
+    pending: Option<(Run, Vec<f64>, usize)>,
 }
 
 #[pymethods]
@@ -47,42 +47,34 @@ impl PyAskTell {
         let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
         let bounds = Bounds::new(lower, upper).map_err(to_py)?;
         let run = new_run(&settings, bounds, seed, budget, &initial)?;
-        Ok(PyAskTell {
-            state: State {
-                run,
-                settings,
-                pending: None,
-            },
-        })
+        Ok(PyAskTell { run, pending: None })
     }
 
     /// The next batch to evaluate, (rows, dim): only the rows the budget
     /// still allows. Refused once the run has stopped.
     fn ask<'py>(&mut self, py: Python<'py>) -> Res<Bound<'py, numpy::PyArray2<f64>>> {
-        let st = &mut self.state;
-        if st.run.finished() {
+        if self.run.finished() {
             return Err(PyRuntimeError::new_err(format!(
                 "ask: the run has stopped ({}); read its result",
-                stop_name(st.run.stop)
+                stop_name(self.run.stop)
             )));
         }
-        let dim = st.run.dim();
-        let (cand, allowed) = match &st.pending {
-            Some(p) => p.clone(),
-            None => {
-                let p = st.run.ask();
-                st.pending = Some(p.clone());
-                p
-            }
-        };
-        PyArray1::from_slice(py, &cand[..allowed * dim]).reshape([allowed, dim])
+        let dim = self.run.dim();
+        if self.pending.is_none() {
+            let history = std::mem::take(&mut self.run.history);
+            let before = self.run.clone();
+            self.run.history = history;
+            let (cand, allowed) = self.run.ask();
+            self.pending = Some((before, cand, allowed));
+        }
+        let (_, cand, allowed) = self.pending.as_ref().expect("just set");
+        PyArray1::from_slice(py, &cand[..allowed * dim]).reshape([*allowed, dim])
     }
 
     /// Tell the values of the last batch asked, in its order (NaN counts
     /// as +inf): one iteration.
     fn tell(&mut self, values: PyReadonlyArray1<'_, f64>) -> Res<()> {
-        let st = &mut self.state;
-        let Some((cand, allowed)) = st.pending.take() else {
+        let Some((_, cand, allowed)) = &self.pending else {
             return Err(PyRuntimeError::new_err(
                 "tell: nothing asked; call ask() first",
             ));
@@ -90,50 +82,51 @@ impl PyAskTell {
         let v = values
             .as_slice()
             .map_err(|_| PyValueError::new_err("values: must be a contiguous 1-D array"))?;
-        if v.len() != allowed {
-            let n = v.len();
-            st.pending = Some((cand, allowed));
-            return Err(PyValueError::new_err(format!(
-                "values: expected {allowed} (one per row asked), got {n}"
+        if v.len() != *allowed {
+            return Err(ParamsError::new_err(format!(
+                "values: expected {allowed} (one per row asked), got {}",
+                v.len()
             )));
         }
-        let rows = cand.len() / st.run.dim();
-        st.run.tell(rows, v);
+        let rows = cand.len() / self.run.dim();
+        self.run.tell(rows, v);
+        self.pending = None;
         Ok(())
     }
 
     /// The stop reason ("iterations", "max_evaluations", "target",
     /// "time_limit"), or "" while the run goes on.
     fn stop(&self) -> &'static str {
-        match self.state.run.stop {
-            None => "",
-            s => stop_name(s),
-        }
+        self.run.stop.map_or("", StopReason::name)
     }
 
     /// The run's result so far, as the optimisers' result dict.
     fn result<'py>(&self, py: Python<'py>) -> Res<Bound<'py, PyDict>> {
-        let st = &self.state;
-        run_result(py, &st.run, st.run.dim(), &st.settings)
+        let settings = self.run.optimizer().settings();
+        run_result(py, &self.run, self.run.dim(), &settings)
     }
 
-    /// The whole state as JSON (the optimiser's and the RNG's included,
-    /// and a batch asked and not told), for [`PyAskTell::from_json`].
-    fn to_json(&self) -> Res<String> {
-        serde_json::to_string(&self.state).map_err(|e| PyRuntimeError::new_err(e.to_string()))
+    /// The run's checkpoint ([`Run::to_json`]): with a batch asked and not
+    /// told, the run before that ask.
+    fn to_json(&self) -> String {
+        match &self.pending {
+            None => self.run.to_json(),
+            Some((before, _, _)) => {
+                let mut b = before.clone();
+                b.history = self.run.history.clone();
+                b.to_json()
+            }
+        }
     }
 
-    /// A handle from [`PyAskTell::to_json`]'s text: it goes on as the
-    /// saved one would have.
+    /// A handle from [`PyAskTell::to_json`]'s text, checked as a checkpoint
+    /// is: it goes on as the saved one would have (its first ask gives the
+    /// batch asked and not told before the save).
     #[staticmethod]
     fn from_json(text: &str) -> Res<PyAskTell> {
-        let state: State = serde_json::from_str(text)
-            .map_err(|e| PyValueError::new_err(format!("state: not an AskTell state: {e}")))?;
-        let bounds = state.run.optimizer().bounds().clone();
-        state
-            .run
-            .check(&bounds, state.run.budget())
-            .map_err(to_py)?;
-        Ok(PyAskTell { state })
+        let run = Run::from_json(text).map_err(to_py)?;
+        let bounds = run.optimizer().bounds().clone();
+        run.check(&bounds, run.budget()).map_err(to_py)?;
+        Ok(PyAskTell { run, pending: None })
     }
 }
