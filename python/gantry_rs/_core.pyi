@@ -296,7 +296,6 @@ def set_plant_table(path: str, model: str, num: List[float], den: List[float]) -
 PRESET_NAMES: List[str]
 
 @final
-@final
 class AskTell:
     """A run driven by its caller (``gantry_rs.optim.AskTell`` wraps it)."""
 

@@ -758,11 +758,41 @@ def optimize(
     """
     if not callable(fn):
         raise TypeError(f"fn: must be callable, got {type(fn).__name__}")
+    args = _box_run_args(
+        bounds,
+        algorithm,
+        iterations,
+        population,
+        seed,
+        max_evaluations,
+        initial,
+        target,
+        time_limit,
+        settings,
+    )
+    return _optimize_result(_core.optimize_fn(fn, *args, _wrap_callback(callback)))
+
+
+def _box_run_args(
+    bounds: Any,
+    algorithm: str,
+    iterations: Optional[int],
+    population: Optional[int],
+    seed: int,
+    max_evaluations: Optional[int],
+    initial: Any,
+    target: Optional[float],
+    time_limit: Optional[float],
+    settings: Mapping[str, Any],
+) -> tuple:
+    """The core's arguments for a run on a box, checked: ``(lower, upper,
+    algorithm, settings JSON, iterations, seed, max_evaluations, target,
+    time_limit, initial)``, as :func:`optimize` and :class:`AskTell` pass
+    them."""
     lower, upper = _bounds(bounds)
     _check_budget(iterations, seed, max_evaluations, target, time_limit)
     sj = _settings_json(algorithm, population, settings)
-    d = _core.optimize_fn(
-        fn,
+    return (
         lower.tolist(),
         upper.tolist(),
         algorithm.lower(),
@@ -773,9 +803,7 @@ def optimize(
         target,
         time_limit,
         _initial(initial, len(lower)),
-        _wrap_callback(callback),
     )
-    return _optimize_result(d)
 
 
 def _optimize_result(d: Dict[str, Any]) -> OptimizeResult:
@@ -832,21 +860,19 @@ class AskTell:
         time_limit: Optional[float] = None,
         **settings: Any,
     ) -> None:
-        lower, upper = _bounds(bounds)
-        _check_budget(iterations, seed, max_evaluations, target, time_limit)
-        sj = _settings_json(algorithm, population, settings)
-        self._h = _core.AskTell(  # type: ignore[attr-defined]
-            lower.tolist(),
-            upper.tolist(),
-            algorithm.lower(),
-            sj,
-            None if iterations is None else int(iterations),
-            int(seed),
+        args = _box_run_args(
+            bounds,
+            algorithm,
+            iterations,
+            population,
+            seed,
             max_evaluations,
+            initial,
             target,
             time_limit,
-            _initial(initial, len(lower)),
+            settings,
         )
+        self._h = _core.AskTell(*args)  # type: ignore[attr-defined]
         self._asked: Optional[np.ndarray] = None
 
     def ask(self) -> np.ndarray:

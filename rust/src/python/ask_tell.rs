@@ -2,8 +2,8 @@
 //! itself (pycma's `CMAEvolutionStrategy` shape), one iteration per
 //! `ask` and `tell`, with the run's budget, stop rules and history.
 
-use super::{budget_from, new_run, run_result, stop_name, to_py, ParamsError, Res};
-use crate::optim::{Bounds, Run, Settings, StopReason};
+use super::{box_run, run_result, stop_name, to_py, ParamsError, Res};
+use crate::optim::{Run, StopReason};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
@@ -43,10 +43,18 @@ impl PyAskTell {
         time_limit: Option<f64>,
         initial: Option<PyReadonlyArray2<'_, f64>>,
     ) -> Res<PyAskTell> {
-        let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
-        let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
-        let bounds = Bounds::new(lower, upper).map_err(to_py)?;
-        let run = new_run(&settings, bounds, seed, budget, &initial)?;
+        let (run, _) = box_run(
+            &lower,
+            &upper,
+            algorithm,
+            settings_json,
+            iterations,
+            seed,
+            max_evaluations,
+            target,
+            time_limit,
+            &initial,
+        )?;
         Ok(PyAskTell { run, pending: None })
     }
 

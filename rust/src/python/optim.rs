@@ -81,6 +81,29 @@ pub(crate) fn new_run(
     Ok(Run::new(opt, dim, budget))
 }
 
+/// A fresh run of `algorithm` (its settings as JSON) on the box
+/// `lower`..`upper` under the budget given, and its settings: how a Python
+/// objective's run starts, whoever evaluates it.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn box_run(
+    lower: &[f64],
+    upper: &[f64],
+    algorithm: &str,
+    settings_json: &str,
+    iterations: Option<usize>,
+    seed: u64,
+    max_evaluations: Option<usize>,
+    target: Option<f64>,
+    time_limit: Option<f64>,
+    initial: &Option<PyReadonlyArray2<'_, f64>>,
+) -> Res<(Run, Settings)> {
+    let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
+    let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
+    let bounds = Bounds::new(lower.to_vec(), upper.to_vec()).map_err(to_py)?;
+    let run = new_run(&settings, bounds, seed, budget, initial)?;
+    Ok((run, settings))
+}
+
 pub(crate) fn stop_name(s: Option<StopReason>) -> &'static str {
     s.map_or("running", StopReason::name)
 }
@@ -353,11 +376,19 @@ pub(crate) fn optimize_fn<'py>(
     initial: Option<PyReadonlyArray2<'py, f64>>,
     callback: Option<Bound<'py, PyAny>>,
 ) -> Res<Bound<'py, PyDict>> {
-    let settings = Settings::from_json(algorithm, settings_json).map_err(to_py)?;
-    let budget = budget_from(iterations, max_evaluations, target, time_limit)?;
-    let bounds = Bounds::new(lower, upper).map_err(to_py)?;
-    let dim = bounds.dim();
-    let mut run = new_run(&settings, bounds, seed, budget, &initial)?;
+    let (mut run, settings) = box_run(
+        &lower,
+        &upper,
+        algorithm,
+        settings_json,
+        iterations,
+        seed,
+        max_evaluations,
+        target,
+        time_limit,
+        &initial,
+    )?;
+    let dim = run.dim();
     // A user objective is evaluated whole (the run passes no limits).
     let mut eval = |pop: &[f64], _limits: Option<&[f64]>| -> Res<Scores> {
         let rows = pop.len() / dim;

@@ -33,6 +33,20 @@ impl PySimulator {
         self.scenarios.get(&curve.curve, name, &self.sim.cfg)
     }
 
+    /// What a batch binding runs on: the scenarios of `curves` (at least
+    /// one; sampled with the GIL released) and the pool for `threads`.
+    pub(crate) fn prepare(
+        &self,
+        py: Python<'_>,
+        curves: &[PyRef<'_, PyCurve>],
+        threads: Option<usize>,
+    ) -> Res<(Vec<Scenario>, Option<rayon::ThreadPool>)> {
+        let cs = nonempty_curves(curves)?;
+        let pool = build_pool(threads)?;
+        let scs = py.detach(|| self.scenarios_of(&cs)).map_err(to_py)?;
+        Ok((scs, pool))
+    }
+
     pub(crate) fn scenarios_of(&self, curves: &[&PyCurve]) -> crate::Result<Vec<Scenario>> {
         curves
             .iter()
@@ -400,10 +414,8 @@ pub(crate) fn fitness_batch<'py>(
 ) -> Res<Bound<'py, PyArray1<f64>>> {
     let (pop, dim) = population_rows(&population, &sim)?;
     let shape = [pop.len() / dim, dim];
-    let cs = nonempty_curves(&curves)?;
-    let pool = build_pool(threads)?;
     let s: &PySimulator = &sim;
-    let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
+    let (scs, pool) = s.prepare(py, &curves, threads)?;
     let sim = &s.sim;
     let nthreads = pool
         .as_ref()
@@ -443,10 +455,8 @@ pub(crate) fn metrics_batch<'py>(
     use rayon::prelude::*;
     let (pop, dim) = population_rows(&population, &sim)?;
     let rows = pop.len() / dim;
-    let cs = nonempty_curves(&curves)?;
-    let pool = build_pool(threads)?;
     let s: &PySimulator = &sim;
-    let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
+    let (scs, pool) = s.prepare(py, &curves, threads)?;
     let params: Vec<Params> = pop
         .chunks(dim)
         .map(|v| s.sim.params(v))
@@ -496,10 +506,8 @@ pub(crate) fn member_metrics<'py>(
     threads: Option<usize>,
 ) -> Res<Bound<'py, numpy::PyArray3<f64>>> {
     let p = params_from(&sim.sim, slice1(&params, "params")?)?;
-    let cs = nonempty_curves(&curves)?;
-    let pool = build_pool(threads)?;
     let s: &PySimulator = &sim;
-    let scs = py.detach(|| s.scenarios_of(&cs)).map_err(to_py)?;
+    let (scs, pool) = s.prepare(py, &curves, threads)?;
     let ms = py
         .detach(|| in_pool(&pool, || s.sim.member_metrics(&p, &scs, start..stop)))
         .map_err(to_py)?;

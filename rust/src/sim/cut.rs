@@ -46,11 +46,9 @@ struct State {
     ready: Vec<VecDeque<Job>>,
     /// Rows being run by some thread.
     running: usize,
-    /// Per row, its members' sums of contour terms (row-major).
+    /// Per row, its members' sums of contour terms so far (row-major; 0
+    /// for a member not started).
     sums: Vec<f64>,
-    /// Per row, lower bounds on its members' values (row-major): a member
-    /// done at its value, the others at their sum so far over the count.
-    bounds: Vec<f64>,
     /// Fraction of its samples a stopped row ran.
     stopped: Vec<Option<f64>>,
     /// A thread panicked with a group in hand: the others stop taking work.
@@ -95,7 +93,6 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
         let mut order = fast.to_vec();
         order.sort_by(|&a, &b| limits[a].total_cmp(&limits[b]).then(a.cmp(&b)));
         let mut ready = vec![VecDeque::new(); members];
-        let bounds = vec![0.0; rows * members];
         let this = Schedule {
             scenarios,
             limits,
@@ -107,7 +104,6 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
                 ready: Vec::new(),
                 running: 0,
                 sums: vec![0.0; rows * members],
-                bounds,
                 stopped: vec![None; rows],
                 failed: false,
             }),
@@ -116,7 +112,7 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
         {
             let mut st = this.lock();
             for row in order {
-                let threshold = this.threshold(row, 0, &st.bounds);
+                let threshold = this.threshold(row, 0, &st.sums);
                 ready[0].push_back(Job {
                     row,
                     member: 0,
@@ -130,17 +126,28 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
         this
     }
 
+    /// Lower bounds on row `row`'s members' values from their sums so far:
+    /// a finished member at its value, the running one at its sum over the
+    /// contour count, one not started at 0 (its sum is 0).
+    fn bounds(&self, row: usize, sums: &[f64]) -> Vec<f64> {
+        let count = self.scenarios.len() as f64;
+        sums[row * self.members..(row + 1) * self.members]
+            .iter()
+            .map(|&sum| super::lanes::Cut::<1>::bound(sum, 0.0, count))
+            .collect()
+    }
+
     /// The least value of member `k` at which row `row`'s fitness bound,
-    /// its other members at `bounds`, reaches the row's limit; NaN if no
+    /// its other members' bounds from `sums`, reaches the row's limit; NaN if no
     /// value does. The aggregate is monotone in member `k`, so a binary
     /// search over the non-negative doubles (ordered as their bits) finds
     /// it; one plant needs none: the threshold is the limit.
-    fn threshold(&self, row: usize, k: usize, bounds: &[f64]) -> f64 {
+    fn threshold(&self, row: usize, k: usize, sums: &[f64]) -> f64 {
         let limit = self.limits[row];
         if self.members == 1 {
             return limit;
         }
-        let mut b = bounds[row * self.members..(row + 1) * self.members].to_vec();
+        let mut b = self.bounds(row, sums);
         let mut reaches = |t: f64| {
             b[k] = t;
             (self.aggregate)(&b) >= limit
@@ -203,7 +210,6 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
     /// Record a group's results: each row either stops, moves on to its
     /// next contour (or its next member's first), or is done.
     fn record<const C: usize>(&self, group: &[Job], result: &GroupResult<C>) {
-        let count = self.scenarios.len() as f64;
         let last = self.scenarios.len() - 1;
         let km = self.members;
         let mut st = self.lock();
@@ -215,11 +221,10 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
                 Some(term) => {
                     let sum = job.prior + term;
                     st.sums[row * km + k] = sum;
-                    st.bounds[row * km + k] = super::lanes::Cut::<C>::bound(sum, 0.0, count);
                     if j == last && k + 1 == km {
                         continue;
                     }
-                    let bound = (self.aggregate)(&st.bounds[row * km..(row + 1) * km]);
+                    let bound = (self.aggregate)(&self.bounds(row, &st.sums));
                     if bound >= self.limits[row] {
                         let done = before + self.scenarios[j].n();
                         st.stopped[row] = Some(done as f64 / (km * self.total) as f64);
@@ -230,7 +235,7 @@ impl<'a, A: Fn(&[f64]) -> f64 + Sync> Schedule<'a, A> {
                     } else {
                         (k, j + 1, sum)
                     };
-                    let threshold = self.threshold(row, member, &st.bounds);
+                    let threshold = self.threshold(row, member, &st.sums);
                     st.ready[member].push_back(Job {
                         row,
                         member,
